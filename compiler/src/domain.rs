@@ -1,0 +1,337 @@
+//! Domains: the types and predicate signatures a problem is checked against.
+//!
+//! A [`DomainSet`] is built from domain *sources* handed in by the caller (the stdlib's files,
+//! `--domain FILE`): the compiler never reads files itself. A domain is compiled once, checked
+//! (types exist, derived formulas are closed and non-recursive) and then shared by every problem.
+
+use crate::arena::Arena;
+use crate::ast::{self, DerivedDecl, FId, Formula, FormulaKind, TypeRef};
+use crate::diag::{suggest, Diagnostic};
+use crate::span::Span;
+use crate::syntax;
+use std::collections::{BTreeMap, BTreeSet};
+
+/// Types every domain has. Kinds come from the section an entity is declared in.
+pub const BUILTIN_TYPES: &[&str] = &["entity", "object", "fixture", "region", "symbol", "category"];
+
+#[derive(Clone, Debug)]
+pub struct Param {
+    pub name: String,
+    /// `None`: untyped, accepts any entity. Otherwise the entity needs one of these types.
+    pub types: Option<Vec<String>>,
+}
+
+#[derive(Clone, Debug)]
+pub struct PredicateSig {
+    pub name: String,
+    pub params: Vec<Param>,
+    /// Index into [`DomainModel::derived`] for `:derived` predicates.
+    pub derived: Option<usize>,
+    pub span: Span,
+}
+
+#[derive(Clone, Debug)]
+pub struct DomainModel {
+    pub name: String,
+    /// Where the domain came from (shown in messages about it).
+    pub origin: String,
+    pub source: String,
+    /// type -> direct parents
+    pub types: BTreeMap<String, Vec<String>>,
+    pub predicates: BTreeMap<String, PredicateSig>,
+    pub derived: Vec<DerivedDecl>,
+    pub formulas: Arena<Formula>,
+    /// Named constants of the domain (symbols), with their type.
+    pub constants: Vec<(String, String)>,
+}
+
+impl DomainModel {
+    /// All ancestors of `t` including `t` itself (cycles are cut).
+    pub fn ancestors(&self, t: &str) -> BTreeSet<String> {
+        let mut out = BTreeSet::new();
+        let mut stack = vec![t.to_string()];
+        while let Some(x) = stack.pop() {
+            if out.insert(x.clone()) {
+                if let Some(ps) = self.types.get(&x) {
+                    stack.extend(ps.iter().cloned());
+                }
+            }
+        }
+        out
+    }
+    pub fn has_type(&self, t: &str) -> bool {
+        BUILTIN_TYPES.contains(&t) || self.types.contains_key(t)
+    }
+    /// Whether problems of this domain must use declared categories (the domain declares
+    /// types under `category`).
+    pub fn checks_categories(&self) -> bool {
+        self.types.values().any(|ps| ps.iter().any(|p| p == "category"))
+    }
+    pub fn is_category(&self, t: &str) -> bool {
+        t != "category" && self.ancestors(t).contains("category")
+    }
+    pub fn type_names(&self) -> impl Iterator<Item = &str> {
+        BUILTIN_TYPES.iter().copied().chain(self.types.keys().map(|s| s.as_str()))
+    }
+}
+
+/// The domains a problem can name, by lower-case name.
+#[derive(Clone, Debug, Default)]
+pub struct DomainSet {
+    pub domains: BTreeMap<String, DomainModel>,
+}
+
+/// Diagnostics about one domain source.
+#[derive(Clone, Debug)]
+pub struct DomainReport {
+    pub origin: String,
+    pub source: String,
+    pub diagnostics: Vec<Diagnostic>,
+}
+
+impl DomainSet {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Compile a domain file and add it, replacing a domain of the same name. Returns the
+    /// diagnostics; the domain is added only when it has no errors.
+    pub fn add_source(&mut self, origin: &str, text: &str) -> DomainReport {
+        let mut diags = Vec::new();
+        let tree = syntax::parse(text, &mut diags);
+        let file = ast::read_file(&tree, text, &mut diags);
+        match file {
+            Some(ast::File::Domain(d)) => {
+                if let Some(model) = build(d, origin, text, &mut diags) {
+                    if !diags.iter().any(|d| d.is_error()) {
+                        self.domains.insert(model.name.clone(), model);
+                    }
+                }
+            }
+            Some(ast::File::Problem(p)) => diags.push(Diagnostic::error(
+                "E0201",
+                "expected a domain file, found a problem",
+                p.span,
+                "this defines a problem",
+            )),
+            None => {}
+        }
+        crate::sort_diagnostics(&mut diags);
+        DomainReport { origin: origin.to_string(), source: text.to_string(), diagnostics: diags }
+    }
+
+    pub fn get(&self, name: &str) -> Option<&DomainModel> {
+        self.domains.get(name)
+    }
+}
+
+fn type_list(r: &Option<TypeRef>) -> Option<Vec<String>> {
+    r.as_ref().map(|t| t.alternatives.iter().map(|n| n.text.clone()).collect())
+}
+
+fn build(d: ast::Domain, origin: &str, text: &str, diags: &mut Vec<Diagnostic>) -> Option<DomainModel> {
+    let name = d.name.as_ref()?.text.clone();
+    let mut types: BTreeMap<String, Vec<String>> = BTreeMap::new();
+    for t in &d.types {
+        let parents = type_list(&t.ty).unwrap_or_else(|| vec!["entity".to_string()]);
+        if BUILTIN_TYPES.contains(&t.name.text.as_str()) {
+            diags.push(Diagnostic::error("E0304", format!("`{}` is a built-in type", t.name.text), t.name.span, "cannot be redeclared"));
+            continue;
+        }
+        types.entry(t.name.text.clone()).or_default().extend(parents);
+    }
+    let mut model = DomainModel {
+        name,
+        origin: origin.to_string(),
+        source: text.to_string(),
+        types,
+        predicates: BTreeMap::new(),
+        derived: Vec::new(),
+        formulas: d.formulas,
+        constants: Vec::new(),
+    };
+    // Every parent type must exist.
+    for t in &d.types {
+        if let Some(ty) = &t.ty {
+            for alt in &ty.alternatives {
+                if !model.has_type(&alt.text) {
+                    diags.push(unknown_type(&model, &alt.text, alt.span));
+                }
+            }
+        }
+    }
+    for c in &d.constants {
+        let ty = type_list(&c.ty).and_then(|v| v.into_iter().next()).unwrap_or_else(|| "symbol".into());
+        model.constants.push((c.name.text.clone(), ty));
+    }
+    let add = |model: &mut DomainModel, sig: &ast::PredicateDecl, derived: Option<usize>, diags: &mut Vec<Diagnostic>| {
+        let params: Vec<Param> = sig.params.iter().map(|p| Param { name: p.name.text.clone(), types: type_list(&p.ty) }).collect();
+        for p in &sig.params {
+            if let Some(ty) = &p.ty {
+                for alt in &ty.alternatives {
+                    if !model.has_type(&alt.text) {
+                        diags.push(unknown_type(model, &alt.text, alt.span));
+                    }
+                }
+            }
+        }
+        if let Some(prev) = model.predicates.get(&sig.name.text) {
+            diags.push(
+                Diagnostic::error("E0304", format!("predicate `{}` is declared twice", sig.name.text), sig.name.span, "second declaration")
+                    .with_secondary(prev.span, "first declaration"),
+            );
+            return;
+        }
+        model.predicates.insert(sig.name.text.clone(), PredicateSig { name: sig.name.text.clone(), params, derived, span: sig.name.span });
+    };
+    for p in &d.predicates {
+        add(&mut model, p, None, diags);
+    }
+    for (i, dd) in d.derived.iter().enumerate() {
+        add(&mut model, &dd.sig, Some(i), diags);
+    }
+    model.derived = d.derived;
+    // Derived bodies: closed over their parameters, predicates exist with the right arity.
+    for dd in &model.derived {
+        let mut bound: Vec<String> = dd.sig.params.iter().map(|p| p.name.text.clone()).collect();
+        check_closed(&model, dd.body, &mut bound, diags);
+    }
+    // No recursion among derived predicates.
+    for (i, dd) in model.derived.iter().enumerate() {
+        let mut stack = vec![i];
+        if derived_cycle(&model, i, &mut stack) {
+            let names: Vec<&str> = stack.iter().map(|&k| model.derived[k].sig.name.text.as_str()).collect();
+            diags.push(
+                Diagnostic::error("E0310", format!("derived predicate `{}` is recursive", dd.sig.name.text), dd.sig.name.span, "defined in terms of itself")
+                    .with_note(format!("cycle: {}", names.join(" -> "))),
+            );
+        }
+    }
+    Some(model)
+}
+
+fn unknown_type(model: &DomainModel, t: &str, span: Span) -> Diagnostic {
+    let mut d = Diagnostic::error("E0305", format!("unknown type `{t}`"), span, "not declared in `:types`");
+    if let Some(s) = suggest(t, model.type_names()) {
+        d = d.with_help(format!("did you mean `{s}`?"));
+    }
+    d
+}
+
+fn derived_uses(model: &DomainModel, f: FId, out: &mut Vec<usize>) {
+    match &model.formulas[f].kind {
+        FormulaKind::And(v) | FormulaKind::Or(v) => v.iter().for_each(|&c| derived_uses(model, c, out)),
+        FormulaKind::Temporal { args, .. } => args.iter().for_each(|&c| derived_uses(model, c, out)),
+        FormulaKind::Not(a) => derived_uses(model, *a, out),
+        FormulaKind::Imply(a, b) => {
+            derived_uses(model, *a, out);
+            derived_uses(model, *b, out);
+        }
+        FormulaKind::Quant { body, .. } | FormulaKind::Pairs { body, .. } => derived_uses(model, *body, out),
+        FormulaKind::Atom { pred, .. } => {
+            if let Some(i) = model.predicates.get(&pred.text).and_then(|p| p.derived) {
+                out.push(i);
+            }
+        }
+        FormulaKind::Error => {}
+    }
+}
+
+fn derived_cycle(model: &DomainModel, i: usize, stack: &mut Vec<usize>) -> bool {
+    if stack.len() > model.derived.len() + 1 {
+        return false;
+    }
+    let mut uses = Vec::new();
+    derived_uses(model, model.derived[i].body, &mut uses);
+    for u in uses {
+        if u == stack[0] {
+            stack.push(u);
+            return true;
+        }
+        if stack.contains(&u) {
+            continue;
+        }
+        stack.push(u);
+        if derived_cycle(model, u, stack) {
+            return true;
+        }
+        stack.pop();
+    }
+    false
+}
+
+fn check_closed(model: &DomainModel, f: FId, bound: &mut Vec<String>, diags: &mut Vec<Diagnostic>) {
+    let span = model.formulas.span(f);
+    match &model.formulas[f].kind {
+        FormulaKind::And(v) | FormulaKind::Or(v) => v.iter().for_each(|&c| check_closed(model, c, bound, diags)),
+        FormulaKind::Temporal { .. } => diags.push(Diagnostic::error(
+            "E0401",
+            "trajectory operators belong in a problem's `:constraints`",
+            span,
+            "not allowed in a derived predicate",
+        )),
+        FormulaKind::Not(a) => check_closed(model, *a, bound, diags),
+        FormulaKind::Imply(a, b) => {
+            check_closed(model, *a, bound, diags);
+            check_closed(model, *b, bound, diags);
+        }
+        FormulaKind::Quant { vars, body, .. } => {
+            let n = bound.len();
+            for v in vars {
+                check_var_type(model, v, diags);
+                bound.push(v.name.text.clone());
+            }
+            check_closed(model, *body, bound, diags);
+            bound.truncate(n);
+        }
+        FormulaKind::Pairs { a, b, body, .. } => {
+            let n = bound.len();
+            for v in [a, b] {
+                check_var_type(model, v, diags);
+                bound.push(v.name.text.clone());
+            }
+            check_closed(model, *body, bound, diags);
+            bound.truncate(n);
+        }
+        FormulaKind::Atom { pred, args } => {
+            match model.predicates.get(&pred.text) {
+                None => {
+                    let mut d = Diagnostic::error("E0301", format!("unknown predicate `{}`", pred.text), pred.span, "not declared in this domain");
+                    if let Some(s) = suggest(&pred.text, model.predicates.keys().map(|k| k.as_str())) {
+                        d = d.with_help(format!("did you mean `{s}`?"));
+                    }
+                    diags.push(d);
+                }
+                Some(sig) if sig.params.len() != args.len() => diags.push(Diagnostic::error(
+                    "E0302",
+                    format!("`{}` takes {} argument(s), found {}", pred.text, sig.params.len(), args.len()),
+                    span,
+                    "wrong number of arguments",
+                )),
+                Some(_) => {}
+            }
+            for a in args {
+                let is_const = model.constants.iter().any(|(c, _)| *c == a.text);
+                if !bound.contains(&a.text) && !is_const {
+                    diags.push(Diagnostic::error(
+                        "E0307",
+                        format!("`{}` is not a parameter or bound variable of this derived predicate", a.text),
+                        a.span,
+                        "unbound",
+                    ));
+                }
+            }
+        }
+        FormulaKind::Error => {}
+    }
+}
+
+fn check_var_type(model: &DomainModel, v: &ast::TypedName, diags: &mut Vec<Diagnostic>) {
+    if let Some(t) = &v.ty {
+        for alt in &t.alternatives {
+            if !model.has_type(&alt.text) {
+                diags.push(unknown_type(model, &alt.text, alt.span));
+            }
+        }
+    }
+}

@@ -1,0 +1,624 @@
+//! Stage 3: resolve names against the problem's declarations and its domain, type-check every
+//! atom, then ground quantifiers and hash-cons the result into a [`Graph`].
+//!
+//! Checking and grounding are separate passes. The check pass walks each formula once with
+//! variables standing for their whole instance sets, so an error inside a quantifier is
+//! reported once (and even when the quantifier has no instances). Grounding runs only when
+//! checking found no error, and so never meets an unresolved name.
+
+use crate::arena::Arena;
+use crate::ast::{FId, Formula, FormulaKind, Name, Problem, TypedName};
+use crate::diag::{suggest, Diagnostic};
+use crate::domain::{DomainModel, DomainSet, Param};
+use crate::graph::*;
+use crate::span::Span;
+use std::collections::{BTreeSet, HashMap};
+
+/// Upper bound on graph nodes, so a quantifier over huge sets cannot exhaust memory.
+pub const MAX_NODES: usize = 1 << 21;
+
+struct Builder {
+    entities: Arena<Entity>,
+    by_name: HashMap<String, EntityId>,
+    atoms: Arena<Atom>,
+    atom_map: HashMap<Atom, AtomId>,
+    nodes: Arena<Node>,
+    node_map: HashMap<Node, NodeId>,
+}
+
+impl Builder {
+    fn intern_atom(&mut self, atom: Atom, span: Span) -> AtomId {
+        if let Some(&h) = self.atom_map.get(&atom) {
+            return h;
+        }
+        let h = self.atoms.append(atom.clone(), span);
+        self.atom_map.insert(atom, h);
+        h
+    }
+    fn intern(&mut self, node: Node, span: Span) -> Option<NodeId> {
+        if let Some(&h) = self.node_map.get(&node) {
+            return Some(h);
+        }
+        if self.nodes.len() >= MAX_NODES {
+            return None;
+        }
+        let h = self.nodes.append(node.clone(), span);
+        self.node_map.insert(node, h);
+        Some(h)
+    }
+}
+
+/// A variable in scope during checking: its name and the instances it ranges over.
+struct Scope {
+    name: String,
+    instances: Vec<EntityId>,
+}
+
+#[derive(Clone, Copy, Default)]
+struct Ctx {
+    in_constraints: bool,
+    in_temporal: bool,
+}
+
+struct Resolver<'a> {
+    dom: &'a DomainModel,
+    diags: &'a mut Vec<Diagnostic>,
+    b: Builder,
+    too_big: bool,
+}
+
+pub fn resolve(p: &Problem, domains: &DomainSet, diags: &mut Vec<Diagnostic>) -> Option<Graph> {
+    let dname = p.domain.as_ref()?;
+    let Some(dom) = domains.get(&dname.text) else {
+        let mut d = Diagnostic::error("E0300", format!("unknown domain `{}`", dname.text), dname.span, "no such domain");
+        if let Some(s) = suggest(&dname.text, domains.domains.keys().map(|k| k.as_str())) {
+            d = d.with_help(format!("did you mean `{s}`?"));
+        } else {
+            let known: Vec<&str> = domains.domains.keys().map(|k| k.as_str()).collect();
+            d = d.with_help(format!("known domains: {}; add one with `--domain FILE`", known.join(", ")));
+        }
+        diags.push(d);
+        return None;
+    };
+    let mut r = Resolver {
+        dom,
+        diags,
+        b: Builder {
+            entities: Arena::default(),
+            by_name: HashMap::new(),
+            atoms: Arena::default(),
+            atom_map: HashMap::new(),
+            nodes: Arena::default(),
+            node_map: HashMap::new(),
+        },
+        too_big: false,
+    };
+    r.declare(p);
+    let obj_of_interest: Vec<EntityId> = p
+        .obj_of_interest
+        .iter()
+        .filter_map(|n| {
+            let e = r.b.by_name.get(&n.text).copied();
+            if e.is_none() {
+                r.unknown_entity(n, "not declared in this problem");
+            }
+            e
+        })
+        .collect();
+    let verifier = r.verifier(p);
+
+    // Check pass.
+    let errors_before = r.diags.iter().filter(|d| d.is_error()).count();
+    let mut scope = Vec::new();
+    for &f in &p.init {
+        r.check(&p.formulas, f, &mut scope, Ctx::default());
+    }
+    if let Some(g) = p.goal {
+        r.check(&p.formulas, g, &mut scope, Ctx::default());
+    }
+    for &c in &p.constraints {
+        if !matches!(p.formulas[c].kind, FormulaKind::Temporal { .. } | FormulaKind::Error) {
+            r.diags.push(
+                Diagnostic::error("E0401", "a constraint needs a trajectory operator", p.formulas.span(c), "a state formula")
+                    .with_help("wrap it, e.g. `(always ...)` or `(sometime ...)`"),
+            );
+        }
+        r.check(&p.formulas, c, &mut scope, Ctx { in_constraints: true, in_temporal: false });
+    }
+    let goal = p.goal?;
+    if r.diags.iter().filter(|d| d.is_error()).count() > errors_before || r.diags.iter().any(|d| d.is_error()) {
+        return None;
+    }
+
+    // Ground pass.
+    let mut env = Vec::new();
+    let init: Vec<NodeId> = p.init.iter().filter_map(|&f| r.ground(&p.formulas, f, &mut env, None)).collect();
+    let goal = r.ground(&p.formulas, goal, &mut env, None);
+    let constraints: Vec<NodeId> = p.constraints.iter().filter_map(|&f| r.ground(&p.formulas, f, &mut env, None)).collect();
+    if r.too_big {
+        r.diags.push(Diagnostic::error(
+            "E0405",
+            format!("grounding the quantifiers makes more than {MAX_NODES} nodes"),
+            p.goal_section.unwrap_or(p.span),
+            "too large to ground",
+        ));
+        return None;
+    }
+    let goal = goal?;
+    Some(Graph {
+        problem: p.name.as_ref().map(|n| n.text.clone()).unwrap_or_default(),
+        domain: dom.name.clone(),
+        language: p.language.as_ref().map(|l| l.0.clone()),
+        entities: r.b.entities,
+        atoms: r.b.atoms,
+        nodes: r.b.nodes,
+        init,
+        goal,
+        constraints,
+        obj_of_interest,
+        verifier,
+    })
+}
+
+impl<'a> Resolver<'a> {
+    fn types_of(&self, kind: &str, category: Option<&str>) -> Vec<String> {
+        let mut set: BTreeSet<String> = ["entity".to_string(), kind.to_string()].into_iter().collect();
+        if let Some(c) = category {
+            set.extend(self.dom.ancestors(c));
+        }
+        set.into_iter().collect()
+    }
+
+    fn add_entity(&mut self, e: Entity, span: Span) -> Option<EntityId> {
+        if let Some(&prev) = self.b.by_name.get(&e.name) {
+            let prev_span = self.b.entities.span(prev);
+            self.diags.push(
+                Diagnostic::error("E0304", format!("`{}` is declared twice", e.name), span, "second declaration")
+                    .with_secondary(prev_span, "first declaration"),
+            );
+            return None;
+        }
+        let name = e.name.clone();
+        let h = self.b.entities.append(e, span);
+        self.b.by_name.insert(name, h);
+        Some(h)
+    }
+
+    fn declare(&mut self, p: &Problem) {
+        for (list, kind, ekind) in [(&p.fixtures, "fixture", EntityKind::Fixture), (&p.objects, "object", EntityKind::Object)] {
+            for tn in list {
+                let category = tn.ty.as_ref().and_then(|t| t.alternatives.first()).map(|n| n.text.clone());
+                if let (Some(c), Some(t)) = (&category, &tn.ty) {
+                    if self.dom.checks_categories() && !self.dom.is_category(c) {
+                        let mut d = Diagnostic::warning("W0309", format!("unknown category `{c}`"), t.span, format!("not a category of domain `{}`", self.dom.name))
+                            .with_note("it is treated as a plain category: predicates that need joints or sites will reject it");
+                        let cats = self.dom.types.keys().filter(|k| self.dom.is_category(k)).map(|k| k.as_str());
+                        if let Some(s) = suggest(c, cats) {
+                            d = d.with_help(format!("did you mean `{s}`?"));
+                        }
+                        self.diags.push(d);
+                    }
+                }
+                let types = self.types_of(kind, category.as_deref());
+                self.add_entity(Entity { name: tn.name.text.clone(), kind: ekind, category, types, parent: None, region: None }, tn.name.span);
+            }
+        }
+        for reg in &p.regions {
+            let Some(target) = &reg.target else {
+                self.diags.push(
+                    Diagnostic::error("E0209", format!("region `{}` has no `:target`", reg.name.text), reg.name.span, "missing `(:target NAME)`")
+                        .with_help("regions are named `<target>_<region>`; say which object or fixture the region belongs to"),
+                );
+                continue;
+            };
+            let instance = format!("{}_{}", target.text, reg.name.text);
+            let target_entity = self.b.by_name.get(&target.text).copied();
+            let mut types: BTreeSet<String> = ["entity".to_string(), "region".to_string()].into_iter().collect();
+            match target_entity {
+                Some(t) => {
+                    for ty in &self.b.entities[t].types {
+                        let rt = format!("{ty}_region");
+                        if self.dom.has_type(&rt) {
+                            types.extend(self.dom.ancestors(&rt));
+                        }
+                    }
+                }
+                None => {
+                    let mut d = Diagnostic::warning(
+                        "W0306",
+                        format!("region `{instance}` targets `{}`, which is not declared", target.text),
+                        target.span,
+                        "not in `:fixtures` or `:objects`",
+                    );
+                    let names: Vec<String> =
+                        self.b.entities.values().iter().filter(|e| e.kind != EntityKind::Region).map(|e| e.name.clone()).collect();
+                    if let Some(s) = suggest(&target.text, names.iter().map(|s| s.as_str())) {
+                        d = d.with_help(format!("did you mean `{s}`?"));
+                    }
+                    self.diags.push(d);
+                }
+            }
+            // Workspace zones (built from `:ranges`) have no parent; sites on a target do.
+            let parent = if reg.ranges.is_empty() { target_entity } else { None };
+            let info = RegionInfo {
+                local_name: reg.name.text.clone(),
+                target: target.text.clone(),
+                ranges: reg.ranges.clone(),
+                yaw_rotation: reg.yaw_rotation.clone(),
+                rgba: reg.rgba,
+            };
+            self.add_entity(
+                Entity { name: instance, kind: EntityKind::Region, category: None, types: types.into_iter().collect(), parent, region: Some(info) },
+                reg.name.span,
+            );
+        }
+    }
+
+    fn verifier(&mut self, p: &Problem) -> VerifierConfig {
+        let mut cfg: VerifierConfig = VERIFIER_OPTIONS.iter().map(|(k, v, _)| (k.to_string(), *v)).collect();
+        let mut seen: HashMap<String, Span> = HashMap::new();
+        for opt in &p.verifier {
+            let key = opt.key.text.as_str();
+            if !cfg.contains_key(key) {
+                let mut d = Diagnostic::error("E0403", format!("unknown verifier option `{key}`"), opt.key.span, "not an option");
+                d = match suggest(key, VERIFIER_OPTIONS.iter().map(|o| o.0)) {
+                    Some(s) => d.with_help(format!("did you mean `{s}`?")),
+                    None => d.with_note(format!("options: {}", VERIFIER_OPTIONS.iter().map(|o| o.0).collect::<Vec<_>>().join(", "))),
+                };
+                self.diags.push(d);
+                continue;
+            }
+            if let Some(prev) = seen.insert(key.to_string(), opt.span) {
+                self.diags.push(
+                    Diagnostic::error("E0304", format!("verifier option `{key}` is set twice"), opt.span, "second setting").with_secondary(prev, "first setting"),
+                );
+                continue;
+            }
+            if opt.value < 0.0 || (key.starts_with("tau") && opt.value == 0.0) || (key == "d_max" && opt.value == 0.0) {
+                self.diags.push(Diagnostic::error(
+                    "E0404",
+                    format!("verifier option `{key}` must be {}", if key.starts_with("lambda") { "non-negative" } else { "positive" }),
+                    opt.span,
+                    format!("found {}", opt.value),
+                ));
+                continue;
+            }
+            cfg.insert(key.to_string(), opt.value);
+        }
+        cfg
+    }
+
+    fn unknown_entity(&mut self, n: &Name, label: &str) {
+        let mut d = Diagnostic::error("E0303", format!("unknown name `{}`", n.text), n.span, label);
+        let bare = n.text.trim_start_matches('?');
+        let names: Vec<String> = self.b.by_name.keys().cloned().collect();
+        if let Some(s) = suggest(bare, names.iter().map(|s| s.as_str())) {
+            d = d.with_help(format!("did you mean `{s}`?"));
+        }
+        self.diags.push(d);
+    }
+
+    fn instances_of(&self, t: &str) -> Vec<EntityId> {
+        self.b.entities.iter().filter(|(_, e)| e.kind != EntityKind::Symbol && e.has_type(t)).map(|(h, _)| h).collect()
+    }
+
+    fn type_exists(&self, t: &str) -> bool {
+        self.dom.has_type(t) || self.b.entities.values().iter().any(|e| e.category.as_deref() == Some(t))
+    }
+
+    fn declare_vars(&mut self, vars: &[&TypedName], scope: &mut Vec<Scope>) {
+        for v in vars {
+            let mut instances = Vec::new();
+            if let Some(t) = &v.ty {
+                for alt in &t.alternatives {
+                    if !self.type_exists(&alt.text) {
+                        let cats: Vec<String> = self
+                            .dom
+                            .type_names()
+                            .map(|s| s.to_string())
+                            .chain(self.b.entities.values().iter().filter_map(|e| e.category.clone()))
+                            .collect();
+                        let mut d = Diagnostic::error("E0305", format!("unknown type `{}`", alt.text), alt.span, "no declared instance has this category");
+                        if let Some(s) = suggest(&alt.text, cats.iter().map(|s| s.as_str())) {
+                            d = d.with_help(format!("did you mean `{s}`?"));
+                        }
+                        self.diags.push(d);
+                    }
+                    for e in self.instances_of(&alt.text) {
+                        if !instances.contains(&e) {
+                            instances.push(e);
+                        }
+                    }
+                }
+            }
+            if scope.iter().any(|s| s.name == v.name.text) {
+                self.diags.push(
+                    Diagnostic::warning("W0308", format!("`{}` shadows a variable of the same name", v.name.text), v.name.span, "shadows the outer variable")
+                        .with_note("inside this quantifier the name refers to the inner variable"),
+                );
+            }
+            scope.push(Scope { name: v.name.text.clone(), instances });
+        }
+    }
+
+    fn accepts(&self, param: &Param, e: &Entity) -> bool {
+        match &param.types {
+            None => true,
+            Some(alts) => alts.iter().any(|t| e.has_type(t)),
+        }
+    }
+
+    fn symbol_param(&self, param: &Param) -> Option<String> {
+        param.types.as_ref()?.iter().find(|t| self.dom.ancestors(t).contains("symbol")).cloned()
+    }
+
+    fn describe(&self, e: &Entity) -> String {
+        let kind = match e.kind {
+            EntityKind::Object => "an object",
+            EntityKind::Fixture => "a fixture",
+            EntityKind::Region => "a region",
+            EntityKind::Symbol => "a symbol",
+        };
+        match (&e.category, &e.region) {
+            (Some(c), _) => format!("{kind} of category `{c}`"),
+            (None, Some(r)) => format!("{kind} of `{}`", r.target),
+            _ => kind.to_string(),
+        }
+    }
+
+    fn type_error(&mut self, pred: &str, i: usize, param: &Param, arg: &Name, e: EntityId, via: Option<&str>) {
+        let ent = &self.b.entities[e];
+        let want = param.types.as_ref().map(|v| v.iter().map(|t| format!("`{t}`")).collect::<Vec<_>>().join(" or ")).unwrap_or_default();
+        let what = match via {
+            Some(var) => format!("`{var}` ranges over `{}`, {}", ent.name, self.describe(ent)),
+            None => format!("`{}` is {}", ent.name, self.describe(ent)),
+        };
+        let mut d = Diagnostic::error("E0400", format!("argument {} of `{pred}` must be {want}", i + 1), arg.span, what)
+            .with_note(format!("`{}` has types: {}", ent.name, ent.types.join(", ")));
+        if pred == "open" || pred == "close" {
+            d = d.with_help("`open`/`close` need an articulated fixture (a cabinet, microwave, fridge) or a region on one");
+        } else if pred == "turnon" || pred == "turnoff" {
+            d = d.with_help("`turnon`/`turnoff` need a switchable fixture such as a stove, or a region on one");
+        }
+        self.diags.push(d);
+    }
+
+    fn check(&mut self, arena: &Arena<Formula>, f: FId, scope: &mut Vec<Scope>, ctx: Ctx) {
+        let span = arena.span(f);
+        match &arena[f].kind {
+            FormulaKind::Error => {}
+            FormulaKind::And(v) | FormulaKind::Or(v) => {
+                for &c in v {
+                    self.check(arena, c, scope, ctx);
+                }
+            }
+            FormulaKind::Not(a) => self.check(arena, *a, scope, ctx),
+            FormulaKind::Imply(a, c) => {
+                self.check(arena, *a, scope, ctx);
+                self.check(arena, *c, scope, ctx);
+            }
+            FormulaKind::Quant { vars, body, .. } => {
+                let n = scope.len();
+                let vs: Vec<&TypedName> = vars.iter().collect();
+                self.declare_vars(&vs, scope);
+                self.check(arena, *body, scope, ctx);
+                scope.truncate(n);
+            }
+            FormulaKind::Pairs { a, b, body, .. } => {
+                let n = scope.len();
+                self.declare_vars(&[a, b], scope);
+                self.check(arena, *body, scope, ctx);
+                scope.truncate(n);
+            }
+            FormulaKind::Temporal { op, args, .. } => {
+                if !ctx.in_constraints {
+                    self.diags.push(
+                        Diagnostic::error("E0401", format!("`{}` is a trajectory operator", op.name()), span, "only allowed under `:constraints`")
+                            .with_help("move this formula to `(:constraints ...)`"),
+                    );
+                } else if ctx.in_temporal {
+                    self.diags.push(Diagnostic::error("E0401", "trajectory operators cannot be nested", span, "inside another trajectory operator"));
+                }
+                let inner = Ctx { in_temporal: true, ..ctx };
+                for &c in args {
+                    self.check(arena, c, scope, inner);
+                }
+            }
+            FormulaKind::Atom { pred, args } => self.check_atom(pred, args, span, scope),
+        }
+    }
+
+    fn check_atom(&mut self, pred: &Name, args: &[Name], span: Span, scope: &mut [Scope]) {
+        let Some(sig) = self.dom.predicates.get(&pred.text) else {
+            let mut d = Diagnostic::error("E0301", format!("unknown predicate `{}`", pred.text), pred.span, format!("not a predicate of domain `{}`", self.dom.name));
+            if let Some(s) = suggest(&pred.text, self.dom.predicates.keys().map(|k| k.as_str())) {
+                d = d.with_help(format!("did you mean `{s}`?"));
+            }
+            self.diags.push(d);
+            return;
+        };
+        if sig.params.len() != args.len() {
+            let want: Vec<String> = sig.params.iter().map(|p| p.name.clone()).collect();
+            self.diags.push(
+                Diagnostic::error(
+                    "E0302",
+                    format!("`{}` takes {} argument{}, found {}", pred.text, sig.params.len(), if sig.params.len() == 1 { "" } else { "s" }, args.len()),
+                    span,
+                    "wrong number of arguments",
+                )
+                .with_note(format!("signature: ({} {})", pred.text, want.join(" "))),
+            );
+            return;
+        }
+        let params = sig.params.clone();
+        let pname = pred.text.clone();
+        for (i, (param, arg)) in params.iter().zip(args).enumerate() {
+            // A bound variable (innermost first).
+            if let Some(s) = scope.iter().rev().find(|s| s.name == arg.text) {
+                let bad = s.instances.iter().copied().find(|&e| !self.accepts(param, &self.b.entities[e]));
+                if let Some(e) = bad {
+                    let var = s.name.clone();
+                    self.type_error(&pname, i, param, arg, e, Some(&var));
+                }
+                continue;
+            }
+            let bare = arg.text.trim_start_matches('?');
+            match self.b.by_name.get(bare).copied() {
+                Some(e) => {
+                    if !self.accepts(param, &self.b.entities[e]) {
+                        self.type_error(&pname, i, param, arg, e, None);
+                    }
+                }
+                None if arg.text.starts_with('?') => {
+                    let mut d = Diagnostic::error("E0307", format!("`{}` is not bound", arg.text), arg.span, "no quantifier declares it and no instance has this name");
+                    let names: Vec<String> = scope.iter().map(|s| s.name.clone()).chain(self.b.by_name.keys().map(|k| format!("?{k}"))).collect();
+                    if let Some(s) = suggest(&arg.text, names.iter().map(|s| s.as_str())) {
+                        d = d.with_help(format!("did you mean `{s}`?"));
+                    }
+                    self.diags.push(d);
+                }
+                None => match self.symbol_param(param) {
+                    Some(ty) => {
+                        let mut types: BTreeSet<String> = self.dom.ancestors(&ty);
+                        types.insert("symbol".into());
+                        let e = Entity { name: arg.text.clone(), kind: EntityKind::Symbol, category: None, types: types.into_iter().collect(), parent: None, region: None };
+                        self.add_entity(e, arg.span);
+                    }
+                    None => {
+                        self.unknown_entity(arg, "not declared in `:objects`, `:fixtures` or `:regions`");
+                        if pname == "inroom" && i == 1 {
+                            if let Some(d) = self.diags.last_mut() {
+                                d.help.get_or_insert_with(|| {
+                                    "this looks like a room name: BEHAVIOR's own domain file leaves `inroom` untyped; use the \
+                                     stdlib's omnigibson domain (drop `--domain`), or declare `(:types room - symbol)` and \
+                                     `(inroom ?obj - entity ?room - room)`"
+                                        .to_string()
+                                });
+                            }
+                        }
+                    }
+                },
+            }
+        }
+    }
+
+    /// Ground a checked formula. `at` replaces node spans for formulas that come from a domain
+    /// (derived predicates), so every span in the graph points into the problem's text.
+    fn ground(&mut self, arena: &Arena<Formula>, f: FId, env: &mut Vec<(String, EntityId)>, at: Option<Span>) -> Option<NodeId> {
+        let span = at.unwrap_or_else(|| arena.span(f));
+        let node = match &arena[f].kind {
+            FormulaKind::Error => return None,
+            FormulaKind::And(v) => Node::And { args: self.ground_all(arena, v, env, at)? },
+            FormulaKind::Or(v) => Node::Or { args: self.ground_all(arena, v, env, at)? },
+            FormulaKind::Not(a) => Node::Not { arg: self.ground(arena, *a, env, at)? },
+            FormulaKind::Imply(a, c) => {
+                let antecedent = self.ground(arena, *a, env, at)?;
+                let consequent = self.ground(arena, *c, env, at)?;
+                Node::Imply { antecedent, consequent }
+            }
+            FormulaKind::Quant { kind, vars, body } => {
+                let domains: Vec<Vec<EntityId>> = vars.iter().map(|v| self.var_instances(v)).collect();
+                let mut bindings = Vec::new();
+                let mut bodies = Vec::new();
+                for combo in cartesian(&domains) {
+                    let n = env.len();
+                    for (v, &e) in vars.iter().zip(&combo) {
+                        env.push((v.name.text.clone(), e));
+                    }
+                    let b = self.ground(arena, *body, env, at);
+                    env.truncate(n);
+                    bodies.push(b?);
+                    bindings.push(combo);
+                    if self.too_big {
+                        return None;
+                    }
+                }
+                Node::Quant { kind: *kind, vars: vars.iter().map(|v| v.name.text.clone()).collect(), bindings, body: bodies }
+            }
+            FormulaKind::Pairs { n, a, b, body } => {
+                let rows = self.var_instances(a);
+                let cols = self.var_instances(b);
+                let mut cells = Vec::with_capacity(rows.len() * cols.len());
+                for &r in &rows {
+                    for &c in &cols {
+                        if r == c {
+                            cells.push(None);
+                            continue;
+                        }
+                        let k = env.len();
+                        env.push((a.name.text.clone(), r));
+                        env.push((b.name.text.clone(), c));
+                        let g = self.ground(arena, *body, env, at);
+                        env.truncate(k);
+                        cells.push(Some(g?));
+                    }
+                }
+                Node::Pairs { n: *n, vars: [a.name.text.clone(), b.name.text.clone()], rows, cols, cells }
+            }
+            FormulaKind::Temporal { op, bounds, args } => Node::Temporal {
+                temporal: *op,
+                bounds: bounds.iter().map(|(v, _)| Seconds::new(*v)).collect(),
+                args: self.ground_all(arena, args, env, at)?,
+            },
+            FormulaKind::Atom { pred, args } => {
+                let mut ents = Vec::with_capacity(args.len());
+                for a in args {
+                    let e = env.iter().rev().find(|(n, _)| *n == a.text).map(|(_, e)| *e);
+                    ents.push(e.or_else(|| self.b.by_name.get(a.text.trim_start_matches('?')).copied())?);
+                }
+                let sig = self.dom.predicates.get(&pred.text)?;
+                if let Some(di) = sig.derived {
+                    let dom = self.dom;
+                    let dd = &dom.derived[di];
+                    let mut inner: Vec<(String, EntityId)> = dd.sig.params.iter().map(|p| p.name.text.clone()).zip(ents.iter().copied()).collect();
+                    let body = self.ground(&dom.formulas, dd.body, &mut inner, Some(span))?;
+                    Node::Derived { predicate: pred.text.clone(), args: ents, body }
+                } else {
+                    let atom = self.b.intern_atom(Atom { predicate: pred.text.clone(), args: ents }, span);
+                    Node::Atom { atom }
+                }
+            }
+        };
+        let h = self.b.intern(node, span);
+        if h.is_none() {
+            self.too_big = true;
+        }
+        h
+    }
+
+    fn ground_all(&mut self, arena: &Arena<Formula>, v: &[FId], env: &mut Vec<(String, EntityId)>, at: Option<Span>) -> Option<Vec<NodeId>> {
+        v.iter().map(|&c| self.ground(arena, c, env, at)).collect()
+    }
+
+    fn var_instances(&self, v: &TypedName) -> Vec<EntityId> {
+        let mut out = Vec::new();
+        for alt in v.ty.iter().flat_map(|t| t.alternatives.iter()) {
+            for e in self.instances_of(&alt.text) {
+                if !out.contains(&e) {
+                    out.push(e);
+                }
+            }
+        }
+        out
+    }
+}
+
+/// All combinations, first list varying slowest.
+fn cartesian(lists: &[Vec<EntityId>]) -> Vec<Vec<EntityId>> {
+    let mut out: Vec<Vec<EntityId>> = vec![Vec::new()];
+    for l in lists {
+        let mut next = Vec::with_capacity(out.len() * l.len());
+        for prefix in &out {
+            for &e in l {
+                let mut p = prefix.clone();
+                p.push(e);
+                next.push(p);
+                if next.len() > MAX_NODES {
+                    return next;
+                }
+            }
+        }
+        out = next;
+    }
+    out
+}

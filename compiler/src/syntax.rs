@@ -1,0 +1,284 @@
+//! Stage 1: bytes to an S-expression tree with byte spans.
+//!
+//! The tree is an arena of nodes addressed by [`SId`]; lists hold the ids of their children,
+//! so dropping a tree never recurses. Comments are kept as nodes (the formatter needs them;
+//! later stages skip them). Parsing never panics and never recurses: nesting deeper than
+//! [`MAX_DEPTH`] is reported (E0102) and the deep part is replaced by an error node, which
+//! bounds the depth of every tree that later stages walk.
+
+use crate::diag::Diagnostic;
+use crate::span::Span;
+
+/// Deepest list nesting accepted. Real task files nest fewer than 15 levels.
+pub const MAX_DEPTH: usize = 200;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct SId(pub u32);
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum SKind {
+    /// A bare token: identifier, keyword, variable or number.
+    Atom,
+    /// `( ... )`; `closed` is false when input ended before the `)`.
+    List { children: Vec<SId>, closed: bool },
+    /// `; ...` up to the end of the line (span excludes the newline).
+    Comment,
+    /// Input that was skipped after an error (e.g. nesting too deep).
+    Error,
+}
+
+#[derive(Clone, Debug)]
+pub struct SNode {
+    pub kind: SKind,
+    pub span: Span,
+}
+
+#[derive(Clone, Debug, Default)]
+pub struct SyntaxTree {
+    pub nodes: Vec<SNode>,
+    /// Top-level nodes in source order (comments included).
+    pub roots: Vec<SId>,
+}
+
+impl SyntaxTree {
+    pub fn node(&self, id: SId) -> &SNode {
+        &self.nodes[id.0 as usize]
+    }
+    pub fn span(&self, id: SId) -> Span {
+        self.node(id).span
+    }
+    /// The children of a list, comments and error nodes excluded; empty for non-lists.
+    pub fn items(&self, id: SId) -> Vec<SId> {
+        match &self.node(id).kind {
+            SKind::List { children, .. } => children
+                .iter()
+                .copied()
+                .filter(|c| matches!(self.node(*c).kind, SKind::Atom | SKind::List { .. }))
+                .collect(),
+            _ => Vec::new(),
+        }
+    }
+    pub fn is_list(&self, id: SId) -> bool {
+        matches!(self.node(id).kind, SKind::List { .. })
+    }
+    pub fn is_atom(&self, id: SId) -> bool {
+        matches!(self.node(id).kind, SKind::Atom)
+    }
+    /// Top-level items, comments excluded.
+    pub fn root_items(&self) -> Vec<SId> {
+        self.roots.iter().copied().filter(|c| matches!(self.node(*c).kind, SKind::Atom | SKind::List { .. })).collect()
+    }
+    fn push(&mut self, kind: SKind, span: Span) -> SId {
+        self.nodes.push(SNode { kind, span });
+        SId(self.nodes.len() as u32 - 1)
+    }
+}
+
+fn is_space(b: u8) -> bool {
+    matches!(b, b' ' | b'\t' | b'\r' | b'\n' | 0x0b | 0x0c)
+}
+
+/// True for an atom made only of characters that never belong in a task file token
+/// (BEHAVIOR's released files carry one stray `\`): it is dropped with a warning.
+fn is_stray(text: &str) -> bool {
+    !text.is_empty() && text.chars().all(|c| c == '\\')
+}
+
+/// Parse a whole source text. Always returns a tree; problems are pushed to `diags`.
+pub fn parse(src: &str, diags: &mut Vec<Diagnostic>) -> SyntaxTree {
+    let bytes = src.as_bytes();
+    let mut tree = SyntaxTree::default();
+    // Open lists: (start offset, children).
+    let mut stack: Vec<(usize, Vec<SId>)> = Vec::new();
+    let mut i = 0;
+    let mut reported_depth = false;
+    fn attach(tree: &mut SyntaxTree, stack: &mut [(usize, Vec<SId>)], id: SId) {
+        match stack.last_mut() {
+            Some((_, children)) => children.push(id),
+            None => tree.roots.push(id),
+        }
+    }
+    while i < bytes.len() {
+        let b = bytes[i];
+        if is_space(b) {
+            i += 1;
+        } else if b == b';' {
+            let start = i;
+            while i < bytes.len() && bytes[i] != b'\n' {
+                i += 1;
+            }
+            let mut end = i;
+            if end > start && bytes[end - 1] == b'\r' {
+                end -= 1;
+            }
+            let id = tree.push(SKind::Comment, Span::new(start, end));
+            attach(&mut tree, &mut stack, id);
+        } else if b == b'(' {
+            if stack.len() >= MAX_DEPTH {
+                // Skip to the matching `)` (or the end) and leave one error node.
+                let start = i;
+                let mut depth = 0usize;
+                while i < bytes.len() {
+                    match bytes[i] {
+                        b'(' => depth += 1,
+                        b')' => {
+                            depth -= 1;
+                            if depth == 0 {
+                                i += 1;
+                                break;
+                            }
+                        }
+                        b';' => {
+                            while i < bytes.len() && bytes[i] != b'\n' {
+                                i += 1;
+                            }
+                            continue;
+                        }
+                        _ => {}
+                    }
+                    i += 1;
+                }
+                if !reported_depth {
+                    reported_depth = true;
+                    diags.push(
+                        Diagnostic::error(
+                            "E0102",
+                            format!("lists nest deeper than {MAX_DEPTH} levels"),
+                            Span::new(start, start + 1),
+                            "this list is too deep",
+                        )
+                        .with_note("the deep part is skipped; no task needs this much nesting"),
+                    );
+                }
+                let id = tree.push(SKind::Error, Span::new(start, i));
+                attach(&mut tree, &mut stack, id);
+            } else {
+                stack.push((i, Vec::new()));
+                i += 1;
+            }
+        } else if b == b')' {
+            match stack.pop() {
+                Some((start, children)) => {
+                    let id = tree.push(SKind::List { children, closed: true }, Span::new(start, i + 1));
+                    attach(&mut tree, &mut stack, id);
+                }
+                None => diags.push(
+                    Diagnostic::error("E0101", "unexpected `)`", Span::new(i, i + 1), "nothing is open here")
+                        .with_help("remove this parenthesis, or add the `(` it should close"),
+                ),
+            }
+            i += 1;
+        } else {
+            let start = i;
+            while i < bytes.len() && !is_space(bytes[i]) && !matches!(bytes[i], b'(' | b')' | b';') {
+                i += 1;
+            }
+            let text = &src[start..i];
+            if is_stray(text) {
+                diags.push(Diagnostic::warning(
+                    "W0107",
+                    format!("stray token `{text}` ignored"),
+                    Span::new(start, i),
+                    "not part of any name or formula",
+                ));
+            } else {
+                let id = tree.push(SKind::Atom, Span::new(start, i));
+                attach(&mut tree, &mut stack, id);
+            }
+        }
+    }
+    // Close what was left open at the end of input, innermost first.
+    let mut first_unclosed = None;
+    while let Some((start, children)) = stack.pop() {
+        first_unclosed = Some(start);
+        let id = tree.push(SKind::List { children, closed: false }, Span::new(start, src.len()));
+        attach(&mut tree, &mut stack, id);
+    }
+    if let Some(start) = first_unclosed {
+        diags.push(
+            Diagnostic::error("E0100", "unclosed `(`", Span::new(start, start + 1), "this `(` is never closed")
+                .with_secondary(Span::point(src.len()), "input ends here")
+                .with_help("add the missing `)`"),
+        );
+    }
+    tree
+}
+
+/// What kind of token an atom is.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum AtomClass {
+    Number(f64),
+    /// `?name`
+    Variable,
+    /// `:name`
+    Keyword,
+    Ident,
+    /// Contains characters no identifier may hold.
+    Invalid(char),
+}
+
+pub fn classify(text: &str) -> AtomClass {
+    if let Some(n) = parse_number(text) {
+        return AtomClass::Number(n);
+    }
+    let (class, rest) = if let Some(r) = text.strip_prefix('?') {
+        (AtomClass::Variable, r)
+    } else if let Some(r) = text.strip_prefix(':') {
+        (AtomClass::Keyword, r)
+    } else {
+        (AtomClass::Ident, text)
+    };
+    if rest.is_empty() {
+        return AtomClass::Invalid(text.chars().next().unwrap_or('?'));
+    }
+    match rest.chars().find(|c| !is_ident_char(*c)) {
+        Some(c) => AtomClass::Invalid(c),
+        None => class,
+    }
+}
+
+pub fn is_ident_char(c: char) -> bool {
+    c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.' | '*' | '+' | '/' | '\'')
+}
+
+/// Numbers as BDDL writes them: `-0.09999999999999999`, `2`, `1e-3`, `.5`.
+pub fn parse_number(text: &str) -> Option<f64> {
+    let b = text.as_bytes();
+    let mut i = 0;
+    if i < b.len() && (b[i] == b'-' || b[i] == b'+') {
+        i += 1;
+    }
+    let int_start = i;
+    while i < b.len() && b[i].is_ascii_digit() {
+        i += 1;
+    }
+    let mut digits = i - int_start;
+    if i < b.len() && b[i] == b'.' {
+        i += 1;
+        let frac_start = i;
+        while i < b.len() && b[i].is_ascii_digit() {
+            i += 1;
+        }
+        digits += i - frac_start;
+    }
+    if digits == 0 {
+        return None;
+    }
+    if i < b.len() && (b[i] == b'e' || b[i] == b'E') {
+        i += 1;
+        if i < b.len() && (b[i] == b'-' || b[i] == b'+') {
+            i += 1;
+        }
+        let exp_start = i;
+        while i < b.len() && b[i].is_ascii_digit() {
+            i += 1;
+        }
+        if i == exp_start {
+            return None;
+        }
+    }
+    if i != b.len() {
+        return None;
+    }
+    text.parse::<f64>().ok().filter(|v| v.is_finite())
+}

@@ -1,0 +1,88 @@
+//! Argument parsing and the subcommands.
+
+mod compile;
+mod fmt;
+
+use clap::{Parser, Subcommand, ValueEnum};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Exit statuses shared by every subcommand.
+pub const EXIT_OK: u8 = 0;
+/// Some input has an error (a spec that does not compile, a goal that does not hold).
+pub const EXIT_FAIL: u8 = 1;
+/// Usage or I/O error: nothing could be evaluated.
+pub const EXIT_USAGE: u8 = 2;
+
+#[derive(Parser)]
+#[command(name = "evwm", version, about = "Compile BDDL task specs into verifiers and check them", propagate_version = true)]
+struct Cli {
+    /// Colour diagnostics: auto (when stderr is a terminal and NO_COLOR is unset), always, never.
+    #[arg(long, global = true, value_enum, default_value_t = Color::Auto)]
+    color: Color,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Color {
+    Auto,
+    Always,
+    Never,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Type-check task specs and print their typed predicate graphs.
+    Compile(compile::Args),
+    /// Rewrite task specs in the canonical layout (or check that they are).
+    Fmt(fmt::Args),
+}
+
+pub fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = e.print();
+            return ExitCode::from(if e.use_stderr() { EXIT_USAGE } else { EXIT_OK });
+        }
+    };
+    let color = match cli.color {
+        Color::Always => true,
+        Color::Never => false,
+        Color::Auto => std::env::var_os("NO_COLOR").is_none() && std::io::stderr().is_terminal(),
+    };
+    let code = match cli.command {
+        Command::Compile(a) => compile::run(a, color),
+        Command::Fmt(a) => fmt::run(a, color),
+    };
+    ExitCode::from(code)
+}
+
+/// A source file read from disk (or `-` for standard input).
+pub struct Source {
+    pub origin: String,
+    pub text: String,
+    /// Set when the bytes were not valid UTF-8.
+    pub decode_error: Option<evwm_compiler::Diagnostic>,
+}
+
+pub fn read_source(path: &PathBuf) -> Result<Source, String> {
+    let bytes = if path.as_os_str() == "-" {
+        let mut b = Vec::new();
+        std::io::Read::read_to_end(&mut std::io::stdin(), &mut b).map_err(|e| format!("error: cannot read standard input: {e}"))?;
+        b
+    } else {
+        std::fs::read(path).map_err(|e| format!("error: cannot read `{}`: {e}", path.display()))?
+    };
+    let (text, decode_error) = evwm_compiler::decode(&bytes);
+    Ok(Source { origin: path.display().to_string(), text, decode_error })
+}
+
+/// Print diagnostics for one source to stderr.
+pub fn print_diagnostics(origin: &str, text: &str, diags: &[evwm_compiler::Diagnostic], color: bool) {
+    for d in diags {
+        eprintln!("{}\n", d.render(origin, text, color));
+    }
+}
