@@ -19,7 +19,10 @@ impl<T> Handle<T> {
         self.index as usize
     }
     pub fn from_index(index: usize) -> Self {
-        Handle { index: index as u32, marker: PhantomData }
+        Handle {
+            index: index as u32,
+            marker: PhantomData,
+        }
     }
 }
 impl<T> Clone for Handle<T> {
@@ -69,7 +72,10 @@ pub struct Arena<T> {
 
 impl<T> Default for Arena<T> {
     fn default() -> Self {
-        Arena { data: Vec::new(), spans: Vec::new() }
+        Arena {
+            data: Vec::new(),
+            spans: Vec::new(),
+        }
     }
 }
 
@@ -89,7 +95,10 @@ impl<T> Arena<T> {
         self.spans[h.index()]
     }
     pub fn iter(&self) -> impl Iterator<Item = (Handle<T>, &T)> {
-        self.data.iter().enumerate().map(|(i, v)| (Handle::from_index(i), v))
+        self.data
+            .iter()
+            .enumerate()
+            .map(|(i, v)| (Handle::from_index(i), v))
     }
     pub fn values(&self) -> &[T] {
         &self.data

@@ -71,7 +71,11 @@ impl TemporalOp {
         }
     }
     pub fn name(self) -> &'static str {
-        Self::ALL.iter().find(|(_, o)| *o == self).map(|(n, _)| *n).unwrap_or("?")
+        Self::ALL
+            .iter()
+            .find(|(_, o)| *o == self)
+            .map(|(n, _)| *n)
+            .unwrap_or("?")
     }
 }
 
@@ -97,11 +101,27 @@ pub enum FormulaKind {
     Or(Vec<FId>),
     Not(FId),
     Imply(FId, FId),
-    Quant { kind: QuantKind, vars: Vec<TypedName>, body: FId },
+    Quant {
+        kind: QuantKind,
+        vars: Vec<TypedName>,
+        body: FId,
+    },
     /// `forpairs` (n = None) and `fornpairs (N)`.
-    Pairs { n: Option<u64>, a: TypedName, b: TypedName, body: FId },
-    Atom { pred: Name, args: Vec<Name> },
-    Temporal { op: TemporalOp, bounds: Vec<(f64, Span)>, args: Vec<FId> },
+    Pairs {
+        n: Option<u64>,
+        a: TypedName,
+        b: TypedName,
+        body: FId,
+    },
+    Atom {
+        pred: Name,
+        args: Vec<Name>,
+    },
+    Temporal {
+        op: TemporalOp,
+        bounds: Vec<(f64, Span)>,
+        args: Vec<FId>,
+    },
     /// Something malformed that has already been reported.
     Error,
 }
@@ -186,7 +206,13 @@ pub const PROBLEM_SECTIONS: &[&str] = &[
     "constraints",
     "verifier",
 ];
-pub const DOMAIN_SECTIONS: &[&str] = &["requirements", "types", "constants", "predicates", "derived"];
+pub const DOMAIN_SECTIONS: &[&str] = &[
+    "requirements",
+    "types",
+    "constants",
+    "predicates",
+    "derived",
+];
 
 struct Reader<'a> {
     tree: &'a SyntaxTree,
@@ -200,8 +226,13 @@ pub fn read_file(tree: &SyntaxTree, src: &str, diags: &mut Vec<Diagnostic>) -> O
     let roots = tree.root_items();
     let Some(&first) = roots.first() else {
         r.diags.push(
-            Diagnostic::error("E0104", "empty task file", Span::point(0), "expected `(define (problem ...) ...)`")
-                .with_help("a problem starts with `(define (problem NAME) (:domain DOMAIN) ...)`"),
+            Diagnostic::error(
+                "E0104",
+                "empty task file",
+                Span::point(0),
+                "expected `(define (problem ...) ...)`",
+            )
+            .with_help("a problem starts with `(define (problem NAME) (:domain DOMAIN) ...)`"),
         );
         return None;
     };
@@ -221,38 +252,75 @@ impl<'a> Reader<'a> {
     fn text(&self, id: SId) -> &'a str {
         &self.src[self.tree.span(id).range()]
     }
-    fn err(&mut self, code: &'static str, msg: impl Into<String>, span: Span, label: impl Into<String>) {
+    fn err(
+        &mut self,
+        code: &'static str,
+        msg: impl Into<String>,
+        span: Span,
+        label: impl Into<String>,
+    ) {
         self.diags.push(Diagnostic::error(code, msg, span, label));
     }
     /// Lower-cased keyword text of an atom (`And` -> `and`), or None for lists.
     fn word(&self, id: SId) -> Option<String> {
-        self.tree.is_atom(id).then(|| self.text(id).to_ascii_lowercase())
+        self.tree
+            .is_atom(id)
+            .then(|| self.text(id).to_ascii_lowercase())
     }
     fn name(&mut self, id: SId, what: &str) -> Option<Name> {
         let span = self.tree.span(id);
+        if self.tree.is_error(id) {
+            return None;
+        }
         if !self.tree.is_atom(id) {
-            self.err("E0105", format!("expected {what}, found a list"), span, format!("expected {what}"));
+            self.err(
+                "E0105",
+                format!("expected {what}, found a list"),
+                span,
+                format!("expected {what}"),
+            );
             return None;
         }
         let text = self.text(id);
         match classify(text) {
-            AtomClass::Ident | AtomClass::Variable => Some(Name { text: text.to_ascii_lowercase(), span }),
+            AtomClass::Ident | AtomClass::Variable => Some(Name {
+                text: text.to_ascii_lowercase(),
+                span,
+            }),
             AtomClass::Invalid(c) => {
-                self.err("E0109", format!("invalid character {c:?} in {what}"), span, "not a valid name");
+                self.err(
+                    "E0109",
+                    format!("invalid character {c:?} in {what}"),
+                    span,
+                    "not a valid name",
+                );
                 None
             }
             AtomClass::Number(_) => {
-                self.err("E0105", format!("expected {what}, found the number `{text}`"), span, format!("expected {what}"));
+                self.err(
+                    "E0105",
+                    format!("expected {what}, found the number `{text}`"),
+                    span,
+                    format!("expected {what}"),
+                );
                 None
             }
             AtomClass::Keyword => {
-                self.err("E0105", format!("expected {what}, found the keyword `{text}`"), span, format!("expected {what}"));
+                self.err(
+                    "E0105",
+                    format!("expected {what}, found the keyword `{text}`"),
+                    span,
+                    format!("expected {what}"),
+                );
                 None
             }
         }
     }
     fn number(&mut self, id: SId, what: &str) -> Option<f64> {
         let span = self.tree.span(id);
+        if self.tree.is_error(id) {
+            return None;
+        }
         if self.tree.is_atom(id) {
             if let AtomClass::Number(n) = classify(self.text(id)) {
                 return Some(n);
@@ -265,15 +333,27 @@ impl<'a> Reader<'a> {
     fn define(&mut self, root: SId) -> Option<File> {
         let span = self.tree.span(root);
         let items = self.tree.items(root);
-        if !self.tree.is_list(root) || items.first().and_then(|&h| self.word(h)).as_deref() != Some("define") {
+        if !self.tree.is_list(root)
+            || items.first().and_then(|&h| self.word(h)).as_deref() != Some("define")
+        {
             self.diags.push(
-                Diagnostic::error("E0200", "expected `(define ...)`", Span::new(span.start as usize, span.start as usize + 1), "a task file starts with `(define`")
-                    .with_help("a problem starts with `(define (problem NAME) (:domain DOMAIN) ...)`"),
+                Diagnostic::error(
+                    "E0200",
+                    "expected `(define ...)`",
+                    Span::new(span.start as usize, span.start as usize + 1),
+                    "a task file starts with `(define`",
+                )
+                .with_help("a problem starts with `(define (problem NAME) (:domain DOMAIN) ...)`"),
             );
             return None;
         }
         let Some(&header) = items.get(1) else {
-            self.err("E0201", "`define` needs `(problem NAME)` or `(domain NAME)`", span, "missing header");
+            self.err(
+                "E0201",
+                "`define` needs `(problem NAME)` or `(domain NAME)`",
+                span,
+                "missing header",
+            );
             return None;
         };
         let hitems = self.tree.items(header);
@@ -284,10 +364,19 @@ impl<'a> Reader<'a> {
         };
         let sections = &items[2..];
         match kind.as_deref() {
-            Some("problem") if name.is_some() => Some(File::Problem(self.problem(name, sections, span))),
-            Some("domain") if name.is_some() => Some(File::Domain(self.domain(name, sections, span))),
+            Some("problem") if name.is_some() => {
+                Some(File::Problem(self.problem(name, sections, span)))
+            }
+            Some("domain") if name.is_some() => {
+                Some(File::Domain(self.domain(name, sections, span)))
+            }
             _ => {
-                self.err("E0201", "expected `(problem NAME)` or `(domain NAME)`", self.tree.span(header), "malformed header");
+                self.err(
+                    "E0201",
+                    "expected `(problem NAME)` or `(domain NAME)`",
+                    self.tree.span(header),
+                    "malformed header",
+                );
                 None
             }
         }
@@ -295,39 +384,74 @@ impl<'a> Reader<'a> {
 
     /// Split `(:name ...)` into (lower-cased name without `:`, head span, rest items).
     fn section(&mut self, id: SId, allowed: &[&str]) -> Option<(String, Span, Vec<SId>)> {
+        if self.tree.is_error(id) {
+            return None;
+        }
         let span = self.tree.span(id);
         let items = self.tree.items(id);
         let head = items.first().copied();
         let word = head.and_then(|h| self.word(h));
         match word.as_deref().and_then(|w| w.strip_prefix(':')) {
-            Some(w) if allowed.contains(&w) => Some((w.to_string(), self.tree.span(head.unwrap()), items[1..].to_vec())),
+            Some(w) if allowed.contains(&w) => Some((
+                w.to_string(),
+                self.tree.span(head.unwrap()),
+                items[1..].to_vec(),
+            )),
             Some(w) => {
-                let mut d = Diagnostic::error("E0202", format!("unknown section `:{w}`"), self.tree.span(head.unwrap()), "not a section of this file kind");
+                let mut d = Diagnostic::error(
+                    "E0202",
+                    format!("unknown section `:{w}`"),
+                    self.tree.span(head.unwrap()),
+                    "not a section of this file kind",
+                );
                 if let Some(s) = suggest(w, allowed.iter().copied()) {
                     d = d.with_help(format!("did you mean `:{s}`?"));
                 } else {
-                    d = d.with_note(format!("sections here: {}", allowed.iter().map(|s| format!(":{s}")).collect::<Vec<_>>().join(" ")));
+                    d = d.with_note(format!(
+                        "sections here: {}",
+                        allowed
+                            .iter()
+                            .map(|s| format!(":{s}"))
+                            .collect::<Vec<_>>()
+                            .join(" ")
+                    ));
                 }
                 self.diags.push(d);
                 None
             }
             None => {
-                self.err("E0207", "expected a section such as `(:objects ...)`", span, "not a section");
+                self.err(
+                    "E0207",
+                    "expected a section such as `(:objects ...)`",
+                    span,
+                    "not a section",
+                );
                 None
             }
         }
     }
 
     fn problem(&mut self, name: Option<Name>, sections: &[SId], span: Span) -> Problem {
-        let mut p = Problem { name, span, ..Default::default() };
+        let mut p = Problem {
+            name,
+            span,
+            ..Default::default()
+        };
         let mut seen: Vec<(String, Span)> = Vec::new();
         for &s in sections {
-            let Some((sec, head, rest)) = self.section(s, PROBLEM_SECTIONS) else { continue };
+            let Some((sec, head, rest)) = self.section(s, PROBLEM_SECTIONS) else {
+                continue;
+            };
             if let Some((_, first)) = seen.iter().find(|(n, _)| *n == sec) {
                 let first = *first;
                 self.diags.push(
-                    Diagnostic::error("E0203", format!("section `:{sec}` appears twice"), head, "second occurrence")
-                        .with_secondary(first, "first occurrence"),
+                    Diagnostic::error(
+                        "E0203",
+                        format!("section `:{sec}` appears twice"),
+                        head,
+                        "second occurrence",
+                    )
+                    .with_secondary(first, "first occurrence"),
                 );
                 continue;
             }
@@ -338,14 +462,25 @@ impl<'a> Reader<'a> {
                     if rest.len() == 1 {
                         p.domain = self.name(rest[0], "a domain name");
                     } else {
-                        self.err("E0207", "`:domain` takes one name", sspan, "expected `(:domain NAME)`");
+                        self.err(
+                            "E0207",
+                            "`:domain` takes one name",
+                            sspan,
+                            "expected `(:domain NAME)`",
+                        );
                     }
                 }
                 "language" => {
                     // Free text: keep it as written, from the first item to the last.
                     if let (Some(&a), Some(&b)) = (rest.first(), rest.last()) {
                         let lspan = self.tree.span(a).join(self.tree.span(b));
-                        p.language = Some((self.src[lspan.range()].split_whitespace().collect::<Vec<_>>().join(" "), lspan));
+                        p.language = Some((
+                            self.src[lspan.range()]
+                                .split_whitespace()
+                                .collect::<Vec<_>>()
+                                .join(" "),
+                            lspan,
+                        ));
                     } else {
                         p.language = Some((String::new(), sspan));
                     }
@@ -360,7 +495,12 @@ impl<'a> Reader<'a> {
                 }
                 "fixtures" => p.fixtures = self.typed_list(&rest, true, "a fixture name"),
                 "objects" => p.objects = self.typed_list(&rest, true, "an object name"),
-                "obj_of_interest" => p.obj_of_interest = rest.iter().filter_map(|&r| self.name(r, "an entity name")).collect(),
+                "obj_of_interest" => {
+                    p.obj_of_interest = rest
+                        .iter()
+                        .filter_map(|&r| self.name(r, "an entity name"))
+                        .collect()
+                }
                 "init" => {
                     for &r in &rest {
                         let f = self.literal(&mut p.formulas, r);
@@ -395,11 +535,23 @@ impl<'a> Reader<'a> {
                     for &r in &rest {
                         let items = self.tree.items(r);
                         if self.tree.is_list(r) && items.len() == 2 {
-                            if let (Some(key), Some(value)) = (self.name(items[0], "an option name"), self.number(items[1], "a number")) {
-                                p.verifier.push(VerifierOption { key, value, span: self.tree.span(r) });
+                            if let (Some(key), Some(value)) = (
+                                self.name(items[0], "an option name"),
+                                self.number(items[1], "a number"),
+                            ) {
+                                p.verifier.push(VerifierOption {
+                                    key,
+                                    value,
+                                    span: self.tree.span(r),
+                                });
                             }
                         } else {
-                            self.err("E0207", "a verifier option is `(name value)`", self.tree.span(r), "e.g. `(lambda_s 0.5)`");
+                            self.err(
+                                "E0207",
+                                "a verifier option is `(name value)`",
+                                self.tree.span(r),
+                                "e.g. `(lambda_s 0.5)`",
+                            );
                         }
                     }
                 }
@@ -407,25 +559,46 @@ impl<'a> Reader<'a> {
             }
         }
         if p.domain.is_none() && !seen.iter().any(|(n, _)| n == "domain") {
-            self.err("E0205", "missing `(:domain ...)`", Span::new(span.start as usize, span.start as usize + 1), "this problem names no domain");
+            self.err(
+                "E0205",
+                "missing `(:domain ...)`",
+                Span::new(span.start as usize, span.start as usize + 1),
+                "this problem names no domain",
+            );
         }
         if !seen.iter().any(|(n, _)| n == "goal") {
             self.diags.push(
-                Diagnostic::error("E0204", "missing `(:goal ...)`", Span::new(span.start as usize, span.start as usize + 1), "this problem has no goal")
-                    .with_help("add `(:goal (and ...))`"),
+                Diagnostic::error(
+                    "E0204",
+                    "missing `(:goal ...)`",
+                    Span::new(span.start as usize, span.start as usize + 1),
+                    "this problem has no goal",
+                )
+                .with_help("add `(:goal (and ...))`"),
             );
         }
         p
     }
 
     fn domain(&mut self, name: Option<Name>, sections: &[SId], span: Span) -> Domain {
-        let mut d = Domain { name, span, ..Default::default() };
+        let mut d = Domain {
+            name,
+            span,
+            ..Default::default()
+        };
         let mut seen: Vec<String> = Vec::new();
         for &s in sections {
-            let Some((sec, head, rest)) = self.section(s, DOMAIN_SECTIONS) else { continue };
+            let Some((sec, head, rest)) = self.section(s, DOMAIN_SECTIONS) else {
+                continue;
+            };
             if sec != "derived" {
                 if seen.contains(&sec) {
-                    self.err("E0203", format!("section `:{sec}` appears twice"), head, "second occurrence");
+                    self.err(
+                        "E0203",
+                        format!("section `:{sec}` appears twice"),
+                        head,
+                        "second occurrence",
+                    );
                     continue;
                 }
                 seen.push(sec.clone());
@@ -443,7 +616,12 @@ impl<'a> Reader<'a> {
                 }
                 "derived" => {
                     if rest.len() != 2 {
-                        self.err("E0207", "`:derived` is `(:derived (name ?x - type ...) formula)`", self.tree.span(s), "malformed derived predicate");
+                        self.err(
+                            "E0207",
+                            "`:derived` is `(:derived (name ?x - type ...) formula)`",
+                            self.tree.span(s),
+                            "malformed derived predicate",
+                        );
                         continue;
                     }
                     if let Some(sig) = self.predicate_decl(rest[0]) {
@@ -458,17 +636,30 @@ impl<'a> Reader<'a> {
     }
 
     fn predicate_decl(&mut self, id: SId) -> Option<PredicateDecl> {
+        if self.tree.is_error(id) {
+            return None;
+        }
         let span = self.tree.span(id);
         let items = self.tree.items(id);
         if !self.tree.is_list(id) || items.is_empty() {
-            self.err("E0207", "expected a predicate signature `(name ?x ...)`", span, "malformed signature");
+            self.err(
+                "E0207",
+                "expected a predicate signature `(name ?x ...)`",
+                span,
+                "malformed signature",
+            );
             return None;
         }
         let name = self.name(items[0], "a predicate name")?;
         let params = self.typed_list(&items[1..], false, "a parameter");
         for p in &params {
             if !p.name.text.starts_with('?') {
-                self.err("E0213", "parameters are variables written `?name`", p.name.span, "expected `?name`");
+                self.err(
+                    "E0213",
+                    "parameters are variables written `?name`",
+                    p.name.span,
+                    "expected `?name`",
+                );
             }
         }
         Some(PredicateDecl { name, params, span })
@@ -483,15 +674,28 @@ impl<'a> Reader<'a> {
             let id = items[i];
             if self.tree.is_atom(id) && self.text(id) == "-" {
                 let Some(&tid) = items.get(i + 1) else {
-                    self.err("E0208", "`-` must be followed by a type", self.tree.span(id), "missing type");
+                    self.err(
+                        "E0208",
+                        "`-` must be followed by a type",
+                        self.tree.span(id),
+                        "missing type",
+                    );
                     break;
                 };
                 if pending.is_empty() {
-                    self.err("E0208", "`-` with no names before it", self.tree.span(id), "nothing to type");
+                    self.err(
+                        "E0208",
+                        "`-` with no names before it",
+                        self.tree.span(id),
+                        "nothing to type",
+                    );
                 }
                 let ty = self.type_ref(tid);
                 for n in pending.drain(..) {
-                    out.push(TypedName { name: n, ty: ty.clone() });
+                    out.push(TypedName {
+                        name: n,
+                        ty: ty.clone(),
+                    });
                 }
                 i += 2;
                 continue;
@@ -504,8 +708,13 @@ impl<'a> Reader<'a> {
         for n in pending {
             if require_type {
                 self.diags.push(
-                    Diagnostic::error("E0208", format!("`{}` has no category", n.text), n.span, "missing `- category`")
-                        .with_help(format!("write `{} - CATEGORY`", n.text)),
+                    Diagnostic::error(
+                        "E0208",
+                        format!("`{}` has no category", n.text),
+                        n.span,
+                        "missing `- category`",
+                    )
+                    .with_help(format!("write `{} - CATEGORY`", n.text)),
                 );
             }
             out.push(TypedName { name: n, ty: None });
@@ -516,35 +725,67 @@ impl<'a> Reader<'a> {
     fn type_ref(&mut self, id: SId) -> Option<TypeRef> {
         let span = self.tree.span(id);
         if self.tree.is_atom(id) {
-            return self.name(id, "a type name").map(|n| TypeRef { alternatives: vec![n], span });
+            return self.name(id, "a type name").map(|n| TypeRef {
+                alternatives: vec![n],
+                span,
+            });
         }
         let items = self.tree.items(id);
-        if items.first().and_then(|&h| self.word(h)).as_deref() == Some("either") && items.len() >= 2 {
-            let alternatives: Vec<Name> = items[1..].iter().filter_map(|&t| self.name(t, "a type name")).collect();
+        if items.first().and_then(|&h| self.word(h)).as_deref() == Some("either")
+            && items.len() >= 2
+        {
+            let alternatives: Vec<Name> = items[1..]
+                .iter()
+                .filter_map(|&t| self.name(t, "a type name"))
+                .collect();
             return Some(TypeRef { alternatives, span });
         }
-        self.err("E0208", "expected a type name or `(either ...)`", span, "malformed type");
+        self.err(
+            "E0208",
+            "expected a type name or `(either ...)`",
+            span,
+            "malformed type",
+        );
         None
     }
 
     fn region(&mut self, id: SId) -> Option<Region> {
+        if self.tree.is_error(id) {
+            return None;
+        }
         let span = self.tree.span(id);
         let items = self.tree.items(id);
         if !self.tree.is_list(id) || items.is_empty() {
-            self.err("E0209", "expected a region `(name (:target ...) ...)`", span, "malformed region");
+            self.err(
+                "E0209",
+                "expected a region `(name (:target ...) ...)`",
+                span,
+                "malformed region",
+            );
             return None;
         }
         let name = self.name(items[0], "a region name")?;
-        let mut reg = Region { name, target: None, ranges: Vec::new(), yaw_rotation: Vec::new(), rgba: None, span };
+        let mut reg = Region {
+            name,
+            target: None,
+            ranges: Vec::new(),
+            yaw_rotation: Vec::new(),
+            rgba: None,
+            span,
+        };
         const PROPS: &[&str] = &["target", "ranges", "yaw_rotation", "rgba"];
         for &prop in &items[1..] {
             let pitems = self.tree.items(prop);
             let key = pitems.first().and_then(|&h| self.word(h));
             let pspan = self.tree.span(prop);
             match key.as_deref().and_then(|k| k.strip_prefix(':')) {
-                Some("target") if pitems.len() == 2 => reg.target = self.name(pitems[1], "a target name"),
+                Some("target") if pitems.len() == 2 => {
+                    reg.target = self.name(pitems[1], "a target name")
+                }
                 Some("ranges") => {
-                    for v in self.number_rows(&pitems[1..], 4, pspan, "a range `(xmin ymin xmax ymax)`") {
+                    for v in
+                        self.number_rows(&pitems[1..], 4, pspan, "a range `(xmin ymin xmax ymax)`")
+                    {
                         reg.ranges.push([v[0], v[1], v[2], v[3]]);
                     }
                 }
@@ -559,15 +800,30 @@ impl<'a> Reader<'a> {
                         reg.rgba = Some([v[0], v[1], v[2], v[3]]);
                     }
                 }
-                Some("target") => self.err("E0209", "`:target` takes one name", pspan, "expected `(:target NAME)`"),
+                Some("target") => self.err(
+                    "E0209",
+                    "`:target` takes one name",
+                    pspan,
+                    "expected `(:target NAME)`",
+                ),
                 Some(k) => {
-                    let mut d = Diagnostic::error("E0210", format!("unknown region property `:{k}`"), pspan, "not a region property");
+                    let mut d = Diagnostic::error(
+                        "E0210",
+                        format!("unknown region property `:{k}`"),
+                        pspan,
+                        "not a region property",
+                    );
                     if let Some(s) = suggest(k, PROPS.iter().copied()) {
                         d = d.with_help(format!("did you mean `:{s}`?"));
                     }
                     self.diags.push(d);
                 }
-                None => self.err("E0209", "expected a region property such as `(:target NAME)`", pspan, "malformed region property"),
+                None => self.err(
+                    "E0209",
+                    "expected a region property such as `(:target NAME)`",
+                    pspan,
+                    "malformed region property",
+                ),
             }
         }
         Some(reg)
@@ -576,21 +832,39 @@ impl<'a> Reader<'a> {
     /// Rows of `n` numbers: `((a b c d) (e f g h))` or a bare row `(a b c d)`.
     fn number_rows(&mut self, items: &[SId], n: usize, span: Span, what: &str) -> Vec<Vec<f64>> {
         let mut out = Vec::new();
-        let rows: Vec<SId> = if items.len() == 1 && self.tree.is_list(items[0]) && self.tree.items(items[0]).iter().all(|&c| self.tree.is_list(c)) {
+        let rows: Vec<SId> = if items.len() == 1
+            && self.tree.is_list(items[0])
+            && self
+                .tree
+                .items(items[0])
+                .iter()
+                .all(|&c| self.tree.is_list(c))
+        {
             self.tree.items(items[0])
         } else if items.len() == 1 && self.tree.is_list(items[0]) {
             vec![items[0]]
         } else {
-            self.err("E0211", format!("expected {what}"), span, "malformed numbers");
+            self.err(
+                "E0211",
+                format!("expected {what}"),
+                span,
+                "malformed numbers",
+            );
             return out;
         };
         for r in rows {
             let cells = self.tree.items(r);
             if cells.len() != n {
-                self.err("E0211", format!("expected {what}: {n} numbers, found {}", cells.len()), self.tree.span(r), format!("needs {n} numbers"));
+                self.err(
+                    "E0211",
+                    format!("expected {what}: {n} numbers, found {}", cells.len()),
+                    self.tree.span(r),
+                    format!("needs {n} numbers"),
+                );
                 continue;
             }
-            let vals: Vec<Option<f64>> = cells.iter().map(|&c| self.number(c, "a number")).collect();
+            let vals: Vec<Option<f64>> =
+                cells.iter().map(|&c| self.number(c, "a number")).collect();
             if vals.iter().all(|v| v.is_some()) {
                 out.push(vals.into_iter().flatten().collect());
             }
@@ -608,14 +882,38 @@ impl<'a> Reader<'a> {
             Some("and" | "or" | "imply" | "forall" | "exists" | "forn" | "forpairs" | "fornpairs")
         );
         if is_connective {
-            self.err("E0212", "`:init` holds ground literals only", span, "not a literal");
-            return arena.append(Formula { kind: FormulaKind::Error }, span);
+            self.err(
+                "E0212",
+                "`:init` holds ground literals only",
+                span,
+                "not a literal",
+            );
+            return arena.append(
+                Formula {
+                    kind: FormulaKind::Error,
+                },
+                span,
+            );
         }
         if head.as_deref() == Some("not") && items.len() == 2 {
-            let inner_head = self.tree.items(items[1]).first().and_then(|&h| self.word(h));
+            let inner_head = self
+                .tree
+                .items(items[1])
+                .first()
+                .and_then(|&h| self.word(h));
             if matches!(inner_head.as_deref(), Some("not" | "and" | "or")) {
-                self.err("E0212", "`:init` holds ground literals only", span, "not a literal");
-                return arena.append(Formula { kind: FormulaKind::Error }, span);
+                self.err(
+                    "E0212",
+                    "`:init` holds ground literals only",
+                    span,
+                    "not a literal",
+                );
+                return arena.append(
+                    Formula {
+                        kind: FormulaKind::Error,
+                    },
+                    span,
+                );
             }
         }
         self.formula(arena, id)
@@ -633,22 +931,46 @@ impl<'a> Reader<'a> {
             return FormulaKind::Error;
         }
         if !self.tree.is_list(id) {
-            self.err("E0212", format!("expected a formula, found `{}`", self.text(id)), span, "expected `(predicate args...)`");
+            self.err(
+                "E0212",
+                format!("expected a formula, found `{}`", self.text(id)),
+                span,
+                "expected `(predicate args...)`",
+            );
             return FormulaKind::Error;
         }
         let items = self.tree.items(id);
         let Some(&head) = items.first() else {
-            self.err("E0212", "empty formula `()`", span, "expected `(predicate args...)`");
+            self.err(
+                "E0212",
+                "empty formula `()`",
+                span,
+                "expected `(predicate args...)`",
+            );
             return FormulaKind::Error;
         };
         let Some(word) = self.word(head) else {
-            self.err("E0212", "a formula starts with a predicate or connective", self.tree.span(head), "found a list");
+            self.err(
+                "E0212",
+                "a formula starts with a predicate or connective",
+                self.tree.span(head),
+                "found a list",
+            );
             return FormulaKind::Error;
         };
         let args = &items[1..];
         let arity = |r: &mut Self, n: usize| -> bool {
             if args.len() != n {
-                r.err("E0212", format!("`{word}` takes {n} operand{}, found {}", if n == 1 { "" } else { "s" }, args.len()), span, format!("expected {n}"));
+                r.err(
+                    "E0212",
+                    format!(
+                        "`{word}` takes {n} operand{}, found {}",
+                        if n == 1 { "" } else { "s" },
+                        args.len()
+                    ),
+                    span,
+                    format!("expected {n}"),
+                );
                 false
             } else {
                 true
@@ -692,7 +1014,9 @@ impl<'a> Reader<'a> {
                     QuantKind::Exists
                 };
                 let decl = args[need - 2];
-                let Some(vars) = self.var_decls(decl) else { return FormulaKind::Error };
+                let Some(vars) = self.var_decls(decl) else {
+                    return FormulaKind::Error;
+                };
                 let body = self.formula(arena, args[need - 1]);
                 FormulaKind::Quant { kind, vars, body }
             }
@@ -715,10 +1039,20 @@ impl<'a> Reader<'a> {
                 let body = self.formula(arena, args[need - 1]);
                 match (a, b) {
                     (Some(mut a), Some(mut b)) if a.len() == 1 && b.len() == 1 => {
-                        FormulaKind::Pairs { n, a: a.remove(0), b: b.remove(0), body }
+                        FormulaKind::Pairs {
+                            n,
+                            a: a.remove(0),
+                            b: b.remove(0),
+                            body,
+                        }
                     }
                     (Some(_), Some(_)) => {
-                        self.err("E0213", format!("`{word}` declares one variable in each list"), span, "expected `(?a - t1) (?b - t2)`");
+                        self.err(
+                            "E0213",
+                            format!("`{word}` declares one variable in each list"),
+                            span,
+                            "expected `(?a - t1) (?b - t2)`",
+                        );
                         FormulaKind::Error
                     }
                     _ => FormulaKind::Error,
@@ -729,15 +1063,27 @@ impl<'a> Reader<'a> {
                     return self.temporal(arena, *op, args, span);
                 }
                 if word.starts_with(':') || word.starts_with('?') {
-                    self.err("E0212", format!("`{word}` cannot start a formula"), self.tree.span(head), "expected a predicate name");
+                    self.err(
+                        "E0212",
+                        format!("`{word}` cannot start a formula"),
+                        self.tree.span(head),
+                        "expected a predicate name",
+                    );
                     return FormulaKind::Error;
                 }
-                let Some(pred) = self.name(head, "a predicate name") else { return FormulaKind::Error };
+                let Some(pred) = self.name(head, "a predicate name") else {
+                    return FormulaKind::Error;
+                };
                 let mut names = Vec::new();
                 let mut ok = true;
                 for &a in args {
                     if self.tree.is_list(a) {
-                        self.err("E0212", format!("arguments of `{}` are names, found a formula", pred.text), self.tree.span(a), "nested formula in an atom");
+                        self.err(
+                            "E0212",
+                            format!("arguments of `{}` are names, found a formula", pred.text),
+                            self.tree.span(a),
+                            "nested formula in an atom",
+                        );
                         ok = false;
                     } else if let Some(n) = self.name(a, "an argument") {
                         names.push(n);
@@ -754,14 +1100,33 @@ impl<'a> Reader<'a> {
         }
     }
 
-    fn temporal(&mut self, arena: &mut Arena<Formula>, op: TemporalOp, args: &[SId], span: Span) -> FormulaKind {
+    fn temporal(
+        &mut self,
+        arena: &mut Arena<Formula>,
+        op: TemporalOp,
+        args: &[SId],
+        span: Span,
+    ) -> FormulaKind {
         let (nb, nf) = op.shape();
         if args.len() != nb + nf {
             let what = match nb {
                 0 => format!("{nf} formula{}", if nf == 1 { "" } else { "s" }),
-                _ => format!("{nb} time bound{} then {nf} formula{}", if nb == 1 { "" } else { "s" }, if nf == 1 { "" } else { "s" }),
+                _ => format!(
+                    "{nb} time bound{} then {nf} formula{}",
+                    if nb == 1 { "" } else { "s" },
+                    if nf == 1 { "" } else { "s" }
+                ),
             };
-            self.err("E0212", format!("`{}` takes {what}, found {} operands", op.name(), args.len()), span, "wrong number of operands");
+            self.err(
+                "E0212",
+                format!(
+                    "`{}` takes {what}, found {} operands",
+                    op.name(),
+                    args.len()
+                ),
+                span,
+                "wrong number of operands",
+            );
             return FormulaKind::Error;
         }
         let mut bounds = Vec::new();
@@ -770,18 +1135,30 @@ impl<'a> Reader<'a> {
             match self.number(b, "a time bound in seconds") {
                 Some(v) if v >= 0.0 => bounds.push((v, s)),
                 Some(_) => {
-                    self.err("E0402", "time bounds are non-negative seconds", s, "negative bound");
+                    self.err(
+                        "E0402",
+                        "time bounds are non-negative seconds",
+                        s,
+                        "negative bound",
+                    );
                     return FormulaKind::Error;
                 }
                 None => return FormulaKind::Error,
             }
         }
         let fs = args[nb..].iter().map(|&a| self.formula(arena, a)).collect();
-        FormulaKind::Temporal { op, bounds, args: fs }
+        FormulaKind::Temporal {
+            op,
+            bounds,
+            args: fs,
+        }
     }
 
     /// `(N)` or `N` for forn/fornpairs.
     fn count(&mut self, id: SId) -> Option<u64> {
+        if self.tree.is_error(id) {
+            return None;
+        }
         let span = self.tree.span(id);
         let target = if self.tree.is_list(id) {
             let items = self.tree.items(id);
@@ -793,10 +1170,21 @@ impl<'a> Reader<'a> {
         } else {
             id
         };
-        match self.tree.is_atom(target).then(|| classify(self.text(target))) {
-            Some(AtomClass::Number(n)) if n >= 0.0 && n.fract() == 0.0 && n < 1e15 => Some(n as u64),
+        match self
+            .tree
+            .is_atom(target)
+            .then(|| classify(self.text(target)))
+        {
+            Some(AtomClass::Number(n)) if n >= 0.0 && n.fract() == 0.0 && n < 1e15 => {
+                Some(n as u64)
+            }
             _ => {
-                self.err("E0214", "a count is a non-negative integer", self.tree.span(target), "not a count");
+                self.err(
+                    "E0214",
+                    "a count is a non-negative integer",
+                    self.tree.span(target),
+                    "not a count",
+                );
                 None
             }
         }
@@ -804,26 +1192,52 @@ impl<'a> Reader<'a> {
 
     /// `(?x - t)` or `(?x ?y - t)`.
     fn var_decls(&mut self, id: SId) -> Option<Vec<TypedName>> {
+        if self.tree.is_error(id) {
+            return None;
+        }
         let span = self.tree.span(id);
         if !self.tree.is_list(id) {
-            self.err("E0213", "expected a variable declaration `(?x - type)`", span, "malformed declaration");
+            self.err(
+                "E0213",
+                "expected a variable declaration `(?x - type)`",
+                span,
+                "malformed declaration",
+            );
             return None;
         }
         let items = self.tree.items(id);
         let vars = self.typed_list(&items, false, "a variable");
         if vars.is_empty() {
-            self.err("E0213", "a quantifier declares at least one variable", span, "expected `(?x - type)`");
+            self.err(
+                "E0213",
+                "a quantifier declares at least one variable",
+                span,
+                "expected `(?x - type)`",
+            );
             return None;
         }
         let mut ok = true;
         for v in &vars {
             if !v.name.text.starts_with('?') {
-                self.err("E0213", format!("quantified variables are written `?name`, found `{}`", v.name.text), v.name.span, "expected `?name`");
+                self.err(
+                    "E0213",
+                    format!(
+                        "quantified variables are written `?name`, found `{}`",
+                        v.name.text
+                    ),
+                    v.name.span,
+                    "expected `?name`",
+                );
                 ok = false;
             } else if v.ty.is_none() {
                 self.diags.push(
-                    Diagnostic::error("E0213", format!("variable `{}` has no type", v.name.text), v.name.span, "missing `- type`")
-                        .with_help(format!("write `({} - CATEGORY)`", v.name.text)),
+                    Diagnostic::error(
+                        "E0213",
+                        format!("variable `{}` has no type", v.name.text),
+                        v.name.span,
+                        "missing `- type`",
+                    )
+                    .with_help(format!("write `({} - CATEGORY)`", v.name.text)),
                 );
                 ok = false;
             }

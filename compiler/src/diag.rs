@@ -35,18 +35,38 @@ pub struct Diagnostic {
 }
 
 impl Diagnostic {
-    pub fn error(code: &'static str, message: impl Into<String>, span: Span, label: impl Into<String>) -> Self {
+    pub fn error(
+        code: &'static str,
+        message: impl Into<String>,
+        span: Span,
+        label: impl Into<String>,
+    ) -> Self {
         Self::new(Severity::Error, code, message, span, label)
     }
-    pub fn warning(code: &'static str, message: impl Into<String>, span: Span, label: impl Into<String>) -> Self {
+    pub fn warning(
+        code: &'static str,
+        message: impl Into<String>,
+        span: Span,
+        label: impl Into<String>,
+    ) -> Self {
         Self::new(Severity::Warning, code, message, span, label)
     }
-    fn new(severity: Severity, code: &'static str, message: impl Into<String>, span: Span, label: impl Into<String>) -> Self {
+    fn new(
+        severity: Severity,
+        code: &'static str,
+        message: impl Into<String>,
+        span: Span,
+        label: impl Into<String>,
+    ) -> Self {
         Diagnostic {
             severity,
             code,
             message: message.into(),
-            labels: vec![Label { span, message: label.into(), primary: true }],
+            labels: vec![Label {
+                span,
+                message: label.into(),
+                primary: true,
+            }],
             help: None,
             notes: Vec::new(),
         }
@@ -60,7 +80,11 @@ impl Diagnostic {
         self
     }
     pub fn with_secondary(mut self, span: Span, label: impl Into<String>) -> Self {
-        self.labels.push(Label { span, message: label.into(), primary: false });
+        self.labels.push(Label {
+            span,
+            message: label.into(),
+            primary: false,
+        });
         self
     }
     pub fn is_error(&self) -> bool {
@@ -68,7 +92,11 @@ impl Diagnostic {
     }
     /// The primary span (every diagnostic has one).
     pub fn span(&self) -> Span {
-        self.labels.iter().find(|l| l.primary).map(|l| l.span).unwrap_or_default()
+        self.labels
+            .iter()
+            .find(|l| l.primary)
+            .map(|l| l.span)
+            .unwrap_or_default()
     }
 
     /// 1-based line and column of the primary span in `text`.
@@ -96,7 +124,10 @@ impl Diagnostic {
         };
         let mut labels: Vec<&Label> = self.labels.iter().collect();
         labels.sort_by_key(|l| (l.span.start, !l.primary));
-        let mut snippet = Snippet::source(text).line_start(1).origin(origin).fold(true);
+        let mut snippet = Snippet::source(text)
+            .line_start(1)
+            .origin(origin)
+            .fold(true);
         for l in &labels {
             let lvl = if l.primary { level } else { Level::Info };
             snippet = snippet.annotation(lvl.span(clamp(l.span)).label(&l.message));
@@ -108,15 +139,24 @@ impl Diagnostic {
         if let Some(h) = &self.help {
             msg = msg.footer(Level::Help.title(h));
         }
-        let renderer = if color { Renderer::styled() } else { Renderer::plain() };
-        let rendered = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| renderer.render(msg).to_string()));
+        let renderer = if color {
+            Renderer::styled()
+        } else {
+            Renderer::plain()
+        };
+        let rendered = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            renderer.render(msg).to_string()
+        }));
         match rendered {
             Ok(s) => s,
             // The renderer is a library: never let a bug in it take the process down.
             Err(_) => {
                 let (line, col) = self.line_col(text);
                 let sev = if self.is_error() { "error" } else { "warning" };
-                format!("{sev}[{}]: {}\n  --> {origin}:{line}:{col}", self.code, self.message)
+                format!(
+                    "{sev}[{}]: {}\n  --> {origin}:{line}:{col}",
+                    self.code, self.message
+                )
             }
         }
     }

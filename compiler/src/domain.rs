@@ -12,7 +12,9 @@ use crate::syntax;
 use std::collections::{BTreeMap, BTreeSet};
 
 /// Types every domain has. Kinds come from the section an entity is declared in.
-pub const BUILTIN_TYPES: &[&str] = &["entity", "object", "fixture", "region", "symbol", "category"];
+pub const BUILTIN_TYPES: &[&str] = &[
+    "entity", "object", "fixture", "region", "symbol", "category",
+];
 
 #[derive(Clone, Debug)]
 pub struct Param {
@@ -65,13 +67,18 @@ impl DomainModel {
     /// Whether problems of this domain must use declared categories (the domain declares
     /// types under `category`).
     pub fn checks_categories(&self) -> bool {
-        self.types.values().any(|ps| ps.iter().any(|p| p == "category"))
+        self.types
+            .values()
+            .any(|ps| ps.iter().any(|p| p == "category"))
     }
     pub fn is_category(&self, t: &str) -> bool {
         t != "category" && self.ancestors(t).contains("category")
     }
     pub fn type_names(&self) -> impl Iterator<Item = &str> {
-        BUILTIN_TYPES.iter().copied().chain(self.types.keys().map(|s| s.as_str()))
+        BUILTIN_TYPES
+            .iter()
+            .copied()
+            .chain(self.types.keys().map(|s| s.as_str()))
     }
 }
 
@@ -117,7 +124,11 @@ impl DomainSet {
             None => {}
         }
         crate::sort_diagnostics(&mut diags);
-        DomainReport { origin: origin.to_string(), source: text.to_string(), diagnostics: diags }
+        DomainReport {
+            origin: origin.to_string(),
+            source: text.to_string(),
+            diagnostics: diags,
+        }
     }
 
     pub fn get(&self, name: &str) -> Option<&DomainModel> {
@@ -126,19 +137,33 @@ impl DomainSet {
 }
 
 fn type_list(r: &Option<TypeRef>) -> Option<Vec<String>> {
-    r.as_ref().map(|t| t.alternatives.iter().map(|n| n.text.clone()).collect())
+    r.as_ref()
+        .map(|t| t.alternatives.iter().map(|n| n.text.clone()).collect())
 }
 
-fn build(d: ast::Domain, origin: &str, text: &str, diags: &mut Vec<Diagnostic>) -> Option<DomainModel> {
+fn build(
+    d: ast::Domain,
+    origin: &str,
+    text: &str,
+    diags: &mut Vec<Diagnostic>,
+) -> Option<DomainModel> {
     let name = d.name.as_ref()?.text.clone();
     let mut types: BTreeMap<String, Vec<String>> = BTreeMap::new();
     for t in &d.types {
         let parents = type_list(&t.ty).unwrap_or_else(|| vec!["entity".to_string()]);
         if BUILTIN_TYPES.contains(&t.name.text.as_str()) {
-            diags.push(Diagnostic::error("E0304", format!("`{}` is a built-in type", t.name.text), t.name.span, "cannot be redeclared"));
+            diags.push(Diagnostic::error(
+                "E0304",
+                format!("`{}` is a built-in type", t.name.text),
+                t.name.span,
+                "cannot be redeclared",
+            ));
             continue;
         }
-        types.entry(t.name.text.clone()).or_default().extend(parents);
+        types
+            .entry(t.name.text.clone())
+            .or_default()
+            .extend(parents);
     }
     let mut model = DomainModel {
         name,
@@ -161,11 +186,23 @@ fn build(d: ast::Domain, origin: &str, text: &str, diags: &mut Vec<Diagnostic>) 
         }
     }
     for c in &d.constants {
-        let ty = type_list(&c.ty).and_then(|v| v.into_iter().next()).unwrap_or_else(|| "symbol".into());
+        let ty = type_list(&c.ty)
+            .and_then(|v| v.into_iter().next())
+            .unwrap_or_else(|| "symbol".into());
         model.constants.push((c.name.text.clone(), ty));
     }
-    let add = |model: &mut DomainModel, sig: &ast::PredicateDecl, derived: Option<usize>, diags: &mut Vec<Diagnostic>| {
-        let params: Vec<Param> = sig.params.iter().map(|p| Param { name: p.name.text.clone(), types: type_list(&p.ty) }).collect();
+    let add = |model: &mut DomainModel,
+               sig: &ast::PredicateDecl,
+               derived: Option<usize>,
+               diags: &mut Vec<Diagnostic>| {
+        let params: Vec<Param> = sig
+            .params
+            .iter()
+            .map(|p| Param {
+                name: p.name.text.clone(),
+                types: type_list(&p.ty),
+            })
+            .collect();
         for p in &sig.params {
             if let Some(ty) = &p.ty {
                 for alt in &ty.alternatives {
@@ -177,12 +214,25 @@ fn build(d: ast::Domain, origin: &str, text: &str, diags: &mut Vec<Diagnostic>) 
         }
         if let Some(prev) = model.predicates.get(&sig.name.text) {
             diags.push(
-                Diagnostic::error("E0304", format!("predicate `{}` is declared twice", sig.name.text), sig.name.span, "second declaration")
-                    .with_secondary(prev.span, "first declaration"),
+                Diagnostic::error(
+                    "E0304",
+                    format!("predicate `{}` is declared twice", sig.name.text),
+                    sig.name.span,
+                    "second declaration",
+                )
+                .with_secondary(prev.span, "first declaration"),
             );
             return;
         }
-        model.predicates.insert(sig.name.text.clone(), PredicateSig { name: sig.name.text.clone(), params, derived, span: sig.name.span });
+        model.predicates.insert(
+            sig.name.text.clone(),
+            PredicateSig {
+                name: sig.name.text.clone(),
+                params,
+                derived,
+                span: sig.name.span,
+            },
+        );
     };
     for p in &d.predicates {
         add(&mut model, p, None, diags);
@@ -200,10 +250,18 @@ fn build(d: ast::Domain, origin: &str, text: &str, diags: &mut Vec<Diagnostic>) 
     for (i, dd) in model.derived.iter().enumerate() {
         let mut stack = vec![i];
         if derived_cycle(&model, i, &mut stack) {
-            let names: Vec<&str> = stack.iter().map(|&k| model.derived[k].sig.name.text.as_str()).collect();
+            let names: Vec<&str> = stack
+                .iter()
+                .map(|&k| model.derived[k].sig.name.text.as_str())
+                .collect();
             diags.push(
-                Diagnostic::error("E0310", format!("derived predicate `{}` is recursive", dd.sig.name.text), dd.sig.name.span, "defined in terms of itself")
-                    .with_note(format!("cycle: {}", names.join(" -> "))),
+                Diagnostic::error(
+                    "E0310",
+                    format!("derived predicate `{}` is recursive", dd.sig.name.text),
+                    dd.sig.name.span,
+                    "defined in terms of itself",
+                )
+                .with_note(format!("cycle: {}", names.join(" -> "))),
             );
         }
     }
@@ -211,7 +269,12 @@ fn build(d: ast::Domain, origin: &str, text: &str, diags: &mut Vec<Diagnostic>) 
 }
 
 fn unknown_type(model: &DomainModel, t: &str, span: Span) -> Diagnostic {
-    let mut d = Diagnostic::error("E0305", format!("unknown type `{t}`"), span, "not declared in `:types`");
+    let mut d = Diagnostic::error(
+        "E0305",
+        format!("unknown type `{t}`"),
+        span,
+        "not declared in `:types`",
+    );
     if let Some(s) = suggest(t, model.type_names()) {
         d = d.with_help(format!("did you mean `{s}`?"));
     }
@@ -220,14 +283,20 @@ fn unknown_type(model: &DomainModel, t: &str, span: Span) -> Diagnostic {
 
 fn derived_uses(model: &DomainModel, f: FId, out: &mut Vec<usize>) {
     match &model.formulas[f].kind {
-        FormulaKind::And(v) | FormulaKind::Or(v) => v.iter().for_each(|&c| derived_uses(model, c, out)),
-        FormulaKind::Temporal { args, .. } => args.iter().for_each(|&c| derived_uses(model, c, out)),
+        FormulaKind::And(v) | FormulaKind::Or(v) => {
+            v.iter().for_each(|&c| derived_uses(model, c, out))
+        }
+        FormulaKind::Temporal { args, .. } => {
+            args.iter().for_each(|&c| derived_uses(model, c, out))
+        }
         FormulaKind::Not(a) => derived_uses(model, *a, out),
         FormulaKind::Imply(a, b) => {
             derived_uses(model, *a, out);
             derived_uses(model, *b, out);
         }
-        FormulaKind::Quant { body, .. } | FormulaKind::Pairs { body, .. } => derived_uses(model, *body, out),
+        FormulaKind::Quant { body, .. } | FormulaKind::Pairs { body, .. } => {
+            derived_uses(model, *body, out)
+        }
         FormulaKind::Atom { pred, .. } => {
             if let Some(i) = model.predicates.get(&pred.text).and_then(|p| p.derived) {
                 out.push(i);
@@ -263,7 +332,9 @@ fn derived_cycle(model: &DomainModel, i: usize, stack: &mut Vec<usize>) -> bool 
 fn check_closed(model: &DomainModel, f: FId, bound: &mut Vec<String>, diags: &mut Vec<Diagnostic>) {
     let span = model.formulas.span(f);
     match &model.formulas[f].kind {
-        FormulaKind::And(v) | FormulaKind::Or(v) => v.iter().for_each(|&c| check_closed(model, c, bound, diags)),
+        FormulaKind::And(v) | FormulaKind::Or(v) => {
+            v.iter().for_each(|&c| check_closed(model, c, bound, diags))
+        }
         FormulaKind::Temporal { .. } => diags.push(Diagnostic::error(
             "E0401",
             "trajectory operators belong in a problem's `:constraints`",
@@ -296,15 +367,27 @@ fn check_closed(model: &DomainModel, f: FId, bound: &mut Vec<String>, diags: &mu
         FormulaKind::Atom { pred, args } => {
             match model.predicates.get(&pred.text) {
                 None => {
-                    let mut d = Diagnostic::error("E0301", format!("unknown predicate `{}`", pred.text), pred.span, "not declared in this domain");
-                    if let Some(s) = suggest(&pred.text, model.predicates.keys().map(|k| k.as_str())) {
+                    let mut d = Diagnostic::error(
+                        "E0301",
+                        format!("unknown predicate `{}`", pred.text),
+                        pred.span,
+                        "not declared in this domain",
+                    );
+                    if let Some(s) =
+                        suggest(&pred.text, model.predicates.keys().map(|k| k.as_str()))
+                    {
                         d = d.with_help(format!("did you mean `{s}`?"));
                     }
                     diags.push(d);
                 }
                 Some(sig) if sig.params.len() != args.len() => diags.push(Diagnostic::error(
                     "E0302",
-                    format!("`{}` takes {} argument(s), found {}", pred.text, sig.params.len(), args.len()),
+                    format!(
+                        "`{}` takes {} argument(s), found {}",
+                        pred.text,
+                        sig.params.len(),
+                        args.len()
+                    ),
                     span,
                     "wrong number of arguments",
                 )),
@@ -315,7 +398,10 @@ fn check_closed(model: &DomainModel, f: FId, bound: &mut Vec<String>, diags: &mu
                 if !bound.contains(&a.text) && !is_const {
                     diags.push(Diagnostic::error(
                         "E0307",
-                        format!("`{}` is not a parameter or bound variable of this derived predicate", a.text),
+                        format!(
+                            "`{}` is not a parameter or bound variable of this derived predicate",
+                            a.text
+                        ),
                         a.span,
                         "unbound",
                     ));

@@ -33,7 +33,19 @@ pub fn summary(g: &Graph, origin: &str) -> String {
         let _ = writeln!(s, "  constraints: {}", g.constraints.len());
     }
     let goal = g.node_text(g.goal);
-    let goal = if goal.len() > 200 { format!("{}...", &goal[..goal.char_indices().take_while(|(i, _)| *i < 200).last().map(|(i, c)| i + c.len_utf8()).unwrap_or(0)]) } else { goal };
+    let goal = if goal.len() > 200 {
+        format!(
+            "{}...",
+            &goal[..goal
+                .char_indices()
+                .take_while(|(i, _)| *i < 200)
+                .last()
+                .map(|(i, c)| i + c.len_utf8())
+                .unwrap_or(0)]
+        )
+    } else {
+        goal
+    };
     let _ = writeln!(s, "  goal:        {goal}");
     s
 }
@@ -93,7 +105,12 @@ pub fn json(g: &Graph, origin: &str, src: &str) -> serde_json::Value {
     let idx = LineIndex::new(src);
     let span = |s: crate::span::Span| {
         let (line, col) = idx.line_col(src, s.start as usize);
-        JsonSpan { start: s.start, end: s.end, line, col }
+        JsonSpan {
+            start: s.start,
+            end: s.end,
+            line,
+            col,
+        }
     };
     let doc = JsonGraph {
         format: JSON_FORMAT,
@@ -101,7 +118,15 @@ pub fn json(g: &Graph, origin: &str, src: &str) -> serde_json::Value {
         problem: &g.problem,
         domain: &g.domain,
         language: &g.language,
-        entities: g.entities.iter().map(|(h, e)| JsonEntity { id: h.index(), entity: e, span: span(g.entities.span(h)) }).collect(),
+        entities: g
+            .entities
+            .iter()
+            .map(|(h, e)| JsonEntity {
+                id: h.index(),
+                entity: e,
+                span: span(g.entities.span(h)),
+            })
+            .collect(),
         atoms: g
             .atoms
             .iter()
@@ -113,7 +138,15 @@ pub fn json(g: &Graph, origin: &str, src: &str) -> serde_json::Value {
                 span: span(g.atoms.span(h)),
             })
             .collect(),
-        nodes: g.nodes.iter().map(|(h, n)| JsonNode { id: h.index(), node: n, span: span(g.nodes.span(h)) }).collect(),
+        nodes: g
+            .nodes
+            .iter()
+            .map(|(h, n)| JsonNode {
+                id: h.index(),
+                node: n,
+                span: span(g.nodes.span(h)),
+            })
+            .collect(),
         init: &g.init,
         goal: g.goal,
         constraints: &g.constraints,
@@ -135,7 +168,11 @@ pub fn dot(g: &Graph) -> String {
     let _ = writeln!(s, "  goal [shape=doublecircle, label=\"goal\"];");
     let _ = writeln!(s, "  goal -> n{};", g.goal.index());
     for (i, c) in g.constraints.iter().enumerate() {
-        let _ = writeln!(s, "  c{i} [shape=doublecircle, label=\"constraint {i}\"];\n  c{i} -> n{};", c.index());
+        let _ = writeln!(
+            s,
+            "  c{i} [shape=doublecircle, label=\"constraint {i}\"];\n  c{i} -> n{};",
+            c.index()
+        );
     }
     for (h, n) in g.nodes.iter() {
         let (label, shape) = match n {
@@ -145,7 +182,10 @@ pub fn dot(g: &Graph) -> String {
             Node::And { .. } => ("and".into(), "box"),
             Node::Or { .. } => ("or".into(), "box"),
             Node::Imply { .. } => ("imply".into(), "box"),
-            Node::Quant { kind, vars, .. } => (format!("{kind:?} {}", vars.join(" ")).to_lowercase(), "hexagon"),
+            Node::Quant { kind, vars, .. } => (
+                format!("{kind:?} {}", vars.join(" ")).to_lowercase(),
+                "hexagon",
+            ),
             Node::Pairs { n, vars, .. } => (
                 match n {
                     None => format!("forpairs {} {}", vars[0], vars[1]),
@@ -154,12 +194,24 @@ pub fn dot(g: &Graph) -> String {
                 "hexagon",
             ),
             Node::Derived { predicate, .. } => (format!("derived {predicate}"), "component"),
-            Node::Temporal { temporal, bounds, .. } => {
+            Node::Temporal {
+                temporal, bounds, ..
+            } => {
                 let b: Vec<String> = bounds.iter().map(|b| b.get().to_string()).collect();
-                (format!("{} {}", temporal.name(), b.join(" ")).trim().to_string(), "octagon")
+                (
+                    format!("{} {}", temporal.name(), b.join(" "))
+                        .trim()
+                        .to_string(),
+                    "octagon",
+                )
             }
         };
-        let _ = writeln!(s, "  n{} [shape={shape}, label=\"{}\"];", h.index(), dot_escape(&label));
+        let _ = writeln!(
+            s,
+            "  n{} [shape={shape}, label=\"{}\"];",
+            h.index(),
+            dot_escape(&label)
+        );
         for c in n.children() {
             let _ = writeln!(s, "  n{} -> n{};", h.index(), c.index());
         }

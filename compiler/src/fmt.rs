@@ -8,8 +8,9 @@
 //! Rules: a list that fits in [`WIDTH`] columns and holds no comment stays on one line;
 //! otherwise its head (and, for quantifiers, the declarations) stay on the first line and every
 //! other item goes on its own line, indented two spaces; the closing parenthesis ends the last
-//! line. Top-level sections of `define` are always broken, except one-word sections such as
-//! `(:domain robosuite)` and `(:language ...)`. Typed lists (`a b - t`) put one group per line.
+//! line. Top-level sections of `define` are always broken, except those holding only plain names
+//! such as `(:domain robosuite)`, and `(:language ...)`. Typed lists (`a b - t`) put one group
+//! per line.
 
 use crate::diag::Diagnostic;
 use crate::syntax::{self, SId, SKind, SyntaxTree};
@@ -59,7 +60,9 @@ impl<'a> Formatter<'a> {
     }
     fn head_word(&self, id: SId) -> Option<String> {
         let c = self.children(id).first()?;
-        self.tree.is_atom(*c).then(|| self.text(*c).to_ascii_lowercase())
+        self.tree
+            .is_atom(*c)
+            .then(|| self.text(*c).to_ascii_lowercase())
     }
     fn has_comment(&self, id: SId) -> bool {
         let mut stack = vec![id];
@@ -113,11 +116,14 @@ impl<'a> Formatter<'a> {
         let kids = self.children(id);
         let head = self.head_word(id);
         let comment = self.has_comment(id);
-        let atoms_only = kids.iter().all(|&k| self.tree.is_atom(k));
+        let is_comment = |k: SId| matches!(self.tree.node(k).kind, SKind::Comment);
+        let atoms_only = kids.iter().all(|&k| self.tree.is_atom(k) || is_comment(k));
         let force = match head.as_deref() {
             Some("define") => true,
             Some(":language") => false,
-            Some(h) if is_section && h.starts_with(':') => !(kids.len() <= 2 && atoms_only),
+            Some(h) if is_section && h.starts_with(':') => {
+                !(atoms_only && !kids.iter().any(|&k| self.text(k) == "-"))
+            }
             _ => false,
         };
         if !comment && !force {
@@ -136,10 +142,13 @@ impl<'a> Formatter<'a> {
             Some("forall" | "exists") => 2,
             Some("forn" | "forpairs") => 3,
             Some("fornpairs") => 4,
-            _ => kids.iter().take_while(|&&k| self.tree.is_atom(k)).count().min(1).max(usize::from(!kids.is_empty())),
+            _ => 1,
         }
         .min(kids.len());
-        let keep = kids[..keep].iter().position(|&k| matches!(self.tree.node(k).kind, SKind::Comment)).unwrap_or(keep);
+        let keep = kids[..keep]
+            .iter()
+            .position(|&k| matches!(self.tree.node(k).kind, SKind::Comment))
+            .unwrap_or(keep);
         out.push('(');
         for (i, &k) in kids[..keep].iter().enumerate() {
             if i > 0 {
@@ -168,11 +177,11 @@ impl<'a> Formatter<'a> {
                 out.push_str(&" ".repeat(child_indent));
             };
             newline(out, prev);
-            if typed {
+            if typed && !is_comment(k) {
                 // One `names - type` group per line.
                 let mut j = i;
                 let mut line = String::new();
-                while j < rest.len() {
+                while j < rest.len() && !is_comment(rest[j]) {
                     if !line.is_empty() {
                         line.push(' ');
                     }
@@ -193,7 +202,7 @@ impl<'a> Formatter<'a> {
             }
             let section = head.as_deref() == Some("define");
             self.node(k, child_indent, section, out);
-            last_was_comment = matches!(self.tree.node(k).kind, SKind::Comment);
+            last_was_comment = is_comment(k);
             prev = Some(k);
             i += 1;
         }

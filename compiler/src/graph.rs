@@ -87,22 +87,54 @@ impl Serialize for Seconds {
 #[derive(Clone, Debug, PartialEq, Eq, Hash, Serialize)]
 #[serde(tag = "op", rename_all = "lowercase")]
 pub enum Node {
-    Const { value: bool },
-    Atom { atom: AtomId },
-    Not { arg: NodeId },
-    And { args: Vec<NodeId> },
-    Or { args: Vec<NodeId> },
-    Imply { antecedent: NodeId, consequent: NodeId },
+    Const {
+        value: bool,
+    },
+    Atom {
+        atom: AtomId,
+    },
+    Not {
+        arg: NodeId,
+    },
+    And {
+        args: Vec<NodeId>,
+    },
+    Or {
+        args: Vec<NodeId>,
+    },
+    Imply {
+        antecedent: NodeId,
+        consequent: NodeId,
+    },
     /// `forall`/`exists`/`forn`: `body[i]` is the body grounded with `bindings[i]`.
-    Quant { kind: QuantKind, vars: Vec<String>, bindings: Vec<Vec<EntityId>>, body: Vec<NodeId> },
+    Quant {
+        kind: QuantKind,
+        vars: Vec<String>,
+        bindings: Vec<Vec<EntityId>>,
+        body: Vec<NodeId>,
+    },
     /// `forpairs`/`fornpairs` over `rows × cols`, row-major; a cell is `None` where row = col
     /// (pairs of one entity with itself are not counted).
-    Pairs { n: Option<u64>, vars: [String; 2], rows: Vec<EntityId>, cols: Vec<EntityId>, cells: Vec<Option<NodeId>> },
+    Pairs {
+        n: Option<u64>,
+        vars: [String; 2],
+        rows: Vec<EntityId>,
+        cols: Vec<EntityId>,
+        cells: Vec<Option<NodeId>>,
+    },
     /// A use of a `:derived` predicate, expanded: `body` is its formula with the arguments
     /// substituted.
-    Derived { predicate: String, args: Vec<EntityId>, body: NodeId },
+    Derived {
+        predicate: String,
+        args: Vec<EntityId>,
+        body: NodeId,
+    },
     /// A PDDL3 trajectory operator (only under `:constraints`).
-    Temporal { temporal: TemporalOp, bounds: Vec<Seconds>, args: Vec<NodeId> },
+    Temporal {
+        temporal: TemporalOp,
+        bounds: Vec<Seconds>,
+        args: Vec<NodeId>,
+    },
 }
 
 impl Node {
@@ -112,7 +144,10 @@ impl Node {
             Node::Const { .. } | Node::Atom { .. } => vec![],
             Node::Not { arg } => vec![*arg],
             Node::And { args } | Node::Or { args } | Node::Temporal { args, .. } => args.clone(),
-            Node::Imply { antecedent, consequent } => vec![*antecedent, *consequent],
+            Node::Imply {
+                antecedent,
+                consequent,
+            } => vec![*antecedent, *consequent],
             Node::Quant { body, .. } => body.clone(),
             Node::Pairs { cells, .. } => cells.iter().flatten().copied().collect(),
             Node::Derived { body, .. } => vec![*body],
@@ -128,14 +163,42 @@ pub const VERIFIER_OPTIONS: &[(&str, f64, &str)] = &[
     ("lambda_s", 0.5, "weight of S_semantic in S"),
     ("lambda_p", 0.25, "weight of S_physical in S"),
     ("lambda_u", 0.1, "weight of the uncertainty penalty U in S"),
-    ("tau_move", 0.02, "metres an object must move from its initial position for moved(o)"),
-    ("tau_eef", 0.05, "metres within which an object is near the end-effector"),
-    ("tau_place", 0.05, "metres within which an object is at its target"),
-    ("tau_lift", 0.05, "metres an object must rise above its initial height for lifted(o)"),
-    ("tau_j", 0.05, "joint displacement (m or rad) in the goal direction for a joint event"),
+    (
+        "tau_move",
+        0.02,
+        "metres an object must move from its initial position for moved(o)",
+    ),
+    (
+        "tau_eef",
+        0.05,
+        "metres within which an object is near the end-effector",
+    ),
+    (
+        "tau_place",
+        0.05,
+        "metres within which an object is at its target",
+    ),
+    (
+        "tau_lift",
+        0.05,
+        "metres an object must rise above its initial height for lifted(o)",
+    ),
+    (
+        "tau_j",
+        0.05,
+        "joint displacement (m or rad) in the goal direction for a joint event",
+    ),
     ("tau_g", 0.5, "navigation: success radius around the goal"),
-    ("d_max", 1.0, "navigation: distance scale of exp(-d/d_max) in S_task"),
-    ("horizon", 1.0, "navigation: horizon H (steps) of the progress rho"),
+    (
+        "d_max",
+        1.0,
+        "navigation: distance scale of exp(-d/d_max) in S_task",
+    ),
+    (
+        "horizon",
+        1.0,
+        "navigation: horizon H (steps) of the progress rho",
+    ),
 ];
 
 /// The typed predicate graph of one problem.
@@ -158,7 +221,10 @@ pub struct Graph {
 
 impl Graph {
     pub fn entity_by_name(&self, name: &str) -> Option<EntityId> {
-        self.entities.iter().find(|(_, e)| e.name == name).map(|(h, _)| h)
+        self.entities
+            .iter()
+            .find(|(_, e)| e.name == name)
+            .map(|(h, _)| h)
     }
 
     /// The canonical text of an atom: lower case, single spaces, e.g. `(on a b)`.
@@ -196,8 +262,13 @@ impl Graph {
             Node::Not { arg } => list(self, s, "not", &[*arg]),
             Node::And { args } => list(self, s, "and", args),
             Node::Or { args } => list(self, s, "or", args),
-            Node::Imply { antecedent, consequent } => list(self, s, "imply", &[*antecedent, *consequent]),
-            Node::Quant { kind, vars, body, .. } => {
+            Node::Imply {
+                antecedent,
+                consequent,
+            } => list(self, s, "imply", &[*antecedent, *consequent]),
+            Node::Quant {
+                kind, vars, body, ..
+            } => {
                 let head = match kind {
                     QuantKind::Forall => format!("forall[{}]", vars.join(" ")),
                     QuantKind::Exists => format!("exists[{}]", vars.join(" ")),
@@ -213,14 +284,20 @@ impl Graph {
                 let kids: Vec<NodeId> = cells.iter().flatten().copied().collect();
                 list(self, s, &head, &kids)
             }
-            Node::Derived { predicate, args, .. } => {
+            Node::Derived {
+                predicate, args, ..
+            } => {
                 let _ = write!(s, "({predicate}");
                 for &e in args {
                     let _ = write!(s, " {}", self.entities[e].name);
                 }
                 s.push(')');
             }
-            Node::Temporal { temporal, bounds, args } => {
+            Node::Temporal {
+                temporal,
+                bounds,
+                args,
+            } => {
                 let _ = write!(s, "({}", temporal.name());
                 for b in bounds {
                     let _ = write!(s, " {}", b.get());

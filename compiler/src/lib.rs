@@ -53,16 +53,28 @@ pub fn compile(text: &str, domains: &DomainSet) -> Compiled {
         Some(ast::File::Problem(p)) => resolve::resolve(&p, domains, &mut diags),
         Some(ast::File::Domain(d)) => {
             diags.push(
-                Diagnostic::error("E0201", "expected a problem, found a domain", d.span, "this defines a domain")
-                    .with_help("pass domain files with `--domain FILE`"),
+                Diagnostic::error(
+                    "E0201",
+                    "expected a problem, found a domain",
+                    d.span,
+                    "this defines a domain",
+                )
+                .with_help("pass domain files with `--domain FILE`"),
             );
             None
         }
         None => None,
     };
     sort_diagnostics(&mut diags);
-    let graph = if diags.iter().any(|d| d.is_error()) { None } else { graph };
-    Compiled { graph, diagnostics: diags }
+    let graph = if diags.iter().any(|d| d.is_error()) {
+        None
+    } else {
+        graph
+    };
+    Compiled {
+        graph,
+        diagnostics: diags,
+    }
 }
 
 /// Turn raw bytes into text. Invalid UTF-8 is replaced (so the rest of the file can still be
@@ -73,8 +85,13 @@ pub fn decode(bytes: &[u8]) -> (String, Option<Diagnostic>) {
         Err(e) => {
             let at = e.valid_up_to();
             let text = String::from_utf8_lossy(bytes).into_owned();
-            let d = Diagnostic::error("E0103", "the file is not valid UTF-8", Span::new(at, at + 1), format!("invalid byte 0x{:02x}", bytes[at]))
-                .with_note("invalid bytes are read as U+FFFD; task files are UTF-8 text");
+            let d = Diagnostic::error(
+                "E0103",
+                "the file is not valid UTF-8",
+                Span::new(at, at + 1),
+                format!("invalid byte 0x{:02x}", bytes[at]),
+            )
+            .with_note("invalid bytes are read as U+FFFD; task files are UTF-8 text");
             (text, Some(d))
         }
     }
@@ -82,6 +99,8 @@ pub fn decode(bytes: &[u8]) -> (String, Option<Diagnostic>) {
 
 /// Sort by position and drop exact duplicates.
 pub fn sort_diagnostics(diags: &mut Vec<Diagnostic>) {
-    diags.sort_by(|a, b| (a.span().start, a.code, &a.message).cmp(&(b.span().start, b.code, &b.message)));
+    diags.sort_by(|a, b| {
+        (a.span().start, a.code, &a.message).cmp(&(b.span().start, b.code, &b.message))
+    });
     diags.dedup();
 }

@@ -70,12 +70,20 @@ struct Resolver<'a> {
 pub fn resolve(p: &Problem, domains: &DomainSet, diags: &mut Vec<Diagnostic>) -> Option<Graph> {
     let dname = p.domain.as_ref()?;
     let Some(dom) = domains.get(&dname.text) else {
-        let mut d = Diagnostic::error("E0300", format!("unknown domain `{}`", dname.text), dname.span, "no such domain");
+        let mut d = Diagnostic::error(
+            "E0300",
+            format!("unknown domain `{}`", dname.text),
+            dname.span,
+            "no such domain",
+        );
         if let Some(s) = suggest(&dname.text, domains.domains.keys().map(|k| k.as_str())) {
             d = d.with_help(format!("did you mean `{s}`?"));
         } else {
             let known: Vec<&str> = domains.domains.keys().map(|k| k.as_str()).collect();
-            d = d.with_help(format!("known domains: {}; add one with `--domain FILE`", known.join(", ")));
+            d = d.with_help(format!(
+                "known domains: {}; add one with `--domain FILE`",
+                known.join(", ")
+            ));
         }
         diags.push(d);
         return None;
@@ -117,24 +125,50 @@ pub fn resolve(p: &Problem, domains: &DomainSet, diags: &mut Vec<Diagnostic>) ->
         r.check(&p.formulas, g, &mut scope, Ctx::default());
     }
     for &c in &p.constraints {
-        if !matches!(p.formulas[c].kind, FormulaKind::Temporal { .. } | FormulaKind::Error) {
+        if !matches!(
+            p.formulas[c].kind,
+            FormulaKind::Temporal { .. } | FormulaKind::Error
+        ) {
             r.diags.push(
-                Diagnostic::error("E0401", "a constraint needs a trajectory operator", p.formulas.span(c), "a state formula")
-                    .with_help("wrap it, e.g. `(always ...)` or `(sometime ...)`"),
+                Diagnostic::error(
+                    "E0401",
+                    "a constraint needs a trajectory operator",
+                    p.formulas.span(c),
+                    "a state formula",
+                )
+                .with_help("wrap it, e.g. `(always ...)` or `(sometime ...)`"),
             );
         }
-        r.check(&p.formulas, c, &mut scope, Ctx { in_constraints: true, in_temporal: false });
+        r.check(
+            &p.formulas,
+            c,
+            &mut scope,
+            Ctx {
+                in_constraints: true,
+                in_temporal: false,
+            },
+        );
     }
     let goal = p.goal?;
-    if r.diags.iter().filter(|d| d.is_error()).count() > errors_before || r.diags.iter().any(|d| d.is_error()) {
+    if r.diags.iter().filter(|d| d.is_error()).count() > errors_before
+        || r.diags.iter().any(|d| d.is_error())
+    {
         return None;
     }
 
     // Ground pass.
     let mut env = Vec::new();
-    let init: Vec<NodeId> = p.init.iter().filter_map(|&f| r.ground(&p.formulas, f, &mut env, None)).collect();
+    let init: Vec<NodeId> = p
+        .init
+        .iter()
+        .filter_map(|&f| r.ground(&p.formulas, f, &mut env, None))
+        .collect();
     let goal = r.ground(&p.formulas, goal, &mut env, None);
-    let constraints: Vec<NodeId> = p.constraints.iter().filter_map(|&f| r.ground(&p.formulas, f, &mut env, None)).collect();
+    let constraints: Vec<NodeId> = p
+        .constraints
+        .iter()
+        .filter_map(|&f| r.ground(&p.formulas, f, &mut env, None))
+        .collect();
     if r.too_big {
         r.diags.push(Diagnostic::error(
             "E0405",
@@ -162,7 +196,9 @@ pub fn resolve(p: &Problem, domains: &DomainSet, diags: &mut Vec<Diagnostic>) ->
 
 impl<'a> Resolver<'a> {
     fn types_of(&self, kind: &str, category: Option<&str>) -> Vec<String> {
-        let mut set: BTreeSet<String> = ["entity".to_string(), kind.to_string()].into_iter().collect();
+        let mut set: BTreeSet<String> = ["entity".to_string(), kind.to_string()]
+            .into_iter()
+            .collect();
         if let Some(c) = category {
             set.extend(self.dom.ancestors(c));
         }
@@ -173,8 +209,13 @@ impl<'a> Resolver<'a> {
         if let Some(&prev) = self.b.by_name.get(&e.name) {
             let prev_span = self.b.entities.span(prev);
             self.diags.push(
-                Diagnostic::error("E0304", format!("`{}` is declared twice", e.name), span, "second declaration")
-                    .with_secondary(prev_span, "first declaration"),
+                Diagnostic::error(
+                    "E0304",
+                    format!("`{}` is declared twice", e.name),
+                    span,
+                    "second declaration",
+                )
+                .with_secondary(prev_span, "first declaration"),
             );
             return None;
         }
@@ -185,14 +226,26 @@ impl<'a> Resolver<'a> {
     }
 
     fn declare(&mut self, p: &Problem) {
-        for (list, kind, ekind) in [(&p.fixtures, "fixture", EntityKind::Fixture), (&p.objects, "object", EntityKind::Object)] {
+        for (list, kind, ekind) in [
+            (&p.fixtures, "fixture", EntityKind::Fixture),
+            (&p.objects, "object", EntityKind::Object),
+        ] {
             for tn in list {
-                let category = tn.ty.as_ref().and_then(|t| t.alternatives.first()).map(|n| n.text.clone());
+                let category = tn
+                    .ty
+                    .as_ref()
+                    .and_then(|t| t.alternatives.first())
+                    .map(|n| n.text.clone());
                 if let (Some(c), Some(t)) = (&category, &tn.ty) {
                     if self.dom.checks_categories() && !self.dom.is_category(c) {
                         let mut d = Diagnostic::warning("W0309", format!("unknown category `{c}`"), t.span, format!("not a category of domain `{}`", self.dom.name))
                             .with_note("it is treated as a plain category: predicates that need joints or sites will reject it");
-                        let cats = self.dom.types.keys().filter(|k| self.dom.is_category(k)).map(|k| k.as_str());
+                        let cats = self
+                            .dom
+                            .types
+                            .keys()
+                            .filter(|k| self.dom.is_category(k))
+                            .map(|k| k.as_str());
                         if let Some(s) = suggest(c, cats) {
                             d = d.with_help(format!("did you mean `{s}`?"));
                         }
@@ -200,7 +253,17 @@ impl<'a> Resolver<'a> {
                     }
                 }
                 let types = self.types_of(kind, category.as_deref());
-                self.add_entity(Entity { name: tn.name.text.clone(), kind: ekind, category, types, parent: None, region: None }, tn.name.span);
+                self.add_entity(
+                    Entity {
+                        name: tn.name.text.clone(),
+                        kind: ekind,
+                        category,
+                        types,
+                        parent: None,
+                        region: None,
+                    },
+                    tn.name.span,
+                );
             }
         }
         for reg in &p.regions {
@@ -213,7 +276,9 @@ impl<'a> Resolver<'a> {
             };
             let instance = format!("{}_{}", target.text, reg.name.text);
             let target_entity = self.b.by_name.get(&target.text).copied();
-            let mut types: BTreeSet<String> = ["entity".to_string(), "region".to_string()].into_iter().collect();
+            let mut types: BTreeSet<String> = ["entity".to_string(), "region".to_string()]
+                .into_iter()
+                .collect();
             match target_entity {
                 Some(t) => {
                     for ty in &self.b.entities[t].types {
@@ -226,12 +291,21 @@ impl<'a> Resolver<'a> {
                 None => {
                     let mut d = Diagnostic::warning(
                         "W0306",
-                        format!("region `{instance}` targets `{}`, which is not declared", target.text),
+                        format!(
+                            "region `{instance}` targets `{}`, which is not declared",
+                            target.text
+                        ),
                         target.span,
                         "not in `:fixtures` or `:objects`",
                     );
-                    let names: Vec<String> =
-                        self.b.entities.values().iter().filter(|e| e.kind != EntityKind::Region).map(|e| e.name.clone()).collect();
+                    let names: Vec<String> = self
+                        .b
+                        .entities
+                        .values()
+                        .iter()
+                        .filter(|e| e.kind != EntityKind::Region)
+                        .map(|e| e.name.clone())
+                        .collect();
                     if let Some(s) = suggest(&target.text, names.iter().map(|s| s.as_str())) {
                         d = d.with_help(format!("did you mean `{s}`?"));
                     }
@@ -239,7 +313,11 @@ impl<'a> Resolver<'a> {
                 }
             }
             // Workspace zones (built from `:ranges`) have no parent; sites on a target do.
-            let parent = if reg.ranges.is_empty() { target_entity } else { None };
+            let parent = if reg.ranges.is_empty() {
+                target_entity
+            } else {
+                None
+            };
             let info = RegionInfo {
                 local_name: reg.name.text.clone(),
                 target: target.text.clone(),
@@ -248,36 +326,74 @@ impl<'a> Resolver<'a> {
                 rgba: reg.rgba,
             };
             self.add_entity(
-                Entity { name: instance, kind: EntityKind::Region, category: None, types: types.into_iter().collect(), parent, region: Some(info) },
+                Entity {
+                    name: instance,
+                    kind: EntityKind::Region,
+                    category: None,
+                    types: types.into_iter().collect(),
+                    parent,
+                    region: Some(info),
+                },
                 reg.name.span,
             );
         }
     }
 
     fn verifier(&mut self, p: &Problem) -> VerifierConfig {
-        let mut cfg: VerifierConfig = VERIFIER_OPTIONS.iter().map(|(k, v, _)| (k.to_string(), *v)).collect();
+        let mut cfg: VerifierConfig = VERIFIER_OPTIONS
+            .iter()
+            .map(|(k, v, _)| (k.to_string(), *v))
+            .collect();
         let mut seen: HashMap<String, Span> = HashMap::new();
         for opt in &p.verifier {
             let key = opt.key.text.as_str();
             if !cfg.contains_key(key) {
-                let mut d = Diagnostic::error("E0403", format!("unknown verifier option `{key}`"), opt.key.span, "not an option");
+                let mut d = Diagnostic::error(
+                    "E0403",
+                    format!("unknown verifier option `{key}`"),
+                    opt.key.span,
+                    "not an option",
+                );
                 d = match suggest(key, VERIFIER_OPTIONS.iter().map(|o| o.0)) {
                     Some(s) => d.with_help(format!("did you mean `{s}`?")),
-                    None => d.with_note(format!("options: {}", VERIFIER_OPTIONS.iter().map(|o| o.0).collect::<Vec<_>>().join(", "))),
+                    None => d.with_note(format!(
+                        "options: {}",
+                        VERIFIER_OPTIONS
+                            .iter()
+                            .map(|o| o.0)
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    )),
                 };
                 self.diags.push(d);
                 continue;
             }
             if let Some(prev) = seen.insert(key.to_string(), opt.span) {
                 self.diags.push(
-                    Diagnostic::error("E0304", format!("verifier option `{key}` is set twice"), opt.span, "second setting").with_secondary(prev, "first setting"),
+                    Diagnostic::error(
+                        "E0304",
+                        format!("verifier option `{key}` is set twice"),
+                        opt.span,
+                        "second setting",
+                    )
+                    .with_secondary(prev, "first setting"),
                 );
                 continue;
             }
-            if opt.value < 0.0 || (key.starts_with("tau") && opt.value == 0.0) || (key == "d_max" && opt.value == 0.0) {
+            if opt.value < 0.0
+                || (key.starts_with("tau") && opt.value == 0.0)
+                || (key == "d_max" && opt.value == 0.0)
+            {
                 self.diags.push(Diagnostic::error(
                     "E0404",
-                    format!("verifier option `{key}` must be {}", if key.starts_with("lambda") { "non-negative" } else { "positive" }),
+                    format!(
+                        "verifier option `{key}` must be {}",
+                        if key.starts_with("lambda") {
+                            "non-negative"
+                        } else {
+                            "positive"
+                        }
+                    ),
                     opt.span,
                     format!("found {}", opt.value),
                 ));
@@ -299,11 +415,22 @@ impl<'a> Resolver<'a> {
     }
 
     fn instances_of(&self, t: &str) -> Vec<EntityId> {
-        self.b.entities.iter().filter(|(_, e)| e.kind != EntityKind::Symbol && e.has_type(t)).map(|(h, _)| h).collect()
+        self.b
+            .entities
+            .iter()
+            .filter(|(_, e)| e.kind != EntityKind::Symbol && e.has_type(t))
+            .map(|(h, _)| h)
+            .collect()
     }
 
     fn type_exists(&self, t: &str) -> bool {
-        self.dom.has_type(t) || self.b.entities.values().iter().any(|e| e.category.as_deref() == Some(t))
+        self.dom.has_type(t)
+            || self
+                .b
+                .entities
+                .values()
+                .iter()
+                .any(|e| e.category.as_deref() == Some(t))
     }
 
     fn declare_vars(&mut self, vars: &[&TypedName], scope: &mut Vec<Scope>) {
@@ -316,9 +443,20 @@ impl<'a> Resolver<'a> {
                             .dom
                             .type_names()
                             .map(|s| s.to_string())
-                            .chain(self.b.entities.values().iter().filter_map(|e| e.category.clone()))
+                            .chain(
+                                self.b
+                                    .entities
+                                    .values()
+                                    .iter()
+                                    .filter_map(|e| e.category.clone()),
+                            )
                             .collect();
-                        let mut d = Diagnostic::error("E0305", format!("unknown type `{}`", alt.text), alt.span, "no declared instance has this category");
+                        let mut d = Diagnostic::error(
+                            "E0305",
+                            format!("unknown type `{}`", alt.text),
+                            alt.span,
+                            "no declared instance has this category",
+                        );
                         if let Some(s) = suggest(&alt.text, cats.iter().map(|s| s.as_str())) {
                             d = d.with_help(format!("did you mean `{s}`?"));
                         }
@@ -333,11 +471,19 @@ impl<'a> Resolver<'a> {
             }
             if scope.iter().any(|s| s.name == v.name.text) {
                 self.diags.push(
-                    Diagnostic::warning("W0308", format!("`{}` shadows a variable of the same name", v.name.text), v.name.span, "shadows the outer variable")
-                        .with_note("inside this quantifier the name refers to the inner variable"),
+                    Diagnostic::warning(
+                        "W0308",
+                        format!("`{}` shadows a variable of the same name", v.name.text),
+                        v.name.span,
+                        "shadows the outer variable",
+                    )
+                    .with_note("inside this quantifier the name refers to the inner variable"),
                 );
             }
-            scope.push(Scope { name: v.name.text.clone(), instances });
+            scope.push(Scope {
+                name: v.name.text.clone(),
+                instances,
+            });
         }
     }
 
@@ -349,7 +495,12 @@ impl<'a> Resolver<'a> {
     }
 
     fn symbol_param(&self, param: &Param) -> Option<String> {
-        param.types.as_ref()?.iter().find(|t| self.dom.ancestors(t).contains("symbol")).cloned()
+        param
+            .types
+            .as_ref()?
+            .iter()
+            .find(|t| self.dom.ancestors(t).contains("symbol"))
+            .cloned()
     }
 
     fn describe(&self, e: &Entity) -> String {
@@ -366,19 +517,47 @@ impl<'a> Resolver<'a> {
         }
     }
 
-    fn type_error(&mut self, pred: &str, i: usize, param: &Param, arg: &Name, e: EntityId, via: Option<&str>) {
+    fn type_error(
+        &mut self,
+        pred: &str,
+        i: usize,
+        param: &Param,
+        arg: &Name,
+        e: EntityId,
+        via: Option<&str>,
+    ) {
         let ent = &self.b.entities[e];
-        let want = param.types.as_ref().map(|v| v.iter().map(|t| format!("`{t}`")).collect::<Vec<_>>().join(" or ")).unwrap_or_default();
+        let want = param
+            .types
+            .as_ref()
+            .map(|v| {
+                v.iter()
+                    .map(|t| format!("`{t}`"))
+                    .collect::<Vec<_>>()
+                    .join(" or ")
+            })
+            .unwrap_or_default();
         let what = match via {
             Some(var) => format!("`{var}` ranges over `{}`, {}", ent.name, self.describe(ent)),
             None => format!("`{}` is {}", ent.name, self.describe(ent)),
         };
-        let mut d = Diagnostic::error("E0400", format!("argument {} of `{pred}` must be {want}", i + 1), arg.span, what)
-            .with_note(format!("`{}` has types: {}", ent.name, ent.types.join(", ")));
+        let mut d = Diagnostic::error(
+            "E0400",
+            format!("argument {} of `{pred}` must be {want}", i + 1),
+            arg.span,
+            what,
+        )
+        .with_note(format!(
+            "`{}` has types: {}",
+            ent.name,
+            ent.types.join(", ")
+        ));
         if pred == "open" || pred == "close" {
             d = d.with_help("`open`/`close` need an articulated fixture (a cabinet, microwave, fridge) or a region on one");
         } else if pred == "turnon" || pred == "turnoff" {
-            d = d.with_help("`turnon`/`turnoff` need a switchable fixture such as a stove, or a region on one");
+            d = d.with_help(
+                "`turnon`/`turnoff` need a switchable fixture such as a stove, or a region on one",
+            );
         }
         self.diags.push(d);
     }
@@ -413,13 +592,26 @@ impl<'a> Resolver<'a> {
             FormulaKind::Temporal { op, args, .. } => {
                 if !ctx.in_constraints {
                     self.diags.push(
-                        Diagnostic::error("E0401", format!("`{}` is a trajectory operator", op.name()), span, "only allowed under `:constraints`")
-                            .with_help("move this formula to `(:constraints ...)`"),
+                        Diagnostic::error(
+                            "E0401",
+                            format!("`{}` is a trajectory operator", op.name()),
+                            span,
+                            "only allowed under `:constraints`",
+                        )
+                        .with_help("move this formula to `(:constraints ...)`"),
                     );
                 } else if ctx.in_temporal {
-                    self.diags.push(Diagnostic::error("E0401", "trajectory operators cannot be nested", span, "inside another trajectory operator"));
+                    self.diags.push(Diagnostic::error(
+                        "E0401",
+                        "trajectory operators cannot be nested",
+                        span,
+                        "inside another trajectory operator",
+                    ));
                 }
-                let inner = Ctx { in_temporal: true, ..ctx };
+                let inner = Ctx {
+                    in_temporal: true,
+                    ..ctx
+                };
                 for &c in args {
                     self.check(arena, c, scope, inner);
                 }
@@ -430,7 +622,12 @@ impl<'a> Resolver<'a> {
 
     fn check_atom(&mut self, pred: &Name, args: &[Name], span: Span, scope: &mut [Scope]) {
         let Some(sig) = self.dom.predicates.get(&pred.text) else {
-            let mut d = Diagnostic::error("E0301", format!("unknown predicate `{}`", pred.text), pred.span, format!("not a predicate of domain `{}`", self.dom.name));
+            let mut d = Diagnostic::error(
+                "E0301",
+                format!("unknown predicate `{}`", pred.text),
+                pred.span,
+                format!("not a predicate of domain `{}`", self.dom.name),
+            );
             if let Some(s) = suggest(&pred.text, self.dom.predicates.keys().map(|k| k.as_str())) {
                 d = d.with_help(format!("did you mean `{s}`?"));
             }
@@ -442,11 +639,21 @@ impl<'a> Resolver<'a> {
             self.diags.push(
                 Diagnostic::error(
                     "E0302",
-                    format!("`{}` takes {} argument{}, found {}", pred.text, sig.params.len(), if sig.params.len() == 1 { "" } else { "s" }, args.len()),
+                    format!(
+                        "`{}` takes {} argument{}, found {}",
+                        pred.text,
+                        sig.params.len(),
+                        if sig.params.len() == 1 { "" } else { "s" },
+                        args.len()
+                    ),
                     span,
                     "wrong number of arguments",
                 )
-                .with_note(format!("signature: ({} {})", pred.text, want.join(" "))),
+                .with_note(format!(
+                    "signature: ({} {})",
+                    pred.text,
+                    want.join(" ")
+                )),
             );
             return;
         }
@@ -455,7 +662,11 @@ impl<'a> Resolver<'a> {
         for (i, (param, arg)) in params.iter().zip(args).enumerate() {
             // A bound variable (innermost first).
             if let Some(s) = scope.iter().rev().find(|s| s.name == arg.text) {
-                let bad = s.instances.iter().copied().find(|&e| !self.accepts(param, &self.b.entities[e]));
+                let bad = s
+                    .instances
+                    .iter()
+                    .copied()
+                    .find(|&e| !self.accepts(param, &self.b.entities[e]));
                 if let Some(e) = bad {
                     let var = s.name.clone();
                     self.type_error(&pname, i, param, arg, e, Some(&var));
@@ -470,8 +681,17 @@ impl<'a> Resolver<'a> {
                     }
                 }
                 None if arg.text.starts_with('?') => {
-                    let mut d = Diagnostic::error("E0307", format!("`{}` is not bound", arg.text), arg.span, "no quantifier declares it and no instance has this name");
-                    let names: Vec<String> = scope.iter().map(|s| s.name.clone()).chain(self.b.by_name.keys().map(|k| format!("?{k}"))).collect();
+                    let mut d = Diagnostic::error(
+                        "E0307",
+                        format!("`{}` is not bound", arg.text),
+                        arg.span,
+                        "no quantifier declares it and no instance has this name",
+                    );
+                    let names: Vec<String> = scope
+                        .iter()
+                        .map(|s| s.name.clone())
+                        .chain(self.b.by_name.keys().map(|k| format!("?{k}")))
+                        .collect();
                     if let Some(s) = suggest(&arg.text, names.iter().map(|s| s.as_str())) {
                         d = d.with_help(format!("did you mean `{s}`?"));
                     }
@@ -481,11 +701,21 @@ impl<'a> Resolver<'a> {
                     Some(ty) => {
                         let mut types: BTreeSet<String> = self.dom.ancestors(&ty);
                         types.insert("symbol".into());
-                        let e = Entity { name: arg.text.clone(), kind: EntityKind::Symbol, category: None, types: types.into_iter().collect(), parent: None, region: None };
+                        let e = Entity {
+                            name: arg.text.clone(),
+                            kind: EntityKind::Symbol,
+                            category: None,
+                            types: types.into_iter().collect(),
+                            parent: None,
+                            region: None,
+                        };
                         self.add_entity(e, arg.span);
                     }
                     None => {
-                        self.unknown_entity(arg, "not declared in `:objects`, `:fixtures` or `:regions`");
+                        self.unknown_entity(
+                            arg,
+                            "not declared in `:objects`, `:fixtures` or `:regions`",
+                        );
                         if pname == "inroom" && i == 1 {
                             if let Some(d) = self.diags.last_mut() {
                                 d.help.get_or_insert_with(|| {
@@ -504,20 +734,36 @@ impl<'a> Resolver<'a> {
 
     /// Ground a checked formula. `at` replaces node spans for formulas that come from a domain
     /// (derived predicates), so every span in the graph points into the problem's text.
-    fn ground(&mut self, arena: &Arena<Formula>, f: FId, env: &mut Vec<(String, EntityId)>, at: Option<Span>) -> Option<NodeId> {
+    fn ground(
+        &mut self,
+        arena: &Arena<Formula>,
+        f: FId,
+        env: &mut Vec<(String, EntityId)>,
+        at: Option<Span>,
+    ) -> Option<NodeId> {
         let span = at.unwrap_or_else(|| arena.span(f));
         let node = match &arena[f].kind {
             FormulaKind::Error => return None,
-            FormulaKind::And(v) => Node::And { args: self.ground_all(arena, v, env, at)? },
-            FormulaKind::Or(v) => Node::Or { args: self.ground_all(arena, v, env, at)? },
-            FormulaKind::Not(a) => Node::Not { arg: self.ground(arena, *a, env, at)? },
+            FormulaKind::And(v) => Node::And {
+                args: self.ground_all(arena, v, env, at)?,
+            },
+            FormulaKind::Or(v) => Node::Or {
+                args: self.ground_all(arena, v, env, at)?,
+            },
+            FormulaKind::Not(a) => Node::Not {
+                arg: self.ground(arena, *a, env, at)?,
+            },
             FormulaKind::Imply(a, c) => {
                 let antecedent = self.ground(arena, *a, env, at)?;
                 let consequent = self.ground(arena, *c, env, at)?;
-                Node::Imply { antecedent, consequent }
+                Node::Imply {
+                    antecedent,
+                    consequent,
+                }
             }
             FormulaKind::Quant { kind, vars, body } => {
-                let domains: Vec<Vec<EntityId>> = vars.iter().map(|v| self.var_instances(v)).collect();
+                let domains: Vec<Vec<EntityId>> =
+                    vars.iter().map(|v| self.var_instances(v)).collect();
                 let mut bindings = Vec::new();
                 let mut bodies = Vec::new();
                 for combo in cartesian(&domains) {
@@ -533,7 +779,12 @@ impl<'a> Resolver<'a> {
                         return None;
                     }
                 }
-                Node::Quant { kind: *kind, vars: vars.iter().map(|v| v.name.text.clone()).collect(), bindings, body: bodies }
+                Node::Quant {
+                    kind: *kind,
+                    vars: vars.iter().map(|v| v.name.text.clone()).collect(),
+                    bindings,
+                    body: bodies,
+                }
             }
             FormulaKind::Pairs { n, a, b, body } => {
                 let rows = self.var_instances(a);
@@ -553,7 +804,13 @@ impl<'a> Resolver<'a> {
                         cells.push(Some(g?));
                     }
                 }
-                Node::Pairs { n: *n, vars: [a.name.text.clone(), b.name.text.clone()], rows, cols, cells }
+                Node::Pairs {
+                    n: *n,
+                    vars: [a.name.text.clone(), b.name.text.clone()],
+                    rows,
+                    cols,
+                    cells,
+                }
             }
             FormulaKind::Temporal { op, bounds, args } => Node::Temporal {
                 temporal: *op,
@@ -563,18 +820,40 @@ impl<'a> Resolver<'a> {
             FormulaKind::Atom { pred, args } => {
                 let mut ents = Vec::with_capacity(args.len());
                 for a in args {
-                    let e = env.iter().rev().find(|(n, _)| *n == a.text).map(|(_, e)| *e);
-                    ents.push(e.or_else(|| self.b.by_name.get(a.text.trim_start_matches('?')).copied())?);
+                    let e = env
+                        .iter()
+                        .rev()
+                        .find(|(n, _)| *n == a.text)
+                        .map(|(_, e)| *e);
+                    ents.push(
+                        e.or_else(|| self.b.by_name.get(a.text.trim_start_matches('?')).copied())?,
+                    );
                 }
                 let sig = self.dom.predicates.get(&pred.text)?;
                 if let Some(di) = sig.derived {
                     let dom = self.dom;
                     let dd = &dom.derived[di];
-                    let mut inner: Vec<(String, EntityId)> = dd.sig.params.iter().map(|p| p.name.text.clone()).zip(ents.iter().copied()).collect();
+                    let mut inner: Vec<(String, EntityId)> = dd
+                        .sig
+                        .params
+                        .iter()
+                        .map(|p| p.name.text.clone())
+                        .zip(ents.iter().copied())
+                        .collect();
                     let body = self.ground(&dom.formulas, dd.body, &mut inner, Some(span))?;
-                    Node::Derived { predicate: pred.text.clone(), args: ents, body }
+                    Node::Derived {
+                        predicate: pred.text.clone(),
+                        args: ents,
+                        body,
+                    }
                 } else {
-                    let atom = self.b.intern_atom(Atom { predicate: pred.text.clone(), args: ents }, span);
+                    let atom = self.b.intern_atom(
+                        Atom {
+                            predicate: pred.text.clone(),
+                            args: ents,
+                        },
+                        span,
+                    );
                     Node::Atom { atom }
                 }
             }
@@ -586,7 +865,13 @@ impl<'a> Resolver<'a> {
         h
     }
 
-    fn ground_all(&mut self, arena: &Arena<Formula>, v: &[FId], env: &mut Vec<(String, EntityId)>, at: Option<Span>) -> Option<Vec<NodeId>> {
+    fn ground_all(
+        &mut self,
+        arena: &Arena<Formula>,
+        v: &[FId],
+        env: &mut Vec<(String, EntityId)>,
+        at: Option<Span>,
+    ) -> Option<Vec<NodeId>> {
         v.iter().map(|&c| self.ground(arena, c, env, at)).collect()
     }
 

@@ -47,13 +47,14 @@ impl SyntaxTree {
     pub fn span(&self, id: SId) -> Span {
         self.node(id).span
     }
-    /// The children of a list, comments and error nodes excluded; empty for non-lists.
+    /// The children of a list, comments excluded (error nodes stay, so that arity checks see
+    /// them); empty for non-lists.
     pub fn items(&self, id: SId) -> Vec<SId> {
         match &self.node(id).kind {
             SKind::List { children, .. } => children
                 .iter()
                 .copied()
-                .filter(|c| matches!(self.node(*c).kind, SKind::Atom | SKind::List { .. }))
+                .filter(|c| !matches!(self.node(*c).kind, SKind::Comment))
                 .collect(),
             _ => Vec::new(),
         }
@@ -64,9 +65,17 @@ impl SyntaxTree {
     pub fn is_atom(&self, id: SId) -> bool {
         matches!(self.node(id).kind, SKind::Atom)
     }
+    /// Input skipped after an error that has been reported already.
+    pub fn is_error(&self, id: SId) -> bool {
+        matches!(self.node(id).kind, SKind::Error)
+    }
     /// Top-level items, comments excluded.
     pub fn root_items(&self) -> Vec<SId> {
-        self.roots.iter().copied().filter(|c| matches!(self.node(*c).kind, SKind::Atom | SKind::List { .. })).collect()
+        self.roots
+            .iter()
+            .copied()
+            .filter(|c| matches!(self.node(*c).kind, SKind::Atom | SKind::List { .. }))
+            .collect()
     }
     fn push(&mut self, kind: SKind, span: Span) -> SId {
         self.nodes.push(SNode { kind, span });
@@ -159,18 +168,30 @@ pub fn parse(src: &str, diags: &mut Vec<Diagnostic>) -> SyntaxTree {
         } else if b == b')' {
             match stack.pop() {
                 Some((start, children)) => {
-                    let id = tree.push(SKind::List { children, closed: true }, Span::new(start, i + 1));
+                    let id = tree.push(
+                        SKind::List {
+                            children,
+                            closed: true,
+                        },
+                        Span::new(start, i + 1),
+                    );
                     attach(&mut tree, &mut stack, id);
                 }
                 None => diags.push(
-                    Diagnostic::error("E0101", "unexpected `)`", Span::new(i, i + 1), "nothing is open here")
-                        .with_help("remove this parenthesis, or add the `(` it should close"),
+                    Diagnostic::error(
+                        "E0101",
+                        "unexpected `)`",
+                        Span::new(i, i + 1),
+                        "nothing is open here",
+                    )
+                    .with_help("remove this parenthesis, or add the `(` it should close"),
                 ),
             }
             i += 1;
         } else {
             let start = i;
-            while i < bytes.len() && !is_space(bytes[i]) && !matches!(bytes[i], b'(' | b')' | b';') {
+            while i < bytes.len() && !is_space(bytes[i]) && !matches!(bytes[i], b'(' | b')' | b';')
+            {
                 i += 1;
             }
             let text = &src[start..i];
@@ -191,14 +212,25 @@ pub fn parse(src: &str, diags: &mut Vec<Diagnostic>) -> SyntaxTree {
     let mut first_unclosed = None;
     while let Some((start, children)) = stack.pop() {
         first_unclosed = Some(start);
-        let id = tree.push(SKind::List { children, closed: false }, Span::new(start, src.len()));
+        let id = tree.push(
+            SKind::List {
+                children,
+                closed: false,
+            },
+            Span::new(start, src.len()),
+        );
         attach(&mut tree, &mut stack, id);
     }
     if let Some(start) = first_unclosed {
         diags.push(
-            Diagnostic::error("E0100", "unclosed `(`", Span::new(start, start + 1), "this `(` is never closed")
-                .with_secondary(Span::point(src.len()), "input ends here")
-                .with_help("add the missing `)`"),
+            Diagnostic::error(
+                "E0100",
+                "unclosed `(`",
+                Span::new(start, start + 1),
+                "this `(` is never closed",
+            )
+            .with_secondary(Span::point(src.len()), "input ends here")
+            .with_help("add the missing `)`"),
         );
     }
     tree
