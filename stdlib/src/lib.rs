@@ -19,3 +19,11 @@ pub fn domain_set() -> (DomainSet, Vec<DomainReport>) {
     let reports = DOMAINS.iter().map(|(_, origin, src)| set.add_source(origin, src)).collect();
     (set, reports)
 }
+
+pub mod kernels;
+pub mod state;
+pub mod world;
+
+pub use kernels::{Eval, Primitive, Profile, Truth};
+pub use state::{Frame, Label, Pose, Record, Scene, SceneEntity, SceneKind};
+pub use world::{Layout, WorldState};

@@ -1,0 +1,10 @@
+//! evwm's runtime library: world state (re-exported from the stdlib), log readers and the
+//! reference interpreter that evaluates a compiled spec on states.
+
+pub mod eval;
+pub mod log;
+
+pub use evwm_stdlib::kernels::{Eval, Profile, Truth};
+pub use evwm_stdlib::state;
+pub use evwm_stdlib::world;
+pub use eval::Interpreter;

@@ -1,0 +1,260 @@
+//! Reading episode logs: MCAP (channels `/evwm/scene` and `/evwm/frame`, JSON messages; zstd,
+//! lz4 or uncompressed chunks) and JSON Lines (a scene record, then frame records).
+//!
+//! [`LogReader`] streams records with memory bounded by the largest chunk or line (at most
+//! [`MAX_RECORD`] bytes). A truncated or corrupt file ends the stream with a [`LogError`] that
+//! gives the byte offset where reading failed and how many frames were read before it; nothing
+//! here panics on bad input. [`read_episode`] collects a whole episode and, on failure, keeps the
+//! frames read so far.
+
+use evwm_stdlib::state::{Frame, Record, Scene};
+use std::fmt;
+use std::fs::File;
+use std::io::{self, BufRead, BufReader, Read};
+use std::path::Path;
+use std::cell::Cell;
+use std::rc::Rc;
+
+/// Largest record (an MCAP record or chunk, a JSON line) a reader accepts, in bytes.
+pub const MAX_RECORD: usize = 256 << 20;
+/// The MCAP magic bytes.
+pub const MCAP_MAGIC: &[u8] = b"\x89MCAP0\r\n";
+pub const SCENE_TOPIC: &str = "/evwm/scene";
+pub const FRAME_TOPIC: &str = "/evwm/frame";
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    Mcap,
+    JsonLines,
+}
+
+/// Reading failed at byte `offset` (for MCAP: the bytes consumed when the failure was detected;
+/// for JSON Lines: the start of the bad line), after `frames_read` frames.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct LogError {
+    pub offset: u64,
+    pub frames_read: usize,
+    pub message: String,
+}
+
+impl fmt::Display for LogError {
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        write!(f, "at byte {}: {} ({} frame{} read before)", self.offset, self.message, self.frames_read, if self.frames_read == 1 { "" } else { "s" })
+    }
+}
+
+impl std::error::Error for LogError {}
+
+/// Counts the bytes pulled from a reader into a shared cell (the MCAP reader owns its source).
+struct Counting<R> {
+    inner: R,
+    count: Rc<Cell<u64>>,
+}
+
+impl<R: Read> Read for Counting<R> {
+    fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        let n = self.inner.read(buf)?;
+        self.count.set(self.count.get() + n as u64);
+        Ok(n)
+    }
+}
+
+enum Inner {
+    Mcap { reader: Box<mcap::io::MessageReader<Counting<Box<dyn BufRead>>>>, consumed: Rc<Cell<u64>> },
+    Lines { source: Box<dyn BufRead>, offset: u64, buf: Vec<u8> },
+}
+
+/// A streaming reader of one log's records, in file order.
+pub struct LogReader {
+    inner: Inner,
+    format: Format,
+    frames_read: usize,
+    done: bool,
+}
+
+#[derive(serde::Deserialize)]
+struct Probe<'a> {
+    #[serde(rename = "type", borrow)]
+    kind: Option<std::borrow::Cow<'a, str>>,
+}
+
+impl LogReader {
+    /// Read from any source; the format is detected from the first bytes (MCAP magic or not).
+    pub fn new(source: impl Read + 'static) -> Result<LogReader, LogError> {
+        let mut source: Box<dyn BufRead> = Box::new(BufReader::with_capacity(1 << 16, source));
+        let head = source.fill_buf().map_err(|e| LogError { offset: 0, frames_read: 0, message: format!("cannot read: {e}") })?;
+        let format = if head.starts_with(MCAP_MAGIC) { Format::Mcap } else { Format::JsonLines };
+        Ok(Self::with_format(source, format))
+    }
+
+    /// Open a file (format detected from its first bytes).
+    pub fn open(path: impl AsRef<Path>) -> Result<LogReader, LogError> {
+        let path = path.as_ref();
+        let f = File::open(path).map_err(|e| LogError { offset: 0, frames_read: 0, message: format!("cannot open {}: {e}", path.display()) })?;
+        LogReader::new(f)
+    }
+
+    fn with_format(source: Box<dyn BufRead>, format: Format) -> LogReader {
+        let inner = match format {
+            Format::Mcap => {
+                let opts = mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(MAX_RECORD);
+                let consumed = Rc::new(Cell::new(0));
+                let reader = mcap::io::MessageReader::new_with_options(Counting { inner: source, count: consumed.clone() }, opts);
+                Inner::Mcap { reader: Box::new(reader), consumed }
+            }
+            Format::JsonLines => Inner::Lines { source, offset: 0, buf: Vec::new() },
+        };
+        LogReader { inner, format, frames_read: 0, done: false }
+    }
+
+    pub fn format(&self) -> Format {
+        self.format
+    }
+    pub fn frames_read(&self) -> usize {
+        self.frames_read
+    }
+
+    fn fail(&mut self, offset: u64, message: String) -> Option<Result<Record, LogError>> {
+        self.done = true;
+        Some(Err(LogError { offset, frames_read: self.frames_read, message }))
+    }
+
+    fn decode(kind: &str, data: &[u8]) -> Result<Option<Record>, String> {
+        match kind {
+            "scene" => serde_json::from_slice::<Scene>(data).map(|s| Some(Record::Scene(s))).map_err(|e| format!("bad scene record: {e}")),
+            "frame" => serde_json::from_slice::<Frame>(data).map(|f| Some(Record::Frame(f))).map_err(|e| format!("bad frame record: {e}")),
+            _ => Ok(None),
+        }
+    }
+
+    fn next_mcap(&mut self) -> Option<Result<Record, LogError>> {
+        loop {
+            let Inner::Mcap { reader, consumed } = &mut self.inner else { return None };
+            let msg = reader.next()?;
+            // Bytes consumed so far: a failure lies at or before this offset.
+            let consumed = consumed.get();
+            let msg = match msg {
+                Ok(m) => m,
+                Err(e) => return self.fail(consumed, format!("corrupt or truncated MCAP: {e}")),
+            };
+            let kind = match msg.channel.topic.as_str() {
+                SCENE_TOPIC => "scene",
+                FRAME_TOPIC => "frame",
+                _ => continue,
+            };
+            if msg.channel.message_encoding != "json" {
+                return self.fail(consumed, format!("channel {} has message encoding `{}`; evwm reads `json`", msg.channel.topic, msg.channel.message_encoding));
+            }
+            match Self::decode(kind, &msg.data) {
+                Ok(Some(rec)) => return Some(Ok(rec)),
+                Ok(None) => continue,
+                Err(e) => return self.fail(consumed, format!("message {} on {}: {e}", msg.sequence, msg.channel.topic)),
+            }
+        }
+    }
+
+    fn next_line(&mut self) -> Option<Result<Record, LogError>> {
+        loop {
+            let Inner::Lines { source, offset, buf } = &mut self.inner else { return None };
+            buf.clear();
+            let start = *offset;
+            let n = match source.by_ref().take(MAX_RECORD as u64 + 1).read_until(b'\n', buf) {
+                Ok(n) => n,
+                Err(e) => return self.fail(start, format!("cannot read: {e}")),
+            };
+            if n == 0 {
+                return None;
+            }
+            *offset += n as u64;
+            if buf.len() > MAX_RECORD {
+                return self.fail(start, format!("a line longer than {MAX_RECORD} bytes"));
+            }
+            let line = trim_ascii(buf);
+            if line.is_empty() {
+                continue;
+            }
+            let kind = match serde_json::from_slice::<Probe>(line) {
+                Ok(p) => p.kind.map(|k| k.into_owned()),
+                Err(e) => {
+                    let what = if e.is_eof() { "truncated JSON record" } else { "bad JSON record" };
+                    return self.fail(start, format!("{what}: {e}"));
+                }
+            };
+            let Some(kind) = kind else {
+                return self.fail(start, "a record without a \"type\" field".to_string());
+            };
+            let line = line.to_vec();
+            match Self::decode(&kind, &line) {
+                Ok(Some(rec)) => return Some(Ok(rec)),
+                Ok(None) => continue,
+                Err(e) => return self.fail(start, e),
+            }
+        }
+    }
+}
+
+fn trim_ascii(b: &[u8]) -> &[u8] {
+    let start = b.iter().position(|c| !c.is_ascii_whitespace()).unwrap_or(b.len());
+    let end = b.iter().rposition(|c| !c.is_ascii_whitespace()).map_or(start, |i| i + 1);
+    &b[start..end.max(start)]
+}
+
+impl Iterator for LogReader {
+    type Item = Result<Record, LogError>;
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.done {
+            return None;
+        }
+        let r = match self.format {
+            Format::Mcap => self.next_mcap(),
+            Format::JsonLines => self.next_line(),
+        };
+        match &r {
+            Some(Ok(Record::Frame(_))) => self.frames_read += 1,
+            None => self.done = true,
+            _ => {}
+        }
+        r
+    }
+}
+
+/// A whole episode: its scene (if the log has one) and its frames in order.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Episode {
+    pub scene: Option<Scene>,
+    pub frames: Vec<Frame>,
+}
+
+/// A read that failed part way: the error and everything read before it.
+#[derive(Clone, Debug)]
+pub struct PartialRead {
+    pub error: LogError,
+    pub episode: Episode,
+}
+
+impl fmt::Display for PartialRead {
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        self.error.fmt(f)
+    }
+}
+
+impl std::error::Error for PartialRead {}
+
+/// Collect every record of a reader. A second scene record replaces the first.
+pub fn collect(reader: LogReader) -> Result<Episode, PartialRead> {
+    let mut ep = Episode::default();
+    for rec in reader {
+        match rec {
+            Ok(Record::Scene(s)) => ep.scene = Some(s),
+            Ok(Record::Frame(f)) => ep.frames.push(f),
+            Err(error) => return Err(PartialRead { error, episode: ep }),
+        }
+    }
+    Ok(ep)
+}
+
+/// Read a whole log file (MCAP or JSON Lines).
+pub fn read_episode(path: impl AsRef<Path>) -> Result<Episode, PartialRead> {
+    let reader = LogReader::open(path).map_err(|error| PartialRead { error, episode: Episode::default() })?;
+    collect(reader)
+}

@@ -1,0 +1,123 @@
+//! The `libero` profile against LIBERO's own verdicts.
+//!
+//! For every frame of every episode in `../shared/fixtures/libero-logs/<task>/` (MCAP and JSON
+//! Lines alike), the spec `../shared/corpus/libero/libero_goal/<task>.bddl` is compiled with the
+//! stdlib domains and evaluated; each label must agree: `check_success` with the goal, every
+//! `(pred args...)` key with that atom, and a `null` label (LIBERO raised) with unknown.
+
+use evwm_runtime::eval::Interpreter;
+use evwm_runtime::log::{read_episode, Episode};
+use evwm_runtime::state::Label;
+use evwm_runtime::{Eval, Profile, Truth};
+use std::path::{Path, PathBuf};
+
+fn shared() -> PathBuf {
+    std::env::var_os("EVWM_SHARED")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join("..").join("shared"))
+}
+
+fn expected(label: &Label) -> Option<Truth> {
+    match label {
+        Label::Bool(b) => Some(Truth::from_bool(*b)),
+        Label::Null => Some(Truth::Unknown),
+        Label::Number(_) => None,
+    }
+}
+
+struct Mismatch {
+    where_: String,
+    key: String,
+    expected: Truth,
+    got: Eval,
+}
+
+#[derive(Default)]
+struct Tally {
+    episodes: usize,
+    frames: usize,
+    labels: usize,
+    mismatches: Vec<Mismatch>,
+    errors: Vec<String>,
+}
+
+fn check_episode(interp: &Interpreter, ep: &Episode, name: &str, t: &mut Tally) {
+    t.episodes += 1;
+    for (i, frame) in ep.frames.iter().enumerate() {
+        t.frames += 1;
+        let st = interp.state(frame);
+        for (key, label) in &frame.labels {
+            let Some(want) = expected(label) else { continue };
+            let got = if key == "check_success" {
+                interp.goal(&st, Profile::Libero)
+            } else {
+                match interp.atom_text(&st, Profile::Libero, key) {
+                    Ok(e) => e,
+                    Err(e) => {
+                        t.errors.push(format!("{name} frame {i}: {key}: {e}"));
+                        continue;
+                    }
+                }
+            };
+            t.labels += 1;
+            if got.truth != want {
+                t.mismatches.push(Mismatch { where_: format!("{name} frame {} (t={})", frame.frame.unwrap_or(i as u64), frame.t), key: key.clone(), expected: want, got });
+            }
+        }
+    }
+}
+
+#[test]
+fn libero_profile_matches_every_label() {
+    let logs = shared().join("fixtures").join("libero-logs");
+    let specs = shared().join("corpus").join("libero").join("libero_goal");
+    let (domains, _) = evwm_stdlib::domain_set();
+    let mut tasks: Vec<PathBuf> = std::fs::read_dir(&logs).expect("fixtures/libero-logs exists").map(|e| e.unwrap().path()).filter(|p| p.is_dir()).collect();
+    tasks.sort();
+    assert!(!tasks.is_empty());
+    let mut t = Tally::default();
+    let (mut mcaps, mut jsonls) = (0, 0);
+    for task in &tasks {
+        let task_name = task.file_name().unwrap().to_string_lossy().to_string();
+        let spec_path = specs.join(format!("{task_name}.bddl"));
+        let text = std::fs::read_to_string(&spec_path).unwrap_or_else(|e| panic!("{}: {e}", spec_path.display()));
+        let compiled = evwm_compiler::compile(&text, &domains);
+        let graph = compiled.graph.unwrap_or_else(|| panic!("{task_name} does not compile: {:?}", compiled.diagnostics));
+        let mut files: Vec<PathBuf> = std::fs::read_dir(task).unwrap().map(|e| e.unwrap().path()).collect();
+        files.sort();
+        for f in files {
+            let ext = f.extension().and_then(|e| e.to_str()).unwrap_or("");
+            match ext {
+                "mcap" => mcaps += 1,
+                "jsonl" => jsonls += 1,
+                _ => continue,
+            }
+            let ep = read_episode(&f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+            assert!(ep.scene.is_some(), "{} has no scene", f.display());
+            assert!(!ep.frames.is_empty(), "{} has no frames", f.display());
+            let interp = Interpreter::new(&graph, ep.scene.as_ref());
+            let name = format!("{task_name}/{}", f.file_name().unwrap().to_string_lossy());
+            check_episode(&interp, &ep, &name, &mut t);
+        }
+    }
+    println!(
+        "{} tasks, {} episodes ({} MCAP, {} JSON Lines), {} frames, {} labels checked, {} mismatches, {} unevaluable",
+        tasks.len(),
+        t.episodes,
+        mcaps,
+        jsonls,
+        t.frames,
+        t.labels,
+        t.mismatches.len(),
+        t.errors.len()
+    );
+    for m in t.mismatches.iter().take(20) {
+        println!("MISMATCH {}: {} expected {:?}, got {:?} (margin {})", m.where_, m.key, m.expected, m.got.truth, m.got.margin);
+    }
+    for e in t.errors.iter().take(10) {
+        println!("ERROR {e}");
+    }
+    assert!(mcaps > 0 && jsonls > 0, "both formats must be exercised");
+    assert!(t.errors.is_empty(), "{} labels could not be evaluated", t.errors.len());
+    assert_eq!(t.mismatches.len(), 0, "{} of {} labels disagree with LIBERO", t.mismatches.len(), t.labels);
+}
