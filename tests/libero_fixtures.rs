@@ -41,7 +41,7 @@ struct Tally {
     errors: Vec<String>,
 }
 
-fn check_episode(interp: &Interpreter, ep: &Episode, name: &str, t: &mut Tally) {
+fn check_episode(interp: &Interpreter, ep: &Episode, name: &str, t: &mut Tally, profile: Profile) {
     t.episodes += 1;
     for (i, frame) in ep.frames.iter().enumerate() {
         t.frames += 1;
@@ -49,9 +49,9 @@ fn check_episode(interp: &Interpreter, ep: &Episode, name: &str, t: &mut Tally) 
         for (key, label) in &frame.labels {
             let Some(want) = expected(label) else { continue };
             let got = if key == "check_success" {
-                interp.goal(&st, Profile::Libero)
+                interp.goal(&st, profile)
             } else {
-                match interp.atom_text(&st, Profile::Libero, key) {
+                match interp.atom_text(&st, profile, key) {
                     Ok(e) => e,
                     Err(e) => {
                         t.errors.push(format!("{name} frame {i}: {key}: {e}"));
@@ -67,16 +67,15 @@ fn check_episode(interp: &Interpreter, ep: &Episode, name: &str, t: &mut Tally) 
     }
 }
 
-#[test]
-fn libero_profile_matches_every_label() {
+/// Every fixture episode with its compiled spec.
+fn episodes() -> Vec<(String, evwm_compiler::Graph, Vec<(String, Episode)>)> {
     let logs = shared().join("fixtures").join("libero-logs");
     let specs = shared().join("corpus").join("libero").join("libero_goal");
     let (domains, _) = evwm_stdlib::domain_set();
     let mut tasks: Vec<PathBuf> = std::fs::read_dir(&logs).expect("fixtures/libero-logs exists").map(|e| e.unwrap().path()).filter(|p| p.is_dir()).collect();
     tasks.sort();
     assert!(!tasks.is_empty());
-    let mut t = Tally::default();
-    let (mut mcaps, mut jsonls) = (0, 0);
+    let mut out = Vec::new();
     for task in &tasks {
         let task_name = task.file_name().unwrap().to_string_lossy().to_string();
         let spec_path = specs.join(format!("{task_name}.bddl"));
@@ -85,39 +84,91 @@ fn libero_profile_matches_every_label() {
         let graph = compiled.graph.unwrap_or_else(|| panic!("{task_name} does not compile: {:?}", compiled.diagnostics));
         let mut files: Vec<PathBuf> = std::fs::read_dir(task).unwrap().map(|e| e.unwrap().path()).collect();
         files.sort();
+        let mut eps = Vec::new();
         for f in files {
             let ext = f.extension().and_then(|e| e.to_str()).unwrap_or("");
-            match ext {
-                "mcap" => mcaps += 1,
-                "jsonl" => jsonls += 1,
-                _ => continue,
+            if ext != "mcap" && ext != "jsonl" {
+                continue;
             }
             let ep = read_episode(&f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
             assert!(ep.scene.is_some(), "{} has no scene", f.display());
             assert!(!ep.frames.is_empty(), "{} has no frames", f.display());
-            let interp = Interpreter::new(&graph, ep.scene.as_ref());
-            let name = format!("{task_name}/{}", f.file_name().unwrap().to_string_lossy());
-            check_episode(&interp, &ep, &name, &mut t);
+            eps.push((format!("{task_name}/{}", f.file_name().unwrap().to_string_lossy()), ep));
         }
+        out.push((task_name, graph, eps));
     }
-    println!(
-        "{} tasks, {} episodes ({} MCAP, {} JSON Lines), {} frames, {} labels checked, {} mismatches, {} unevaluable",
-        tasks.len(),
-        t.episodes,
-        mcaps,
-        jsonls,
-        t.frames,
-        t.labels,
-        t.mismatches.len(),
-        t.errors.len()
-    );
+    out
+}
+
+fn report(t: &Tally, what: &str) {
+    println!("{what}: {} episodes, {} frames, {} labels checked, {} mismatches, {} unevaluable", t.episodes, t.frames, t.labels, t.mismatches.len(), t.errors.len());
     for m in t.mismatches.iter().take(20) {
         println!("MISMATCH {}: {} expected {:?}, got {:?} (margin {})", m.where_, m.key, m.expected, m.got.truth, m.got.margin);
     }
     for e in t.errors.iter().take(10) {
         println!("ERROR {e}");
     }
+}
+
+#[test]
+fn libero_profile_matches_every_label() {
+    let all = episodes();
+    let mut t = Tally::default();
+    let (mut mcaps, mut jsonls) = (0, 0);
+    for (_, graph, eps) in &all {
+        for (name, ep) in eps {
+            if name.ends_with(".mcap") {
+                mcaps += 1;
+            } else {
+                jsonls += 1;
+            }
+            let interp = Interpreter::new(graph, ep.scene.as_ref());
+            check_episode(&interp, ep, name, &mut t, Profile::Libero);
+        }
+    }
+    println!("{} tasks, {mcaps} MCAP and {jsonls} JSON Lines episodes", all.len());
+    report(&t, "libero profile, scene from the log");
     assert!(mcaps > 0 && jsonls > 0, "both formats must be exercised");
     assert!(t.errors.is_empty(), "{} labels could not be evaluated", t.errors.len());
     assert_eq!(t.mismatches.len(), 0, "{} of {} labels disagree with LIBERO", t.mismatches.len(), t.labels);
+}
+
+/// Without the log's scene, site sizes come from the spec's `:ranges` and the stdlib defaults,
+/// and joints from the stdlib's joint classes: the verdicts must still be LIBERO's.
+#[test]
+fn libero_profile_matches_without_the_scene() {
+    let mut t = Tally::default();
+    for (_, graph, eps) in &episodes() {
+        let interp = Interpreter::new(graph, None);
+        for (name, ep) in eps {
+            check_episode(&interp, ep, name, &mut t, Profile::Libero);
+        }
+    }
+    report(&t, "libero profile, spec and stdlib defaults only");
+    assert!(t.errors.is_empty());
+    assert_eq!(t.mismatches.len(), 0, "{} of {} labels disagree with LIBERO", t.mismatches.len(), t.labels);
+}
+
+/// `strict` departs from LIBERO only where it repairs it: an object `On` a table zone must touch
+/// the table (LIBERO counts one hovering up to ~0.107 m above it). `In` to an object stays unknown
+/// here as in LIBERO, because the fixture scenes give objects no box. Every difference must be a
+/// retracted table-zone `On` (or the goal that contains one).
+#[test]
+fn strict_differs_only_where_it_repairs() {
+    let mut t = Tally::default();
+    for (_, graph, eps) in &episodes() {
+        for (name, ep) in eps {
+            let interp = Interpreter::new(graph, ep.scene.as_ref());
+            check_episode(&interp, ep, name, &mut t, Profile::Strict);
+        }
+    }
+    report(&t, "strict profile against LIBERO's labels");
+    assert!(!t.mismatches.is_empty(), "the fixtures include objects resting on table zones before contact settles");
+    for m in &t.mismatches {
+        let zone = m.key.starts_with("(on ") && m.key.contains(" main_table_") && !m.key.contains("wooden_cabinet_1 ") && !m.key.contains("flat_stove_1 ") && !m.key.contains("wine_rack_1 ");
+        let goal = m.key == "check_success";
+        assert!(zone || goal, "strict differs outside table zones: {} {} expected {:?} got {:?}", m.where_, m.key, m.expected, m.got.truth);
+        // Repairs only ever retract a hovering `On`, never invent one.
+        assert!(m.expected == Truth::True && m.got.truth == Truth::False, "{} {}", m.where_, m.key);
+    }
 }

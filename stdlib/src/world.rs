@@ -53,6 +53,8 @@ pub enum DomainKind {
 pub struct EntityInfo {
     pub name: String,
     pub role: Role,
+    /// Declared as a fixture (in the scene, else the spec): static, attached to the world.
+    pub fixture: bool,
     pub category: Option<String>,
     /// Sites: the entity the site is attached to (`None` for workspace zones).
     pub parent: Option<Slot>,
@@ -136,7 +138,13 @@ impl Layout {
                 (None, Some(EntityKind::Symbol)) => Role::Symbol,
                 (None, None) => Role::Body,
             };
-            l.push_entity(name.clone(), role, category);
+            let fixture = match (se.map(|s| s.kind), ge.map(|e| e.kind)) {
+                (Some(k), _) => k == SceneKind::Fixture,
+                (None, Some(k)) => k == EntityKind::Fixture,
+                (None, None) => false,
+            };
+            let slot = l.push_entity(name.clone(), role, category);
+            l.entities[slot as usize].fixture = fixture;
         }
 
         // Pass 2: parents, targets, sizes, joints and classes (these refer to other slots).
@@ -152,10 +160,19 @@ impl Layout {
                 Some(None) => None,
                 None => ge.and_then(|e| e.parent).and_then(|p| graph.map(|g| g.entities[p].name.clone())).map(|p| l.intern_entity(&p)),
             };
+            // The entity a site lies on: the spec's `:target`, else its parent, else a table
+            // surface whose name prefixes the site's (`main_table_plate_region`).
             let target = match region {
                 Some(r) => l.by_name.get(&r.target).copied().or(parent),
                 None => parent,
-            };
+            }
+            .or_else(|| {
+                if role != Role::Site {
+                    return None;
+                }
+                let surfaces = l.entities.iter().enumerate().filter(|(_, e)| e.role == Role::Surface);
+                surfaces.filter(|(_, e)| name.starts_with(&format!("{}_", e.name))).max_by_key(|(_, e)| e.name.len()).map(|(j, _)| j as Slot)
+            });
             let parent_category = parent.and_then(|p| l.entities[p as usize].category.clone());
             let local: Option<String> = region.map(|r| r.local_name.clone()).or_else(|| {
                 let p = parent?;
@@ -226,7 +243,7 @@ impl Layout {
     fn push_entity(&mut self, name: String, role: Role, category: Option<String>) -> Slot {
         let slot = self.entities.len() as Slot;
         self.by_name.insert(name.clone(), slot);
-        self.entities.push(EntityInfo { name, role, category, parent: None, target: None, half_extents: None, joints: None, joint_class: None });
+        self.entities.push(EntityInfo { name, role, fixture: false, category, parent: None, target: None, half_extents: None, joints: None, joint_class: None });
         slot
     }
 

@@ -16,8 +16,9 @@
 //! The contact term of a margin is −[`CONTACT_MARGIN`] when a required contact is absent and is
 //! left out when it is present (it never caps a geometric margin). Metres throughout.
 //!
-//! `strict` differs in two places: `On` to a workspace zone (a site with no parent) also needs
-//! contact with the zone's target (the table); `In(a, b)` to a body is contact(a, b) and p_a
+//! `strict` differs in two places: `On(a, zone)` to a workspace zone (a site with no parent)
+//! also needs a in contact with the zone's target (the table) when a is an object (fixtures are
+//! attached to the world and have no contacts to report, so they keep LIBERO's test); `In(a, b)` to a body is contact(a, b) and p_a
 //! strictly inside b's box (half-extents from the scene, in b's frame: lb = p_b − \|R_b·h_b\|,
 //! ub = p_b + \|R_b·h_b\|), unknown when the scene gives b no box.
 
@@ -127,6 +128,9 @@ pub fn on(layout: &Layout, st: &WorldState, profile: Profile, a: Slot, b: Slot) 
             let contact = match (eb.parent, profile) {
                 (Some(p), _) => st.in_contact(a, p),
                 (None, Profile::Libero) => Some(true),
+                // Fixtures are attached to the world: the simulator reports no contacts for
+                // them, and their placement is by construction, so they keep LIBERO's test.
+                (None, Profile::Strict) if layout.entity(a).fixture => Some(true),
                 (None, Profile::Strict) => match eb.target {
                     Some(t) => st.in_contact(a, t),
                     None => None,
