@@ -23,7 +23,12 @@ use std::path::{Path, PathBuf};
 fn shared() -> PathBuf {
     std::env::var_os("EVWM_SHARED")
         .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join("..").join("shared"))
+        .unwrap_or_else(|| {
+            Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("..")
+                .join("..")
+                .join("shared")
+        })
 }
 
 /// xorshift64*: a small seeded generator, so every run draws the same cases.
@@ -104,7 +109,10 @@ impl Reference<'_> {
                 let domains: Vec<Vec<String>> = vars.iter().map(|v| self.instances(v)).collect();
                 let mut combos: Vec<Vec<String>> = vec![vec![]];
                 for d in &domains {
-                    combos = combos.iter().flat_map(|c| d.iter().map(move |e| [c.clone(), vec![e.clone()]].concat())).collect();
+                    combos = combos
+                        .iter()
+                        .flat_map(|c| d.iter().map(move |e| [c.clone(), vec![e.clone()]].concat()))
+                        .collect();
                 }
                 let mut count = 0u64;
                 let mut total = 0u64;
@@ -150,9 +158,12 @@ impl Reference<'_> {
                     None => rows.len().min(cols.len()),
                     Some(k) => *k as usize,
                 };
-                row_hit.iter().filter(|&&h| h).count() >= need && col_hit.iter().filter(|&&h| h).count() >= need
+                row_hit.iter().filter(|&&h| h).count() >= need
+                    && col_hit.iter().filter(|&&h| h).count() >= need
             }
-            FormulaKind::Temporal { .. } | FormulaKind::Error => panic!("not a BEHAVIOR state formula"),
+            FormulaKind::Temporal { .. } | FormulaKind::Error => {
+                panic!("not a BEHAVIOR state formula")
+            }
         }
     }
 }
@@ -169,7 +180,12 @@ fn parse_problem(text: &str) -> Problem {
 fn objects_of(p: &Problem) -> Vec<(String, String)> {
     p.objects
         .iter()
-        .filter_map(|tn| Some((tn.name.text.clone(), tn.ty.as_ref()?.alternatives.first()?.text.clone())))
+        .filter_map(|tn| {
+            Some((
+                tn.name.text.clone(),
+                tn.ty.as_ref()?.alternatives.first()?.text.clone(),
+            ))
+        })
         .collect()
 }
 
@@ -202,7 +218,11 @@ fn check_case(case: &Case, trials: usize, rng: &mut Rng, report: &mut Vec<String
     // No facts: symbolic atoms are unknown, so a goal with atoms cannot be known true.
     let st = interp.state(&Frame::new(0.0));
     let g = interp.goal(&st, Profile::Libero);
-    assert!(atoms.is_empty() || g.truth != Truth::True || !g.margin.is_nan(), "{}: goal known without facts", case.name);
+    assert!(
+        atoms.is_empty() || g.truth != Truth::True || !g.margin.is_nan(),
+        "{}: goal known without facts",
+        case.name
+    );
 
     let mut mismatches = 0;
     for trial in 0..trials {
@@ -214,16 +234,27 @@ fn check_case(case: &Case, trials: usize, rng: &mut Rng, report: &mut Vec<String
         frame.facts = Some(facts);
         let st = interp.state(&frame);
         let got = interp.goal(&st, Profile::Libero);
-        let want = Reference { formulas: &case.problem.formulas, objects: objects.clone(), facts: &set }.eval(goal, &mut Vec::new());
+        let want = Reference {
+            formulas: &case.problem.formulas,
+            objects: objects.clone(),
+            facts: &set,
+        }
+        .eval(goal, &mut Vec::new());
         if got.truth != Truth::from_bool(want) {
             mismatches += 1;
             if report.len() < 10 {
-                report.push(format!("{} trial {trial}: reference {want}, interpreter {:?} (margin {})", case.name, got.truth, got.margin));
+                report.push(format!(
+                    "{} trial {trial}: reference {want}, interpreter {:?} (margin {})",
+                    case.name, got.truth, got.margin
+                ));
             }
         } else if got.margin.is_finite() && got.margin != 0.0 && (got.margin > 0.0) != want {
             mismatches += 1;
             if report.len() < 10 {
-                report.push(format!("{} trial {trial}: verdict {want} but margin {}", case.name, got.margin));
+                report.push(format!(
+                    "{} trial {trial}: verdict {want} but margin {}",
+                    case.name, got.margin
+                ));
             }
         }
     }
@@ -236,14 +267,19 @@ fn domains() -> DomainSet {
 
 fn compile(text: &str, domains: &DomainSet, what: &str) -> Graph {
     let c = evwm_compiler::compile(text, domains);
-    c.graph.unwrap_or_else(|| panic!("{what} does not compile: {:?}", c.diagnostics))
+    c.graph
+        .unwrap_or_else(|| panic!("{what} does not compile: {:?}", c.diagnostics))
 }
 
 #[test]
 fn corpus_activities_match_the_reference() {
     let dir = shared().join("corpus").join("behavior");
     let domains = domains();
-    let mut paths: Vec<PathBuf> = std::fs::read_dir(&dir).expect("corpus/behavior").map(|e| e.unwrap().path().join("problem0.bddl")).filter(|p| p.exists()).collect();
+    let mut paths: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .expect("corpus/behavior")
+        .map(|e| e.unwrap().path().join("problem0.bddl"))
+        .filter(|p| p.exists())
+        .collect();
     paths.sort();
     assert!(paths.len() >= 40, "found {} activities", paths.len());
     let mut rng = Rng::new(0xB3_4A_71_02);
@@ -252,11 +288,29 @@ fn corpus_activities_match_the_reference() {
         let text = std::fs::read_to_string(path).unwrap();
         let graph = compile(&text, &domains, &path.display().to_string());
         let problem = parse_problem(&text);
-        let name = path.parent().unwrap().file_name().unwrap().to_string_lossy().to_string();
-        bad += check_case(&Case { name, graph: &graph, problem: &problem }, 300, &mut rng, &mut report);
+        let name = path
+            .parent()
+            .unwrap()
+            .file_name()
+            .unwrap()
+            .to_string_lossy()
+            .to_string();
+        bad += check_case(
+            &Case {
+                name,
+                graph: &graph,
+                problem: &problem,
+            },
+            300,
+            &mut rng,
+            &mut report,
+        );
         checked += 300;
     }
-    println!("{} activities, {checked} assignments, {bad} mismatches", paths.len());
+    println!(
+        "{} activities, {checked} assignments, {bad} mismatches",
+        paths.len()
+    );
     for r in &report {
         println!("MISMATCH {r}");
     }
@@ -271,7 +325,10 @@ const UNARY: &[&str] = &["cooked", "open", "broken"];
 const BINARY: &[&str] = &["ontop", "inside", "nextto"];
 
 fn constants() -> Vec<String> {
-    CATEGORIES.iter().flat_map(|(c, n)| (1..=*n).map(move |i| format!("{c}_{i}"))).collect()
+    CATEGORIES
+        .iter()
+        .flat_map(|(c, n)| (1..=*n).map(move |i| format!("{c}_{i}")))
+        .collect()
 }
 
 fn term(rng: &mut Rng, scope: &[String]) -> String {
@@ -294,7 +351,12 @@ fn gen(rng: &mut Rng, depth: u32, scope: &mut Vec<String>, fresh: &mut u32) -> S
         return if rng.below(2) == 0 {
             format!("({} {})", UNARY[rng.below(3) as usize], term(rng, scope))
         } else {
-            format!("({} {} {})", BINARY[rng.below(3) as usize], term(rng, scope), term(rng, scope))
+            format!(
+                "({} {} {})",
+                BINARY[rng.below(3) as usize],
+                term(rng, scope),
+                term(rng, scope)
+            )
         };
     }
     let cat = |rng: &mut Rng| CATEGORIES[rng.below(CATEGORIES.len() as u64) as usize].0;
@@ -344,13 +406,20 @@ fn gen(rng: &mut Rng, depth: u32, scope: &mut Vec<String>, fresh: &mut u32) -> S
             scope.push(v1.clone());
             scope.push(v2.clone());
             // The body mentions both pair variables, so rows and columns both matter.
-            let body = format!("(and ({} {v1} {v2}) {})", BINARY[rng.below(3) as usize], gen(rng, depth - 1, scope, fresh));
+            let body = format!(
+                "(and ({} {v1} {v2}) {})",
+                BINARY[rng.below(3) as usize],
+                gen(rng, depth - 1, scope, fresh)
+            );
             scope.pop();
             scope.pop();
             if rng.below(2) == 0 {
                 format!("(forpairs ({v1} - {c1}) ({v2} - {c2}) {body})")
             } else {
-                format!("(fornpairs ({}) ({v1} - {c1}) ({v2} - {c2}) {body})", rng.below(4))
+                format!(
+                    "(fornpairs ({}) ({v1} - {c1}) ({v2} - {c2}) {body})",
+                    rng.below(4)
+                )
             }
         }
     }
@@ -383,13 +452,28 @@ fn random_goals_match_the_reference() {
         let text = synthetic_problem(i, &goal);
         let graph = compile(&text, &domains, &format!("synthetic problem {i}:\n{text}"));
         let problem = parse_problem(&text);
-        bad += check_case(&Case { name: format!("synthetic {i} {goal}"), graph: &graph, problem: &problem }, 60, &mut rng, &mut report);
+        bad += check_case(
+            &Case {
+                name: format!("synthetic {i} {goal}"),
+                graph: &graph,
+                problem: &problem,
+            },
+            60,
+            &mut rng,
+            &mut report,
+        );
     }
-    println!("{cases} random goals ({} forn, {} forpairs, {} fornpairs), {bad} mismatches", kinds[0], kinds[1], kinds[2]);
+    println!(
+        "{cases} random goals ({} forn, {} forpairs, {} fornpairs), {bad} mismatches",
+        kinds[0], kinds[1], kinds[2]
+    );
     for r in &report {
         println!("MISMATCH {r}");
     }
-    assert!(kinds.iter().all(|&k| k > 20), "the generator must exercise every counting quantifier: {kinds:?}");
+    assert!(
+        kinds.iter().all(|&k| k > 20),
+        "the generator must exercise every counting quantifier: {kinds:?}"
+    );
     assert_eq!(bad, 0);
 }
 
@@ -405,9 +489,19 @@ fn forpairs_is_coverage_not_matching() {
     let interp = Interpreter::new(&graph, None);
     // Rows 1 and 2 only reach column 1; row 3 reaches columns 2 and 3. Every row and every
     // column is covered, yet no perfect matching exists (rows 1 and 2 compete for column 1).
-    let facts = [("a.n.01_1", "b.n.01_1"), ("a.n.01_2", "b.n.01_1"), ("a.n.01_3", "b.n.01_2"), ("a.n.01_3", "b.n.01_3")];
+    let facts = [
+        ("a.n.01_1", "b.n.01_1"),
+        ("a.n.01_2", "b.n.01_1"),
+        ("a.n.01_3", "b.n.01_2"),
+        ("a.n.01_3", "b.n.01_3"),
+    ];
     let mut frame = Frame::new(0.0);
-    frame.facts = Some(facts.iter().map(|(a, b)| vec!["ontop".to_string(), a.to_string(), b.to_string()]).collect());
+    frame.facts = Some(
+        facts
+            .iter()
+            .map(|(a, b)| vec!["ontop".to_string(), a.to_string(), b.to_string()])
+            .collect(),
+    );
     let e = interp.goal(&interp.state(&frame), Profile::Libero);
     assert_eq!(e.truth, Truth::True);
     assert!(e.margin > 0.0);
@@ -418,5 +512,8 @@ fn forpairs_is_coverage_not_matching() {
     assert!(e.margin <= 0.0);
     // No facts at all: unknown.
     frame.facts = None;
-    assert_eq!(interp.goal(&interp.state(&frame), Profile::Libero).truth, Truth::Unknown);
+    assert_eq!(
+        interp.goal(&interp.state(&frame), Profile::Libero).truth,
+        Truth::Unknown
+    );
 }

@@ -25,8 +25,14 @@ fn v3(r: f64) -> impl Strategy<Value = Vector3<f64>> {
 
 fn rotation() -> impl Strategy<Value = Matrix3<f64>> {
     (-1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64)
-        .prop_filter("non-zero quaternion", |(w, x, y, z)| w * w + x * x + y * y + z * z > 1e-3)
-        .prop_map(|(w, x, y, z)| UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)).to_rotation_matrix().into_inner())
+        .prop_filter("non-zero quaternion", |(w, x, y, z)| {
+            w * w + x * x + y * y + z * z > 1e-3
+        })
+        .prop_map(|(w, x, y, z)| {
+            UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z))
+                .to_rotation_matrix()
+                .into_inner()
+        })
 }
 
 fn half() -> impl Strategy<Value = Vector3<f64>> {
@@ -140,10 +146,19 @@ fn contact_requirement_is_kleene() {
 #[test]
 fn strict_thresholds_at_zero() {
     // q = 0 is neither closed (cabinet: q > 0) nor off (stove: q < 0).
-    let closed = JointTest { cmp: Cmp::Gt, value: 0.0 };
-    let off = JointTest { cmp: Cmp::Lt, value: 0.0 };
+    let closed = JointTest {
+        cmp: Cmp::Gt,
+        value: 0.0,
+    };
+    let off = JointTest {
+        cmp: Cmp::Lt,
+        value: 0.0,
+    };
     assert_eq!(joint_test(&closed, 0.0).truth, Truth::False);
     assert_eq!(joint_test(&off, 0.0).truth, Truth::False);
-    let on = JointTest { cmp: Cmp::Ge, value: 0.5 };
+    let on = JointTest {
+        cmp: Cmp::Ge,
+        value: 0.5,
+    };
     assert_eq!(joint_test(&on, 0.5).truth, Truth::True);
 }

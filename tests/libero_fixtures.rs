@@ -14,7 +14,12 @@ use std::path::{Path, PathBuf};
 fn shared() -> PathBuf {
     std::env::var_os("EVWM_SHARED")
         .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join("..").join("shared"))
+        .unwrap_or_else(|| {
+            Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("..")
+                .join("..")
+                .join("shared")
+        })
 }
 
 fn expected(label: &Label) -> Option<Truth> {
@@ -47,7 +52,9 @@ fn check_episode(interp: &Interpreter, ep: &Episode, name: &str, t: &mut Tally, 
         t.frames += 1;
         let st = interp.state(frame);
         for (key, label) in &frame.labels {
-            let Some(want) = expected(label) else { continue };
+            let Some(want) = expected(label) else {
+                continue;
+            };
             let got = if key == "check_success" {
                 interp.goal(&st, profile)
             } else {
@@ -61,7 +68,16 @@ fn check_episode(interp: &Interpreter, ep: &Episode, name: &str, t: &mut Tally, 
             };
             t.labels += 1;
             if got.truth != want {
-                t.mismatches.push(Mismatch { where_: format!("{name} frame {} (t={})", frame.frame.unwrap_or(i as u64), frame.t), key: key.clone(), expected: want, got });
+                t.mismatches.push(Mismatch {
+                    where_: format!(
+                        "{name} frame {} (t={})",
+                        frame.frame.unwrap_or(i as u64),
+                        frame.t
+                    ),
+                    key: key.clone(),
+                    expected: want,
+                    got,
+                });
             }
         }
     }
@@ -72,17 +88,27 @@ fn episodes() -> Vec<(String, evwm_compiler::Graph, Vec<(String, Episode)>)> {
     let logs = shared().join("fixtures").join("libero-logs");
     let specs = shared().join("corpus").join("libero").join("libero_goal");
     let (domains, _) = evwm_stdlib::domain_set();
-    let mut tasks: Vec<PathBuf> = std::fs::read_dir(&logs).expect("fixtures/libero-logs exists").map(|e| e.unwrap().path()).filter(|p| p.is_dir()).collect();
+    let mut tasks: Vec<PathBuf> = std::fs::read_dir(&logs)
+        .expect("fixtures/libero-logs exists")
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.is_dir())
+        .collect();
     tasks.sort();
     assert!(!tasks.is_empty());
     let mut out = Vec::new();
     for task in &tasks {
         let task_name = task.file_name().unwrap().to_string_lossy().to_string();
         let spec_path = specs.join(format!("{task_name}.bddl"));
-        let text = std::fs::read_to_string(&spec_path).unwrap_or_else(|e| panic!("{}: {e}", spec_path.display()));
+        let text = std::fs::read_to_string(&spec_path)
+            .unwrap_or_else(|e| panic!("{}: {e}", spec_path.display()));
         let compiled = evwm_compiler::compile(&text, &domains);
-        let graph = compiled.graph.unwrap_or_else(|| panic!("{task_name} does not compile: {:?}", compiled.diagnostics));
-        let mut files: Vec<PathBuf> = std::fs::read_dir(task).unwrap().map(|e| e.unwrap().path()).collect();
+        let graph = compiled
+            .graph
+            .unwrap_or_else(|| panic!("{task_name} does not compile: {:?}", compiled.diagnostics));
+        let mut files: Vec<PathBuf> = std::fs::read_dir(task)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .collect();
         files.sort();
         let mut eps = Vec::new();
         for f in files {
@@ -93,7 +119,10 @@ fn episodes() -> Vec<(String, evwm_compiler::Graph, Vec<(String, Episode)>)> {
             let ep = read_episode(&f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
             assert!(ep.scene.is_some(), "{} has no scene", f.display());
             assert!(!ep.frames.is_empty(), "{} has no frames", f.display());
-            eps.push((format!("{task_name}/{}", f.file_name().unwrap().to_string_lossy()), ep));
+            eps.push((
+                format!("{task_name}/{}", f.file_name().unwrap().to_string_lossy()),
+                ep,
+            ));
         }
         out.push((task_name, graph, eps));
     }
@@ -101,9 +130,19 @@ fn episodes() -> Vec<(String, evwm_compiler::Graph, Vec<(String, Episode)>)> {
 }
 
 fn report(t: &Tally, what: &str) {
-    println!("{what}: {} episodes, {} frames, {} labels checked, {} mismatches, {} unevaluable", t.episodes, t.frames, t.labels, t.mismatches.len(), t.errors.len());
+    println!(
+        "{what}: {} episodes, {} frames, {} labels checked, {} mismatches, {} unevaluable",
+        t.episodes,
+        t.frames,
+        t.labels,
+        t.mismatches.len(),
+        t.errors.len()
+    );
     for m in t.mismatches.iter().take(20) {
-        println!("MISMATCH {}: {} expected {:?}, got {:?} (margin {})", m.where_, m.key, m.expected, m.got.truth, m.got.margin);
+        println!(
+            "MISMATCH {}: {} expected {:?}, got {:?} (margin {})",
+            m.where_, m.key, m.expected, m.got.truth, m.got.margin
+        );
     }
     for e in t.errors.iter().take(10) {
         println!("ERROR {e}");
@@ -126,11 +165,24 @@ fn libero_profile_matches_every_label() {
             check_episode(&interp, ep, name, &mut t, Profile::Libero);
         }
     }
-    println!("{} tasks, {mcaps} MCAP and {jsonls} JSON Lines episodes", all.len());
+    println!(
+        "{} tasks, {mcaps} MCAP and {jsonls} JSON Lines episodes",
+        all.len()
+    );
     report(&t, "libero profile, scene from the log");
     assert!(mcaps > 0 && jsonls > 0, "both formats must be exercised");
-    assert!(t.errors.is_empty(), "{} labels could not be evaluated", t.errors.len());
-    assert_eq!(t.mismatches.len(), 0, "{} of {} labels disagree with LIBERO", t.mismatches.len(), t.labels);
+    assert!(
+        t.errors.is_empty(),
+        "{} labels could not be evaluated",
+        t.errors.len()
+    );
+    assert_eq!(
+        t.mismatches.len(),
+        0,
+        "{} of {} labels disagree with LIBERO",
+        t.mismatches.len(),
+        t.labels
+    );
 }
 
 /// Without the log's scene, site sizes come from the spec's `:ranges` and the stdlib defaults,
@@ -146,7 +198,13 @@ fn libero_profile_matches_without_the_scene() {
     }
     report(&t, "libero profile, spec and stdlib defaults only");
     assert!(t.errors.is_empty());
-    assert_eq!(t.mismatches.len(), 0, "{} of {} labels disagree with LIBERO", t.mismatches.len(), t.labels);
+    assert_eq!(
+        t.mismatches.len(),
+        0,
+        "{} of {} labels disagree with LIBERO",
+        t.mismatches.len(),
+        t.labels
+    );
 }
 
 /// `strict` departs from LIBERO only where it repairs it: an object `On` a table zone must touch
@@ -163,12 +221,31 @@ fn strict_differs_only_where_it_repairs() {
         }
     }
     report(&t, "strict profile against LIBERO's labels");
-    assert!(!t.mismatches.is_empty(), "the fixtures include objects resting on table zones before contact settles");
+    assert!(
+        !t.mismatches.is_empty(),
+        "the fixtures include objects resting on table zones before contact settles"
+    );
     for m in &t.mismatches {
-        let zone = m.key.starts_with("(on ") && m.key.contains(" main_table_") && !m.key.contains("wooden_cabinet_1 ") && !m.key.contains("flat_stove_1 ") && !m.key.contains("wine_rack_1 ");
+        let zone = m.key.starts_with("(on ")
+            && m.key.contains(" main_table_")
+            && !m.key.contains("wooden_cabinet_1 ")
+            && !m.key.contains("flat_stove_1 ")
+            && !m.key.contains("wine_rack_1 ");
         let goal = m.key == "check_success";
-        assert!(zone || goal, "strict differs outside table zones: {} {} expected {:?} got {:?}", m.where_, m.key, m.expected, m.got.truth);
+        assert!(
+            zone || goal,
+            "strict differs outside table zones: {} {} expected {:?} got {:?}",
+            m.where_,
+            m.key,
+            m.expected,
+            m.got.truth
+        );
         // Repairs only ever retract a hovering `On`, never invent one.
-        assert!(m.expected == Truth::True && m.got.truth == Truth::False, "{} {}", m.where_, m.key);
+        assert!(
+            m.expected == Truth::True && m.got.truth == Truth::False,
+            "{} {}",
+            m.where_,
+            m.key
+        );
     }
 }

@@ -9,7 +9,12 @@ use std::path::{Path, PathBuf};
 fn shared() -> PathBuf {
     std::env::var_os("EVWM_SHARED")
         .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join("..").join("shared"))
+        .unwrap_or_else(|| {
+            Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("..")
+                .join("..")
+                .join("shared")
+        })
 }
 
 fn logs() -> Vec<PathBuf> {
@@ -24,7 +29,7 @@ fn logs() -> Vec<PathBuf> {
     out
 }
 
-fn read_bytes(bytes: Vec<u8>) -> Result<Episode, evwm_runtime::log::PartialRead> {
+fn read_bytes(bytes: Vec<u8>) -> Result<Episode, Box<evwm_runtime::log::PartialRead>> {
     let reader = LogReader::new(std::io::Cursor::new(bytes)).expect("a reader");
     collect(reader)
 }
@@ -32,7 +37,10 @@ fn read_bytes(bytes: Vec<u8>) -> Result<Episode, evwm_runtime::log::PartialRead>
 #[test]
 fn mcap_and_jsonl_copies_agree() {
     let mut pairs = 0;
-    for p in logs().iter().filter(|p| p.extension().is_some_and(|e| e == "jsonl")) {
+    for p in logs()
+        .iter()
+        .filter(|p| p.extension().is_some_and(|e| e == "jsonl"))
+    {
         let j = read_episode(p).unwrap();
         let m = read_episode(p.with_extension("mcap")).unwrap();
         assert_eq!(j.scene, m.scene, "{}", p.display());
@@ -47,7 +55,10 @@ fn mcap_and_jsonl_copies_agree() {
 
 #[test]
 fn records_round_trip_through_json() {
-    for p in logs().iter().filter(|p| p.extension().is_some_and(|e| e == "jsonl")) {
+    for p in logs()
+        .iter()
+        .filter(|p| p.extension().is_some_and(|e| e == "jsonl"))
+    {
         let ep = read_episode(p).unwrap();
         let scene = ep.scene.unwrap();
         let text = serde_json::to_string(&scene).unwrap();
@@ -60,8 +71,14 @@ fn records_round_trip_through_json() {
     // Absent contacts and facts stay absent (unknown), empty ones stay empty (none).
     let f: Frame = serde_json::from_str(r#"{"type":"frame","t":0.5}"#).unwrap();
     assert!(f.contacts.is_none() && f.facts.is_none());
-    assert_eq!(serde_json::to_string(&f).unwrap(), r#"{"type":"frame","t":0.5}"#);
-    let f: Frame = serde_json::from_str(r#"{"type":"frame","t":0,"contacts":[],"facts":[],"labels":{"a":null,"b":true,"c":2}}"#).unwrap();
+    assert_eq!(
+        serde_json::to_string(&f).unwrap(),
+        r#"{"type":"frame","t":0.5}"#
+    );
+    let f: Frame = serde_json::from_str(
+        r#"{"type":"frame","t":0,"contacts":[],"facts":[],"labels":{"a":null,"b":true,"c":2}}"#,
+    )
+    .unwrap();
     assert_eq!(f.contacts, Some(vec![]));
     assert_eq!(f.facts, Some(vec![]));
     assert!(serde_json::from_str::<Frame>(r#"{"type":"scene","t":0}"#).is_err());
@@ -69,7 +86,10 @@ fn records_round_trip_through_json() {
 
 #[test]
 fn truncated_mcap_reports_offset_and_partial_frames() {
-    let path = logs().into_iter().find(|p| p.extension().is_some_and(|e| e == "mcap")).unwrap();
+    let path = logs()
+        .into_iter()
+        .find(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .unwrap();
     let bytes = std::fs::read(&path).unwrap();
     let full = read_bytes(bytes.clone()).unwrap();
     let step = (bytes.len() / 211).max(1);
@@ -77,11 +97,23 @@ fn truncated_mcap_reports_offset_and_partial_frames() {
     let mut cut = step.max(8);
     while cut < bytes.len() {
         match read_bytes(bytes[..cut].to_vec()) {
-            Ok(ep) => panic!("a file cut at {cut} of {} bytes read cleanly ({} frames)", bytes.len(), ep.frames.len()),
+            Ok(ep) => panic!(
+                "a file cut at {cut} of {} bytes read cleanly ({} frames)",
+                bytes.len(),
+                ep.frames.len()
+            ),
             Err(e) => {
-                assert!(e.error.offset <= cut as u64, "offset {} past the cut {cut}", e.error.offset);
+                assert!(
+                    e.error.offset <= cut as u64,
+                    "offset {} past the cut {cut}",
+                    e.error.offset
+                );
                 assert_eq!(e.error.frames_read, e.episode.frames.len());
-                assert_eq!(&full.frames[..e.episode.frames.len()], &e.episode.frames[..], "frames before the cut are intact");
+                assert_eq!(
+                    &full.frames[..e.episode.frames.len()],
+                    &e.episode.frames[..],
+                    "frames before the cut are intact"
+                );
                 assert!(!e.error.to_string().is_empty());
             }
         }
@@ -91,7 +123,10 @@ fn truncated_mcap_reports_offset_and_partial_frames() {
 
 #[test]
 fn corrupted_mcap_never_panics() {
-    let path = logs().into_iter().find(|p| p.extension().is_some_and(|e| e == "mcap")).unwrap();
+    let path = logs()
+        .into_iter()
+        .find(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .unwrap();
     let bytes = std::fs::read(&path).unwrap();
     let mut x: u64 = 0x1234_5678_9ABC_DEF1;
     for _ in 0..300 {
@@ -110,11 +145,22 @@ fn corrupted_mcap_never_panics() {
 
 #[test]
 fn truncated_jsonl_reports_the_bad_line() {
-    let path = logs().into_iter().find(|p| p.extension().is_some_and(|e| e == "jsonl")).unwrap();
+    let path = logs()
+        .into_iter()
+        .find(|p| p.extension().is_some_and(|e| e == "jsonl"))
+        .unwrap();
     let bytes = std::fs::read(&path).unwrap();
     let full = read_bytes(bytes.clone()).unwrap();
     // Cut in the middle of the fourth line.
-    let starts: Vec<usize> = std::iter::once(0).chain(bytes.iter().enumerate().filter(|(_, &c)| c == b'\n').map(|(i, _)| i + 1)).collect();
+    let starts: Vec<usize> = std::iter::once(0)
+        .chain(
+            bytes
+                .iter()
+                .enumerate()
+                .filter(|(_, &c)| c == b'\n')
+                .map(|(i, _)| i + 1),
+        )
+        .collect();
     let cut = (starts[3] + starts[4]) / 2;
     let e = read_bytes(bytes[..cut].to_vec()).unwrap_err();
     assert_eq!(e.error.offset, starts[3] as u64);

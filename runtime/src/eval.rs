@@ -41,16 +41,28 @@ pub enum AtomError {
     Syntax(String),
     UnknownPredicate(String),
     UnknownEntity(String),
-    Arity { predicate: String, expected: usize, found: usize },
+    Arity {
+        predicate: String,
+        expected: usize,
+        found: usize,
+    },
 }
 
 impl fmt::Display for AtomError {
     fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
         match self {
-            AtomError::Syntax(s) => write!(f, "`{s}` is not an atom of the form `(predicate arg ...)`"),
+            AtomError::Syntax(s) => {
+                write!(f, "`{s}` is not an atom of the form `(predicate arg ...)`")
+            }
             AtomError::UnknownPredicate(p) => write!(f, "no kernel for predicate `{p}`"),
-            AtomError::UnknownEntity(e) => write!(f, "`{e}` is neither in the spec nor in the scene"),
-            AtomError::Arity { predicate, expected, found } => write!(f, "`{predicate}` takes {expected} arguments, found {found}"),
+            AtomError::UnknownEntity(e) => {
+                write!(f, "`{e}` is neither in the spec nor in the scene")
+            }
+            AtomError::Arity {
+                predicate,
+                expected,
+                found,
+            } => write!(f, "`{predicate}` takes {expected} arguments, found {found}"),
         }
     }
 }
@@ -60,9 +72,14 @@ impl std::error::Error for AtomError {}
 /// Split `(on a b)` into `("on", ["a", "b"])` (lower-casing the predicate).
 pub fn parse_atom_text(text: &str) -> Result<(String, Vec<String>), AtomError> {
     let t = text.trim();
-    let inner = t.strip_prefix('(').and_then(|s| s.strip_suffix(')')).ok_or_else(|| AtomError::Syntax(text.to_string()))?;
+    let inner = t
+        .strip_prefix('(')
+        .and_then(|s| s.strip_suffix(')'))
+        .ok_or_else(|| AtomError::Syntax(text.to_string()))?;
     let mut words = inner.split_whitespace();
-    let pred = words.next().ok_or_else(|| AtomError::Syntax(text.to_string()))?;
+    let pred = words
+        .next()
+        .ok_or_else(|| AtomError::Syntax(text.to_string()))?;
     if pred.contains(['(', ')']) {
         return Err(AtomError::Syntax(text.to_string()));
     }
@@ -92,7 +109,11 @@ impl<'g> Interpreter<'g> {
                 Some((prim, a.args.iter().map(|&e| layout.graph_slot(e)).collect()))
             })
             .collect();
-        Interpreter { graph, layout, atoms }
+        Interpreter {
+            graph,
+            layout,
+            atoms,
+        }
     }
 
     pub fn graph(&self) -> &'g Graph {
@@ -116,23 +137,43 @@ impl<'g> Interpreter<'g> {
 
     /// An arbitrary atom given by predicate and entity names (the spec's or the scene's),
     /// whether or not the spec mentions it.
-    pub fn atom_by_names(&self, st: &WorldState, profile: Profile, predicate: &str, args: &[&str]) -> Result<Eval, AtomError> {
+    pub fn atom_by_names(
+        &self,
+        st: &WorldState,
+        profile: Profile,
+        predicate: &str,
+        args: &[&str],
+    ) -> Result<Eval, AtomError> {
         let pred = predicate.to_lowercase();
-        let prim = Primitive::resolve(&self.layout, &pred).ok_or_else(|| AtomError::UnknownPredicate(pred.clone()))?;
+        let prim = Primitive::resolve(&self.layout, &pred)
+            .ok_or_else(|| AtomError::UnknownPredicate(pred.clone()))?;
         if let Some(n) = prim.arity() {
             if n != args.len() {
-                return Err(AtomError::Arity { predicate: pred, expected: n, found: args.len() });
+                return Err(AtomError::Arity {
+                    predicate: pred,
+                    expected: n,
+                    found: args.len(),
+                });
             }
         }
         let slots = args
             .iter()
-            .map(|a| self.layout.slot(a.trim_start_matches('?')).ok_or_else(|| AtomError::UnknownEntity(a.to_string())))
+            .map(|a| {
+                self.layout
+                    .slot(a.trim_start_matches('?'))
+                    .ok_or_else(|| AtomError::UnknownEntity(a.to_string()))
+            })
             .collect::<Result<Vec<Slot>, _>>()?;
         Ok(eval_atom(&self.layout, st, profile, prim, &slots))
     }
 
     /// An atom written as text, e.g. `(on wine_bottle_1 wine_rack_1_top_region)`.
-    pub fn atom_text(&self, st: &WorldState, profile: Profile, text: &str) -> Result<Eval, AtomError> {
+    pub fn atom_text(
+        &self,
+        st: &WorldState,
+        profile: Profile,
+        text: &str,
+    ) -> Result<Eval, AtomError> {
         let (p, args) = parse_atom_text(text)?;
         let args: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
         self.atom_by_names(st, profile, &p, &args)
@@ -150,7 +191,9 @@ impl<'g> Interpreter<'g> {
             Node::And { args } => args.clone(),
             _ => vec![self.graph.goal],
         };
-        kids.into_iter().map(|k| (k, memo[k.index()].unwrap_or(Eval::UNKNOWN))).collect()
+        kids.into_iter()
+            .map(|k| (k, memo[k.index()].unwrap_or(Eval::UNKNOWN)))
+            .collect()
     }
 
     /// One node.
@@ -179,12 +222,22 @@ impl<'g> Interpreter<'g> {
             }
             let v = |c: NodeId| memo[c.index()].unwrap_or(Eval::UNKNOWN);
             let e = match &nodes[n] {
-                Node::Const { value } => Eval::known(*value, if *value { f64::INFINITY } else { f64::NEG_INFINITY }),
+                Node::Const { value } => Eval::known(
+                    *value,
+                    if *value {
+                        f64::INFINITY
+                    } else {
+                        f64::NEG_INFINITY
+                    },
+                ),
                 Node::Atom { atom } => self.atom(st, profile, *atom),
                 Node::Not { arg } => not(v(*arg)),
                 Node::And { args } => and(args.iter().map(|&c| v(c))),
                 Node::Or { args } => or(args.iter().map(|&c| v(c))),
-                Node::Imply { antecedent, consequent } => or([not(v(*antecedent)), v(*consequent)]),
+                Node::Imply {
+                    antecedent,
+                    consequent,
+                } => or([not(v(*antecedent)), v(*consequent)]),
                 Node::Quant { kind, body, .. } => {
                     let vals = body.iter().map(|&c| v(c));
                     match kind {
@@ -193,7 +246,13 @@ impl<'g> Interpreter<'g> {
                         QuantKind::ForN(k) => exactly(*k, &vals.collect::<Vec<_>>()),
                     }
                 }
-                Node::Pairs { n: k, rows, cols, cells, .. } => {
+                Node::Pairs {
+                    n: k,
+                    rows,
+                    cols,
+                    cells,
+                    ..
+                } => {
                     let grid: Vec<Option<Eval>> = cells.iter().map(|c| c.map(v)).collect();
                     let need = match k {
                         None => rows.len().min(cols.len()) as u64,
@@ -212,17 +271,23 @@ impl<'g> Interpreter<'g> {
 
 /// Kleene not; margin negated.
 pub fn not(e: Eval) -> Eval {
-    Eval::new(e.truth.not(), -e.margin)
+    Eval::new(!e.truth, -e.margin)
 }
 
 /// Kleene and; margin min (NaN skipped); empty: true, +∞.
 pub fn and(it: impl IntoIterator<Item = Eval>) -> Eval {
-    it.into_iter().fold(Eval::new(Truth::True, f64::INFINITY), |acc, e| Eval::new(acc.truth.and(e.truth), acc.margin.min(e.margin)))
+    it.into_iter()
+        .fold(Eval::new(Truth::True, f64::INFINITY), |acc, e| {
+            Eval::new(acc.truth.and(e.truth), acc.margin.min(e.margin))
+        })
 }
 
 /// Kleene or; margin max (NaN skipped); empty: false, −∞.
 pub fn or(it: impl IntoIterator<Item = Eval>) -> Eval {
-    it.into_iter().fold(Eval::new(Truth::False, f64::NEG_INFINITY), |acc, e| Eval::new(acc.truth.or(e.truth), acc.margin.max(e.margin)))
+    it.into_iter()
+        .fold(Eval::new(Truth::False, f64::NEG_INFINITY), |acc, e| {
+            Eval::new(acc.truth.or(e.truth), acc.margin.max(e.margin))
+        })
 }
 
 /// The i-th largest (1-based) of the non-NaN margins; +∞ for i = 0, −∞ past the end.
@@ -276,14 +341,27 @@ pub fn exactly(n: u64, vals: &[Eval]) -> Eval {
 /// diagonal, count as false): at least `need` rows with a true cell and at least `need` columns
 /// with a true cell. Not a one-to-one matching.
 pub fn coverage(need: u64, rows: usize, cols: usize, grid: &[Option<Eval>]) -> Eval {
-    let cell = |r: usize, c: usize| grid.get(r * cols + c).copied().flatten().unwrap_or(Eval::new(Truth::False, f64::NEG_INFINITY));
-    let row_vals: Vec<Eval> = (0..rows).map(|r| or((0..cols).map(|c| cell(r, c)))).collect();
-    let col_vals: Vec<Eval> = (0..cols).map(|c| or((0..rows).map(|r| cell(r, c)))).collect();
+    let cell = |r: usize, c: usize| {
+        grid.get(r * cols + c)
+            .copied()
+            .flatten()
+            .unwrap_or(Eval::new(Truth::False, f64::NEG_INFINITY))
+    };
+    let row_vals: Vec<Eval> = (0..rows)
+        .map(|r| or((0..cols).map(|c| cell(r, c))))
+        .collect();
+    let col_vals: Vec<Eval> = (0..cols)
+        .map(|c| or((0..rows).map(|r| cell(r, c))))
+        .collect();
     let side = |vals: &[Eval]| {
         let t = vals.iter().filter(|e| e.truth == Truth::True).count() as u64;
         let u = vals.iter().filter(|e| e.truth == Truth::Unknown).count() as u64;
         let m = sorted_margins(vals.iter().map(|e| e.margin));
-        let margin = if need as usize > vals.len() { f64::NEG_INFINITY } else { kth_largest(&m, need as usize) };
+        let margin = if need as usize > vals.len() {
+            f64::NEG_INFINITY
+        } else {
+            kth_largest(&m, need as usize)
+        };
         Eval::new(at_least(need, t, u), margin)
     };
     and([side(&row_vals), side(&col_vals)])

@@ -4,7 +4,7 @@
 pub mod eval;
 pub mod log;
 
+pub use eval::Interpreter;
 pub use evwm_stdlib::kernels::{Eval, Profile, Truth};
 pub use evwm_stdlib::state;
 pub use evwm_stdlib::world;
-pub use eval::Interpreter;

@@ -100,7 +100,11 @@ pub struct SceneEntity {
     pub category: Option<String>,
     /// Sites: `Some(Some(p))` attached to `p`, `Some(None)` a workspace zone (`"parent": null`),
     /// `None` when the field is absent (the spec decides).
-    #[serde(default, deserialize_with = "double_option", skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        deserialize_with = "double_option",
+        skip_serializing_if = "Option::is_none"
+    )]
     pub parent: Option<Option<String>>,
     /// Sites: box half-sizes in the site frame (metres).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -112,11 +116,19 @@ pub struct SceneEntity {
 
 impl SceneEntity {
     pub fn new(kind: SceneKind) -> Self {
-        SceneEntity { kind, category: None, parent: None, half_extents: None, joints: None }
+        SceneEntity {
+            kind,
+            category: None,
+            parent: None,
+            half_extents: None,
+            joints: None,
+        }
     }
 }
 
-fn double_option<'de, D: Deserializer<'de>, T: Deserialize<'de>>(d: D) -> Result<Option<Option<T>>, D::Error> {
+fn double_option<'de, D: Deserializer<'de>, T: Deserialize<'de>>(
+    d: D,
+) -> Result<Option<Option<T>>, D::Error> {
     Option::<T>::deserialize(d).map(Some)
 }
 
@@ -133,7 +145,11 @@ pub struct Pose {
 
 impl Pose {
     pub fn at(pos: [f64; 3]) -> Self {
-        Pose { pos, quat_wxyz: None, rot: None }
+        Pose {
+            pos,
+            quat_wxyz: None,
+            rot: None,
+        }
     }
     pub fn position(&self) -> Vector3<f64> {
         Vector3::from(self.pos)
@@ -151,7 +167,11 @@ impl Pose {
         if !(n.is_finite() && n > 0.0) {
             return None;
         }
-        Some(UnitQuaternion::from_quaternion(q).to_rotation_matrix().into_inner())
+        Some(
+            UnitQuaternion::from_quaternion(q)
+                .to_rotation_matrix()
+                .into_inner(),
+        )
     }
 }
 
@@ -235,7 +255,10 @@ pub struct Frame {
 
 impl Frame {
     pub fn new(t: f64) -> Self {
-        Frame { t, ..Frame::default() }
+        Frame {
+            t,
+            ..Frame::default()
+        }
     }
 }
 
@@ -252,11 +275,29 @@ mod tests {
 
     #[test]
     fn rotation_from_quaternion_and_matrix() {
-        let p = Pose { pos: [0.0; 3], quat_wxyz: Some([0.0, 0.0, 0.0, 1.0]), rot: None };
+        let p = Pose {
+            pos: [0.0; 3],
+            quat_wxyz: Some([0.0, 0.0, 0.0, 1.0]),
+            rot: None,
+        };
         let r = p.rotation().unwrap();
-        assert!((r[(0, 0)] + 1.0).abs() < 1e-12 && (r[(1, 1)] + 1.0).abs() < 1e-12 && (r[(2, 2)] - 1.0).abs() < 1e-12);
-        let m = Pose { pos: [0.0; 3], quat_wxyz: None, rot: Some([1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0]) };
+        assert!(
+            (r[(0, 0)] + 1.0).abs() < 1e-12
+                && (r[(1, 1)] + 1.0).abs() < 1e-12
+                && (r[(2, 2)] - 1.0).abs() < 1e-12
+        );
+        let m = Pose {
+            pos: [0.0; 3],
+            quat_wxyz: None,
+            rot: Some([1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0]),
+        };
         assert_eq!(m.rotation().unwrap()[(0, 1)], 2.0);
-        assert!(Pose { pos: [0.0; 3], quat_wxyz: Some([0.0; 4]), rot: None }.rotation().is_none());
+        assert!(Pose {
+            pos: [0.0; 3],
+            quat_wxyz: Some([0.0; 4]),
+            rot: None
+        }
+        .rotation()
+        .is_none());
     }
 }

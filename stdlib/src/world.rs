@@ -112,15 +112,20 @@ impl Layout {
         }
         if let Some(s) = scene {
             for n in s.entities.keys() {
-                if graph.map_or(true, |g| g.entity_by_name(n).is_none()) {
+                let in_graph = matches!(graph, Some(g) if g.entity_by_name(n).is_some());
+                if !in_graph {
                     names.push(n.clone());
                 }
             }
         }
         for (i, name) in names.iter().enumerate() {
-            let ge = graph.and_then(|g| g.entities.values().get(i)).filter(|e| &e.name == name);
+            let ge = graph
+                .and_then(|g| g.entities.values().get(i))
+                .filter(|e| &e.name == name);
             let se = scene_entity(name);
-            let category = se.and_then(|s| s.category.clone()).or_else(|| ge.and_then(|e| e.category.clone()));
+            let category = se
+                .and_then(|s| s.category.clone())
+                .or_else(|| ge.and_then(|e| e.category.clone()));
             let surface = is_surface_name(name)
                 || category.as_deref().is_some_and(is_surface_name)
                 || ge.is_some_and(|e| e.has_type("table"));
@@ -148,9 +153,11 @@ impl Layout {
         }
 
         // Pass 2: parents, targets, sizes, joints and classes (these refer to other slots).
-        for i in 0..names.len() {
-            let name = names[i].clone();
-            let ge = graph.and_then(|g| g.entities.values().get(i)).filter(|e| e.name == name);
+        for (i, name) in names.iter().enumerate() {
+            let name = name.clone();
+            let ge = graph
+                .and_then(|g| g.entities.values().get(i))
+                .filter(|e| e.name == name);
             let se = scene_entity(&name);
             let role = l.entities[i].role;
             let region = ge.and_then(|e| e.region.as_ref());
@@ -158,7 +165,10 @@ impl Layout {
             let parent: Option<Slot> = match se.and_then(|s| s.parent.as_ref()) {
                 Some(Some(p)) => Some(l.intern_entity(p)),
                 Some(None) => None,
-                None => ge.and_then(|e| e.parent).and_then(|p| graph.map(|g| g.entities[p].name.clone())).map(|p| l.intern_entity(&p)),
+                None => ge
+                    .and_then(|e| e.parent)
+                    .and_then(|p| graph.map(|g| g.entities[p].name.clone()))
+                    .map(|p| l.intern_entity(&p)),
             };
             // The entity a site lies on: the spec's `:target`, else its parent, else a table
             // surface whose name prefixes the site's (`main_table_plate_region`).
@@ -170,58 +180,86 @@ impl Layout {
                 if role != Role::Site {
                     return None;
                 }
-                let surfaces = l.entities.iter().enumerate().filter(|(_, e)| e.role == Role::Surface);
-                surfaces.filter(|(_, e)| name.starts_with(&format!("{}_", e.name))).max_by_key(|(_, e)| e.name.len()).map(|(j, _)| j as Slot)
+                let surfaces = l
+                    .entities
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, e)| e.role == Role::Surface);
+                surfaces
+                    .filter(|(_, e)| name.starts_with(&format!("{}_", e.name)))
+                    .max_by_key(|(_, e)| e.name.len())
+                    .map(|(j, _)| j as Slot)
             });
             let parent_category = parent.and_then(|p| l.entities[p as usize].category.clone());
             let local: Option<String> = region.map(|r| r.local_name.clone()).or_else(|| {
                 let p = parent?;
-                name.strip_prefix(&format!("{}_", l.entities[p as usize].name)).map(str::to_string)
+                name.strip_prefix(&format!("{}_", l.entities[p as usize].name))
+                    .map(str::to_string)
             });
             let site_default = match (&parent_category, &local) {
                 (Some(c), Some(r)) => table::site_default(c, r),
                 _ => None,
             };
 
-            let half_extents = se.and_then(|s| s.half_extents).map(Vector3::from).or_else(|| {
-                if role != Role::Site {
-                    return None;
-                }
-                if let Some(rg) = region.and_then(|r| r.ranges.first()) {
-                    let [xmin, ymin, xmax, ymax] = *rg;
-                    return Some(Vector3::new((xmax - xmin) / 2.0, (ymax - ymin) / 2.0, table::ZONE_HALF_HEIGHT));
-                }
-                site_default.map(|d| Vector3::from(d.half_extents))
-            });
+            let half_extents = se
+                .and_then(|s| s.half_extents)
+                .map(Vector3::from)
+                .or_else(|| {
+                    if role != Role::Site {
+                        return None;
+                    }
+                    if let Some(rg) = region.and_then(|r| r.ranges.first()) {
+                        let [xmin, ymin, xmax, ymax] = *rg;
+                        return Some(Vector3::new(
+                            (xmax - xmin) / 2.0,
+                            (ymax - ymin) / 2.0,
+                            table::ZONE_HALF_HEIGHT,
+                        ));
+                    }
+                    site_default.map(|d| Vector3::from(d.half_extents))
+                });
 
             let own_class = || {
                 let cat = l.entities[i].category.as_deref()?;
-                table::joint_class(cat).or_else(|| ge.and_then(|e| e.types.iter().find_map(|t| table::joint_class(t))))
+                table::joint_class(cat)
+                    .or_else(|| ge.and_then(|e| e.types.iter().find_map(|t| table::joint_class(t))))
             };
             let joint_class = match role {
-                Role::Site => parent_category.as_deref().and_then(table::joint_class).or_else(|| {
-                    let p = parent?;
-                    graph?.entity_by_name(&l.entities[p as usize].name).and_then(|pe| graph.map(|g| &g.entities[pe])).and_then(|pe| pe.types.iter().find_map(|t| table::joint_class(t)))
-                }),
+                Role::Site => parent_category
+                    .as_deref()
+                    .and_then(table::joint_class)
+                    .or_else(|| {
+                        let p = parent?;
+                        graph?
+                            .entity_by_name(&l.entities[p as usize].name)
+                            .and_then(|pe| graph.map(|g| &g.entities[pe]))
+                            .and_then(|pe| pe.types.iter().find_map(|t| table::joint_class(t)))
+                    }),
                 Role::Body => own_class(),
                 _ => None,
             };
 
-            let joint_names: Option<Vec<String>> = se.and_then(|s| s.joints.clone()).or_else(|| match role {
-                Role::Site => {
-                    let d = site_default?;
-                    let p = &l.entities[parent? as usize].name;
-                    Some(d.joints.iter().map(|s| format!("{p}_{s}")).collect())
-                }
-                Role::Body => {
-                    let c = joint_class?;
-                    if c.default_joints.is_empty() {
-                        return None;
+            let joint_names: Option<Vec<String>> =
+                se.and_then(|s| s.joints.clone()).or_else(|| match role {
+                    Role::Site => {
+                        let d = site_default?;
+                        let p = &l.entities[parent? as usize].name;
+                        Some(d.joints.iter().map(|s| format!("{p}_{s}")).collect())
                     }
-                    Some(c.default_joints.iter().map(|s| format!("{name}_{s}")).collect())
-                }
-                _ => None,
-            });
+                    Role::Body => {
+                        let c = joint_class?;
+                        if c.default_joints.is_empty() {
+                            return None;
+                        }
+                        Some(
+                            c.default_joints
+                                .iter()
+                                .map(|s| format!("{name}_{s}"))
+                                .collect(),
+                        )
+                    }
+                    _ => None,
+                });
             let joints = joint_names.map(|v| v.iter().map(|j| l.intern_joint(j)).collect());
 
             let e = &mut l.entities[i];
@@ -243,7 +281,17 @@ impl Layout {
     fn push_entity(&mut self, name: String, role: Role, category: Option<String>) -> Slot {
         let slot = self.entities.len() as Slot;
         self.by_name.insert(name.clone(), slot);
-        self.entities.push(EntityInfo { name, role, fixture: false, category, parent: None, target: None, half_extents: None, joints: None, joint_class: None });
+        self.entities.push(EntityInfo {
+            name,
+            role,
+            fixture: false,
+            category,
+            parent: None,
+            target: None,
+            half_extents: None,
+            joints: None,
+            joint_class: None,
+        });
         slot
     }
 
@@ -251,7 +299,11 @@ impl Layout {
         match self.by_name.get(name) {
             Some(&s) => s,
             None => {
-                let role = if is_surface_name(name) { Role::Surface } else { Role::Body };
+                let role = if is_surface_name(name) {
+                    Role::Surface
+                } else {
+                    Role::Body
+                };
                 self.push_entity(name.to_string(), role, None)
             }
         }
@@ -338,9 +390,16 @@ impl Layout {
         if let Some(facts) = &frame.facts {
             let mut set = FactSet::default();
             for f in facts {
-                let Some((p, args)) = f.split_first() else { continue };
-                let Some(p) = self.predicate_slot(p) else { continue };
-                let args: Option<Vec<Slot>> = args.iter().map(|a| self.slot(a.trim_start_matches('?'))).collect();
+                let Some((p, args)) = f.split_first() else {
+                    continue;
+                };
+                let Some(p) = self.predicate_slot(p) else {
+                    continue;
+                };
+                let args: Option<Vec<Slot>> = args
+                    .iter()
+                    .map(|a| self.slot(a.trim_start_matches('?')))
+                    .collect();
                 if let Some(args) = args {
                     set.insert(p, &args);
                 }
@@ -360,7 +419,10 @@ pub struct ContactSet {
 
 impl ContactSet {
     pub fn new(n: usize) -> Self {
-        ContactSet { n, bits: vec![0; (n * n).div_ceil(64)] }
+        ContactSet {
+            n,
+            bits: vec![0; (n * n).div_ceil(64)],
+        }
     }
     fn bit(&self, a: Slot, b: Slot) -> Option<usize> {
         let (a, b) = (a as usize, b as usize);
@@ -375,7 +437,8 @@ impl ContactSet {
         }
     }
     pub fn contains(&self, a: Slot, b: Slot) -> bool {
-        self.bit(a, b).is_some_and(|i| self.bits[i / 64] >> (i % 64) & 1 == 1)
+        self.bit(a, b)
+            .is_some_and(|i| self.bits[i / 64] >> (i % 64) & 1 == 1)
     }
 }
 
@@ -449,7 +512,9 @@ impl WorldState {
     /// Record a contact; the first call makes contacts known (empty) for this state.
     pub fn set_contact(&mut self, a: Slot, b: Slot) {
         let n = self.pos.len();
-        self.contacts.get_or_insert_with(|| ContactSet::new(n)).insert(a, b);
+        self.contacts
+            .get_or_insert_with(|| ContactSet::new(n))
+            .insert(a, b);
     }
     pub fn position(&self, s: Slot) -> Option<Vector3<f64>> {
         self.pos.get(s as usize).copied().flatten()

@@ -8,11 +8,11 @@
 //! frames read so far.
 
 use evwm_stdlib::state::{Frame, Record, Scene};
+use std::cell::Cell;
 use std::fmt;
 use std::fs::File;
 use std::io::{self, BufRead, BufReader, Read};
 use std::path::Path;
-use std::cell::Cell;
 use std::rc::Rc;
 
 /// Largest record (an MCAP record or chunk, a JSON line) a reader accepts, in bytes.
@@ -39,7 +39,14 @@ pub struct LogError {
 
 impl fmt::Display for LogError {
     fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
-        write!(f, "at byte {}: {} ({} frame{} read before)", self.offset, self.message, self.frames_read, if self.frames_read == 1 { "" } else { "s" })
+        write!(
+            f,
+            "at byte {}: {} ({} frame{} read before)",
+            self.offset,
+            self.message,
+            self.frames_read,
+            if self.frames_read == 1 { "" } else { "s" }
+        )
     }
 }
 
@@ -60,8 +67,15 @@ impl<R: Read> Read for Counting<R> {
 }
 
 enum Inner {
-    Mcap { reader: Box<mcap::io::MessageReader<Counting<Box<dyn BufRead>>>>, consumed: Rc<Cell<u64>> },
-    Lines { source: Box<dyn BufRead>, offset: u64, buf: Vec<u8> },
+    Mcap {
+        reader: Box<mcap::io::MessageReader<Counting<Box<dyn BufRead>>>>,
+        consumed: Rc<Cell<u64>>,
+    },
+    Lines {
+        source: Box<dyn BufRead>,
+        offset: u64,
+        buf: Vec<u8>,
+    },
 }
 
 /// A streaming reader of one log's records, in file order.
@@ -82,29 +96,60 @@ impl LogReader {
     /// Read from any source; the format is detected from the first bytes (MCAP magic or not).
     pub fn new(source: impl Read + 'static) -> Result<LogReader, LogError> {
         let mut source: Box<dyn BufRead> = Box::new(BufReader::with_capacity(1 << 16, source));
-        let head = source.fill_buf().map_err(|e| LogError { offset: 0, frames_read: 0, message: format!("cannot read: {e}") })?;
-        let format = if head.starts_with(MCAP_MAGIC) { Format::Mcap } else { Format::JsonLines };
+        let head = source.fill_buf().map_err(|e| LogError {
+            offset: 0,
+            frames_read: 0,
+            message: format!("cannot read: {e}"),
+        })?;
+        let format = if head.starts_with(MCAP_MAGIC) {
+            Format::Mcap
+        } else {
+            Format::JsonLines
+        };
         Ok(Self::with_format(source, format))
     }
 
     /// Open a file (format detected from its first bytes).
     pub fn open(path: impl AsRef<Path>) -> Result<LogReader, LogError> {
         let path = path.as_ref();
-        let f = File::open(path).map_err(|e| LogError { offset: 0, frames_read: 0, message: format!("cannot open {}: {e}", path.display()) })?;
+        let f = File::open(path).map_err(|e| LogError {
+            offset: 0,
+            frames_read: 0,
+            message: format!("cannot open {}: {e}", path.display()),
+        })?;
         LogReader::new(f)
     }
 
     fn with_format(source: Box<dyn BufRead>, format: Format) -> LogReader {
         let inner = match format {
             Format::Mcap => {
-                let opts = mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(MAX_RECORD);
+                let opts = mcap::sans_io::LinearReaderOptions::default()
+                    .with_record_length_limit(MAX_RECORD);
                 let consumed = Rc::new(Cell::new(0));
-                let reader = mcap::io::MessageReader::new_with_options(Counting { inner: source, count: consumed.clone() }, opts);
-                Inner::Mcap { reader: Box::new(reader), consumed }
+                let reader = mcap::io::MessageReader::new_with_options(
+                    Counting {
+                        inner: source,
+                        count: consumed.clone(),
+                    },
+                    opts,
+                );
+                Inner::Mcap {
+                    reader: Box::new(reader),
+                    consumed,
+                }
             }
-            Format::JsonLines => Inner::Lines { source, offset: 0, buf: Vec::new() },
+            Format::JsonLines => Inner::Lines {
+                source,
+                offset: 0,
+                buf: Vec::new(),
+            },
         };
-        LogReader { inner, format, frames_read: 0, done: false }
+        LogReader {
+            inner,
+            format,
+            frames_read: 0,
+            done: false,
+        }
     }
 
     pub fn format(&self) -> Format {
@@ -116,20 +161,30 @@ impl LogReader {
 
     fn fail(&mut self, offset: u64, message: String) -> Option<Result<Record, LogError>> {
         self.done = true;
-        Some(Err(LogError { offset, frames_read: self.frames_read, message }))
+        Some(Err(LogError {
+            offset,
+            frames_read: self.frames_read,
+            message,
+        }))
     }
 
     fn decode(kind: &str, data: &[u8]) -> Result<Option<Record>, String> {
         match kind {
-            "scene" => serde_json::from_slice::<Scene>(data).map(|s| Some(Record::Scene(s))).map_err(|e| format!("bad scene record: {e}")),
-            "frame" => serde_json::from_slice::<Frame>(data).map(|f| Some(Record::Frame(f))).map_err(|e| format!("bad frame record: {e}")),
+            "scene" => serde_json::from_slice::<Scene>(data)
+                .map(|s| Some(Record::Scene(s)))
+                .map_err(|e| format!("bad scene record: {e}")),
+            "frame" => serde_json::from_slice::<Frame>(data)
+                .map(|f| Some(Record::Frame(f)))
+                .map_err(|e| format!("bad frame record: {e}")),
             _ => Ok(None),
         }
     }
 
     fn next_mcap(&mut self) -> Option<Result<Record, LogError>> {
         loop {
-            let Inner::Mcap { reader, consumed } = &mut self.inner else { return None };
+            let Inner::Mcap { reader, consumed } = &mut self.inner else {
+                return None;
+            };
             let msg = reader.next()?;
             // Bytes consumed so far: a failure lies at or before this offset.
             let consumed = consumed.get();
@@ -143,22 +198,44 @@ impl LogReader {
                 _ => continue,
             };
             if msg.channel.message_encoding != "json" {
-                return self.fail(consumed, format!("channel {} has message encoding `{}`; evwm reads `json`", msg.channel.topic, msg.channel.message_encoding));
+                return self.fail(
+                    consumed,
+                    format!(
+                        "channel {} has message encoding `{}`; evwm reads `json`",
+                        msg.channel.topic, msg.channel.message_encoding
+                    ),
+                );
             }
             match Self::decode(kind, &msg.data) {
                 Ok(Some(rec)) => return Some(Ok(rec)),
                 Ok(None) => continue,
-                Err(e) => return self.fail(consumed, format!("message {} on {}: {e}", msg.sequence, msg.channel.topic)),
+                Err(e) => {
+                    return self.fail(
+                        consumed,
+                        format!("message {} on {}: {e}", msg.sequence, msg.channel.topic),
+                    )
+                }
             }
         }
     }
 
     fn next_line(&mut self) -> Option<Result<Record, LogError>> {
         loop {
-            let Inner::Lines { source, offset, buf } = &mut self.inner else { return None };
+            let Inner::Lines {
+                source,
+                offset,
+                buf,
+            } = &mut self.inner
+            else {
+                return None;
+            };
             buf.clear();
             let start = *offset;
-            let n = match source.by_ref().take(MAX_RECORD as u64 + 1).read_until(b'\n', buf) {
+            let n = match source
+                .by_ref()
+                .take(MAX_RECORD as u64 + 1)
+                .read_until(b'\n', buf)
+            {
                 Ok(n) => n,
                 Err(e) => return self.fail(start, format!("cannot read: {e}")),
             };
@@ -176,7 +253,11 @@ impl LogReader {
             let kind = match serde_json::from_slice::<Probe>(line) {
                 Ok(p) => p.kind.map(|k| k.into_owned()),
                 Err(e) => {
-                    let what = if e.is_eof() { "truncated JSON record" } else { "bad JSON record" };
+                    let what = if e.is_eof() {
+                        "truncated JSON record"
+                    } else {
+                        "bad JSON record"
+                    };
                     return self.fail(start, format!("{what}: {e}"));
                 }
             };
@@ -194,8 +275,14 @@ impl LogReader {
 }
 
 fn trim_ascii(b: &[u8]) -> &[u8] {
-    let start = b.iter().position(|c| !c.is_ascii_whitespace()).unwrap_or(b.len());
-    let end = b.iter().rposition(|c| !c.is_ascii_whitespace()).map_or(start, |i| i + 1);
+    let start = b
+        .iter()
+        .position(|c| !c.is_ascii_whitespace())
+        .unwrap_or(b.len());
+    let end = b
+        .iter()
+        .rposition(|c| !c.is_ascii_whitespace())
+        .map_or(start, |i| i + 1);
     &b[start..end.max(start)]
 }
 
@@ -241,20 +328,25 @@ impl fmt::Display for PartialRead {
 impl std::error::Error for PartialRead {}
 
 /// Collect every record of a reader. A second scene record replaces the first.
-pub fn collect(reader: LogReader) -> Result<Episode, PartialRead> {
+pub fn collect(reader: LogReader) -> Result<Episode, Box<PartialRead>> {
     let mut ep = Episode::default();
     for rec in reader {
         match rec {
             Ok(Record::Scene(s)) => ep.scene = Some(s),
             Ok(Record::Frame(f)) => ep.frames.push(f),
-            Err(error) => return Err(PartialRead { error, episode: ep }),
+            Err(error) => return Err(Box::new(PartialRead { error, episode: ep })),
         }
     }
     Ok(ep)
 }
 
 /// Read a whole log file (MCAP or JSON Lines).
-pub fn read_episode(path: impl AsRef<Path>) -> Result<Episode, PartialRead> {
-    let reader = LogReader::open(path).map_err(|error| PartialRead { error, episode: Episode::default() })?;
+pub fn read_episode(path: impl AsRef<Path>) -> Result<Episode, Box<PartialRead>> {
+    let reader = LogReader::open(path).map_err(|error| {
+        Box::new(PartialRead {
+            error,
+            episode: Episode::default(),
+        })
+    })?;
     collect(reader)
 }

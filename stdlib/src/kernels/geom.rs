@@ -22,7 +22,9 @@
 //! strictly inside b's box (half-extents from the scene, in b's frame: lb = p_b − \|R_b·h_b\|,
 //! ub = p_b + \|R_b·h_b\|), unknown when the scene gives b no box.
 
-use super::table::{CONTACT_MARGIN, IN_SITE_Z_SLACK, ON_SITE_ABOVE, ON_SITE_BELOW, ON_XY_TOLERANCE, UP_HEIGHT};
+use super::table::{
+    CONTACT_MARGIN, IN_SITE_Z_SLACK, ON_SITE_ABOVE, ON_SITE_BELOW, ON_XY_TOLERANCE, UP_HEIGHT,
+};
 use super::{Eval, Profile, Truth};
 use crate::world::{Layout, Role, Slot, WorldState};
 use nalgebra::{Matrix3, Vector3};
@@ -65,7 +67,10 @@ pub fn on_site(pa: &V3, ps: &V3, rs: &M3, h: &V3, contact: Option<bool>) -> Eval
     let lo = h.z - ON_SITE_BELOW;
     let hi = h.z + ON_SITE_ABOVE;
     let geo = lo < d.z && d.z < hi && d.x.abs() < h.x && d.y.abs() < h.y;
-    let margin = (d.z - lo).min(hi - d.z).min(h.x - d.x.abs()).min(h.y - d.y.abs());
+    let margin = (d.z - lo)
+        .min(hi - d.z)
+        .min(h.x - d.x.abs())
+        .min(h.y - d.y.abs());
     with_contact(geo, margin, contact)
 }
 
@@ -116,7 +121,9 @@ pub fn on(layout: &Layout, st: &WorldState, profile: Profile, a: Slot, b: Slot) 
     if layout.entity(a).role != Role::Body {
         return Eval::UNKNOWN;
     }
-    let Some(pa) = st.position(a) else { return Eval::UNKNOWN };
+    let Some(pa) = st.position(a) else {
+        return Eval::UNKNOWN;
+    };
     let eb = layout.entity(b);
     match eb.role {
         Role::Body => match st.position(b) {
@@ -124,7 +131,10 @@ pub fn on(layout: &Layout, st: &WorldState, profile: Profile, a: Slot, b: Slot) 
             None => Eval::UNKNOWN,
         },
         Role::Site => {
-            let (Some(ps), Some(rs), Some(h)) = (st.position(b), st.rotation(b), eb.half_extents) else { return Eval::UNKNOWN };
+            let (Some(ps), Some(rs), Some(h)) = (st.position(b), st.rotation(b), eb.half_extents)
+            else {
+                return Eval::UNKNOWN;
+            };
             let contact = match (eb.parent, profile) {
                 (Some(p), _) => st.in_contact(a, p),
                 (None, Profile::Libero) => Some(true),
@@ -147,7 +157,9 @@ pub fn inside(layout: &Layout, st: &WorldState, profile: Profile, a: Slot, b: Sl
     if layout.entity(a).role != Role::Body {
         return Eval::UNKNOWN;
     }
-    let Some(pa) = st.position(a) else { return Eval::UNKNOWN };
+    let Some(pa) = st.position(a) else {
+        return Eval::UNKNOWN;
+    };
     let eb = layout.entity(b);
     match eb.role {
         Role::Site => match (st.position(b), st.rotation(b), eb.half_extents) {

@@ -37,7 +37,11 @@ pub fn test(t: &JointTest, q: f64) -> Eval {
 /// Kleene any (`all = false`) or all (`all = true`) of one test over joint positions.
 pub fn quantify(t: &JointTest, qs: impl IntoIterator<Item = Option<f64>>, all: bool) -> Eval {
     let mut truth = if all { Truth::True } else { Truth::False };
-    let mut margin = if all { f64::INFINITY } else { f64::NEG_INFINITY };
+    let mut margin = if all {
+        f64::INFINITY
+    } else {
+        f64::NEG_INFINITY
+    };
     let mut any_joint = false;
     for q in qs {
         any_joint = true;
@@ -66,7 +70,9 @@ pub fn quantify(t: &JointTest, qs: impl IntoIterator<Item = Option<f64>>, all: b
 /// `Open`/`Close`/`TurnOn`/`TurnOff` of entity `x`.
 pub fn articulated(layout: &Layout, st: &WorldState, x: Slot, which: State) -> Eval {
     let e = layout.entity(x);
-    let (Some(class), Some(joints)) = (e.joint_class, e.joints.as_ref()) else { return Eval::UNKNOWN };
+    let (Some(class), Some(joints)) = (e.joint_class, e.joints.as_ref()) else {
+        return Eval::UNKNOWN;
+    };
     let (t, all) = match which {
         State::Open => (class.open, false),
         State::Close => (class.close, true),

@@ -37,13 +37,6 @@ impl Truth {
             Truth::False
         }
     }
-    pub fn not(self) -> Truth {
-        match self {
-            Truth::False => Truth::True,
-            Truth::Unknown => Truth::Unknown,
-            Truth::True => Truth::False,
-        }
-    }
     pub fn and(self, o: Truth) -> Truth {
         self.min(o)
     }
@@ -56,6 +49,18 @@ impl Truth {
             Truth::False => Some(false),
             Truth::Unknown => None,
             Truth::True => Some(true),
+        }
+    }
+}
+
+/// Kleene not.
+impl std::ops::Not for Truth {
+    type Output = Truth;
+    fn not(self) -> Truth {
+        match self {
+            Truth::False => Truth::True,
+            Truth::Unknown => Truth::Unknown,
+            Truth::True => Truth::False,
         }
     }
 }
@@ -77,15 +82,24 @@ pub struct Eval {
 }
 
 impl Eval {
-    pub const UNKNOWN: Eval = Eval { truth: Truth::Unknown, margin: f64::NAN };
+    pub const UNKNOWN: Eval = Eval {
+        truth: Truth::Unknown,
+        margin: f64::NAN,
+    };
     pub fn new(truth: Truth, margin: f64) -> Eval {
         Eval { truth, margin }
     }
     pub fn known(b: bool, margin: f64) -> Eval {
-        Eval { truth: Truth::from_bool(b), margin }
+        Eval {
+            truth: Truth::from_bool(b),
+            margin,
+        }
     }
     pub fn unknown(margin: f64) -> Eval {
-        Eval { truth: Truth::Unknown, margin }
+        Eval {
+            truth: Truth::Unknown,
+            margin,
+        }
     }
 }
 
@@ -176,7 +190,13 @@ impl Primitive {
 }
 
 /// Evaluate one atom. `args` must have the primitive's arity (a wrong arity is unknown).
-pub fn eval_atom(layout: &Layout, st: &WorldState, profile: Profile, prim: Primitive, args: &[Slot]) -> Eval {
+pub fn eval_atom(
+    layout: &Layout,
+    st: &WorldState,
+    profile: Profile,
+    prim: Primitive,
+    args: &[Slot],
+) -> Eval {
     use Primitive::*;
     match (prim, args) {
         (On, &[a, b]) => geom::on(layout, st, profile, a, b),
@@ -213,7 +233,10 @@ mod tests {
     use crate::state::{Frame, Pose, Scene, SceneEntity, SceneKind};
 
     fn ent(kind: SceneKind, category: Option<&str>) -> SceneEntity {
-        SceneEntity { category: category.map(str::to_string), ..SceneEntity::new(kind) }
+        SceneEntity {
+            category: category.map(str::to_string),
+            ..SceneEntity::new(kind)
+        }
     }
 
     /// A scene without a spec: a table with a zone, two objects, a cabinet with a drawer site.
@@ -221,22 +244,71 @@ mod tests {
         let mut s = Scene::new();
         let e = &mut s.entities;
         e.insert("main_table".into(), ent(SceneKind::Fixture, Some("table")));
-        e.insert("bowl_1".into(), ent(SceneKind::Object, Some("akita_black_bowl")));
-        e.insert("plate_1".into(), SceneEntity { half_extents: Some([0.05, 0.05, 0.01]), ..ent(SceneKind::Object, Some("plate")) });
-        e.insert("main_table_zone".into(), SceneEntity { parent: Some(None), half_extents: Some([0.1, 0.1, 0.007]), ..ent(SceneKind::Site, None) });
-        e.insert("cab_1".into(), SceneEntity { joints: Some(vec!["cab_1_a".into(), "cab_1_b".into()]), ..ent(SceneKind::Fixture, Some("wooden_cabinet")) });
-        e.insert("cab_1_top_region".into(), SceneEntity { parent: Some(Some("cab_1".into())), half_extents: Some([0.1, 0.1, 0.1]), joints: Some(vec!["cab_1_a".into()]), ..ent(SceneKind::Site, None) });
+        e.insert(
+            "bowl_1".into(),
+            ent(SceneKind::Object, Some("akita_black_bowl")),
+        );
+        e.insert(
+            "plate_1".into(),
+            SceneEntity {
+                half_extents: Some([0.05, 0.05, 0.01]),
+                ..ent(SceneKind::Object, Some("plate"))
+            },
+        );
+        e.insert(
+            "main_table_zone".into(),
+            SceneEntity {
+                parent: Some(None),
+                half_extents: Some([0.1, 0.1, 0.007]),
+                ..ent(SceneKind::Site, None)
+            },
+        );
+        e.insert(
+            "cab_1".into(),
+            SceneEntity {
+                joints: Some(vec!["cab_1_a".into(), "cab_1_b".into()]),
+                ..ent(SceneKind::Fixture, Some("wooden_cabinet"))
+            },
+        );
+        e.insert(
+            "cab_1_top_region".into(),
+            SceneEntity {
+                parent: Some(Some("cab_1".into())),
+                half_extents: Some([0.1, 0.1, 0.1]),
+                joints: Some(vec!["cab_1_a".into()]),
+                ..ent(SceneKind::Site, None)
+            },
+        );
         Layout::new(None, Some(&s))
     }
 
     fn frame(bowl_z: f64, contacts: Option<Vec<[&str; 2]>>, joints: [f64; 2]) -> Frame {
         let mut f = Frame::new(0.0);
-        f.poses.insert("bowl_1".into(), Pose::at([0.0, 0.0, bowl_z]));
-        f.poses.insert("plate_1".into(), Pose { pos: [0.0, 0.0, 0.9], quat_wxyz: Some([1.0, 0.0, 0.0, 0.0]), rot: None });
-        f.poses.insert("main_table_zone".into(), Pose { pos: [0.0, 0.0, 0.9], quat_wxyz: None, rot: Some([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]) });
+        f.poses
+            .insert("bowl_1".into(), Pose::at([0.0, 0.0, bowl_z]));
+        f.poses.insert(
+            "plate_1".into(),
+            Pose {
+                pos: [0.0, 0.0, 0.9],
+                quat_wxyz: Some([1.0, 0.0, 0.0, 0.0]),
+                rot: None,
+            },
+        );
+        f.poses.insert(
+            "main_table_zone".into(),
+            Pose {
+                pos: [0.0, 0.0, 0.9],
+                quat_wxyz: None,
+                rot: Some([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]),
+            },
+        );
         f.joints.insert("cab_1_a".into(), joints[0]);
         f.joints.insert("cab_1_b".into(), joints[1]);
-        f.contacts = contacts.map(|v| v.into_iter().map(|[a, b]| [a.to_string(), b.to_string()]).collect());
+        f.contacts = contacts.map(|v| {
+            v.into_iter()
+                .map(|[a, b]| [a.to_string(), b.to_string()])
+                .collect()
+        });
         f
     }
 
@@ -249,72 +321,186 @@ mod tests {
     #[test]
     fn hovering_over_a_zone_is_on_for_libero_only() {
         let l = layout();
-        assert_eq!(l.entity(l.slot("main_table_zone").unwrap()).target, l.slot("main_table"));
+        assert_eq!(
+            l.entity(l.slot("main_table_zone").unwrap()).target,
+            l.slot("main_table")
+        );
         // 5 cm above the zone, touching nothing.
         let st = l.state(&frame(0.95, Some(vec![]), [0.0, 0.0]));
-        assert_eq!(atom(&l, &st, Profile::Libero, "on", &["bowl_1", "main_table_zone"]), Truth::True);
-        assert_eq!(atom(&l, &st, Profile::Strict, "on", &["bowl_1", "main_table_zone"]), Truth::False);
-        let st = l.state(&frame(0.95, Some(vec![["main_table", "bowl_1"]]), [0.0, 0.0]));
-        assert_eq!(atom(&l, &st, Profile::Strict, "on", &["bowl_1", "main_table_zone"]), Truth::True);
+        assert_eq!(
+            atom(
+                &l,
+                &st,
+                Profile::Libero,
+                "on",
+                &["bowl_1", "main_table_zone"]
+            ),
+            Truth::True
+        );
+        assert_eq!(
+            atom(
+                &l,
+                &st,
+                Profile::Strict,
+                "on",
+                &["bowl_1", "main_table_zone"]
+            ),
+            Truth::False
+        );
+        let st = l.state(&frame(
+            0.95,
+            Some(vec![["main_table", "bowl_1"]]),
+            [0.0, 0.0],
+        ));
+        assert_eq!(
+            atom(
+                &l,
+                &st,
+                Profile::Strict,
+                "on",
+                &["bowl_1", "main_table_zone"]
+            ),
+            Truth::True
+        );
         // Contacts not recorded: strict cannot tell.
         let st = l.state(&frame(0.95, None, [0.0, 0.0]));
-        assert_eq!(atom(&l, &st, Profile::Strict, "on", &["bowl_1", "main_table_zone"]), Truth::Unknown);
-        assert_eq!(atom(&l, &st, Profile::Libero, "on", &["bowl_1", "main_table_zone"]), Truth::True);
+        assert_eq!(
+            atom(
+                &l,
+                &st,
+                Profile::Strict,
+                "on",
+                &["bowl_1", "main_table_zone"]
+            ),
+            Truth::Unknown
+        );
+        assert_eq!(
+            atom(
+                &l,
+                &st,
+                Profile::Libero,
+                "on",
+                &["bowl_1", "main_table_zone"]
+            ),
+            Truth::True
+        );
     }
 
     #[test]
     fn in_an_object() {
         let l = layout();
         let st = l.state(&frame(0.905, Some(vec![]), [0.0, 0.0]));
-        assert_eq!(atom(&l, &st, Profile::Libero, "in", &["bowl_1", "plate_1"]), Truth::False);
-        assert_eq!(atom(&l, &st, Profile::Strict, "in", &["bowl_1", "plate_1"]), Truth::False);
+        assert_eq!(
+            atom(&l, &st, Profile::Libero, "in", &["bowl_1", "plate_1"]),
+            Truth::False
+        );
+        assert_eq!(
+            atom(&l, &st, Profile::Strict, "in", &["bowl_1", "plate_1"]),
+            Truth::False
+        );
         let st = l.state(&frame(0.905, Some(vec![["bowl_1", "plate_1"]]), [0.0, 0.0]));
         // LIBERO raises here; strict tests containment in the plate's box.
-        assert_eq!(atom(&l, &st, Profile::Libero, "in", &["bowl_1", "plate_1"]), Truth::Unknown);
-        assert_eq!(atom(&l, &st, Profile::Strict, "in", &["bowl_1", "plate_1"]), Truth::True);
+        assert_eq!(
+            atom(&l, &st, Profile::Libero, "in", &["bowl_1", "plate_1"]),
+            Truth::Unknown
+        );
+        assert_eq!(
+            atom(&l, &st, Profile::Strict, "in", &["bowl_1", "plate_1"]),
+            Truth::True
+        );
         let st = l.state(&frame(0.95, Some(vec![["bowl_1", "plate_1"]]), [0.0, 0.0]));
-        assert_eq!(atom(&l, &st, Profile::Strict, "in", &["bowl_1", "plate_1"]), Truth::False);
+        assert_eq!(
+            atom(&l, &st, Profile::Strict, "in", &["bowl_1", "plate_1"]),
+            Truth::False
+        );
         // On to an object needs contact; unknown when contacts were not recorded.
         let st = l.state(&frame(0.95, None, [0.0, 0.0]));
-        assert_eq!(atom(&l, &st, Profile::Libero, "on", &["bowl_1", "plate_1"]), Truth::Unknown);
-        assert_eq!(atom(&l, &st, Profile::Libero, "on", &["plate_1", "bowl_1"]), Truth::False);
+        assert_eq!(
+            atom(&l, &st, Profile::Libero, "on", &["bowl_1", "plate_1"]),
+            Truth::Unknown
+        );
+        assert_eq!(
+            atom(&l, &st, Profile::Libero, "on", &["plate_1", "bowl_1"]),
+            Truth::False
+        );
     }
 
     #[test]
     fn joints_any_and_all() {
         let l = layout();
-        let t = |q: [f64; 2], pred: &str, x: &str| atom(&l, &l.state(&frame(0.9, None, q)), Profile::Libero, pred, &[x]);
+        let t = |q: [f64; 2], pred: &str, x: &str| {
+            atom(
+                &l,
+                &l.state(&frame(0.9, None, q)),
+                Profile::Libero,
+                pred,
+                &[x],
+            )
+        };
         assert_eq!(t([-0.15, 0.0], "open", "cab_1"), Truth::True);
         assert_eq!(t([-0.15, 0.0], "close", "cab_1"), Truth::False);
-        assert_eq!(t([0.0, 0.0], "close", "cab_1"), Truth::False, "q = 0 is not closed");
+        assert_eq!(
+            t([0.0, 0.0], "close", "cab_1"),
+            Truth::False,
+            "q = 0 is not closed"
+        );
         assert_eq!(t([0.001, 0.002], "close", "cab_1"), Truth::True);
-        assert_eq!(t([0.001, -0.15], "open", "cab_1_top_region"), Truth::False, "the site has only joint a");
+        assert_eq!(
+            t([0.001, -0.15], "open", "cab_1_top_region"),
+            Truth::False,
+            "the site has only joint a"
+        );
         assert_eq!(t([-0.15, 0.0], "open", "cab_1_top_region"), Truth::True);
         // A joint without a recorded position: Kleene.
         let mut f = frame(0.9, None, [-0.15, 0.0]);
         f.joints.remove("cab_1_b");
         let st = l.state(&f);
-        assert_eq!(atom(&l, &st, Profile::Libero, "open", &["cab_1"]), Truth::True);
-        assert_eq!(atom(&l, &st, Profile::Libero, "close", &["cab_1"]), Truth::False);
+        assert_eq!(
+            atom(&l, &st, Profile::Libero, "open", &["cab_1"]),
+            Truth::True
+        );
+        assert_eq!(
+            atom(&l, &st, Profile::Libero, "close", &["cab_1"]),
+            Truth::False
+        );
         f.joints.insert("cab_1_a".into(), 0.003);
-        assert_eq!(atom(&l, &l.state(&f), Profile::Libero, "close", &["cab_1"]), Truth::Unknown);
+        assert_eq!(
+            atom(&l, &l.state(&f), Profile::Libero, "close", &["cab_1"]),
+            Truth::Unknown
+        );
         // Not articulated: unknown.
-        assert_eq!(atom(&l, &st, Profile::Libero, "open", &["plate_1"]), Truth::Unknown);
+        assert_eq!(
+            atom(&l, &st, Profile::Libero, "open", &["plate_1"]),
+            Truth::Unknown
+        );
     }
 
     #[test]
     fn a_planner_state_without_json() {
         let l = layout();
-        let (bowl, zone) = (l.slot("bowl_1").unwrap(), l.slot("main_table_zone").unwrap());
+        let (bowl, zone) = (
+            l.slot("bowl_1").unwrap(),
+            l.slot("main_table_zone").unwrap(),
+        );
         let mut st = WorldState::new(&l);
-        assert_eq!(eval_atom(&l, &st, Profile::Libero, Primitive::On, &[bowl, zone]).truth, Truth::Unknown);
+        assert_eq!(
+            eval_atom(&l, &st, Profile::Libero, Primitive::On, &[bowl, zone]).truth,
+            Truth::Unknown
+        );
         st.set_pose(bowl, nalgebra::Vector3::new(0.01, 0.0, 0.91), None);
-        st.set_pose(zone, nalgebra::Vector3::new(0.0, 0.0, 0.9), Some(nalgebra::Matrix3::identity()));
+        st.set_pose(
+            zone,
+            nalgebra::Vector3::new(0.0, 0.0, 0.9),
+            Some(nalgebra::Matrix3::identity()),
+        );
         let e = eval_atom(&l, &st, Profile::Libero, Primitive::On, &[bowl, zone]);
         assert_eq!(e.truth, Truth::True);
         // d = (0.01, 0, 0.01): the tightest bound is d_z − (h_z − 0.005) = 0.01 − 0.002.
         assert!((e.margin - 0.008).abs() < 1e-12, "margin {}", e.margin);
         st.set_contact(bowl, l.slot("main_table").unwrap());
-        assert_eq!(eval_atom(&l, &st, Profile::Strict, Primitive::On, &[bowl, zone]).truth, Truth::True);
+        assert_eq!(
+            eval_atom(&l, &st, Profile::Strict, Primitive::On, &[bowl, zone]).truth,
+            Truth::True
+        );
     }
 }

@@ -20,7 +20,16 @@ pub const CONTACT_MARGIN: f64 = 0.01;
 
 /// Table surfaces: declared in specs, but not entities with poses at evaluation time. Any entity
 /// whose category is `table` or one of these, or whose name is one of these, is a surface.
-pub const TABLE_SURFACES: &[&str] = &["table", "main_table", "kitchen_table", "living_room_table", "study_table", "coffee_table", "floor", "countertop"];
+pub const TABLE_SURFACES: &[&str] = &[
+    "table",
+    "main_table",
+    "kitchen_table",
+    "living_room_table",
+    "study_table",
+    "coffee_table",
+    "floor",
+    "countertop",
+];
 
 /// How a joint position is compared with a class threshold.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -41,13 +50,22 @@ pub struct JointTest {
 }
 
 const fn lt(value: f64) -> Option<JointTest> {
-    Some(JointTest { cmp: Cmp::Lt, value })
+    Some(JointTest {
+        cmp: Cmp::Lt,
+        value,
+    })
 }
 const fn gt(value: f64) -> Option<JointTest> {
-    Some(JointTest { cmp: Cmp::Gt, value })
+    Some(JointTest {
+        cmp: Cmp::Gt,
+        value,
+    })
 }
 const fn ge(value: f64) -> Option<JointTest> {
-    Some(JointTest { cmp: Cmp::Ge, value })
+    Some(JointTest {
+        cmp: Cmp::Ge,
+        value,
+    })
 }
 
 /// An articulated class: its tests (None where the class has no such state) and the default
@@ -66,12 +84,54 @@ pub struct JointClass {
 /// LIBERO's class thresholds (strict where LIBERO is strict: q = 0 is neither closed nor off for
 /// the cabinets and the stove).
 pub const JOINT_CLASSES: &[JointClass] = &[
-    JointClass { category: "wooden_cabinet", open: lt(-0.14), close: gt(0.0), turn_on: None, turn_off: None, default_joints: &["top_level", "middle_level", "bottom_level"] },
-    JointClass { category: "white_cabinet", open: lt(-0.14), close: gt(0.0), turn_on: None, turn_off: None, default_joints: &[] },
-    JointClass { category: "microwave", open: lt(-1.3), close: gt(-0.005), turn_on: None, turn_off: None, default_joints: &[] },
-    JointClass { category: "short_cabinet", open: gt(0.10), close: lt(0.0), turn_on: None, turn_off: None, default_joints: &[] },
-    JointClass { category: "short_fridge", open: gt(2.0), close: lt(0.0), turn_on: None, turn_off: None, default_joints: &[] },
-    JointClass { category: "flat_stove", open: None, close: None, turn_on: ge(0.5), turn_off: lt(0.0), default_joints: &["button"] },
+    JointClass {
+        category: "wooden_cabinet",
+        open: lt(-0.14),
+        close: gt(0.0),
+        turn_on: None,
+        turn_off: None,
+        default_joints: &["top_level", "middle_level", "bottom_level"],
+    },
+    JointClass {
+        category: "white_cabinet",
+        open: lt(-0.14),
+        close: gt(0.0),
+        turn_on: None,
+        turn_off: None,
+        default_joints: &[],
+    },
+    JointClass {
+        category: "microwave",
+        open: lt(-1.3),
+        close: gt(-0.005),
+        turn_on: None,
+        turn_off: None,
+        default_joints: &[],
+    },
+    JointClass {
+        category: "short_cabinet",
+        open: gt(0.10),
+        close: lt(0.0),
+        turn_on: None,
+        turn_off: None,
+        default_joints: &[],
+    },
+    JointClass {
+        category: "short_fridge",
+        open: gt(2.0),
+        close: lt(0.0),
+        turn_on: None,
+        turn_off: None,
+        default_joints: &[],
+    },
+    JointClass {
+        category: "flat_stove",
+        open: None,
+        close: None,
+        turn_on: ge(0.5),
+        turn_off: lt(0.0),
+        default_joints: &["button"],
+    },
 ];
 
 pub fn joint_class(category: &str) -> Option<&'static JointClass> {
@@ -90,14 +150,46 @@ pub struct SiteDefault {
 }
 
 pub const SITE_DEFAULTS: &[SiteDefault] = &[
-    SiteDefault { target_category: "wooden_cabinet", region: "top_region", half_extents: [0.02993, 0.07561, 0.10224], joints: &["top_level"] },
-    SiteDefault { target_category: "wooden_cabinet", region: "middle_region", half_extents: [0.02993, 0.07561, 0.10224], joints: &["middle_level"] },
-    SiteDefault { target_category: "wooden_cabinet", region: "bottom_region", half_extents: [0.02993, 0.07561, 0.10224], joints: &["bottom_level"] },
-    SiteDefault { target_category: "wooden_cabinet", region: "top_side", half_extents: [0.12534, 0.09438, 0.00147], joints: &[] },
-    SiteDefault { target_category: "flat_stove", region: "cook_region", half_extents: [0.075, 0.075, 0.0025], joints: &[] },
-    SiteDefault { target_category: "wine_rack", region: "top_region", half_extents: [0.10087, 0.022, 0.00251], joints: &[] },
+    SiteDefault {
+        target_category: "wooden_cabinet",
+        region: "top_region",
+        half_extents: [0.02993, 0.07561, 0.10224],
+        joints: &["top_level"],
+    },
+    SiteDefault {
+        target_category: "wooden_cabinet",
+        region: "middle_region",
+        half_extents: [0.02993, 0.07561, 0.10224],
+        joints: &["middle_level"],
+    },
+    SiteDefault {
+        target_category: "wooden_cabinet",
+        region: "bottom_region",
+        half_extents: [0.02993, 0.07561, 0.10224],
+        joints: &["bottom_level"],
+    },
+    SiteDefault {
+        target_category: "wooden_cabinet",
+        region: "top_side",
+        half_extents: [0.12534, 0.09438, 0.00147],
+        joints: &[],
+    },
+    SiteDefault {
+        target_category: "flat_stove",
+        region: "cook_region",
+        half_extents: [0.075, 0.075, 0.0025],
+        joints: &[],
+    },
+    SiteDefault {
+        target_category: "wine_rack",
+        region: "top_region",
+        half_extents: [0.10087, 0.022, 0.00251],
+        joints: &[],
+    },
 ];
 
 pub fn site_default(target_category: &str, region: &str) -> Option<&'static SiteDefault> {
-    SITE_DEFAULTS.iter().find(|s| s.target_category == target_category && s.region == region)
+    SITE_DEFAULTS
+        .iter()
+        .find(|s| s.target_category == target_category && s.region == region)
 }
