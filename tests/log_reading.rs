@@ -174,3 +174,50 @@ fn truncated_jsonl_reports_the_bad_line() {
     // Empty input is an empty episode.
     assert_eq!(read_bytes(Vec::new()).unwrap(), Episode::default());
 }
+
+/// Other tools write lz4 or uncompressed chunks: rewrite a fixture episode that way and read it.
+#[test]
+fn lz4_and_uncompressed_mcap_read_the_same() {
+    let path = logs()
+        .into_iter()
+        .find(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .unwrap();
+    let original = read_episode(&path).unwrap();
+    for compression in [Some(mcap::Compression::Lz4), None] {
+        let mut buf = std::io::Cursor::new(Vec::new());
+        {
+            let mut w = mcap::WriteOptions::new()
+                .compression(compression)
+                .create(&mut buf)
+                .unwrap();
+            let meta = Default::default();
+            let scene_schema = w.add_schema("evwm.scene/1", "jsonschema", b"{}").unwrap();
+            let frame_schema = w.add_schema("evwm.frame/1", "jsonschema", b"{}").unwrap();
+            let scene_ch = w
+                .add_channel(scene_schema, "/evwm/scene", "json", &meta)
+                .unwrap();
+            let frame_ch = w
+                .add_channel(frame_schema, "/evwm/frame", "json", &meta)
+                .unwrap();
+            let header = |channel_id, sequence, t: f64| mcap::records::MessageHeader {
+                channel_id,
+                sequence,
+                log_time: (t * 1e9) as u64,
+                publish_time: (t * 1e9) as u64,
+            };
+            let scene = serde_json::to_vec(original.scene.as_ref().unwrap()).unwrap();
+            w.write_to_known_channel(&header(scene_ch, 0, 0.0), &scene)
+                .unwrap();
+            for (i, f) in original.frames.iter().enumerate() {
+                w.write_to_known_channel(
+                    &header(frame_ch, i as u32 + 1, f.t),
+                    &serde_json::to_vec(f).unwrap(),
+                )
+                .unwrap();
+            }
+            w.finish().unwrap();
+        }
+        let back = read_bytes(buf.into_inner()).unwrap();
+        assert_eq!(back, original, "{compression:?}");
+    }
+}

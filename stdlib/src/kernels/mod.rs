@@ -189,7 +189,7 @@ impl Primitive {
     }
 }
 
-/// Evaluate one atom. `args` must have the primitive's arity (a wrong arity is unknown).
+/// Evaluate one atom. A wrong arity or a slot outside `layout` gives unknown.
 pub fn eval_atom(
     layout: &Layout,
     st: &WorldState,
@@ -198,6 +198,9 @@ pub fn eval_atom(
     args: &[Slot],
 ) -> Eval {
     use Primitive::*;
+    if args.iter().any(|&a| a as usize >= layout.len()) {
+        return Eval::UNKNOWN;
+    }
     match (prim, args) {
         (On, &[a, b]) => geom::on(layout, st, profile, a, b),
         (In, &[a, b]) => geom::inside(layout, st, profile, a, b),
