@@ -262,10 +262,16 @@ impl<'a> Reader<'a> {
         self.diags.push(Diagnostic::error(code, msg, span, label));
     }
     /// Lower-cased keyword text of an atom (`And` -> `and`), or None for lists.
-    fn word(&self, id: SId) -> Option<String> {
-        self.tree
-            .is_atom(id)
-            .then(|| self.text(id).to_ascii_lowercase())
+    fn word(&self, id: SId) -> Option<std::borrow::Cow<'a, str>> {
+        if !self.tree.is_atom(id) {
+            return None;
+        }
+        let t = self.text(id);
+        Some(if t.bytes().any(|b| b.is_ascii_uppercase()) {
+            std::borrow::Cow::Owned(t.to_ascii_lowercase())
+        } else {
+            std::borrow::Cow::Borrowed(t)
+        })
     }
     fn name(&mut self, id: SId, what: &str) -> Option<Name> {
         let span = self.tree.span(id);
@@ -840,7 +846,7 @@ impl<'a> Reader<'a> {
                 .iter()
                 .all(|&c| self.tree.is_list(c))
         {
-            self.tree.items(items[0])
+            self.tree.items(items[0]).into_owned()
         } else if items.len() == 1 && self.tree.is_list(items[0]) {
             vec![items[0]]
         } else {
@@ -976,7 +982,7 @@ impl<'a> Reader<'a> {
                 true
             }
         };
-        match word.as_str() {
+        match &*word {
             "and" | "or" => {
                 let kids = args.iter().map(|&a| self.formula(arena, a)).collect();
                 if word == "and" {

@@ -5,7 +5,7 @@
 //! label, `= help: ...`) using `annotate-snippets`, the renderer rustc itself uses. Rendering is
 //! pure: it returns a `String`; only the binary writes it anywhere.
 
-use crate::span::{LineIndex, Span};
+use crate::span::Span;
 use serde::Serialize;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
@@ -101,7 +101,7 @@ impl Diagnostic {
 
     /// 1-based line and column of the primary span in `text`.
     pub fn line_col(&self, text: &str) -> (usize, usize) {
-        LineIndex::new(text).line_col(text, self.span().start as usize)
+        crate::span::line_col(text, self.span().start as usize)
     }
 
     /// Render in rustc style. `origin` is the file name shown after `-->`.
@@ -111,6 +111,8 @@ impl Diagnostic {
             Severity::Error => Level::Error,
             Severity::Warning => Level::Warning,
         };
+        // Hand the renderer only the lines the labels cover: rendering cost then depends on
+        // the excerpt, not on the file.
         let clamp = |s: Span| {
             let mut a = (s.start as usize).min(text.len());
             let mut b = (s.end as usize).min(text.len()).max(a);
@@ -122,15 +124,38 @@ impl Diagnostic {
             }
             a..b
         };
+        let lo = self
+            .labels
+            .iter()
+            .map(|l| clamp(l.span).start)
+            .min()
+            .unwrap_or(0);
+        let hi = self
+            .labels
+            .iter()
+            .map(|l| clamp(l.span).end)
+            .max()
+            .unwrap_or(0);
+        let win_start = text[..lo].rfind('\n').map(|i| i + 1).unwrap_or(0);
+        let win_end = text[hi..].find('\n').map(|i| hi + i).unwrap_or(text.len());
+        if win_end - win_start > MAX_EXCERPT {
+            return self.render_compact(origin, text);
+        }
+        let excerpt = &text[win_start..win_end];
+        let first_line = text[..win_start].bytes().filter(|&b| b == b'\n').count() + 1;
         let mut labels: Vec<&Label> = self.labels.iter().collect();
         labels.sort_by_key(|l| (l.span.start, !l.primary));
-        let mut snippet = Snippet::source(text)
-            .line_start(1)
+        let mut snippet = Snippet::source(excerpt)
+            .line_start(first_line)
             .origin(origin)
             .fold(true);
         for l in &labels {
             let lvl = if l.primary { level } else { Level::Info };
-            snippet = snippet.annotation(lvl.span(clamp(l.span)).label(&l.message));
+            let r = clamp(l.span);
+            snippet = snippet.annotation(
+                lvl.span(r.start - win_start..r.end - win_start)
+                    .label(&l.message),
+            );
         }
         let mut msg = level.title(&self.message).id(self.code).snippet(snippet);
         for n in &self.notes {
@@ -159,6 +184,60 @@ impl Diagnostic {
                 )
             }
         }
+    }
+}
+
+/// Longest excerpt (bytes) handed to the renderer; longer ones are cropped around the primary
+/// label by [`Diagnostic::render_compact`].
+const MAX_EXCERPT: usize = 4096;
+
+impl Diagnostic {
+    /// A plain rendering that crops the source line to a window around the primary label, for
+    /// labels on very long lines (minified or generated files).
+    pub fn render_compact(&self, origin: &str, text: &str) -> String {
+        let (line, col) = self.line_col(text);
+        let sev = if self.is_error() { "error" } else { "warning" };
+        let p = self.span();
+        let mut a = (p.start as usize).min(text.len());
+        while !text.is_char_boundary(a) {
+            a -= 1;
+        }
+        let line_start = text[..a].rfind('\n').map(|i| i + 1).unwrap_or(0);
+        let mut from = a.saturating_sub(60).max(line_start);
+        while !text.is_char_boundary(from) {
+            from += 1;
+        }
+        let mut to = (a + 60).min(text.len());
+        while !text.is_char_boundary(to) {
+            to += 1;
+        }
+        let excerpt: String = text[from..to].chars().take_while(|&c| c != '\n').collect();
+        let lead = if from > line_start { "..." } else { "" };
+        let caret_at = lead.len() + text[from..a].chars().count();
+        let width = (p.end.saturating_sub(p.start) as usize).clamp(
+            1,
+            excerpt
+                .chars()
+                .count()
+                .saturating_sub(caret_at - lead.len())
+                .max(1),
+        );
+        let num = line.to_string();
+        let pad = " ".repeat(num.len());
+        let label = self
+            .labels
+            .iter()
+            .find(|l| l.primary)
+            .map(|l| l.message.as_str())
+            .unwrap_or("");
+        let mut out = format!("{sev}[{}]: {}\n{pad}--> {origin}:{line}:{col}\n{pad} |\n{num} | {lead}{excerpt}...\n{pad} | {}{} {label}\n", self.code, self.message, " ".repeat(caret_at), "^".repeat(width));
+        for n in &self.notes {
+            out.push_str(&format!("{pad} = note: {n}\n"));
+        }
+        if let Some(h) = &self.help {
+            out.push_str(&format!("{pad} = help: {h}\n"));
+        }
+        out
     }
 }
 

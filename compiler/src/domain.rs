@@ -45,11 +45,28 @@ pub struct DomainModel {
     pub formulas: Arena<Formula>,
     /// Named constants of the domain (symbols), with their type.
     pub constants: Vec<(String, String)>,
+    /// Ancestors (the type itself included) of every declared type, sorted; computed once.
+    closure: BTreeMap<String, Vec<String>>,
+    checks_categories: bool,
+    /// `(T, T_region)` for every declared type `T_region` whose `T` is a type.
+    region_types: Vec<(String, String)>,
 }
 
 impl DomainModel {
+    /// All ancestors of `t` including `t` itself, sorted (cycles are cut).
+    pub fn ancestors_of(&self, t: &str) -> std::borrow::Cow<'_, [String]> {
+        match self.closure.get(t) {
+            Some(v) => std::borrow::Cow::Borrowed(v.as_slice()),
+            None => std::borrow::Cow::Owned(vec![t.to_string()]),
+        }
+    }
+
     /// All ancestors of `t` including `t` itself (cycles are cut).
     pub fn ancestors(&self, t: &str) -> BTreeSet<String> {
+        self.ancestors_of(t).iter().cloned().collect()
+    }
+
+    fn compute_ancestors(&self, t: &str) -> BTreeSet<String> {
         let mut out = BTreeSet::new();
         let mut stack = vec![t.to_string()];
         while let Some(x) = stack.pop() {
@@ -66,13 +83,15 @@ impl DomainModel {
     }
     /// Whether problems of this domain must use declared categories (the domain declares
     /// types under `category`).
+    /// `(T, T_region)` pairs: a region on an entity of type `T` also has type `T_region`.
+    pub fn region_types(&self) -> &[(String, String)] {
+        &self.region_types
+    }
     pub fn checks_categories(&self) -> bool {
-        self.types
-            .values()
-            .any(|ps| ps.iter().any(|p| p == "category"))
+        self.checks_categories
     }
     pub fn is_category(&self, t: &str) -> bool {
-        t != "category" && self.ancestors(t).contains("category")
+        t != "category" && self.ancestors_of(t).iter().any(|a| a == "category")
     }
     pub fn type_names(&self) -> impl Iterator<Item = &str> {
         BUILTIN_TYPES
@@ -174,7 +193,27 @@ fn build(
         derived: Vec::new(),
         formulas: d.formulas,
         constants: Vec::new(),
+        closure: BTreeMap::new(),
+        checks_categories: false,
+        region_types: Vec::new(),
     };
+    model.closure = model
+        .types
+        .keys()
+        .map(|t| (t.clone(), model.compute_ancestors(t).into_iter().collect()))
+        .collect();
+    model.region_types = model
+        .types
+        .keys()
+        .filter_map(|rt| {
+            let base = rt.strip_suffix("_region")?;
+            model.has_type(base).then(|| (base.to_string(), rt.clone()))
+        })
+        .collect();
+    model.checks_categories = model
+        .types
+        .values()
+        .any(|ps| ps.iter().any(|p| p == "category"));
     // Every parent type must exist.
     for t in &d.types {
         if let Some(ty) = &t.ty {

@@ -12,7 +12,8 @@ use crate::diag::{suggest, Diagnostic};
 use crate::domain::{DomainModel, DomainSet, Param};
 use crate::graph::*;
 use crate::span::Span;
-use std::collections::{BTreeSet, HashMap};
+use rustc_hash::FxHashMap as HashMap;
+use std::collections::BTreeSet;
 
 /// Upper bound on graph nodes, so a quantifier over huge sets cannot exhaust memory.
 pub const MAX_NODES: usize = 1 << 21;
@@ -21,29 +22,35 @@ struct Builder {
     entities: Arena<Entity>,
     by_name: HashMap<String, EntityId>,
     atoms: Arena<Atom>,
-    atom_map: HashMap<Atom, AtomId>,
+    atom_map: HashMap<u64, Vec<AtomId>>,
     nodes: Arena<Node>,
-    node_map: HashMap<Node, NodeId>,
+    node_map: HashMap<u64, Vec<NodeId>>,
 }
 
 impl Builder {
+    // Hash-consing tables map a value's hash to the handles with that hash, so values are
+    // stored once (in the arena) rather than cloned as map keys.
     fn intern_atom(&mut self, atom: Atom, span: Span) -> AtomId {
-        if let Some(&h) = self.atom_map.get(&atom) {
+        let key = hash_of(&atom);
+        let bucket = self.atom_map.entry(key).or_default();
+        if let Some(&h) = bucket.iter().find(|&&h| self.atoms[h] == atom) {
             return h;
         }
-        let h = self.atoms.append(atom.clone(), span);
-        self.atom_map.insert(atom, h);
+        let h = self.atoms.append(atom, span);
+        bucket.push(h);
         h
     }
     fn intern(&mut self, node: Node, span: Span) -> Option<NodeId> {
-        if let Some(&h) = self.node_map.get(&node) {
+        let key = hash_of(&node);
+        let bucket = self.node_map.entry(key).or_default();
+        if let Some(&h) = bucket.iter().find(|&&h| self.nodes[h] == node) {
             return Some(h);
         }
         if self.nodes.len() >= MAX_NODES {
             return None;
         }
-        let h = self.nodes.append(node.clone(), span);
-        self.node_map.insert(node, h);
+        let h = self.nodes.append(node, span);
+        bucket.push(h);
         Some(h)
     }
 }
@@ -93,11 +100,11 @@ pub fn resolve(p: &Problem, domains: &DomainSet, diags: &mut Vec<Diagnostic>) ->
         diags,
         b: Builder {
             entities: Arena::default(),
-            by_name: HashMap::new(),
+            by_name: HashMap::default(),
             atoms: Arena::default(),
-            atom_map: HashMap::new(),
+            atom_map: HashMap::default(),
             nodes: Arena::default(),
-            node_map: HashMap::new(),
+            node_map: HashMap::default(),
         },
         too_big: false,
     };
@@ -196,13 +203,13 @@ pub fn resolve(p: &Problem, domains: &DomainSet, diags: &mut Vec<Diagnostic>) ->
 
 impl<'a> Resolver<'a> {
     fn types_of(&self, kind: &str, category: Option<&str>) -> Vec<String> {
-        let mut set: BTreeSet<String> = ["entity".to_string(), kind.to_string()]
-            .into_iter()
-            .collect();
+        let mut v = vec!["entity".to_string(), kind.to_string()];
         if let Some(c) = category {
-            set.extend(self.dom.ancestors(c));
+            v.extend(self.dom.ancestors_of(c).iter().cloned());
         }
-        set.into_iter().collect()
+        v.sort_unstable();
+        v.dedup();
+        v
     }
 
     fn add_entity(&mut self, e: Entity, span: Span) -> Option<EntityId> {
@@ -281,10 +288,9 @@ impl<'a> Resolver<'a> {
                 .collect();
             match target_entity {
                 Some(t) => {
-                    for ty in &self.b.entities[t].types {
-                        let rt = format!("{ty}_region");
-                        if self.dom.has_type(&rt) {
-                            types.extend(self.dom.ancestors(&rt));
+                    for (base, rt) in self.dom.region_types() {
+                        if self.b.entities[t].has_type(base) {
+                            types.extend(self.dom.ancestors_of(rt).iter().cloned());
                         }
                     }
                 }
@@ -344,7 +350,7 @@ impl<'a> Resolver<'a> {
             .iter()
             .map(|(k, v, _)| (k.to_string(), *v))
             .collect();
-        let mut seen: HashMap<String, Span> = HashMap::new();
+        let mut seen: HashMap<String, Span> = HashMap::default();
         for opt in &p.verifier {
             let key = opt.key.text.as_str();
             if !cfg.contains_key(key) {
@@ -499,7 +505,7 @@ impl<'a> Resolver<'a> {
             .types
             .as_ref()?
             .iter()
-            .find(|t| self.dom.ancestors(t).contains("symbol"))
+            .find(|t| self.dom.ancestors_of(t).iter().any(|a| a == "symbol"))
             .cloned()
     }
 
@@ -621,7 +627,8 @@ impl<'a> Resolver<'a> {
     }
 
     fn check_atom(&mut self, pred: &Name, args: &[Name], span: Span, scope: &mut [Scope]) {
-        let Some(sig) = self.dom.predicates.get(&pred.text) else {
+        let dom = self.dom;
+        let Some(sig) = dom.predicates.get(&pred.text) else {
             let mut d = Diagnostic::error(
                 "E0301",
                 format!("unknown predicate `{}`", pred.text),
@@ -657,7 +664,7 @@ impl<'a> Resolver<'a> {
             );
             return;
         }
-        let params = sig.params.clone();
+        let params = &sig.params;
         let pname = pred.text.clone();
         for (i, (param, arg)) in params.iter().zip(args).enumerate() {
             // A bound variable (innermost first).
@@ -906,4 +913,9 @@ fn cartesian(lists: &[Vec<EntityId>]) -> Vec<Vec<EntityId>> {
         out = next;
     }
     out
+}
+
+fn hash_of<T: std::hash::Hash>(v: &T) -> u64 {
+    use std::hash::BuildHasher;
+    rustc_hash::FxBuildHasher.hash_one(v)
 }

@@ -65,3 +65,20 @@ impl LineIndex {
         (line + 1, col)
     }
 }
+
+/// 1-based (line, column) of a byte offset without building an index (one pass over the
+/// prefix); use [`LineIndex`] for many lookups into one text.
+pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let mut offset = offset.min(text.len());
+    while !text.is_char_boundary(offset) {
+        offset -= 1;
+    }
+    let prefix = &text.as_bytes()[..offset];
+    let line = prefix.iter().filter(|&&b| b == b'\n').count() + 1;
+    let start = prefix
+        .iter()
+        .rposition(|&b| b == b'\n')
+        .map(|i| i + 1)
+        .unwrap_or(0);
+    (line, text[start..offset].chars().count() + 1)
+}

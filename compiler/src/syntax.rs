@@ -49,14 +49,17 @@ impl SyntaxTree {
     }
     /// The children of a list, comments excluded (error nodes stay, so that arity checks see
     /// them); empty for non-lists.
-    pub fn items(&self, id: SId) -> Vec<SId> {
+    pub fn items(&self, id: SId) -> std::borrow::Cow<'_, [SId]> {
         match &self.node(id).kind {
-            SKind::List { children, .. } => children
-                .iter()
-                .copied()
-                .filter(|c| !matches!(self.node(*c).kind, SKind::Comment))
-                .collect(),
-            _ => Vec::new(),
+            SKind::List { children, .. } => {
+                let comment = |c: &SId| matches!(self.node(*c).kind, SKind::Comment);
+                if children.iter().any(comment) {
+                    children.iter().copied().filter(|c| !comment(c)).collect()
+                } else {
+                    std::borrow::Cow::Borrowed(children.as_slice())
+                }
+            }
+            _ => std::borrow::Cow::Borrowed(&[]),
         }
     }
     pub fn is_list(&self, id: SId) -> bool {
@@ -96,15 +99,21 @@ fn is_stray(text: &str) -> bool {
 /// Parse a whole source text. Always returns a tree; problems are pushed to `diags`.
 pub fn parse(src: &str, diags: &mut Vec<Diagnostic>) -> SyntaxTree {
     let bytes = src.as_bytes();
-    let mut tree = SyntaxTree::default();
-    // Open lists: (start offset, children).
-    let mut stack: Vec<(usize, Vec<SId>)> = Vec::new();
+    let mut tree = SyntaxTree {
+        nodes: Vec::with_capacity(src.len() / 6),
+        roots: Vec::new(),
+    };
+    // Open lists: (start offset, where its children begin in `scratch`). Children of all open
+    // lists share one buffer, so each list's child vector is allocated once, at its exact size.
+    let mut stack: Vec<(usize, usize)> = Vec::new();
+    let mut scratch: Vec<SId> = Vec::new();
     let mut i = 0;
     let mut reported_depth = false;
-    fn attach(tree: &mut SyntaxTree, stack: &mut [(usize, Vec<SId>)], id: SId) {
-        match stack.last_mut() {
-            Some((_, children)) => children.push(id),
-            None => tree.roots.push(id),
+    fn attach(tree: &mut SyntaxTree, stack: &[(usize, usize)], scratch: &mut Vec<SId>, id: SId) {
+        if stack.is_empty() {
+            tree.roots.push(id);
+        } else {
+            scratch.push(id);
         }
     }
     while i < bytes.len() {
@@ -121,7 +130,7 @@ pub fn parse(src: &str, diags: &mut Vec<Diagnostic>) -> SyntaxTree {
                 end -= 1;
             }
             let id = tree.push(SKind::Comment, Span::new(start, end));
-            attach(&mut tree, &mut stack, id);
+            attach(&mut tree, &stack, &mut scratch, id);
         } else if b == b'(' {
             if stack.len() >= MAX_DEPTH {
                 // Skip to the matching `)` (or the end) and leave one error node.
@@ -160,14 +169,15 @@ pub fn parse(src: &str, diags: &mut Vec<Diagnostic>) -> SyntaxTree {
                     );
                 }
                 let id = tree.push(SKind::Error, Span::new(start, i));
-                attach(&mut tree, &mut stack, id);
+                attach(&mut tree, &stack, &mut scratch, id);
             } else {
-                stack.push((i, Vec::new()));
+                stack.push((i, scratch.len()));
                 i += 1;
             }
         } else if b == b')' {
             match stack.pop() {
-                Some((start, children)) => {
+                Some((start, first)) => {
+                    let children = scratch.split_off(first);
                     let id = tree.push(
                         SKind::List {
                             children,
@@ -175,17 +185,29 @@ pub fn parse(src: &str, diags: &mut Vec<Diagnostic>) -> SyntaxTree {
                         },
                         Span::new(start, i + 1),
                     );
-                    attach(&mut tree, &mut stack, id);
+                    attach(&mut tree, &stack, &mut scratch, id);
                 }
-                None => diags.push(
-                    Diagnostic::error(
-                        "E0101",
-                        "unexpected `)`",
-                        Span::new(i, i + 1),
-                        "nothing is open here",
-                    )
-                    .with_help("remove this parenthesis, or add the `(` it should close"),
-                ),
+                None => {
+                    // One diagnostic for a run of stray `)`.
+                    let start = i;
+                    while i + 1 < bytes.len() && bytes[i + 1] == b')' {
+                        i += 1;
+                    }
+                    let n = i + 1 - start;
+                    diags.push(
+                        Diagnostic::error(
+                            "E0101",
+                            if n == 1 {
+                                "unexpected `)`".to_string()
+                            } else {
+                                format!("{n} unexpected `)`")
+                            },
+                            Span::new(start, i + 1),
+                            "nothing is open here",
+                        )
+                        .with_help("remove this parenthesis, or add the `(` it should close"),
+                    );
+                }
             }
             i += 1;
         } else {
@@ -204,14 +226,15 @@ pub fn parse(src: &str, diags: &mut Vec<Diagnostic>) -> SyntaxTree {
                 ));
             } else {
                 let id = tree.push(SKind::Atom, Span::new(start, i));
-                attach(&mut tree, &mut stack, id);
+                attach(&mut tree, &stack, &mut scratch, id);
             }
         }
     }
     // Close what was left open at the end of input, innermost first.
     let mut first_unclosed = None;
-    while let Some((start, children)) = stack.pop() {
+    while let Some((start, first)) = stack.pop() {
         first_unclosed = Some(start);
+        let children = scratch.split_off(first);
         let id = tree.push(
             SKind::List {
                 children,
@@ -219,7 +242,7 @@ pub fn parse(src: &str, diags: &mut Vec<Diagnostic>) -> SyntaxTree {
             },
             Span::new(start, src.len()),
         );
-        attach(&mut tree, &mut stack, id);
+        attach(&mut tree, &stack, &mut scratch, id);
     }
     if let Some(start) = first_unclosed {
         diags.push(

@@ -1,0 +1,99 @@
+//! CLI golden tests. Each `tests/cli/NAME.cmd` holds one command line for `evwm` (split on
+//! whitespace; `$SHARED` is `../shared`; a line `stdin: FILE` after it feeds that file), run from
+//! the repository root. `NAME.out` beside it holds the expected exit status, stdout and stderr.
+//! Set `EVWM_BLESS=1` to rewrite the expectations.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+fn shared() -> String {
+    std::env::var("EVWM_SHARED").unwrap_or_else(|_| "../shared".to_string())
+}
+
+fn run_case(cmd: &Path) -> Result<(), String> {
+    let spec = std::fs::read_to_string(cmd).unwrap();
+    let mut lines = spec.lines();
+    let args: Vec<String> = lines
+        .next()
+        .unwrap_or("")
+        .split_whitespace()
+        .map(|a| a.replace("$SHARED", &shared()))
+        .collect();
+    let stdin_file = lines
+        .find_map(|l| l.strip_prefix("stdin:"))
+        .map(|f| repo().join(f.trim()));
+    let mut child = Command::new(env!("CARGO_BIN_EXE_evwm"))
+        .args(&args)
+        .current_dir(repo())
+        .env("NO_COLOR", "1")
+        .stdin(if stdin_file.is_some() {
+            Stdio::piped()
+        } else {
+            Stdio::null()
+        })
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    if let Some(f) = stdin_file {
+        use std::io::Write;
+        let bytes = std::fs::read(&f).unwrap();
+        child.stdin.take().unwrap().write_all(&bytes).unwrap();
+    }
+    let out = child.wait_with_output().unwrap();
+    let norm = |b: &[u8]| String::from_utf8_lossy(b).replace(&shared(), "$SHARED");
+    let actual = format!(
+        "status: {}\n--- stdout\n{}--- stderr\n{}",
+        out.status
+            .code()
+            .map(|c| c.to_string())
+            .unwrap_or_else(|| "signal".into()),
+        norm(&out.stdout),
+        norm(&out.stderr)
+    );
+    let expected_path = cmd.with_extension("out");
+    let expected = std::fs::read_to_string(&expected_path).unwrap_or_default();
+    if actual == expected {
+        return Ok(());
+    }
+    if std::env::var_os("EVWM_BLESS").is_some() {
+        std::fs::write(&expected_path, &actual).unwrap();
+        return Ok(());
+    }
+    Err(format!(
+        "{}:\n--- expected\n{expected}\n--- actual\n{actual}",
+        cmd.display()
+    ))
+}
+
+#[test]
+fn golden() {
+    let dir = repo().join("tests/cli");
+    let mut cases: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|e| e == "cmd"))
+        .collect();
+    cases.sort();
+    assert!(
+        cases.len() >= 10,
+        "expected the CLI cases in {}",
+        dir.display()
+    );
+    let failures: Vec<String> = cases.iter().filter_map(|c| run_case(c).err()).collect();
+    assert!(
+        failures.is_empty(),
+        "{} of {} CLI cases failed:\n{}",
+        failures.len(),
+        cases.len(),
+        failures.join("\n")
+    );
+}

@@ -1,0 +1,1 @@
+compile tests/data/compile/err/unknown_object.bddl

@@ -1,0 +1,1 @@
+compile --emit json tests/data/compile/ok/libero_minimal.bddl

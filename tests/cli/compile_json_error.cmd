@@ -1,0 +1,1 @@
+compile --emit json tests/data/compile/err/wrong_arity.bddl

@@ -1,0 +1,2 @@
+compile -
+stdin: tests/data/compile/ok/behavior_quantifiers.bddl

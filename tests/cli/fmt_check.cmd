@@ -1,0 +1,1 @@
+fmt --check specs/libero_goal/put_the_wine_bottle_on_the_rack.bddl tests/cli/unformatted.bddl

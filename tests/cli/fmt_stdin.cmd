@@ -1,0 +1,2 @@
+fmt -
+stdin: tests/cli/unformatted.bddl

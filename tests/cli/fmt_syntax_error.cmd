@@ -1,0 +1,1 @@
+fmt --check tests/data/compile/err/unclosed_paren.bddl
