@@ -25,6 +25,8 @@ pub enum SKind {
     Comment,
     /// Input that was skipped after an error (e.g. nesting too deep).
     Error,
+    /// A stray token (reported as W0107): skipped like a comment, kept for the formatter.
+    Stray,
 }
 
 #[derive(Clone, Debug)]
@@ -52,7 +54,7 @@ impl SyntaxTree {
     pub fn items(&self, id: SId) -> std::borrow::Cow<'_, [SId]> {
         match &self.node(id).kind {
             SKind::List { children, .. } => {
-                let comment = |c: &SId| matches!(self.node(*c).kind, SKind::Comment);
+                let comment = |c: &SId| matches!(self.node(*c).kind, SKind::Comment | SKind::Stray);
                 if children.iter().any(comment) {
                     children.iter().copied().filter(|c| !comment(c)).collect()
                 } else {
@@ -224,6 +226,8 @@ pub fn parse(src: &str, diags: &mut Vec<Diagnostic>) -> SyntaxTree {
                     Span::new(start, i),
                     "not part of any name or formula",
                 ));
+                let id = tree.push(SKind::Stray, Span::new(start, i));
+                attach(&mut tree, &stack, &mut scratch, id);
             } else {
                 let id = tree.push(SKind::Atom, Span::new(start, i));
                 attach(&mut tree, &stack, &mut scratch, id);

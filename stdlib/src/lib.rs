@@ -6,8 +6,16 @@
 
 /// `(name, origin, source)` of every built-in domain.
 pub const DOMAINS: &[(&str, &str, &str)] = &[
-    ("robosuite", "<stdlib>/robosuite.bddl", include_str!("../domains/robosuite.bddl")),
-    ("omnigibson", "<stdlib>/omnigibson.bddl", include_str!("../domains/omnigibson.bddl")),
+    (
+        "robosuite",
+        "<stdlib>/robosuite.bddl",
+        include_str!("../domains/robosuite.bddl"),
+    ),
+    (
+        "omnigibson",
+        "<stdlib>/omnigibson.bddl",
+        include_str!("../domains/omnigibson.bddl"),
+    ),
 ];
 
 use evwm_compiler::domain::{DomainReport, DomainSet};
@@ -16,7 +24,10 @@ use evwm_compiler::domain::{DomainReport, DomainSet};
 /// domain with an error is a bug in evwm; tests assert there are none).
 pub fn domain_set() -> (DomainSet, Vec<DomainReport>) {
     let mut set = DomainSet::new();
-    let reports = DOMAINS.iter().map(|(_, origin, src)| set.add_source(origin, src)).collect();
+    let reports = DOMAINS
+        .iter()
+        .map(|(_, origin, src)| set.add_source(origin, src))
+        .collect();
     (set, reports)
 }
 

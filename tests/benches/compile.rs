@@ -4,8 +4,8 @@
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use evwm_tests::*;
 
-fn corpus() -> Vec<String> {
-    let mut files = files(&shared().join("corpus"), "bddl");
+fn corpus_of(sub: &str) -> Vec<String> {
+    let mut files = files(&shared().join("corpus").join(sub), "bddl");
     files.retain(|p| {
         !p.file_name()
             .unwrap()
@@ -18,8 +18,21 @@ fn corpus() -> Vec<String> {
         .collect()
 }
 
+fn dialects(c: &mut Criterion) {
+    let domains = stdlib();
+    for sub in ["libero", "behavior"] {
+        let texts = corpus_of(sub);
+        let mut g = c.benchmark_group(sub);
+        g.throughput(Throughput::Elements(texts.len() as u64));
+        g.bench_function("compile_files", |b| {
+            b.iter(|| texts.iter().filter(|t| evwm_compiler::compile(t, &domains).graph.is_some()).count())
+        });
+        g.finish();
+    }
+}
+
 fn bench(c: &mut Criterion) {
-    let texts = corpus();
+    let texts = corpus_of("");
     let bytes: usize = texts.iter().map(|t| t.len()).sum();
     let domains = stdlib();
     let mut g = c.benchmark_group("corpus");
@@ -62,5 +75,5 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
+criterion_group!(benches, bench, dialects);
 criterion_main!(benches);

@@ -16,7 +16,12 @@ pub const EXIT_FAIL: u8 = 1;
 pub const EXIT_USAGE: u8 = 2;
 
 #[derive(Parser)]
-#[command(name = "evwm", version, about = "Compile BDDL task specs into verifiers and check them", propagate_version = true)]
+#[command(
+    name = "evwm",
+    version,
+    about = "Compile BDDL task specs into verifiers and check them",
+    propagate_version = true
+)]
 struct Cli {
     /// Colour diagnostics: auto (when stderr is a terminal and NO_COLOR is unset), always, never.
     #[arg(long, global = true, value_enum, default_value_t = Color::Auto)]
@@ -71,17 +76,27 @@ pub struct Source {
 pub fn read_source(path: &PathBuf) -> Result<Source, String> {
     let bytes = if path.as_os_str() == "-" {
         let mut b = Vec::new();
-        std::io::Read::read_to_end(&mut std::io::stdin(), &mut b).map_err(|e| format!("error: cannot read standard input: {e}"))?;
+        std::io::Read::read_to_end(&mut std::io::stdin(), &mut b)
+            .map_err(|e| format!("error: cannot read standard input: {e}"))?;
         b
     } else {
         std::fs::read(path).map_err(|e| format!("error: cannot read `{}`: {e}", path.display()))?
     };
     let (text, decode_error) = evwm_compiler::decode(&bytes);
-    Ok(Source { origin: path.display().to_string(), text, decode_error })
+    Ok(Source {
+        origin: path.display().to_string(),
+        text,
+        decode_error,
+    })
 }
 
 /// Print diagnostics for one source to stderr.
-pub fn print_diagnostics(origin: &str, text: &str, diags: &[evwm_compiler::Diagnostic], color: bool) {
+pub fn print_diagnostics(
+    origin: &str,
+    text: &str,
+    diags: &[evwm_compiler::Diagnostic],
+    color: bool,
+) {
     for d in diags {
         eprintln!("{}\n", d.render(origin, text, color));
     }
