@@ -148,3 +148,51 @@ fn project_specs_compile_cleanly() {
         );
     }
 }
+
+/// The whole of both benchmarks, not just the files in `../shared`: LIBERO's 130 task files and
+/// BEHAVIOR's 1016 activities, in folders named by `EVWM_LIBERO_BDDL` and `EVWM_BEHAVIOR_BDDL`.
+/// `.ci/run` fetches them from PyPI (the `libero` and `bddl` packages) before the tests; without
+/// the variables this test says it is skipped.
+#[test]
+fn full_benchmarks_compile_when_fetched() {
+    let domains = stdlib();
+    for (var, expect) in [("EVWM_LIBERO_BDDL", 130), ("EVWM_BEHAVIOR_BDDL", 1016)] {
+        let Some(dir) = std::env::var_os(var) else {
+            eprintln!("skipped: {var} is not set (.ci/run sets it)");
+            continue;
+        };
+        let files: Vec<_> = files(std::path::Path::new(&dir), "bddl")
+            .into_iter()
+            .filter(|p| {
+                !p.file_name()
+                    .unwrap()
+                    .to_string_lossy()
+                    .starts_with("domain_")
+            })
+            .collect();
+        assert_eq!(
+            files.len(),
+            expect,
+            "{var}={}",
+            std::path::Path::new(&dir).display()
+        );
+        let mut failures = Vec::new();
+        for f in &files {
+            let text = std::fs::read_to_string(f).unwrap();
+            let out = evwm_compiler::compile(&text, &domains);
+            if out.has_errors() {
+                failures.push(render_all(
+                    &f.display().to_string(),
+                    &text,
+                    &out.diagnostics,
+                ));
+            }
+        }
+        assert!(
+            failures.is_empty(),
+            "{} of {expect} failed:\n{}",
+            failures.len(),
+            failures.join("\n")
+        );
+    }
+}

@@ -176,3 +176,25 @@ fn hash_consing_shares_equal_subformulas() {
         .count();
     assert_eq!(nots, 1);
 }
+
+/// Inputs the fuzzer (compiler/fuzz) found; each once broke an invariant.
+#[test]
+fn fuzzer_regressions() {
+    let cases: &[&[u8]] = &[
+        // A comment ending in several CRs was trimmed by one CR per formatting pass.
+        &[
+            48, 180, 151, 151, 151, 151, 151, 151, 151, 151, 151, 59, 0, 13, 13,
+        ],
+    ];
+    for bytes in cases {
+        let (text, _) = evwm_compiler::decode(bytes);
+        compile_bytes(bytes);
+        if let Ok(once) = evwm_compiler::fmt::format(&text) {
+            assert_eq!(
+                evwm_compiler::fmt::format(&once).unwrap(),
+                once,
+                "{bytes:?}"
+            );
+        }
+    }
+}

@@ -215,6 +215,25 @@ impl<'a> Resolver<'a> {
     fn add_entity(&mut self, e: Entity, span: Span) -> Option<EntityId> {
         if let Some(&prev) = self.b.by_name.get(&e.name) {
             let prev_span = self.b.entities.span(prev);
+            let earlier = &self.b.entities[prev];
+            if e.kind != EntityKind::Region
+                && earlier.kind == e.kind
+                && earlier.category == e.category
+            {
+                // The same declaration twice (one released BEHAVIOR activity lists an instance
+                // twice): harmless, so a warning; the repeat is dropped.
+                self.diags.push(
+                    Diagnostic::warning(
+                        "W0311",
+                        format!("`{}` is declared twice with the same category", e.name),
+                        span,
+                        "repeated here",
+                    )
+                    .with_secondary(prev_span, "first declaration")
+                    .with_note("the repeat is ignored: quantifiers count the instance once"),
+                );
+                return Some(prev);
+            }
             self.diags.push(
                 Diagnostic::error(
                     "E0304",

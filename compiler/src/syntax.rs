@@ -128,7 +128,9 @@ pub fn parse(src: &str, diags: &mut Vec<Diagnostic>) -> SyntaxTree {
                 i += 1;
             }
             let mut end = i;
-            if end > start && bytes[end - 1] == b'\r' {
+            // Trailing whitespace (a CR before the newline, spaces) is not part of the comment,
+            // so formatting it is idempotent.
+            while end > start + 1 && matches!(bytes[end - 1], b'\r' | b' ' | b'\t' | 0x0b | 0x0c) {
                 end -= 1;
             }
             let id = tree.push(SKind::Comment, Span::new(start, end));
