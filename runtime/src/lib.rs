@@ -1,6 +1,7 @@
 //! evwm's runtime library: world state (re-exported from the stdlib), log readers and the
 //! reference interpreter that evaluates a compiled spec on states.
 
+pub mod check;
 pub mod eval;
 pub mod log;
 

@@ -1,5 +1,6 @@
 //! Argument parsing and the subcommands.
 
+mod check;
 mod compile;
 mod fmt;
 
@@ -43,6 +44,8 @@ enum Command {
     Compile(compile::Args),
     /// Rewrite task specs in the canonical layout (or check that they are).
     Fmt(fmt::Args),
+    /// Evaluate a spec over recorded episodes (MCAP, JSON Lines) and report verdicts.
+    Check(check::Args),
 }
 
 pub fn main() -> ExitCode {
@@ -61,6 +64,7 @@ pub fn main() -> ExitCode {
     let code = match cli.command {
         Command::Compile(a) => compile::run(a, color),
         Command::Fmt(a) => fmt::run(a, color),
+        Command::Check(a) => check::run(a, color),
     };
     ExitCode::from(code)
 }

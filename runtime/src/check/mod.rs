@@ -1,0 +1,974 @@
+//! `evwm check` as a library: evaluate a compiled spec over recorded episodes.
+//!
+//! A [`Checker`] holds one compiled spec and the options; [`Checker::check_reader`] streams one
+//! log through the reference interpreter ([`crate::eval::Interpreter`], the same evaluation the
+//! LIBERO fixture test checks against every label) and returns a [`LogReport`]: per-log
+//! summaries of the goal, every ground atom, the goal's top-level conjuncts, the
+//! `(:constraints ...)` (see [`temporal`]), label comparisons and an explanation of the goal at
+//! one frame. Per-frame verdicts go to a callback as [`FrameView`]s (the JSON Lines form), so
+//! nothing per frame is kept unless the spec has constraints (their operand signals, O(frames)).
+//!
+//! Memory per log is otherwise bounded: timelines are kept as at most [`TIMELINE_BINS`] bins
+//! whose width doubles as the log grows, disagreements are kept up to [`MAX_DISAGREEMENTS`]
+//! (all are counted).
+
+pub mod render;
+pub mod temporal;
+
+use crate::eval::Interpreter;
+use crate::log::{Format, LogError, LogReader};
+use evwm_compiler::ast::TemporalOp;
+use evwm_compiler::graph::{Graph, Node, NodeId};
+use evwm_compiler::span::LineIndex;
+use evwm_stdlib::kernels::{Eval, Profile, Truth};
+use evwm_stdlib::state::{Frame, Label, Record, Scene};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::Path;
+
+/// Most bins a timeline keeps (each bin covers a power-of-two number of frames).
+pub const TIMELINE_BINS: usize = 512;
+/// Most disagreements a report lists per log (all are counted).
+pub const MAX_DISAGREEMENTS: usize = 1000;
+/// Most lines of an explanation tree.
+pub const MAX_EXPLAIN_LINES: usize = 400;
+
+/// What to compute.
+#[derive(Clone, Debug, Default)]
+pub struct CheckOptions {
+    pub profile: Profile,
+    /// Compare with each frame's `labels`.
+    pub compare_labels: bool,
+    /// Explain the goal at this frame number (besides the last frame when the log fails).
+    pub explain: Option<u64>,
+}
+
+/// The outcome of one log, or of a run (the worst of its logs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Outcome {
+    /// The goal holds at the end and every constraint holds (with `--compare-labels`: every
+    /// label agrees).
+    Pass,
+    /// Some of that does not.
+    Fail,
+    /// Something could not be evaluated: the log could not be read whole, had no frames, or a
+    /// label could not be evaluated.
+    Error,
+}
+
+/// A verdict and margin as reports write them: `value` true/false/null (unknown), `margin` a
+/// finite number or null.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Verdict {
+    pub value: Option<bool>,
+    pub margin: Option<f64>,
+}
+
+impl From<Eval> for Verdict {
+    fn from(e: Eval) -> Verdict {
+        Verdict {
+            value: e.truth.known(),
+            margin: e.margin.is_finite().then_some(e.margin),
+        }
+    }
+}
+
+/// A frame number and its log time.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct At {
+    pub frame: u64,
+    pub t: f64,
+}
+
+/// The verdicts of one frame, handed to the per-frame callback.
+pub struct FrameView<'a> {
+    pub log: &'a str,
+    pub frame: u64,
+    pub t: f64,
+    pub goal: Eval,
+    /// Canonical atom texts, parallel to `atoms`.
+    pub keys: &'a [String],
+    pub atoms: &'a [Eval],
+}
+
+impl FrameView<'_> {
+    /// Append this frame as one JSON Lines record (with the newline):
+    /// `{"log","frame","t","goal":{"value","margin"},"atoms":{KEY:{"value","margin"},...}}`.
+    pub fn write_jsonl(&self, out: &mut Vec<u8>) {
+        let v = |out: &mut Vec<u8>, e: Eval| {
+            let _ = serde_json::to_writer(&mut *out, &Verdict::from(e));
+        };
+        out.extend_from_slice(b"{\"log\":");
+        let _ = serde_json::to_writer(&mut *out, self.log);
+        let _ = write!(out, ",\"frame\":{},\"t\":", self.frame);
+        let _ = serde_json::to_writer(&mut *out, &finite(self.t));
+        out.extend_from_slice(b",\"goal\":");
+        v(out, self.goal);
+        out.extend_from_slice(b",\"atoms\":{");
+        for (i, (k, &e)) in self.keys.iter().zip(self.atoms).enumerate() {
+            if i > 0 {
+                out.push(b',');
+            }
+            let _ = serde_json::to_writer(&mut *out, k);
+            out.push(b':');
+            v(out, e);
+        }
+        out.extend_from_slice(b"}}\n");
+    }
+}
+
+fn finite(x: f64) -> Option<f64> {
+    x.is_finite().then_some(x)
+}
+
+/// A timeline of truth values with bounded memory: each bin records which values occurred in
+/// its frames (bit 0 false, 1 unknown, 2 true); when the bins run out, neighbours merge and
+/// each bin covers twice as many frames.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Timeline {
+    pub frames: u64,
+    pub frames_per_bin: u64,
+    pub bins: Vec<u8>,
+}
+
+impl Timeline {
+    pub const FALSE: u8 = 1;
+    pub const UNKNOWN: u8 = 2;
+    pub const TRUE: u8 = 4;
+
+    fn new() -> Self {
+        Timeline {
+            frames: 0,
+            frames_per_bin: 1,
+            bins: Vec::new(),
+        }
+    }
+
+    fn push(&mut self, t: Truth) {
+        let mut idx = (self.frames / self.frames_per_bin) as usize;
+        if idx >= TIMELINE_BINS {
+            self.bins = self
+                .bins
+                .chunks(2)
+                .map(|c| c.iter().fold(0, |a, b| a | b))
+                .collect();
+            self.frames_per_bin *= 2;
+            idx = (self.frames / self.frames_per_bin) as usize;
+        }
+        if idx >= self.bins.len() {
+            self.bins.resize(idx + 1, 0);
+        }
+        self.bins[idx] |= Self::bit(t);
+        self.frames += 1;
+    }
+
+    pub fn bit(t: Truth) -> u8 {
+        match t {
+            Truth::False => Self::FALSE,
+            Truth::Unknown => Self::UNKNOWN,
+            Truth::True => Self::TRUE,
+        }
+    }
+
+    /// The bins as characters: `#` true, `.` false, `?` unknown, `+` mixed.
+    pub fn text(&self) -> String {
+        self.bins.iter().map(|&m| Self::char(m)).collect()
+    }
+
+    /// The character of one bin or cell mask.
+    pub fn char(m: u8) -> char {
+        match m {
+            Self::TRUE => '#',
+            Self::FALSE => '.',
+            Self::UNKNOWN => '?',
+            0 => ' ',
+            _ => '+',
+        }
+    }
+
+    /// The values seen in frames `[a, b)` (OR of the bins they touch).
+    pub fn mask(&self, a: u64, b: u64) -> u8 {
+        if self.frames == 0 || b <= a {
+            return 0;
+        }
+        let first = (a / self.frames_per_bin) as usize;
+        let last = ((b - 1) / self.frames_per_bin) as usize;
+        self.bins
+            .iter()
+            .skip(first)
+            .take(last + 1 - first)
+            .fold(0, |m, x| m | x)
+    }
+
+    /// Resampled to `width` cells (fewer when there are fewer frames).
+    pub fn cells(&self, width: usize) -> Vec<u8> {
+        let n = self.frames;
+        let w = (width as u64).min(n).max(if n > 0 { 1 } else { 0 });
+        (0..w)
+            .map(|c| self.mask(c * n / w, ((c + 1) * n / w).max(c * n / w + 1)))
+            .collect()
+    }
+}
+
+/// Serialized compactly: `{"frames", "frames_per_bin", "bins": "##..+"}`.
+impl Serialize for Timeline {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct;
+        let mut st = s.serialize_struct("Timeline", 3)?;
+        st.serialize_field("frames", &self.frames)?;
+        st.serialize_field("frames_per_bin", &self.frames_per_bin)?;
+        st.serialize_field("bins", &self.text())?;
+        st.end()
+    }
+}
+
+/// The summary of one formula's (an atom's, the goal's, a conjunct's) per-frame verdicts.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Track {
+    /// Its verdict at the last frame.
+    #[serde(rename = "final")]
+    pub last: Verdict,
+    /// The first frame where it was true.
+    pub first_true: Option<At>,
+    /// Whether, once true, it stayed true to the end (false when never true).
+    pub stayed_true: bool,
+    /// Frames where the verdict differs from the previous frame's (true/false/unknown).
+    pub flips: u64,
+    pub frames_true: u64,
+    pub frames_false: u64,
+    pub frames_unknown: u64,
+    /// Smallest and largest finite margins.
+    pub min_margin: Option<f64>,
+    pub max_margin: Option<f64>,
+    pub timeline: Timeline,
+    #[serde(skip)]
+    prev: Option<Truth>,
+}
+
+impl Track {
+    fn new() -> Self {
+        Track {
+            last: Verdict::from(Eval::UNKNOWN),
+            first_true: None,
+            stayed_true: false,
+            flips: 0,
+            frames_true: 0,
+            frames_false: 0,
+            frames_unknown: 0,
+            min_margin: None,
+            max_margin: None,
+            timeline: Timeline::new(),
+            prev: None,
+        }
+    }
+
+    fn push(&mut self, at: At, e: Eval) {
+        if let Some(p) = self.prev {
+            if p != e.truth {
+                self.flips += 1;
+            }
+        }
+        self.prev = Some(e.truth);
+        match e.truth {
+            Truth::True => {
+                self.frames_true += 1;
+                if self.first_true.is_none() {
+                    self.first_true = Some(at);
+                    self.stayed_true = true;
+                }
+            }
+            Truth::False => {
+                self.frames_false += 1;
+                self.stayed_true = false;
+            }
+            Truth::Unknown => {
+                self.frames_unknown += 1;
+                self.stayed_true = false;
+            }
+        }
+        if e.margin.is_finite() {
+            self.min_margin = Some(self.min_margin.map_or(e.margin, |m| m.min(e.margin)));
+            self.max_margin = Some(self.max_margin.map_or(e.margin, |m| m.max(e.margin)));
+        }
+        self.last = e.into();
+        self.timeline.push(e.truth);
+    }
+
+    /// The last verdict as a truth value.
+    pub fn final_truth(&self) -> Truth {
+        self.last.value.into()
+    }
+}
+
+/// One ground atom's summary.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct AtomReport {
+    /// Canonical text, e.g. `(on wine_bottle_1 wine_rack_1_top_region)`.
+    pub atom: String,
+    #[serde(flatten)]
+    pub track: Track,
+}
+
+/// One top-level conjunct of the goal.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SubgoalReport {
+    pub text: String,
+    /// `line:col` in the spec.
+    pub at: String,
+    pub reached: bool,
+    #[serde(flatten)]
+    pub track: Track,
+}
+
+/// One `(:constraints ...)` formula over the episode.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ConstraintReport {
+    pub text: String,
+    pub at: String,
+    pub op: String,
+    #[serde(flatten)]
+    pub verdict: Verdict,
+    /// A bounded window ran past the last frame and was clipped to the frames that exist.
+    pub clipped: bool,
+}
+
+/// One label that disagrees with evwm's verdict.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Disagreement {
+    pub frame: u64,
+    pub t: f64,
+    /// `check_success` or an atom's text as the log spells it.
+    pub label: String,
+    /// The log's value (null: the producer could not decide).
+    pub expected: Option<bool>,
+    /// evwm's verdict and margin.
+    pub got: Option<bool>,
+    pub margin: Option<f64>,
+}
+
+/// The label comparison of one log.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct LabelReport {
+    /// Labels compared (booleans and nulls; numeric labels are not verdicts and are skipped).
+    pub compared: u64,
+    pub agree: u64,
+    pub disagree: u64,
+    /// The first [`MAX_DISAGREEMENTS`] disagreements, in frame order.
+    pub disagreements: Vec<Disagreement>,
+    /// Labels skipped because they are numbers.
+    pub numeric_skipped: u64,
+    /// Label keys that could not be evaluated (not an atom, unknown name or predicate), with
+    /// the reason, each once.
+    pub unevaluable: BTreeMap<String, String>,
+}
+
+/// One line of an explanation tree.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ExplainLine {
+    pub depth: usize,
+    pub text: String,
+    #[serde(flatten)]
+    pub verdict: Verdict,
+    /// `line:col` in the spec.
+    pub at: String,
+}
+
+/// The goal's verdict tree at one frame.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Explain {
+    pub frame: u64,
+    pub t: f64,
+    /// Why it was made: `requested` (`--explain`) or `final` (the log failed).
+    pub reason: String,
+    pub lines: Vec<ExplainLine>,
+    /// Lines left out past [`MAX_EXPLAIN_LINES`].
+    pub truncated: usize,
+}
+
+/// Where reading a log broke.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ReadError {
+    pub offset: u64,
+    pub frames_read: usize,
+    pub message: String,
+}
+
+impl From<LogError> for ReadError {
+    fn from(e: LogError) -> Self {
+        ReadError {
+            offset: e.offset,
+            frames_read: e.frames_read,
+            message: e.message,
+        }
+    }
+}
+
+/// Everything `check` found in one log. When reading failed part way, `error` says where and
+/// the rest covers the frames read before it.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct LogReport {
+    pub log: String,
+    pub format: Option<&'static str>,
+    pub outcome: Outcome,
+    pub frames: u64,
+    pub t_first: Option<f64>,
+    pub t_last: Option<f64>,
+    pub error: Option<ReadError>,
+    pub goal: Track,
+    pub atoms: Vec<AtomReport>,
+    pub subgoals: Vec<SubgoalReport>,
+    /// Top-level conjuncts never true in any frame.
+    pub never_reached: Vec<String>,
+    pub constraints: Vec<ConstraintReport>,
+    pub labels: Option<LabelReport>,
+    pub explain: Vec<Explain>,
+    pub notes: Vec<String>,
+}
+
+impl LogReport {
+    /// Whether the goal holds at the last frame and every constraint holds.
+    pub fn satisfied(&self) -> bool {
+        self.frames > 0
+            && self.goal.last.value == Some(true)
+            && self
+                .constraints
+                .iter()
+                .all(|c| c.verdict.value == Some(true))
+    }
+}
+
+struct ConstraintPlan {
+    node: NodeId,
+    op: TemporalOp,
+    bounds: Vec<f64>,
+    args: Vec<NodeId>,
+}
+
+/// One compiled spec, ready to check logs.
+pub struct Checker<'g> {
+    graph: &'g Graph,
+    text: String,
+    lines: LineIndex,
+    opts: CheckOptions,
+    keys: Vec<String>,
+    conjuncts: Vec<NodeId>,
+    constraints: Vec<ConstraintPlan>,
+}
+
+impl<'g> Checker<'g> {
+    /// `text` is the spec's source (for `line:col` in reports).
+    pub fn new(graph: &'g Graph, text: &str, opts: CheckOptions) -> Self {
+        let keys = (0..graph.atoms.len())
+            .map(|i| graph.atom_text(evwm_compiler::graph::AtomId::from_index(i)))
+            .collect();
+        let conjuncts = match &graph.nodes[graph.goal] {
+            Node::And { args } => args.clone(),
+            _ => vec![graph.goal],
+        };
+        let constraints = graph
+            .constraints
+            .iter()
+            .map(|&c| match &graph.nodes[c] {
+                Node::Temporal {
+                    temporal,
+                    bounds,
+                    args,
+                } => ConstraintPlan {
+                    node: c,
+                    op: *temporal,
+                    bounds: bounds.iter().map(|b| b.get()).collect(),
+                    args: args.clone(),
+                },
+                // The compiler only accepts trajectory operators here; evaluate anything else
+                // as `always`.
+                _ => ConstraintPlan {
+                    node: c,
+                    op: TemporalOp::Always,
+                    bounds: vec![],
+                    args: vec![c],
+                },
+            })
+            .collect();
+        Checker {
+            graph,
+            text: text.to_string(),
+            lines: LineIndex::new(text),
+            opts,
+            keys,
+            conjuncts,
+            constraints,
+        }
+    }
+
+    pub fn graph(&self) -> &'g Graph {
+        self.graph
+    }
+    pub fn options(&self) -> &CheckOptions {
+        &self.opts
+    }
+    /// The canonical text of every ground atom, in the graph's order (the JSON Lines keys).
+    pub fn atom_keys(&self) -> &[String] {
+        &self.keys
+    }
+
+    fn at(&self, n: NodeId) -> String {
+        let span = self.graph.nodes.span(n);
+        let (l, c) = self.lines.line_col(&self.text, span.start as usize);
+        format!("{l}:{c}")
+    }
+
+    /// Check one log file (MCAP or JSON Lines, detected from its first bytes).
+    pub fn check_path(
+        &self,
+        path: &Path,
+        name: &str,
+        on_frame: &mut dyn FnMut(&FrameView),
+    ) -> LogReport {
+        match LogReader::open(path) {
+            Ok(r) => self.check_reader(name, r, on_frame),
+            Err(e) => self.check_records(name, None, std::iter::once(Err(e)), on_frame),
+        }
+    }
+
+    /// Check one log from a reader.
+    pub fn check_reader(
+        &self,
+        name: &str,
+        reader: LogReader,
+        on_frame: &mut dyn FnMut(&FrameView),
+    ) -> LogReport {
+        let format = reader.format();
+        self.check_records(name, Some(format), reader, on_frame)
+    }
+
+    /// Check an episode already in memory.
+    pub fn check_episode(
+        &self,
+        name: &str,
+        scene: Option<&Scene>,
+        frames: &[Frame],
+        on_frame: &mut dyn FnMut(&FrameView),
+    ) -> LogReport {
+        let recs = scene
+            .cloned()
+            .map(Record::Scene)
+            .into_iter()
+            .chain(frames.iter().cloned().map(Record::Frame))
+            .map(Ok);
+        self.check_records(name, None, recs, on_frame)
+    }
+
+    /// Check a stream of records (a scene, then frames); an `Err` ends the stream.
+    pub fn check_records(
+        &self,
+        name: &str,
+        format: Option<Format>,
+        records: impl IntoIterator<Item = Result<Record, LogError>>,
+        on_frame: &mut dyn FnMut(&FrameView),
+    ) -> LogReport {
+        let mut run = Run::new(self, name);
+        let mut scene: Option<Scene> = None;
+        let mut interp: Option<Interpreter> = None;
+        let mut error = None;
+        for rec in records {
+            match rec {
+                Ok(Record::Scene(s)) => {
+                    if interp.is_some() {
+                        run.note(format!(
+                            "a scene record after frame {} was ignored (the first frame fixes the scene)",
+                            run.frames
+                        ));
+                    } else {
+                        scene = Some(s);
+                    }
+                }
+                Ok(Record::Frame(f)) => {
+                    let it = interp.get_or_insert_with(|| {
+                        if scene.is_none() {
+                            run.note(
+                                "no scene record before the first frame: site sizes and joints come from the spec and the stdlib defaults".into(),
+                            );
+                        }
+                        Interpreter::new(self.graph, scene.as_ref())
+                    });
+                    run.frame(it, &f, on_frame);
+                }
+                Err(e) => {
+                    error = Some(e);
+                    break;
+                }
+            }
+        }
+        run.finish(format, error.map(ReadError::from))
+    }
+}
+
+struct Run<'c, 'g> {
+    c: &'c Checker<'g>,
+    name: String,
+    frames: u64,
+    t_first: Option<f64>,
+    t_last: Option<f64>,
+    goal: Track,
+    atoms: Vec<Track>,
+    atom_vals: Vec<Eval>,
+    subgoals: Vec<Track>,
+    times: Vec<f64>,
+    signals: Vec<Vec<Vec<Eval>>>,
+    labels: Option<LabelReport>,
+    explain: Vec<Explain>,
+    last_memo: Vec<Option<Eval>>,
+    last_at: Option<At>,
+    notes: Vec<String>,
+}
+
+impl<'c, 'g> Run<'c, 'g> {
+    fn new(c: &'c Checker<'g>, name: &str) -> Self {
+        Run {
+            c,
+            name: name.to_string(),
+            frames: 0,
+            t_first: None,
+            t_last: None,
+            goal: Track::new(),
+            atoms: vec![Track::new(); c.keys.len()],
+            atom_vals: vec![Eval::UNKNOWN; c.keys.len()],
+            subgoals: vec![Track::new(); c.conjuncts.len()],
+            times: Vec::new(),
+            signals: c
+                .constraints
+                .iter()
+                .map(|p| vec![Vec::new(); p.args.len()])
+                .collect(),
+            labels: c.opts.compare_labels.then(LabelReport::default),
+            explain: Vec::new(),
+            last_memo: Vec::new(),
+            last_at: None,
+            notes: Vec::new(),
+        }
+    }
+
+    fn note(&mut self, s: String) {
+        if !self.notes.contains(&s) {
+            self.notes.push(s);
+        }
+    }
+
+    fn frame(&mut self, it: &Interpreter, f: &Frame, on_frame: &mut dyn FnMut(&FrameView)) {
+        let c = self.c;
+        let profile = c.opts.profile;
+        let number = f.frame.unwrap_or(self.frames);
+        let at = At {
+            frame: number,
+            t: f.t,
+        };
+        if let Some(prev) = self.t_last {
+            if f.t < prev {
+                self.note(format!(
+                    "log time goes backwards at frame {number} (t={} after t={prev}); windows use the larger time",
+                    f.t
+                ));
+            }
+        }
+        self.frames += 1;
+        self.t_first.get_or_insert(f.t);
+        self.t_last = Some(f.t);
+        let st = it.state(f);
+        for (i, v) in self.atom_vals.iter_mut().enumerate() {
+            *v = it.atom(&st, profile, evwm_compiler::graph::AtomId::from_index(i));
+        }
+        for (track, &v) in self.atoms.iter_mut().zip(&self.atom_vals) {
+            track.push(at, v);
+        }
+        let memo = it.eval_all(&st, profile, c.graph.goal);
+        let get = |memo: &[Option<Eval>], n: NodeId| memo[n.index()].unwrap_or(Eval::UNKNOWN);
+        let goal = get(&memo, c.graph.goal);
+        self.goal.push(at, goal);
+        for (track, &k) in self.subgoals.iter_mut().zip(&c.conjuncts) {
+            track.push(at, get(&memo, k));
+        }
+        if !c.constraints.is_empty() {
+            self.times.push(f.t);
+            for (plan, sig) in c.constraints.iter().zip(self.signals.iter_mut()) {
+                for (&a, s) in plan.args.iter().zip(sig.iter_mut()) {
+                    s.push(it.eval(&st, profile, a));
+                }
+            }
+        }
+        if let Some(lr) = self.labels.as_mut() {
+            for (key, label) in &f.labels {
+                let want = match label {
+                    Label::Bool(b) => Truth::from_bool(*b),
+                    Label::Null => Truth::Unknown,
+                    Label::Number(_) => {
+                        lr.numeric_skipped += 1;
+                        continue;
+                    }
+                };
+                let got = if key == "check_success" {
+                    goal
+                } else {
+                    match it.atom_text(&st, profile, key) {
+                        Ok(e) => e,
+                        Err(e) => {
+                            if !lr.unevaluable.contains_key(key) {
+                                lr.unevaluable.insert(key.clone(), e.to_string());
+                            }
+                            continue;
+                        }
+                    }
+                };
+                lr.compared += 1;
+                if got.truth == want {
+                    lr.agree += 1;
+                } else {
+                    lr.disagree += 1;
+                    if lr.disagreements.len() < MAX_DISAGREEMENTS {
+                        lr.disagreements.push(Disagreement {
+                            frame: number,
+                            t: f.t,
+                            label: key.clone(),
+                            expected: want.known(),
+                            got: got.truth.known(),
+                            margin: finite(got.margin),
+                        });
+                    }
+                }
+            }
+        }
+        if c.opts.explain == Some(number) && !self.explain.iter().any(|e| e.frame == number) {
+            self.explain.push(self.explain_at(&memo, at, "requested"));
+        }
+        on_frame(&FrameView {
+            log: &self.name,
+            frame: number,
+            t: f.t,
+            goal,
+            keys: &c.keys,
+            atoms: &self.atom_vals,
+        });
+        self.last_memo = memo;
+        self.last_at = Some(at);
+    }
+
+    fn explain_at(&self, memo: &[Option<Eval>], at: At, reason: &str) -> Explain {
+        let g = self.c.graph;
+        let mut lines = Vec::new();
+        let mut truncated = 0;
+        // (node, depth, label prefix)
+        let mut stack: Vec<(NodeId, usize, String)> = vec![(g.goal, 0, String::new())];
+        while let Some((n, depth, prefix)) = stack.pop() {
+            if lines.len() >= MAX_EXPLAIN_LINES {
+                truncated += 1;
+                continue;
+            }
+            let e = memo
+                .get(n.index())
+                .copied()
+                .flatten()
+                .unwrap_or(Eval::UNKNOWN);
+            let node = &g.nodes[n];
+            let head = match node {
+                Node::Atom { .. } | Node::Const { .. } | Node::Derived { .. } => g.node_text(n),
+                Node::Not { .. } => "not".into(),
+                Node::And { .. } => "and".into(),
+                Node::Or { .. } => "or".into(),
+                Node::Imply { .. } => "imply".into(),
+                Node::Quant { kind, vars, .. } => match kind {
+                    evwm_compiler::ast::QuantKind::Forall => format!("forall {}", vars.join(" ")),
+                    evwm_compiler::ast::QuantKind::Exists => format!("exists {}", vars.join(" ")),
+                    evwm_compiler::ast::QuantKind::ForN(k) => {
+                        format!("forn {k} {}", vars.join(" "))
+                    }
+                },
+                Node::Pairs { n: k, vars, .. } => match k {
+                    None => format!("forpairs {} {}", vars[0], vars[1]),
+                    Some(k) => format!("fornpairs {k} {} {}", vars[0], vars[1]),
+                },
+                Node::Temporal { temporal, .. } => temporal.name().to_string(),
+            };
+            lines.push(ExplainLine {
+                depth,
+                text: format!("{prefix}{head}"),
+                verdict: e.into(),
+                at: self.c.at(n),
+            });
+            let mut kids: Vec<(NodeId, String)> = match node {
+                Node::Quant {
+                    vars,
+                    bindings,
+                    body,
+                    ..
+                } => body
+                    .iter()
+                    .zip(bindings)
+                    .map(|(&b, bind)| {
+                        let names: Vec<String> = vars
+                            .iter()
+                            .zip(bind)
+                            .map(|(v, &e)| format!("{v}={}", g.entities[e].name))
+                            .collect();
+                        (b, format!("[{}] ", names.join(" ")))
+                    })
+                    .collect(),
+                Node::Derived { .. } | Node::Atom { .. } | Node::Const { .. } => vec![],
+                _ => node
+                    .children()
+                    .into_iter()
+                    .map(|k| (k, String::new()))
+                    .collect(),
+            };
+            kids.reverse();
+            stack.extend(kids.into_iter().map(|(k, p)| (k, depth + 1, p)));
+        }
+        Explain {
+            frame: at.frame,
+            t: at.t,
+            reason: reason.into(),
+            lines,
+            truncated,
+        }
+    }
+
+    fn finish(mut self, format: Option<Format>, error: Option<ReadError>) -> LogReport {
+        let c = self.c;
+        let constraints: Vec<ConstraintReport> = c
+            .constraints
+            .iter()
+            .zip(&self.signals)
+            .map(|(plan, sig)| {
+                let args: Vec<&[Eval]> = sig.iter().map(|s| s.as_slice()).collect();
+                let v = temporal::evaluate(plan.op, &plan.bounds, &self.times, &args);
+                ConstraintReport {
+                    text: c.graph.node_text(plan.node),
+                    at: c.at(plan.node),
+                    op: plan.op.name().to_string(),
+                    verdict: v.value.into(),
+                    clipped: v.clipped,
+                }
+            })
+            .collect();
+        let subgoals: Vec<SubgoalReport> = c
+            .conjuncts
+            .iter()
+            .zip(std::mem::take(&mut self.subgoals))
+            .map(|(&k, track)| SubgoalReport {
+                text: c.graph.node_text(k),
+                at: c.at(k),
+                reached: track.first_true.is_some(),
+                track,
+            })
+            .collect();
+        let never_reached = subgoals
+            .iter()
+            .filter(|s| !s.reached)
+            .map(|s| s.text.clone())
+            .collect();
+        let mut report = LogReport {
+            log: self.name.clone(),
+            format: format.map(|f| match f {
+                Format::Mcap => "mcap",
+                Format::JsonLines => "jsonl",
+            }),
+            outcome: Outcome::Pass,
+            frames: self.frames,
+            t_first: self.t_first,
+            t_last: self.t_last,
+            error,
+            goal: self.goal.clone(),
+            atoms: c
+                .keys
+                .iter()
+                .zip(std::mem::take(&mut self.atoms))
+                .map(|(k, track)| AtomReport {
+                    atom: k.clone(),
+                    track,
+                })
+                .collect(),
+            subgoals,
+            never_reached,
+            constraints,
+            labels: self.labels.take(),
+            explain: std::mem::take(&mut self.explain),
+            notes: std::mem::take(&mut self.notes),
+        };
+        if let Some(n) = c.opts.explain {
+            if self.frames > 0 && !report.explain.iter().any(|e| e.frame == n) {
+                report
+                    .notes
+                    .push(format!("--explain {n}: the log has no frame {n}"));
+            }
+        }
+        let satisfied = report.satisfied();
+        if !satisfied {
+            if let Some(at) = self.last_at {
+                if !report.explain.iter().any(|e| e.frame == at.frame) {
+                    let memo = std::mem::take(&mut self.last_memo);
+                    report.explain.push(self.explain_at(&memo, at, "final"));
+                }
+            }
+        }
+        if report.frames == 0 && report.error.is_none() {
+            report.notes.push("the log has no frames".into());
+        }
+        report.outcome = if report.error.is_some()
+            || report.frames == 0
+            || report
+                .labels
+                .as_ref()
+                .is_some_and(|l| !l.unevaluable.is_empty())
+        {
+            Outcome::Error
+        } else if match &report.labels {
+            Some(l) => l.disagree > 0,
+            None => !satisfied,
+        } {
+            Outcome::Fail
+        } else {
+            Outcome::Pass
+        };
+        report
+    }
+}
+
+/// Run `f` over `0..n` on up to `jobs` threads; results in index order. `f` is called once per
+/// index, by whichever thread takes it next.
+pub fn parallel_map<T: Send>(n: usize, jobs: usize, f: impl Fn(usize) -> T + Sync) -> Vec<T> {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    use std::sync::Mutex;
+    let next = AtomicUsize::new(0);
+    let out: Mutex<Vec<Option<T>>> = Mutex::new((0..n).map(|_| None).collect());
+    std::thread::scope(|s| {
+        for _ in 0..jobs.clamp(1, n.max(1)) {
+            s.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                if i >= n {
+                    break;
+                }
+                let r = f(i);
+                if let Ok(mut o) = out.lock() {
+                    o[i] = Some(r);
+                }
+            });
+        }
+    });
+    out.into_inner()
+        .unwrap_or_default()
+        .into_iter()
+        .flatten()
+        .collect()
+}
+
+/// The JSON document of a run (`evwm.check/1`).
+pub fn run_json(spec: &str, opts: &CheckOptions, reports: &[LogReport]) -> serde_json::Value {
+    serde_json::json!({
+        "format": "evwm.check/1",
+        "spec": spec,
+        "profile": opts.profile.name(),
+        "compare_labels": opts.compare_labels,
+        "outcome": reports.iter().map(|r| r.outcome).max().unwrap_or(Outcome::Pass),
+        "logs": reports,
+    })
+}

@@ -1,0 +1,255 @@
+//! `evwm check`: the argv and terminal side; the checking itself is `evwm_runtime::check`.
+
+use super::{print_diagnostics, read_source, EXIT_FAIL, EXIT_OK, EXIT_USAGE};
+use clap::ValueEnum;
+use evwm_runtime::check::{self, render, CheckOptions, Checker, LogReport, Outcome};
+use evwm_runtime::Profile;
+use std::collections::BTreeMap;
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Predicate semantics: `libero` reproduces LIBERO's check_success, `strict` repairs it.
+    #[arg(long, value_enum, default_value_t = ProfileArg::Libero)]
+    profile: ProfileArg,
+    /// Compare evwm's verdicts with each frame's `labels`; the exit status then says whether
+    /// every label agrees.
+    #[arg(long)]
+    compare_labels: bool,
+    /// Output: a readable table, one JSON document, or one JSON object per frame.
+    #[arg(long, value_enum, default_value_t = OutFormat::Table)]
+    format: OutFormat,
+    /// Print the goal's verdict tree at this frame number (always done for the last frame of
+    /// a log that fails).
+    #[arg(long, value_name = "FRAME")]
+    explain: Option<u64>,
+    /// Add a domain file, or override a stdlib domain of the same name (repeatable).
+    #[arg(long = "domain", value_name = "FILE")]
+    domains: Vec<PathBuf>,
+    /// Table format: print only errors, disagreements, failing logs and the totals.
+    #[arg(long, short)]
+    quiet: bool,
+    /// Logs checked in parallel (default: the number of CPUs).
+    #[arg(long, value_name = "N")]
+    jobs: Option<usize>,
+    /// The task spec.
+    #[arg(value_name = "SPEC")]
+    spec: PathBuf,
+    /// Logs (MCAP or JSON Lines); a directory stands for its `.mcap` and `.jsonl` files.
+    #[arg(required = true, value_name = "LOG")]
+    logs: Vec<PathBuf>,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum ProfileArg {
+    Libero,
+    Strict,
+}
+
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+enum OutFormat {
+    Table,
+    Json,
+    Jsonl,
+}
+
+/// Directories expand to their `.mcap` and `.jsonl` files, sorted.
+fn expand(paths: &[PathBuf]) -> Result<Vec<PathBuf>, String> {
+    let mut out = Vec::new();
+    for p in paths {
+        if p.is_dir() {
+            let rd = std::fs::read_dir(p)
+                .map_err(|e| format!("error: cannot read directory `{}`: {e}", p.display()))?;
+            let mut files: Vec<PathBuf> = rd
+                .flatten()
+                .map(|e| e.path())
+                .filter(|f| {
+                    f.is_file() && f.extension().is_some_and(|e| e == "mcap" || e == "jsonl")
+                })
+                .collect();
+            files.sort();
+            if files.is_empty() {
+                return Err(format!(
+                    "error: directory `{}` holds no .mcap or .jsonl files",
+                    p.display()
+                ));
+            }
+            out.extend(files);
+        } else {
+            out.push(p.clone());
+        }
+    }
+    Ok(out)
+}
+
+/// JSON Lines output in log order while logs are checked in parallel: the log at the head of
+/// the order writes straight through; the others buffer until their turn.
+struct Ordered {
+    head: AtomicUsize,
+    state: Mutex<(usize, BTreeMap<usize, Vec<u8>>)>,
+}
+
+impl Ordered {
+    fn flush_head(&self, i: usize, buf: &mut Vec<u8>) {
+        if self.head.load(Ordering::Acquire) == i {
+            if let Ok(_g) = self.state.lock() {
+                let _ = std::io::stdout().lock().write_all(buf);
+                buf.clear();
+            }
+        }
+    }
+    fn finish(&self, i: usize, buf: Vec<u8>) {
+        let Ok(mut st) = self.state.lock() else {
+            return;
+        };
+        st.1.insert(i, buf);
+        let mut out = std::io::stdout().lock();
+        loop {
+            let next = st.0;
+            let Some(b) = st.1.remove(&next) else { break };
+            let _ = out.write_all(&b);
+            st.0 += 1;
+            self.head.store(st.0, Ordering::Release);
+        }
+        let _ = out.flush();
+    }
+}
+
+pub fn run(args: Args, color: bool) -> u8 {
+    let (mut domains, reports) = evwm_stdlib::domain_set();
+    for r in &reports {
+        print_diagnostics(&r.origin, &r.source, &r.diagnostics, color);
+    }
+    for path in &args.domains {
+        let src = match read_source(path) {
+            Ok(s) => s,
+            Err(e) => {
+                eprintln!("{e}");
+                return EXIT_USAGE;
+            }
+        };
+        let mut report = domains.add_source(&src.origin, &src.text);
+        report.diagnostics.splice(0..0, src.decode_error.clone());
+        print_diagnostics(&src.origin, &src.text, &report.diagnostics, color);
+        if report.diagnostics.iter().any(|d| d.is_error()) {
+            eprintln!("error: domain `{}` has errors; nothing checked", src.origin);
+            return EXIT_USAGE;
+        }
+    }
+    let src = match read_source(&args.spec) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("{e}");
+            return EXIT_USAGE;
+        }
+    };
+    let mut out = evwm_compiler::compile(&src.text, &domains);
+    if let Some(d) = src.decode_error.clone() {
+        out.diagnostics.insert(0, d);
+        out.graph = None;
+    }
+    let Some(graph) = out.graph.as_ref() else {
+        print_diagnostics(&src.origin, &src.text, &out.diagnostics, color);
+        eprintln!("error: `{}` does not compile; nothing checked", src.origin);
+        return EXIT_USAGE;
+    };
+    let warnings = out.diagnostics.len();
+    if warnings > 0 {
+        eprintln!(
+            "warning: `{}` compiles with {warnings} warning{} (`evwm compile {}` shows them)",
+            src.origin,
+            if warnings == 1 { "" } else { "s" },
+            src.origin
+        );
+    }
+    let logs = match expand(&args.logs) {
+        Ok(l) => l,
+        Err(e) => {
+            eprintln!("{e}");
+            return EXIT_USAGE;
+        }
+    };
+    let opts = CheckOptions {
+        profile: match args.profile {
+            ProfileArg::Libero => Profile::Libero,
+            ProfileArg::Strict => Profile::Strict,
+        },
+        compare_labels: args.compare_labels,
+        explain: args.explain,
+    };
+    let checker = Checker::new(graph, &src.text, opts.clone());
+    let jobs = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let progress = std::io::stderr().is_terminal();
+    let done = AtomicUsize::new(0);
+    let ordered = Ordered {
+        head: AtomicUsize::new(0),
+        state: Mutex::new((0, BTreeMap::new())),
+    };
+    let jsonl = args.format == OutFormat::Jsonl;
+    let reports: Vec<LogReport> = check::parallel_map(logs.len(), jobs, |i| {
+        let path: &Path = &logs[i];
+        let name = path.display().to_string();
+        let mut buf = Vec::new();
+        let report = checker.check_path(path, &name, &mut |f| {
+            if jsonl {
+                f.write_jsonl(&mut buf);
+                if buf.len() >= 1 << 16 {
+                    ordered.flush_head(i, &mut buf);
+                }
+            }
+        });
+        if jsonl {
+            ordered.finish(i, buf);
+        }
+        let n = done.fetch_add(1, Ordering::Relaxed) + 1;
+        if progress {
+            eprint!("\rchecked {n}/{} logs", logs.len());
+        }
+        report
+    });
+    if progress {
+        eprint!("\r\x1b[K");
+    }
+    let origin = &src.origin;
+    match args.format {
+        OutFormat::Table => {
+            let mut s = String::new();
+            for r in &reports {
+                if args.quiet {
+                    s.push_str(&render::log_quiet(r));
+                } else {
+                    s.push_str(&render::log_table(r, origin));
+                }
+            }
+            if !args.quiet && reports.iter().any(|r| r.frames > 0) {
+                s.push_str(render::legend());
+            }
+            s.push_str(&render::totals(&reports, &opts));
+            print!("{s}");
+        }
+        OutFormat::Json => {
+            let doc = check::run_json(origin, &opts, &reports);
+            println!("{}", serde_json::to_string_pretty(&doc).unwrap_or_default());
+            for r in &reports {
+                eprint!("{}", render::log_quiet(r));
+            }
+            eprint!("{}", render::totals(&reports, &opts));
+        }
+        OutFormat::Jsonl => {
+            for r in &reports {
+                eprint!("{}", render::log_quiet(r));
+            }
+            eprint!("{}", render::totals(&reports, &opts));
+        }
+    }
+    match reports.iter().map(|r| r.outcome).max() {
+        Some(Outcome::Error) => EXIT_USAGE,
+        Some(Outcome::Fail) => EXIT_FAIL,
+        _ => EXIT_OK,
+    }
+}

@@ -1,0 +1,1 @@
+check --format yaml tests/data/check/drawer_constraints.bddl tests/data/check/drawer_3_frames.jsonl

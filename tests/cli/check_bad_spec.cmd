@@ -1,0 +1,1 @@
+check tests/data/compile/err/unknown_object.bddl tests/data/check/drawer_3_frames.jsonl

@@ -1,0 +1,1 @@
+check tests/data/check/drawer_constraints.bddl $SHARED/fixtures/libero-logs/open_the_top_drawer_and_put_the_bowl_inside/episode_00_init_scripted.mcap

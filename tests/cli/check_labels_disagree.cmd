@@ -1,0 +1,1 @@
+check --compare-labels -q tests/data/check/drawer_constraints.bddl tests/data/check/drawer_wrong_labels.jsonl

@@ -1,0 +1,1 @@
+check --profile libero --compare-labels --quiet $SHARED/corpus/libero/libero_goal/put_the_bowl_on_top_of_the_cabinet.bddl $SHARED/fixtures/libero-logs/put_the_bowl_on_top_of_the_cabinet

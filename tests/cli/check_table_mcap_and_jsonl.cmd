@@ -1,0 +1,1 @@
+check --profile libero --compare-labels $SHARED/corpus/libero/libero_goal/open_the_top_drawer_and_put_the_bowl_inside.bddl $SHARED/fixtures/libero-logs/open_the_top_drawer_and_put_the_bowl_inside/episode_07_teleport.jsonl $SHARED/fixtures/libero-logs/open_the_top_drawer_and_put_the_bowl_inside/episode_07_teleport.mcap
