@@ -22,6 +22,10 @@
 //! | derived | its body's | its body's |
 //! | temporal | unknown (evaluated over logs, not states) | NaN |
 //!
+//! The event predicates `moved`, `lifted`, `near` compare with the episode's first state: they
+//! are unknown on one state, and [`Interpreter::eval_all_events`] evaluates them on a pair
+//! (s₀, s_t) with the labeler's thresholds ([`evwm_stdlib::kernels::events`]).
+//!
 //! Margins of unknown children are NaN when nothing about them is known; `min`/`max` skip NaN, and
 //! counting quantifiers sort only the non-NaN margins, so an unknown verdict still carries the
 //! robustness of what is known. For a known verdict the margin's sign agrees with it (up to ties
@@ -29,6 +33,7 @@
 
 use evwm_compiler::ast::QuantKind;
 use evwm_compiler::graph::{AtomId, Graph, Node, NodeId};
+use evwm_stdlib::kernels::events::{eval_event, EventPred, Thresholds};
 use evwm_stdlib::kernels::{eval_atom, Eval, Primitive, Profile, Truth};
 use evwm_stdlib::state::{Frame, Scene};
 use evwm_stdlib::world::{Layout, Slot, WorldState};
@@ -92,6 +97,8 @@ pub struct Interpreter<'g> {
     layout: Layout,
     /// The kernel and argument slots of every graph atom (`None`: no kernel, always unknown).
     atoms: Vec<Option<(Primitive, Vec<Slot>)>>,
+    /// Which event predicate each graph atom is, if any.
+    events: Vec<Option<EventPred>>,
 }
 
 impl<'g> Interpreter<'g> {
@@ -109,10 +116,17 @@ impl<'g> Interpreter<'g> {
                 Some((prim, a.args.iter().map(|&e| layout.graph_slot(e)).collect()))
             })
             .collect();
+        let events = graph
+            .atoms
+            .values()
+            .iter()
+            .map(|a| EventPred::from_name(&a.predicate))
+            .collect();
         Interpreter {
             graph,
             layout,
             atoms,
+            events,
         }
     }
 
@@ -203,6 +217,46 @@ impl<'g> Interpreter<'g> {
 
     /// Every node reachable from `root`, indexed by node (`None` for nodes not reached).
     pub fn eval_all(&self, st: &WorldState, profile: Profile, root: NodeId) -> Vec<Option<Eval>> {
+        self.eval_all_ctx(st, profile, root, None)
+    }
+
+    /// Like [`Interpreter::eval_all`] on the pair (`s0`, `st`): event atoms (`moved`, `lifted`,
+    /// `near`) are evaluated with thresholds `th` instead of being unknown.
+    pub fn eval_all_events(
+        &self,
+        s0: &WorldState,
+        st: &WorldState,
+        profile: Profile,
+        th: &Thresholds,
+        root: NodeId,
+    ) -> Vec<Option<Eval>> {
+        self.eval_all_ctx(st, profile, root, Some((s0, th)))
+    }
+
+    /// One graph atom on the pair (`s0`, `st`).
+    pub fn atom_events(
+        &self,
+        s0: &WorldState,
+        st: &WorldState,
+        profile: Profile,
+        th: &Thresholds,
+        a: AtomId,
+    ) -> Eval {
+        match (&self.atoms[a.index()], self.events[a.index()]) {
+            (Some((Primitive::Event, args)), Some(ev)) => {
+                eval_event(&self.layout, s0, st, ev, args, th)
+            }
+            _ => self.atom(st, profile, a),
+        }
+    }
+
+    fn eval_all_ctx(
+        &self,
+        st: &WorldState,
+        profile: Profile,
+        root: NodeId,
+        ctx: Option<(&WorldState, &Thresholds)>,
+    ) -> Vec<Option<Eval>> {
         let nodes = &self.graph.nodes;
         let mut memo: Vec<Option<Eval>> = vec![None; nodes.len()];
         // (node, children pushed?)
@@ -230,7 +284,10 @@ impl<'g> Interpreter<'g> {
                         f64::NEG_INFINITY
                     },
                 ),
-                Node::Atom { atom } => self.atom(st, profile, *atom),
+                Node::Atom { atom } => match ctx {
+                    Some((s0, th)) => self.atom_events(s0, st, profile, th, *atom),
+                    None => self.atom(st, profile, *atom),
+                },
                 Node::Not { arg } => not(v(*arg)),
                 Node::And { args } => and(args.iter().map(|&c| v(c))),
                 Node::Or { args } => or(args.iter().map(|&c| v(c))),

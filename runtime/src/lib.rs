@@ -4,8 +4,13 @@
 pub mod check;
 pub mod eval;
 pub mod log;
+pub mod program;
+pub mod verifier;
 
 pub use eval::Interpreter;
+pub use evwm_stdlib::batch::StateBatch;
 pub use evwm_stdlib::kernels::{Eval, Profile, Truth};
 pub use evwm_stdlib::state;
 pub use evwm_stdlib::world;
+pub use program::{BoundProgram, Registers};
+pub use verifier::{EventBatch, EventSchema, Group, Score, Verifier};

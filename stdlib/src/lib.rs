@@ -31,6 +31,7 @@ pub fn domain_set() -> (DomainSet, Vec<DomainReport>) {
     (set, reports)
 }
 
+pub mod batch;
 pub mod kernels;
 pub mod state;
 pub mod world;

@@ -2,7 +2,9 @@
 
 use super::{print_diagnostics, read_source, EXIT_FAIL, EXIT_OK, EXIT_USAGE};
 use clap::ValueEnum;
-use evwm_compiler::{emit, Diagnostic};
+use evwm_compiler::{emit, lower, Diagnostic};
+use evwm_runtime::verifier::Verifier;
+use evwm_runtime::Profile;
 use serde_json::json;
 use std::path::PathBuf;
 
@@ -27,6 +29,8 @@ enum Emit {
     Json,
     /// Graphviz DOT, one digraph per file.
     Dot,
+    /// The lowered flat program (goal, subgoals, init literals) and the event schema.
+    Program,
     /// Nothing: diagnostics only.
     None,
 }
@@ -44,6 +48,22 @@ fn diag_json(d: &Diagnostic, text: &str) -> serde_json::Value {
         "help": d.help,
         "notes": d.notes,
     })
+}
+
+/// `--emit program`: the lowered program of the task's roots, then the verifier's event schema
+/// (profile `libero`, no scene).
+fn program_text(g: &evwm_compiler::Graph, origin: &str) -> String {
+    let program = lower::lower(g, &lower::task_roots(g));
+    let v = Verifier::new(g.clone(), None, Profile::Libero);
+    format!(
+        "{origin}: program {} ({} instructions, {} atoms)\n{}event schema: {} channels\n{}",
+        g.problem,
+        program.len(),
+        program.atoms.len(),
+        program.render(g),
+        v.schema().len(),
+        v.schema().render()
+    )
 }
 
 pub fn run(args: Args, color: bool) -> u8 {
@@ -99,6 +119,11 @@ pub fn run(args: Args, color: bool) -> u8 {
             Emit::Dot => {
                 if let Some(g) = &out.graph {
                     print!("{}", emit::dot(g));
+                }
+            }
+            Emit::Program => {
+                if let Some(g) = &out.graph {
+                    print!("{}", program_text(g, &src.origin));
                 }
             }
             Emit::Json => files.push(json!({

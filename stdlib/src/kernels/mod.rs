@@ -14,6 +14,7 @@
 //! [`Profile::Libero`] reproduces LIBERO's `check_success`, quirks included;
 //! [`Profile::Strict`] repairs its weak spots (see [`geom`]).
 
+pub mod events;
 pub mod geom;
 pub mod joints;
 pub mod table;

@@ -1,0 +1,285 @@
+//! Lowering: the typed predicate graph to a flat program.
+//!
+//! A [`Program`] is a list of instructions in which instruction `i` writes register `i` and reads
+//! only registers below `i`, so evaluation is one forward loop with no stack and no recursion.
+//! Each register holds a Kleene verdict and a margin; an evaluator runs the loop once per state,
+//! or once per *batch* of states with each register a column (see `evwm_runtime::program`).
+//!
+//! Lowering is pure: atoms are referenced by [`AtomId`] and resolved to kernels by whoever binds
+//! the program to a world layout. Nodes shared in the graph (it is hash-consed) share a register;
+//! `Derived` nodes are their body's register (they write nothing); `Quant` and `Pairs` become the
+//! connective their rule needs. The semantics of every instruction is the reference
+//! interpreter's (`evwm_runtime::eval`), rule for rule:
+//!
+//! | instruction | from | verdict | margin |
+//! |---|---|---|---|
+//! | `const` | `true`/`false` | | ±∞ |
+//! | `atom` | an atom node | the kernel's | the kernel's |
+//! | `not r` | `not` | Kleene not | −m |
+//! | `and r…` | `and`, `forall` | Kleene min | min, NaN skipped (empty: true, +∞) |
+//! | `or r…` | `or`, `exists` | Kleene max | max, NaN skipped (empty: false, −∞) |
+//! | `imply a c` | `imply` | (not a) or c | max(−m(a), m(c)) |
+//! | `exactly N r…` | `forn` | exactly N true | min(m₍N₎, −m₍N+1₎) |
+//! | `cover L R×C cells` | `forpairs`, `fornpairs` | ≥ L rows and ≥ L columns with a true cell | min(r₍L₎, c₍L₎) |
+//! | `unknown` | temporal operators | unknown | NaN |
+
+use crate::ast::QuantKind;
+use crate::graph::{AtomId, Graph, Node, NodeId};
+use std::fmt::Write;
+
+/// A register: the index of the instruction that writes it.
+pub type Reg = u32;
+
+/// A `cover` cell that is absent (the diagonal of a pairs grid): counts as false.
+pub const NO_CELL: Reg = Reg::MAX;
+
+/// A range of the program's operand pool.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct Operands {
+    pub start: u32,
+    pub len: u32,
+}
+
+/// One instruction; it writes the register of its own index.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Instr {
+    Const(bool),
+    Atom(AtomId),
+    Not(Reg),
+    And(Operands),
+    Or(Operands),
+    Imply(Reg, Reg),
+    /// `forn N`: exactly `n` of the operands are true.
+    Exactly {
+        n: u64,
+        args: Operands,
+    },
+    /// `forpairs`/`fornpairs`: a row-major `rows × cols` grid of operands ([`NO_CELL`] for an
+    /// absent cell); at least `need` rows and `need` columns with a true cell.
+    Cover {
+        need: u64,
+        rows: u32,
+        cols: u32,
+        cells: Operands,
+    },
+    /// A temporal operator: not defined on states.
+    Unknown,
+}
+
+/// A named register the caller asked for.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Output {
+    pub name: String,
+    pub node: NodeId,
+    pub reg: Reg,
+}
+
+/// The flat program of some roots of one graph.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Program {
+    pub instrs: Vec<Instr>,
+    /// Operand pool addressed by [`Operands`].
+    pub operands: Vec<Reg>,
+    pub outputs: Vec<Output>,
+    /// `(register, atom)` of every `atom` instruction, in register order.
+    pub atoms: Vec<(Reg, AtomId)>,
+    /// The register of every graph node reached, indexed by node (`None` when not reached).
+    pub node_regs: Vec<Option<Reg>>,
+}
+
+impl Program {
+    pub fn args(&self, o: Operands) -> &[Reg] {
+        &self.operands[o.start as usize..(o.start + o.len) as usize]
+    }
+    pub fn len(&self) -> usize {
+        self.instrs.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.instrs.is_empty()
+    }
+    pub fn output(&self, name: &str) -> Option<Reg> {
+        self.outputs.iter().find(|o| o.name == name).map(|o| o.reg)
+    }
+    pub fn node_reg(&self, n: NodeId) -> Option<Reg> {
+        self.node_regs.get(n.index()).copied().flatten()
+    }
+
+    /// A readable listing: one line per instruction, then the outputs.
+    pub fn render(&self, g: &Graph) -> String {
+        let mut s = String::new();
+        let regs = |s: &mut String, rs: &[Reg]| {
+            for r in rs {
+                if *r == NO_CELL {
+                    s.push_str(" _");
+                } else {
+                    let _ = write!(s, " r{r}");
+                }
+            }
+        };
+        for (i, ins) in self.instrs.iter().enumerate() {
+            let _ = write!(s, "r{i} = ");
+            match *ins {
+                Instr::Const(b) => s.push_str(if b { "const true" } else { "const false" }),
+                Instr::Atom(a) => {
+                    let _ = write!(s, "atom {}", g.atom_text(a));
+                }
+                Instr::Not(r) => {
+                    let _ = write!(s, "not r{r}");
+                }
+                Instr::And(o) => {
+                    s.push_str("and");
+                    regs(&mut s, self.args(o));
+                }
+                Instr::Or(o) => {
+                    s.push_str("or");
+                    regs(&mut s, self.args(o));
+                }
+                Instr::Imply(a, c) => {
+                    let _ = write!(s, "imply r{a} r{c}");
+                }
+                Instr::Exactly { n, args } => {
+                    let _ = write!(s, "exactly {n}");
+                    regs(&mut s, self.args(args));
+                }
+                Instr::Cover {
+                    need,
+                    rows,
+                    cols,
+                    cells,
+                } => {
+                    let _ = write!(s, "cover {need} {rows}x{cols}");
+                    regs(&mut s, self.args(cells));
+                }
+                Instr::Unknown => s.push_str("unknown"),
+            }
+            s.push('\n');
+        }
+        for o in &self.outputs {
+            let _ = writeln!(s, "out {} = r{}", o.name, o.reg);
+        }
+        s
+    }
+}
+
+/// Lower the nodes reachable from `roots` (each named) into one program.
+pub fn lower(g: &Graph, roots: &[(String, NodeId)]) -> Program {
+    let n = g.nodes.len();
+    let mut reached = vec![false; n];
+    let mut stack: Vec<NodeId> = roots.iter().map(|(_, r)| *r).collect();
+    while let Some(x) = stack.pop() {
+        if std::mem::replace(&mut reached[x.index()], true) {
+            continue;
+        }
+        stack.extend(g.nodes[x].children());
+    }
+    let mut p = Program {
+        node_regs: vec![None; n],
+        ..Program::default()
+    };
+    // Children have smaller handles than their parents: ascending handle order is topological.
+    for (id, node) in g.nodes.iter() {
+        if !reached[id.index()] {
+            continue;
+        }
+        let r = |c: NodeId, p: &Program| p.node_regs[c.index()].expect("child lowered first");
+        let ins = match node {
+            Node::Derived { body, .. } => {
+                p.node_regs[id.index()] = Some(r(*body, &p));
+                continue;
+            }
+            Node::Const { value } => Instr::Const(*value),
+            Node::Atom { atom } => Instr::Atom(*atom),
+            Node::Not { arg } => Instr::Not(r(*arg, &p)),
+            Node::And { args } => Instr::And(push_ops(&mut p, args)),
+            Node::Or { args } => Instr::Or(push_ops(&mut p, args)),
+            Node::Imply {
+                antecedent,
+                consequent,
+            } => Instr::Imply(r(*antecedent, &p), r(*consequent, &p)),
+            Node::Quant { kind, body, .. } => {
+                let ops = push_ops(&mut p, body);
+                match kind {
+                    QuantKind::Forall => Instr::And(ops),
+                    QuantKind::Exists => Instr::Or(ops),
+                    QuantKind::ForN(k) => Instr::Exactly { n: *k, args: ops },
+                }
+            }
+            Node::Pairs {
+                n: k,
+                rows,
+                cols,
+                cells,
+                ..
+            } => {
+                let start = p.operands.len() as u32;
+                for c in cells {
+                    let reg = c.map_or(NO_CELL, |c| r(c, &p));
+                    p.operands.push(reg);
+                }
+                let need = match k {
+                    None => rows.len().min(cols.len()) as u64,
+                    Some(k) => *k,
+                };
+                Instr::Cover {
+                    need,
+                    rows: rows.len() as u32,
+                    cols: cols.len() as u32,
+                    cells: Operands {
+                        start,
+                        len: cells.len() as u32,
+                    },
+                }
+            }
+            Node::Temporal { .. } => Instr::Unknown,
+        };
+        let reg = p.instrs.len() as Reg;
+        if let Instr::Atom(a) = ins {
+            p.atoms.push((reg, a));
+        }
+        p.instrs.push(ins);
+        p.node_regs[id.index()] = Some(reg);
+    }
+    p.outputs = roots
+        .iter()
+        .map(|(name, node)| Output {
+            name: name.clone(),
+            node: *node,
+            reg: p.node_regs[node.index()].expect("root lowered"),
+        })
+        .collect();
+    p
+}
+
+fn push_ops(p: &mut Program, nodes: &[NodeId]) -> Operands {
+    let start = p.operands.len() as u32;
+    for c in nodes {
+        let reg = p.node_regs[c.index()].expect("child lowered first");
+        p.operands.push(reg);
+    }
+    Operands {
+        start,
+        len: nodes.len() as u32,
+    }
+}
+
+/// The goal's top-level conjuncts: the arguments of an `and` goal, else the goal itself (as
+/// `Interpreter::conjuncts` has them).
+pub fn goal_conjuncts(g: &Graph) -> Vec<NodeId> {
+    match &g.nodes[g.goal] {
+        Node::And { args } => args.clone(),
+        _ => vec![g.goal],
+    }
+}
+
+/// The task's standard roots: `goal`, one `subgoal[k]` per top-level goal conjunct, one
+/// `init[i]` per `:init` literal.
+pub fn task_roots(g: &Graph) -> Vec<(String, NodeId)> {
+    let mut roots = vec![("goal".to_string(), g.goal)];
+    for (k, c) in goal_conjuncts(g).into_iter().enumerate() {
+        roots.push((format!("subgoal[{k}]"), c));
+    }
+    for (i, &n) in g.init.iter().enumerate() {
+        roots.push((format!("init[{i}]"), n));
+    }
+    roots
+}

@@ -1,0 +1,595 @@
+//! A batch of world states laid out as structure-of-arrays, and the kernels over it.
+//!
+//! A planner scores many candidate states of one layout at once. [`StateBatch`] holds them as
+//! columns: for every slot one column per position axis, nine per orientation entry and one
+//! "known" column each; one column per joint; one boolean column per contact pair that any lane
+//! records. Lane `i` of the batch is one [`WorldState`] (`StateBatch::lane` gives it back), and
+//! [`eval_atom_batch`] gives, for every lane, exactly what [`crate::kernels::eval_atom`] gives
+//! on that lane's state: the dispatch on roles, profile and contact requirements is done once per
+//! atom, and the per-lane arithmetic is the scalar kernels' own functions
+//! ([`crate::kernels::geom`], [`crate::kernels::joints`], [`crate::kernels::events`]).
+
+use crate::kernels::events::{self, EventPred, Thresholds};
+use crate::kernels::geom;
+use crate::kernels::joints;
+use crate::kernels::{Eval, Primitive, Profile, Truth};
+use crate::world::{FactSet, JointSlot, Layout, Role, Slot, WorldState};
+use nalgebra::{Matrix3, Vector3};
+use std::collections::HashMap;
+
+type V3 = Vector3<f64>;
+type M3 = Matrix3<f64>;
+
+/// `n` states of one layout, by column.
+#[derive(Clone, Debug)]
+pub struct StateBatch {
+    n: usize,
+    slots: usize,
+    njoints: usize,
+    /// Time of each lane.
+    pub t: Vec<f64>,
+    /// `(slot * 3 + axis) * n + lane`.
+    pos: Vec<f64>,
+    /// `slot * n + lane`.
+    pos_known: Vec<bool>,
+    /// `(slot * 9 + k) * n + lane`, row-major entries.
+    rot: Vec<f64>,
+    rot_known: Vec<bool>,
+    /// `joint * n + lane`.
+    joint: Vec<f64>,
+    joint_known: Vec<bool>,
+    /// Per lane: contacts recorded.
+    contacts_known: Vec<bool>,
+    /// Column of each unordered pair `(min, max)` that some lane records.
+    contact_index: HashMap<(Slot, Slot), usize>,
+    contact_cols: Vec<Vec<bool>>,
+    /// Per lane: symbolic facts.
+    facts: Vec<Option<FactSet>>,
+}
+
+fn pair(a: Slot, b: Slot) -> (Slot, Slot) {
+    (a.min(b), a.max(b))
+}
+
+impl StateBatch {
+    /// `n` states of `layout` where nothing is known.
+    pub fn new(layout: &Layout, n: usize) -> Self {
+        let slots = layout.len();
+        let njoints = layout.joint_names().len();
+        StateBatch {
+            n,
+            slots,
+            njoints,
+            t: vec![0.0; n],
+            pos: vec![0.0; slots * 3 * n],
+            pos_known: vec![false; slots * n],
+            rot: vec![0.0; slots * 9 * n],
+            rot_known: vec![false; slots * n],
+            joint: vec![0.0; njoints * n],
+            joint_known: vec![false; njoints * n],
+            contacts_known: vec![false; n],
+            contact_index: HashMap::new(),
+            contact_cols: Vec::new(),
+            facts: vec![None; n],
+        }
+    }
+
+    /// A batch holding `states` (each of `layout`) as its lanes.
+    pub fn from_states(layout: &Layout, states: &[WorldState]) -> Self {
+        let mut b = StateBatch::new(layout, states.len());
+        for (i, st) in states.iter().enumerate() {
+            b.set_state(i, st);
+        }
+        b
+    }
+
+    pub fn len(&self) -> usize {
+        self.n
+    }
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+    pub fn slots(&self) -> usize {
+        self.slots
+    }
+
+    /// Overwrite lane `i` with `st`. Slots and joints beyond the layout's are ignored.
+    pub fn set_state(&mut self, i: usize, st: &WorldState) {
+        if i >= self.n {
+            return;
+        }
+        self.t[i] = st.t;
+        for s in 0..self.slots {
+            let s = s as Slot;
+            match st.position(s) {
+                Some(p) => self.set_position(i, s, p),
+                None => self.pos_known[s as usize * self.n + i] = false,
+            }
+            match st.rotation(s) {
+                Some(r) => self.set_rotation(i, s, Some(r)),
+                None => self.set_rotation(i, s, None),
+            }
+        }
+        for j in 0..self.njoints {
+            match st.joint(j as JointSlot) {
+                Some(q) => self.set_joint(i, j as JointSlot, Some(q)),
+                None => self.set_joint(i, j as JointSlot, None),
+            }
+        }
+        for col in &mut self.contact_cols {
+            col[i] = false;
+        }
+        self.contacts_known[i] = st.contacts.is_some();
+        if st.contacts.is_some() {
+            for a in 0..self.slots as Slot {
+                for b in a..self.slots as Slot {
+                    if st.in_contact(a, b) == Some(true) {
+                        self.set_contact(i, a, b);
+                    }
+                }
+            }
+        }
+        self.facts[i] = st.facts.clone();
+    }
+
+    /// Lane `i` as a [`WorldState`] of `layout`.
+    pub fn lane(&self, layout: &Layout, i: usize) -> WorldState {
+        let mut st = WorldState::new(layout);
+        if i >= self.n {
+            return st;
+        }
+        st.t = self.t[i];
+        for s in 0..self.slots.min(st.pos.len()) {
+            st.pos[s] = self.position(i, s as Slot);
+            st.rot[s] = self.rotation(i, s as Slot);
+        }
+        for j in 0..self.njoints as JointSlot {
+            if let Some(q) = self.joint(i, j) {
+                st.set_joint(j, q);
+            }
+        }
+        if self.contacts_known[i] {
+            st.contacts = Some(crate::world::ContactSet::new(st.pos.len()));
+            for (&(a, b), &c) in &self.contact_index {
+                if self.contact_cols[c][i] {
+                    st.set_contact(a, b);
+                }
+            }
+        }
+        st.facts = self.facts[i].clone();
+        st
+    }
+
+    /// Set the position of `slot` in lane `i` (its orientation is left as it was).
+    pub fn set_position(&mut self, i: usize, slot: Slot, p: V3) {
+        let s = slot as usize;
+        if i >= self.n || s >= self.slots {
+            return;
+        }
+        for k in 0..3 {
+            self.pos[(s * 3 + k) * self.n + i] = p[k];
+        }
+        self.pos_known[s * self.n + i] = true;
+    }
+
+    /// Forget the position of `slot` in lane `i`.
+    pub fn clear_position(&mut self, i: usize, slot: Slot) {
+        if i < self.n && (slot as usize) < self.slots {
+            self.pos_known[slot as usize * self.n + i] = false;
+        }
+    }
+
+    /// Set (or, with `None`, forget) the orientation of `slot` in lane `i`.
+    pub fn set_rotation(&mut self, i: usize, slot: Slot, r: Option<M3>) {
+        let s = slot as usize;
+        if i >= self.n || s >= self.slots {
+            return;
+        }
+        match r {
+            Some(r) => {
+                for row in 0..3 {
+                    for col in 0..3 {
+                        self.rot[(s * 9 + row * 3 + col) * self.n + i] = r[(row, col)];
+                    }
+                }
+                self.rot_known[s * self.n + i] = true;
+            }
+            None => self.rot_known[s * self.n + i] = false,
+        }
+    }
+
+    pub fn set_joint(&mut self, i: usize, j: JointSlot, q: Option<f64>) {
+        let j = j as usize;
+        if i >= self.n || j >= self.njoints {
+            return;
+        }
+        self.joint[j * self.n + i] = q.unwrap_or(0.0);
+        self.joint_known[j * self.n + i] = q.is_some();
+    }
+
+    /// Record a contact in lane `i`; contacts of the lane become known.
+    pub fn set_contact(&mut self, i: usize, a: Slot, b: Slot) {
+        if i >= self.n || a as usize >= self.slots || b as usize >= self.slots {
+            return;
+        }
+        self.contacts_known[i] = true;
+        let n = self.n;
+        let cols = &mut self.contact_cols;
+        let c = *self.contact_index.entry(pair(a, b)).or_insert_with(|| {
+            cols.push(vec![false; n]);
+            cols.len() - 1
+        });
+        self.contact_cols[c][i] = true;
+    }
+
+    /// Mark contacts of lane `i` as recorded (`true`, none unless set) or not recorded.
+    pub fn set_contacts_known(&mut self, i: usize, known: bool) {
+        if i < self.n {
+            self.contacts_known[i] = known;
+        }
+    }
+
+    pub fn set_facts(&mut self, i: usize, facts: Option<FactSet>) {
+        if i < self.n {
+            self.facts[i] = facts;
+        }
+    }
+
+    pub fn position(&self, i: usize, slot: Slot) -> Option<V3> {
+        let s = slot as usize;
+        if i >= self.n || s >= self.slots || !self.pos_known[s * self.n + i] {
+            return None;
+        }
+        let n = self.n;
+        Some(V3::new(
+            self.pos[(s * 3) * n + i],
+            self.pos[(s * 3 + 1) * n + i],
+            self.pos[(s * 3 + 2) * n + i],
+        ))
+    }
+
+    pub fn rotation(&self, i: usize, slot: Slot) -> Option<M3> {
+        let s = slot as usize;
+        if i >= self.n || s >= self.slots || !self.rot_known[s * self.n + i] {
+            return None;
+        }
+        let n = self.n;
+        let e = |k: usize| self.rot[(s * 9 + k) * n + i];
+        Some(M3::new(
+            e(0),
+            e(1),
+            e(2),
+            e(3),
+            e(4),
+            e(5),
+            e(6),
+            e(7),
+            e(8),
+        ))
+    }
+
+    pub fn joint(&self, i: usize, j: JointSlot) -> Option<f64> {
+        let j = j as usize;
+        if i >= self.n || j >= self.njoints || !self.joint_known[j * self.n + i] {
+            return None;
+        }
+        Some(self.joint[j * self.n + i])
+    }
+
+    /// `None` when lane `i` records no contacts.
+    pub fn in_contact(&self, i: usize, a: Slot, b: Slot) -> Option<bool> {
+        if i >= self.n || !self.contacts_known[i] {
+            return None;
+        }
+        if a as usize >= self.slots || b as usize >= self.slots {
+            return Some(false);
+        }
+        Some(
+            self.contact_index
+                .get(&pair(a, b))
+                .is_some_and(|&c| self.contact_cols[c][i]),
+        )
+    }
+
+    /// The column of one contact pair, resolved once per atom.
+    fn contact_view(&self, a: Slot, b: Slot) -> ContactView<'_> {
+        ContactView {
+            known: &self.contacts_known,
+            col: self
+                .contact_index
+                .get(&pair(a, b))
+                .map(|&c| self.contact_cols[c].as_slice()),
+        }
+    }
+
+    pub fn facts(&self, i: usize) -> Option<&FactSet> {
+        self.facts.get(i).and_then(|f| f.as_ref())
+    }
+}
+
+struct ContactView<'a> {
+    known: &'a [bool],
+    col: Option<&'a [bool]>,
+}
+
+impl ContactView<'_> {
+    #[inline]
+    fn get(&self, i: usize) -> Option<bool> {
+        if !self.known[i] {
+            return None;
+        }
+        Some(self.col.is_some_and(|c| c[i]))
+    }
+}
+
+/// How `On(a, site)` depends on contact, decided once per atom.
+enum SiteContact<'a> {
+    Pair(ContactView<'a>),
+    Always,
+    Never,
+}
+
+fn fill(out_t: &mut [Truth], out_m: &mut [f64], e: Eval) {
+    out_t.fill(e.truth);
+    out_m.fill(e.margin);
+}
+
+#[inline]
+fn put(out_t: &mut [Truth], out_m: &mut [f64], i: usize, e: Eval) {
+    out_t[i] = e.truth;
+    out_m[i] = e.margin;
+}
+
+/// One atom over every lane of `batch`: `out_t[i]`, `out_m[i]` are what
+/// [`crate::kernels::eval_atom`] gives on lane `i`. Event predicates are unknown here (see
+/// [`eval_event_batch`]). The output slices must be `batch.len()` long.
+pub fn eval_atom_batch(
+    layout: &Layout,
+    batch: &StateBatch,
+    profile: Profile,
+    prim: Primitive,
+    args: &[Slot],
+    out_t: &mut [Truth],
+    out_m: &mut [f64],
+) {
+    use Primitive::*;
+    let n = batch.len();
+    let (out_t, out_m) = (&mut out_t[..n], &mut out_m[..n]);
+    if args
+        .iter()
+        .any(|&a| a as usize >= layout.len() || a as usize >= batch.slots())
+    {
+        return fill(out_t, out_m, Eval::UNKNOWN);
+    }
+    match (prim, args) {
+        (On, &[a, b]) => on_batch(layout, batch, profile, a, b, out_t, out_m),
+        (In, &[a, b]) => in_batch(layout, batch, profile, a, b, out_t, out_m),
+        (Up, &[a]) => {
+            if layout.entity(a).role != Role::Body {
+                return fill(out_t, out_m, Eval::UNKNOWN);
+            }
+            for i in 0..n {
+                let e = match batch.position(i, a) {
+                    Some(p) => geom::up(&p),
+                    None => Eval::UNKNOWN,
+                };
+                put(out_t, out_m, i, e);
+            }
+        }
+        (InContact, &[a, b]) => {
+            let c = batch.contact_view(a, b);
+            for i in 0..n {
+                put(out_t, out_m, i, geom::contact_term(c.get(i)));
+            }
+        }
+        (Open, &[x]) => joints_batch(layout, batch, x, joints::State::Open, out_t, out_m),
+        (Close, &[x]) => joints_batch(layout, batch, x, joints::State::Close, out_t, out_m),
+        (TurnOn, &[x]) => joints_batch(layout, batch, x, joints::State::TurnOn, out_t, out_m),
+        (TurnOff, &[x]) => joints_batch(layout, batch, x, joints::State::TurnOff, out_t, out_m),
+        (Symbolic(p), args) => {
+            for i in 0..n {
+                let e = match batch.facts(i) {
+                    None => Eval::UNKNOWN,
+                    Some(f) => {
+                        let b = f.contains(p, args);
+                        Eval::known(b, if b { 1.0 } else { -1.0 })
+                    }
+                };
+                put(out_t, out_m, i, e);
+            }
+        }
+        _ => fill(out_t, out_m, Eval::UNKNOWN),
+    }
+}
+
+fn on_batch(
+    layout: &Layout,
+    batch: &StateBatch,
+    profile: Profile,
+    a: Slot,
+    b: Slot,
+    out_t: &mut [Truth],
+    out_m: &mut [f64],
+) {
+    if layout.entity(a).role != Role::Body {
+        return fill(out_t, out_m, Eval::UNKNOWN);
+    }
+    let eb = layout.entity(b);
+    match eb.role {
+        Role::Body => {
+            let c = batch.contact_view(a, b);
+            for i in 0..batch.len() {
+                let e = match (batch.position(i, a), batch.position(i, b)) {
+                    (Some(pa), Some(pb)) => geom::on_body(&pa, &pb, c.get(i)),
+                    _ => Eval::UNKNOWN,
+                };
+                put(out_t, out_m, i, e);
+            }
+        }
+        Role::Site => {
+            let Some(h) = eb.half_extents else {
+                return fill(out_t, out_m, Eval::UNKNOWN);
+            };
+            let contact = match (eb.parent, profile) {
+                (Some(p), _) => SiteContact::Pair(batch.contact_view(a, p)),
+                (None, Profile::Libero) => SiteContact::Always,
+                (None, Profile::Strict) if layout.entity(a).fixture => SiteContact::Always,
+                (None, Profile::Strict) => match eb.target {
+                    Some(t) => SiteContact::Pair(batch.contact_view(a, t)),
+                    None => SiteContact::Never,
+                },
+            };
+            for i in 0..batch.len() {
+                let e = match (
+                    batch.position(i, a),
+                    batch.position(i, b),
+                    batch.rotation(i, b),
+                ) {
+                    (Some(pa), Some(ps), Some(rs)) => {
+                        let c = match &contact {
+                            SiteContact::Pair(v) => v.get(i),
+                            SiteContact::Always => Some(true),
+                            SiteContact::Never => None,
+                        };
+                        geom::on_site(&pa, &ps, &rs, &h, c)
+                    }
+                    _ => Eval::UNKNOWN,
+                };
+                put(out_t, out_m, i, e);
+            }
+        }
+        _ => fill(out_t, out_m, Eval::UNKNOWN),
+    }
+}
+
+fn in_batch(
+    layout: &Layout,
+    batch: &StateBatch,
+    profile: Profile,
+    a: Slot,
+    b: Slot,
+    out_t: &mut [Truth],
+    out_m: &mut [f64],
+) {
+    if layout.entity(a).role != Role::Body {
+        return fill(out_t, out_m, Eval::UNKNOWN);
+    }
+    let eb = layout.entity(b);
+    match eb.role {
+        Role::Site => {
+            let Some(h) = eb.half_extents else {
+                return fill(out_t, out_m, Eval::UNKNOWN);
+            };
+            for i in 0..batch.len() {
+                let e = match (
+                    batch.position(i, a),
+                    batch.position(i, b),
+                    batch.rotation(i, b),
+                ) {
+                    (Some(pa), Some(ps), Some(rs)) => geom::in_site(&pa, &ps, &rs, &h),
+                    _ => Eval::UNKNOWN,
+                };
+                put(out_t, out_m, i, e);
+            }
+        }
+        Role::Body => {
+            let c = batch.contact_view(a, b);
+            for i in 0..batch.len() {
+                let contact = c.get(i);
+                let e = match batch.position(i, a) {
+                    None => Eval::UNKNOWN,
+                    Some(pa) => match profile {
+                        Profile::Libero => geom::in_body_libero(contact),
+                        Profile::Strict => {
+                            match (batch.position(i, b), batch.rotation(i, b), eb.half_extents) {
+                                (Some(pb), Some(rb), Some(hb)) => {
+                                    geom::in_body_strict(&pa, &pb, &rb, &hb, contact)
+                                }
+                                _ if contact == Some(false) => {
+                                    Eval::known(false, -crate::kernels::table::CONTACT_MARGIN)
+                                }
+                                _ => Eval::UNKNOWN,
+                            }
+                        }
+                    },
+                };
+                put(out_t, out_m, i, e);
+            }
+        }
+        _ => fill(out_t, out_m, Eval::UNKNOWN),
+    }
+}
+
+fn joints_batch(
+    layout: &Layout,
+    batch: &StateBatch,
+    x: Slot,
+    which: joints::State,
+    out_t: &mut [Truth],
+    out_m: &mut [f64],
+) {
+    let e = layout.entity(x);
+    let (Some(class), Some(js)) = (e.joint_class, e.joints.as_ref()) else {
+        return fill(out_t, out_m, Eval::UNKNOWN);
+    };
+    let (t, all) = match which {
+        joints::State::Open => (class.open, false),
+        joints::State::Close => (class.close, true),
+        joints::State::TurnOn => (class.turn_on, false),
+        joints::State::TurnOff => (class.turn_off, true),
+    };
+    let Some(t) = t else {
+        return fill(out_t, out_m, Eval::UNKNOWN);
+    };
+    for i in 0..batch.len() {
+        let e = joints::quantify(&t, js.iter().map(|&j| batch.joint(i, j)), all);
+        put(out_t, out_m, i, e);
+    }
+}
+
+/// An event atom over every lane, each lane compared with the one initial state `s0`:
+/// lane `i` gets [`events::eval_event`]`(layout, s0, lane i, ...)`.
+pub fn eval_event_batch(
+    layout: &Layout,
+    s0: &WorldState,
+    batch: &StateBatch,
+    pred: EventPred,
+    args: &[Slot],
+    th: &Thresholds,
+    out_t: &mut [Truth],
+    out_m: &mut [f64],
+) {
+    let n = batch.len();
+    let (out_t, out_m) = (&mut out_t[..n], &mut out_m[..n]);
+    if args.len() != pred.arity()
+        || args
+            .iter()
+            .any(|&a| a as usize >= layout.len() || a as usize >= batch.slots())
+    {
+        return fill(out_t, out_m, Eval::UNKNOWN);
+    }
+    match pred {
+        EventPred::Moved | EventPred::Lifted => {
+            let Some(p0) = s0.position(args[0]) else {
+                return fill(out_t, out_m, Eval::UNKNOWN);
+            };
+            for i in 0..n {
+                let e = match batch.position(i, args[0]) {
+                    Some(pt) if pred == EventPred::Moved => events::moved(&p0, &pt, th.tau_move),
+                    Some(pt) => events::lifted(&p0, &pt, th.tau_lift),
+                    None => Eval::UNKNOWN,
+                };
+                put(out_t, out_m, i, e);
+            }
+        }
+        EventPred::Near => {
+            for i in 0..n {
+                let e = match (batch.position(i, args[0]), batch.position(i, args[1])) {
+                    (Some(a), Some(b)) => events::near(&a, &b, th.tau_place),
+                    _ => Eval::UNKNOWN,
+                };
+                put(out_t, out_m, i, e);
+            }
+        }
+    }
+}
