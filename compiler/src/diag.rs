@@ -141,7 +141,10 @@ impl Diagnostic {
         if win_end - win_start > MAX_EXCERPT {
             return self.render_compact(origin, text);
         }
-        let excerpt = &text[win_start..win_end];
+        // Tabs become single spaces (same byte length, so spans stay valid): the renderer
+        // expands tabs itself and its margin arithmetic overflows on some tab-indented lines.
+        let excerpt = text[win_start..win_end].replace('\t', " ");
+        let excerpt = excerpt.as_str();
         let first_line = text[..win_start].bytes().filter(|&b| b == b'\n').count() + 1;
         let mut labels: Vec<&Label> = self.labels.iter().collect();
         labels.sort_by_key(|l| (l.span.start, !l.primary));
