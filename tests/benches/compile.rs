@@ -2,6 +2,9 @@
 //! Run: `cargo bench -p evwm-tests --bench compile`. Numbers go in docs/PERFORMANCE.md.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+
+#[global_allocator]
+static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
 use evwm_tests::*;
 
 fn corpus_of(sub: &str) -> Vec<String> {
@@ -25,7 +28,12 @@ fn dialects(c: &mut Criterion) {
         let mut g = c.benchmark_group(sub);
         g.throughput(Throughput::Elements(texts.len() as u64));
         g.bench_function("compile_files", |b| {
-            b.iter(|| texts.iter().filter(|t| evwm_compiler::compile(t, &domains).graph.is_some()).count())
+            b.iter(|| {
+                texts
+                    .iter()
+                    .filter(|t| evwm_compiler::compile(t, &domains).graph.is_some())
+                    .count()
+            })
         });
         g.finish();
     }
