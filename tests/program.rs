@@ -1,0 +1,486 @@
+//! The lowered program against the reference interpreter.
+//!
+//! Random specs (robosuite: geometric, joint and event atoms under and/or/not/imply and
+//! quantifiers including `forn` and `forpairs`; omnigibson: symbolic atoms from facts) are
+//! compiled, lowered and bound; random batches of states (positions, orientations, joints and
+//! contacts that are sometimes missing and sometimes NaN) are evaluated both ways. Every
+//! register must equal the interpreter's value of its node: verdict, and margin bit for bit up
+//! to the sign of zero (NaN equals NaN). Scores of the labelled events must be finite.
+
+use evwm_compiler::graph::Graph;
+use evwm_compiler::lower;
+use evwm_runtime::eval::Interpreter;
+use evwm_runtime::program::{BoundProgram, Registers};
+use evwm_runtime::verifier::Verifier;
+use evwm_runtime::world::{Layout, Role, WorldState};
+use evwm_runtime::{Profile, StateBatch, Truth};
+use evwm_stdlib::kernels::events::Thresholds;
+use nalgebra::{Matrix3, Rotation3, Vector3};
+use proptest::prelude::*;
+
+/// xorshift64*: a small seeded generator driving each case.
+struct Rng(u64);
+impl Rng {
+    fn new(seed: u64) -> Self {
+        Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
+    }
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    fn below(&mut self, n: u64) -> u64 {
+        self.next() % n.max(1)
+    }
+    fn unit(&mut self) -> f64 {
+        (self.next() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.unit()
+    }
+    fn pick<'a>(&mut self, xs: &[&'a str]) -> &'a str {
+        xs[self.below(xs.len() as u64) as usize]
+    }
+}
+
+const OBJECTS: &[&str] = &["akita_black_bowl_1", "plate_1", "wine_bottle_1"];
+const TARGETS: &[&str] = &[
+    "akita_black_bowl_1",
+    "plate_1",
+    "wine_bottle_1",
+    "main_table_zone",
+    "wine_rack_1_top_region",
+    "wooden_cabinet_1_top_region",
+    "flat_stove_1_cook_region",
+    "wooden_cabinet_1",
+];
+
+fn geo_atom(r: &mut Rng, var: Option<&str>) -> String {
+    let o = |r: &mut Rng| match var {
+        Some(v) if r.below(2) == 0 => v.to_string(),
+        _ => r.pick(OBJECTS).to_string(),
+    };
+    match r.below(11) {
+        0 | 1 => format!("(On {} {})", o(r), r.pick(TARGETS)),
+        2 => format!("(In {} {})", o(r), r.pick(TARGETS)),
+        3 => format!("(Up {})", o(r)),
+        4 => r
+            .pick(&[
+                "(Open wooden_cabinet_1_top_region)",
+                "(Close wooden_cabinet_1)",
+                "(Open wooden_cabinet_1)",
+            ])
+            .to_string(),
+        5 => r
+            .pick(&["(TurnOn flat_stove_1)", "(TurnOff flat_stove_1)"])
+            .to_string(),
+        6 => format!("(moved {})", o(r)),
+        7 => format!("(lifted {})", o(r)),
+        8 => format!("(near {} {})", o(r), r.pick(TARGETS)),
+        9 => format!("(incontact {} {})", o(r), r.pick(OBJECTS)),
+        _ => format!("(On {} main_table_zone)", o(r)),
+    }
+}
+
+fn formula(
+    r: &mut Rng,
+    depth: u32,
+    var: Option<&str>,
+    atom: &dyn Fn(&mut Rng, Option<&str>) -> String,
+    ty: &str,
+) -> String {
+    if depth == 0 || r.below(4) == 0 {
+        return atom(r, var);
+    }
+    let d = depth - 1;
+    let kids = |r: &mut Rng, k: u64| {
+        (0..r.below(k) + 1)
+            .map(|_| formula(r, d, var, atom, ty))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    match r.below(9) {
+        0 | 1 => format!("(and {})", kids(r, 3)),
+        2 | 3 => format!("(or {})", kids(r, 3)),
+        4 => format!("(not {})", formula(r, d, var, atom, ty)),
+        5 => format!(
+            "(imply {} {})",
+            formula(r, d, var, atom, ty),
+            formula(r, d, var, atom, ty)
+        ),
+        6 => {
+            let q = r.pick(&["forall", "exists"]);
+            format!("({q} (?x - {ty}) {})", formula(r, d, Some("?x"), atom, ty))
+        }
+        7 => format!(
+            "(forn ({}) (?x - {ty}) {})",
+            r.below(4),
+            formula(r, d, Some("?x"), atom, ty)
+        ),
+        _ => {
+            let body = formula(r, d, Some("?x"), atom, ty).replace("?x ?x", "?x ?y");
+            match r.below(2) {
+                0 => format!("(forpairs (?x - {ty}) (?y - {ty}) {body})"),
+                _ => format!(
+                    "(fornpairs ({}) (?x - {ty}) (?y - {ty}) {body})",
+                    r.below(3)
+                ),
+            }
+        }
+    }
+}
+
+fn robosuite_spec(r: &mut Rng) -> String {
+    let goal = formula(r, 4, None, &geo_atom, "graspable");
+    format!(
+        "(define (problem random_geo)
+  (:domain robosuite)
+  (:regions
+    (zone (:target main_table) (:ranges ((-0.1 -0.1 0.1 0.1))))
+    (top_region (:target wine_rack_1))
+    (top_region (:target wooden_cabinet_1))
+    (cook_region (:target flat_stove_1)))
+  (:fixtures
+    main_table - table
+    wine_rack_1 - wine_rack
+    wooden_cabinet_1 - wooden_cabinet
+    flat_stove_1 - flat_stove)
+  (:objects
+    akita_black_bowl_1 - akita_black_bowl
+    plate_1 - plate
+    wine_bottle_1 - wine_bottle)
+  (:init (On plate_1 main_table_zone) {})
+  (:goal {goal}))",
+        geo_atom(r, None)
+    )
+}
+
+const BEH_OBJECTS: &[&str] = &["apple.n.01_1", "apple.n.01_2", "apple.n.01_3"];
+
+fn sym_atom(r: &mut Rng, var: Option<&str>) -> String {
+    let o = |r: &mut Rng| match var {
+        Some(v) if r.below(2) == 0 => v.to_string(),
+        _ => r.pick(BEH_OBJECTS).to_string(),
+    };
+    match r.below(3) {
+        0 => format!("(cooked {})", o(r)),
+        1 => format!(
+            "(ontop {} {})",
+            o(r),
+            r.pick(&["table.n.02_1", "apple.n.01_1"])
+        ),
+        _ => format!("(inside {} {})", o(r), o(r)),
+    }
+}
+
+fn behavior_spec(r: &mut Rng) -> String {
+    let goal = formula(r, 4, None, &sym_atom, "apple.n.01");
+    format!(
+        "(define (problem random_sym)
+  (:domain omnigibson)
+  (:objects apple.n.01_1 apple.n.01_2 apple.n.01_3 - apple.n.01 table.n.02_1 - table.n.02)
+  (:init (ontop apple.n.01_1 table.n.02_1))
+  (:goal {goal}))"
+    )
+}
+
+fn compile(text: &str) -> Option<Graph> {
+    let (domains, _) = evwm_stdlib::domain_set();
+    evwm_compiler::compile(text, &domains).graph
+}
+
+/// A random value, sometimes NaN.
+fn coord(r: &mut Rng, lo: f64, hi: f64) -> f64 {
+    if r.below(40) == 0 {
+        f64::NAN
+    } else {
+        r.range(lo, hi)
+    }
+}
+
+/// A random state: entities near one another so that atoms are sometimes true.
+fn random_state(r: &mut Rng, layout: &Layout, anchor: &[Vector3<f64>]) -> WorldState {
+    let mut st = WorldState::new(layout);
+    for s in 0..layout.len() {
+        if r.below(12) == 0 {
+            continue;
+        }
+        let base = anchor[s % anchor.len().max(1)];
+        let a = anchor[r.below(anchor.len() as u64) as usize];
+        let b = if r.below(2) == 0 { a } else { base };
+        let p = Vector3::new(
+            b.x + coord(r, -0.04, 0.04),
+            b.y + coord(r, -0.04, 0.04),
+            b.z + coord(r, -0.03, 0.12),
+        );
+        let rot = match r.below(6) {
+            0 => None,
+            1 | 2 => Some(
+                Rotation3::from_euler_angles(
+                    r.range(-0.3, 0.3),
+                    r.range(-0.3, 0.3),
+                    r.range(-3.2, 3.2),
+                )
+                .into_inner(),
+            ),
+            _ => Some(Matrix3::identity()),
+        };
+        st.set_pose(s as u32, p, rot);
+    }
+    for j in 0..layout.joint_names().len() {
+        if r.below(10) != 0 {
+            st.set_joint(
+                j as u32,
+                coord(r, -1.6, 2.2) * if r.below(2) == 0 { 0.1 } else { 1.0 },
+            );
+        }
+    }
+    if r.below(4) != 0 {
+        st.contacts = Some(evwm_runtime::world::ContactSet::new(layout.len()));
+        for _ in 0..r.below(8) {
+            let a = r.below(layout.len() as u64) as u32;
+            let b = r.below(layout.len() as u64) as u32;
+            st.set_contact(a, b);
+        }
+    }
+    st
+}
+
+fn random_facts(r: &mut Rng, layout: &Layout, st: &mut WorldState) {
+    if r.below(6) == 0 {
+        return;
+    }
+    let mut f = evwm_runtime::world::FactSet::default();
+    let n = layout.len() as u64;
+    for p in 0..layout.predicates().len() {
+        for _ in 0..r.below(6) {
+            let args: Vec<u32> = (0..r.below(2) + 1).map(|_| r.below(n) as u32).collect();
+            f.insert(p as u32, &args);
+        }
+    }
+    st.facts = Some(f);
+}
+
+fn same(a: f64, b: f64) -> bool {
+    a == b || (a.is_nan() && b.is_nan())
+}
+
+/// Evaluate both ways on `lanes` random states; return the number of registers compared.
+fn check(g: &Graph, r: &mut Rng, lanes: usize, symbolic: bool) -> Result<usize, String> {
+    let interp = Interpreter::new(g, None);
+    let layout = interp.layout().clone();
+    let roots = lower::task_roots(g);
+    let program = lower::lower(g, &roots);
+    let bound = BoundProgram::new(g, program.clone(), layout.clone());
+    let anchor: Vec<Vector3<f64>> = (0..4)
+        .map(|_| Vector3::new(r.range(-0.2, 0.2), r.range(-0.2, 0.2), r.range(0.85, 1.05)))
+        .collect();
+    let mut states: Vec<WorldState> = (0..lanes)
+        .map(|_| random_state(r, &layout, &anchor))
+        .collect();
+    let mut s0 = random_state(r, &layout, &anchor);
+    if symbolic {
+        for st in &mut states {
+            random_facts(r, &layout, st);
+        }
+        random_facts(r, &layout, &mut s0);
+    }
+    let th = Thresholds {
+        tau_move: r.range(0.01, 0.1),
+        tau_eef: 0.05,
+        tau_place: r.range(0.01, 0.1),
+        tau_lift: r.range(0.01, 0.1),
+        tau_j: 0.05,
+    };
+    let batch = StateBatch::from_states(&layout, &states);
+    let mut compared = 0;
+    for profile in [Profile::Libero, Profile::Strict] {
+        for events in [false, true] {
+            let mut regs = Registers::new();
+            bound.eval_batch(&batch, profile, events.then_some((&s0, &th)), &mut regs);
+            for (i, st) in states.iter().enumerate() {
+                // The batch must hold the state it was given.
+                let back = batch.lane(&layout, i);
+                for s in 0..layout.len() as u32 {
+                    let (a, b) = (back.position(s), st.position(s));
+                    let ok = match (a, b) {
+                        (Some(a), Some(b)) => (0..3).all(|k| same(a[k], b[k])),
+                        (None, None) => true,
+                        _ => false,
+                    };
+                    if !ok {
+                        return Err(format!("lane {i} slot {s}: position not kept"));
+                    }
+                }
+                for (_, root) in &roots {
+                    let memo = if events {
+                        interp.eval_all_events(&s0, st, profile, &th, *root)
+                    } else {
+                        interp.eval_all(st, profile, *root)
+                    };
+                    for (n, m) in memo.iter().enumerate() {
+                        let Some(want) = m else { continue };
+                        let reg = program.node_regs[n].expect("reached nodes are lowered");
+                        let got = regs.get(reg, i);
+                        compared += 1;
+                        if got.truth != want.truth || !same(got.margin, want.margin) {
+                            return Err(format!(
+                                "{profile:?} events={events} lane {i} node {}: program {:?} {}, interpreter {:?} {}",
+                                g.node_text(evwm_compiler::arena::Handle::from_index(n)),
+                                got.truth,
+                                got.margin,
+                                want.truth,
+                                want.margin
+                            ));
+                        }
+                    }
+                }
+            }
+        }
+    }
+    // Scores are finite for finite inputs, and labels are deterministic.
+    let v = Verifier::new(g.clone(), None, Profile::Libero);
+    let scores = v.score_batch(&s0, &batch);
+    for (i, s) in scores.iter().enumerate() {
+        for x in [s.task, s.semantic, s.physical, s.uncertainty, s.total] {
+            if !x.is_finite() {
+                return Err(format!("lane {i}: score {s:?} not finite"));
+            }
+        }
+        let again = v.labels(&s0, &states[i]);
+        let batch_lane = v.labels_batch(&s0, &batch).lane(i);
+        if !again.iter().zip(&batch_lane).all(|(a, b)| same(*a, *b)) {
+            return Err(format!(
+                "lane {i}: labels differ between batch and single state"
+            ));
+        }
+    }
+    Ok(compared)
+}
+
+#[test]
+fn wine_rack_spec_agrees() {
+    let text = std::fs::read_to_string(
+        evwm_tests::repo().join("specs/libero_goal/put_the_wine_bottle_on_the_rack.bddl"),
+    )
+    .unwrap();
+    let g = compile(&text).unwrap();
+    let mut r = Rng::new(7);
+    for _ in 0..20 {
+        check(&g, &mut r, 32, false).unwrap();
+    }
+}
+
+#[test]
+fn handle_layout_roles() {
+    // Sanity for the generators: the random robosuite spec has sites, bodies and a surface.
+    let mut r = Rng::new(1);
+    let g = (0..50)
+        .find_map(|_| compile(&robosuite_spec(&mut r)))
+        .expect("some random spec compiles");
+    let l = Layout::new(Some(&g), None);
+    let roles: Vec<Role> = l.entities().iter().map(|e| e.role).collect();
+    assert!(
+        roles.contains(&Role::Site)
+            && roles.contains(&Role::Body)
+            && roles.contains(&Role::Surface)
+    );
+}
+
+fn run_random(seed: u64, symbolic: bool) -> Result<(), TestCaseError> {
+    let mut r = Rng::new(seed);
+    let text = if symbolic {
+        behavior_spec(&mut r)
+    } else {
+        robosuite_spec(&mut r)
+    };
+    let Some(g) = compile(&text) else {
+        // Some random goals are ill-typed (e.g. `near` of a fixture); only graphs are checked.
+        return Ok(());
+    };
+    check(&g, &mut r, 8, symbolic)
+        .map_err(|e| TestCaseError::fail(format!("{e}\nspec:\n{text}")))?;
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 400, ..ProptestConfig::default() })]
+
+    #[test]
+    fn program_agrees_with_interpreter_geometric(seed in any::<u64>()) {
+        run_random(seed, false)?;
+    }
+
+    #[test]
+    fn program_agrees_with_interpreter_symbolic(seed in any::<u64>()) {
+        run_random(seed, true)?;
+    }
+}
+
+/// Enough random specs compile for the property tests to mean something.
+#[test]
+fn random_specs_mostly_compile() {
+    let mut r = Rng::new(42);
+    let (mut geo, mut sym) = (0, 0);
+    for _ in 0..200 {
+        geo += compile(&robosuite_spec(&mut r)).is_some() as usize;
+        sym += compile(&behavior_spec(&mut r)).is_some() as usize;
+    }
+    assert!(
+        geo > 100 && sym > 100,
+        "compiled {geo}/200 geometric, {sym}/200 symbolic"
+    );
+    let _ = Truth::Unknown;
+}
+
+/// The generators exercise every verdict: true, false and unknown registers all occur, for
+/// atoms and for connectives.
+#[test]
+fn random_cases_cover_every_verdict() {
+    let mut r = Rng::new(3);
+    let mut tally = [[0usize; 3]; 2];
+    for k in 0..120 {
+        let symbolic = k % 2 == 1;
+        let text = if symbolic {
+            behavior_spec(&mut r)
+        } else {
+            robosuite_spec(&mut r)
+        };
+        let Some(g) = compile(&text) else { continue };
+        let layout = Layout::new(Some(&g), None);
+        let program = lower::lower(&g, &lower::task_roots(&g));
+        let bound = BoundProgram::new(&g, program.clone(), layout.clone());
+        let anchor = vec![Vector3::new(0.0, 0.0, 0.9); 2];
+        let mut states: Vec<WorldState> = (0..8)
+            .map(|_| random_state(&mut r, &layout, &anchor))
+            .collect();
+        if symbolic {
+            for st in &mut states {
+                random_facts(&mut r, &layout, st);
+            }
+        }
+        let s0 = random_state(&mut r, &layout, &anchor);
+        let batch = StateBatch::from_states(&layout, &states);
+        let mut regs = Registers::new();
+        bound.eval_batch(
+            &batch,
+            Profile::Libero,
+            Some((&s0, &Thresholds::default())),
+            &mut regs,
+        );
+        for (reg, ins) in program.instrs.iter().enumerate() {
+            let atom = matches!(ins, lower::Instr::Atom(_)) as usize;
+            for t in regs.truth(reg as u32) {
+                tally[atom][*t as usize] += 1;
+            }
+        }
+    }
+    println!(
+        "connectives [false, unknown, true]: {:?}; atoms: {:?}",
+        tally[0], tally[1]
+    );
+    for row in tally {
+        assert!(row.iter().all(|&c| c > 50), "{tally:?}");
+    }
+}

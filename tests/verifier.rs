@@ -1,0 +1,334 @@
+//! The event labeler and the score terms, case by case, and scores finite for any input.
+
+use evwm_runtime::state::{Scene, SceneEntity, SceneKind};
+use evwm_runtime::verifier::Verifier;
+use evwm_runtime::world::{ContactSet, WorldState};
+use evwm_runtime::{Profile, StateBatch};
+use nalgebra::{Matrix3, Vector3};
+use proptest::prelude::*;
+
+fn wine_rack_text() -> String {
+    std::fs::read_to_string(
+        evwm_tests::repo().join("specs/libero_goal/put_the_wine_bottle_on_the_rack.bddl"),
+    )
+    .unwrap()
+}
+
+fn agent_scene() -> Scene {
+    let mut s = Scene::new();
+    s.entities
+        .insert("robot0_eef".into(), SceneEntity::new(SceneKind::Agent));
+    s
+}
+
+/// The wine-rack tabletop at rest (poses as LIBERO records them), contacts known and empty.
+fn initial(v: &Verifier) -> WorldState {
+    let mut st = v.new_state();
+    let set = |st: &mut WorldState, name: &str, p: [f64; 3], r: Option<[f64; 9]>| {
+        let s = v.slot(name).unwrap_or_else(|| panic!("{name}"));
+        st.set_pose(
+            s,
+            Vector3::from(p),
+            Some(r.map_or(Matrix3::identity(), |r| Matrix3::from_row_slice(&r))),
+        );
+    };
+    set(&mut st, "wine_bottle_1", [-0.2, -0.05, 0.91], None);
+    set(&mut st, "akita_black_bowl_1", [-0.09, 0.0, 0.898], None);
+    set(&mut st, "plate_1", [0.05, -0.02, 0.9025], None);
+    set(&mut st, "cream_cheese_1", [-0.05, 0.13, 0.909], None);
+    set(&mut st, "wine_rack_1", [-0.252, -0.2626, 0.92], None);
+    set(&mut st, "wooden_cabinet_1", [0.03, -0.24, 0.905], None);
+    set(&mut st, "flat_stove_1", [-0.41, 0.21, 0.905], None);
+    set(
+        &mut st,
+        "wine_rack_1_top_region",
+        [-0.252069, -0.182619, 1.13745],
+        Some([
+            -1.0, 0.0, 0.0, 0.0, -0.461749, -0.887011, 0.0, -0.887011, 0.461749,
+        ]),
+    );
+    for (zone, p) in [
+        ("main_table_wine_bottle_region", [-0.2, -0.05, 0.895]),
+        ("main_table_akita_black_bowl_region", [-0.09, 0.0, 0.895]),
+        ("main_table_plate_region", [0.05, -0.02, 0.895]),
+        ("main_table_cream_cheese_region", [-0.05, 0.13, 0.895]),
+    ] {
+        set(&mut st, zone, p, None);
+    }
+    if let Some(e) = v.eef() {
+        st.set_pose(e, Vector3::new(0.0, 0.0, 1.2), None);
+    }
+    st.contacts = Some(ContactSet::new(v.layout().len()));
+    st
+}
+
+fn ch(v: &Verifier, ev: &[f64], name: &str) -> f64 {
+    ev[v.schema()
+        .index(name)
+        .unwrap_or_else(|| panic!("no channel {name}"))]
+}
+
+fn place_bottle_on_rack(v: &Verifier, st: &mut WorldState) {
+    let bottle = v.slot("wine_bottle_1").unwrap();
+    let rack = v.slot("wine_rack_1").unwrap();
+    let site = v.slot("wine_rack_1_top_region").unwrap();
+    let ps = st.position(site).unwrap();
+    let rs = st.rotation(site).unwrap();
+    // 1 cm above the site surface along the site's z axis: d = R (p − p_s) = (0, 0, h_z + 0.01).
+    let d = Vector3::new(0.0, 0.0, 0.00251 + 0.01);
+    st.set_pose(bottle, ps + rs.transpose() * d, Some(Matrix3::identity()));
+    st.set_contact(bottle, rack);
+}
+
+#[test]
+fn wine_rack_success_and_object_events() {
+    let v =
+        Verifier::from_spec_in(&wine_rack_text(), Some(&agent_scene()), Profile::Libero).unwrap();
+    assert!(v.eef().is_some());
+    let s0 = initial(&v);
+    let ev0 = v.labels(&s0, &s0);
+    assert_eq!(ch(&v, &ev0, "success"), 0.0);
+    assert_eq!(ch(&v, &ev0, "moved(wine_bottle_1)"), 0.0);
+    assert_eq!(ch(&v, &ev0, "near_eef(wine_bottle_1)"), 0.0);
+    assert_eq!(ch(&v, &ev0, "uncertainty"), 0.0, "everything is known");
+    assert_eq!(
+        ch(&v, &ev0, "progress(wine_bottle_1, wine_rack_1_top_region)"),
+        0.0
+    );
+
+    let mut st = s0.clone();
+    place_bottle_on_rack(&v, &mut st);
+    let eef = v.eef().unwrap();
+    st.set_pose(
+        eef,
+        st.position(v.slot("wine_bottle_1").unwrap()).unwrap(),
+        None,
+    );
+    let ev = v.labels(&s0, &st);
+    assert_eq!(ch(&v, &ev, "success"), 1.0);
+    assert_eq!(
+        ch(&v, &ev, "(on wine_bottle_1 wine_rack_1_top_region)"),
+        1.0
+    );
+    assert_eq!(ch(&v, &ev, "subgoal[0]"), 1.0);
+    assert_eq!(ch(&v, &ev, "moved(wine_bottle_1)"), 1.0);
+    assert_eq!(ch(&v, &ev, "lifted(wine_bottle_1)"), 1.0);
+    assert_eq!(ch(&v, &ev, "near_eef(wine_bottle_1)"), 1.0);
+    assert_eq!(
+        ch(&v, &ev, "placed(wine_bottle_1, wine_rack_1_top_region)"),
+        1.0
+    );
+    assert_eq!(ch(&v, &ev, "composite"), 1.0);
+    assert_eq!(ch(&v, &ev, "contact(wine_bottle_1, wine_rack_1)"), 1.0);
+    assert_eq!(ch(&v, &ev, "moved(plate_1)"), 0.0);
+    let d = ch(&v, &ev, "dist(wine_bottle_1, wine_rack_1_top_region)");
+    assert!((d - 0.01251).abs() < 1e-6, "{d}");
+    let rho = ch(&v, &ev, "progress(wine_bottle_1, wine_rack_1_top_region)");
+    assert!(rho > 0.9 && rho < 1.0, "{rho}");
+    assert!(ch(&v, &ev, "margin(goal)") > 0.0);
+
+    let (a, b) = (v.score(&ev0), v.score(&ev));
+    assert!(b.task > a.task && b.total > a.total, "{a:?} {b:?}");
+    assert!(
+        b.task > 0.99,
+        "success, every subgoal, distance 1 cm: {b:?}"
+    );
+    // Without the contact the atom fails (LIBERO needs contact with the rack).
+    let mut nc = st.clone();
+    nc.contacts = Some(ContactSet::new(v.layout().len()));
+    let evn = v.labels(&s0, &nc);
+    assert_eq!(ch(&v, &evn, "success"), 0.0);
+    assert_eq!(
+        ch(&v, &evn, "placed(wine_bottle_1, wine_rack_1_top_region)"),
+        1.0
+    );
+    assert!(v.score(&evn).total < b.total);
+    // Contacts not recorded: unknown, and counted as uncertainty.
+    nc.contacts = None;
+    let evu = v.labels(&s0, &nc);
+    assert_eq!(ch(&v, &evu, "success"), 0.5);
+    assert!(ch(&v, &evu, "uncertainty") > 0.0);
+}
+
+#[test]
+fn thresholds_and_their_defaults() {
+    let v = Verifier::from_spec(&wine_rack_text(), Profile::Libero).unwrap();
+    assert_eq!(v.thresholds().tau_move, 0.02);
+    assert_eq!(v.weights().lambda_s, 0.5);
+    assert_eq!(v.weights().lambda_p, 0.25);
+    assert_eq!(v.weights().lambda_u, 0.1);
+    assert!(v.eef().is_none());
+    let s0 = initial(&v);
+    let plate = v.slot("plate_1").unwrap();
+    let mut st = s0.clone();
+    let p = st.position(plate).unwrap();
+    st.set_pose(plate, p + Vector3::new(0.015, 0.0, 0.0), None);
+    let ev = v.labels(&s0, &st);
+    assert_eq!(ch(&v, &ev, "moved(plate_1)"), 0.0, "1.5 cm < τ_move");
+    st.set_pose(plate, p + Vector3::new(0.025, 0.0, 0.0), None);
+    let ev = v.labels(&s0, &st);
+    assert_eq!(ch(&v, &ev, "moved(plate_1)"), 1.0, "2.5 cm > τ_move");
+    assert!((ch(&v, &ev, "move_dist(plate_1)") - 0.025).abs() < 1e-12);
+    // No end-effector: near_eef is unknown and eef_dist NaN.
+    assert_eq!(ch(&v, &ev, "near_eef(plate_1)"), 0.5);
+    assert!(ch(&v, &ev, "eef_dist(plate_1)").is_nan());
+    // A distractor moved lowers S_semantic.
+    let still = v.score(&v.labels(&s0, &s0));
+    assert!(v.score(&ev).semantic < still.semantic);
+
+    // τ_move from the spec.
+    let text = wine_rack_text().replace("(lambda_u 0.1)", "(lambda_u 0.1)\n    (tau_move 0.03)");
+    let v = Verifier::from_spec(&text, Profile::Libero).unwrap();
+    assert_eq!(v.thresholds().tau_move, 0.03);
+    let s0 = initial(&v);
+    let mut st = s0.clone();
+    st.set_pose(plate, p + Vector3::new(0.025, 0.0, 0.0), None);
+    assert_eq!(ch(&v, &v.labels(&s0, &st), "moved(plate_1)"), 0.0);
+}
+
+#[test]
+fn event_predicates_in_a_goal() {
+    let text = wine_rack_text().replace(
+        "(And (On wine_bottle_1 wine_rack_1_top_region))",
+        "(And (moved wine_bottle_1) (lifted wine_bottle_1) (not (moved plate_1)) (near wine_bottle_1 wine_rack_1_top_region))",
+    );
+    let v = Verifier::from_spec(&text, Profile::Libero).unwrap();
+    let s0 = initial(&v);
+    // On one state the event atoms are unknown; on (s0, s0) nothing moved.
+    let ev = v.labels(&s0, &s0);
+    assert_eq!(ch(&v, &ev, "(moved wine_bottle_1)"), 0.0);
+    assert_eq!(ch(&v, &ev, "success"), 0.0);
+    let mut st = s0.clone();
+    place_bottle_on_rack(&v, &mut st);
+    let ev = v.labels(&s0, &st);
+    assert_eq!(ch(&v, &ev, "(moved wine_bottle_1)"), 1.0);
+    assert_eq!(ch(&v, &ev, "(lifted wine_bottle_1)"), 1.0);
+    assert_eq!(
+        ch(&v, &ev, "(near wine_bottle_1 wine_rack_1_top_region)"),
+        1.0
+    );
+    assert_eq!(ch(&v, &ev, "subgoal[2]"), 1.0);
+    assert_eq!(ch(&v, &ev, "success"), 1.0);
+    assert_eq!(ch(&v, &ev, "composite"), 1.0);
+    assert_eq!(ch(&v, &ev, "subgoal_fraction"), 1.0);
+}
+
+#[test]
+fn joint_events_follow_the_goal_direction() {
+    let text = std::fs::read_to_string(
+        evwm_tests::shared()
+            .join("corpus/libero/libero_goal/open_the_middle_drawer_of_the_cabinet.bddl"),
+    )
+    .unwrap();
+    let v = Verifier::from_spec(&text, Profile::Libero).unwrap();
+    let name = "joint(open wooden_cabinet_1_middle_region)";
+    let prog = "joint_progress(open wooden_cabinet_1_middle_region)";
+    assert!(v.schema().index(name).is_some(), "{}", v.schema().render());
+    let l = v.layout();
+    let j = l.joint_slot("wooden_cabinet_1_middle_level").unwrap();
+    let mut s0 = v.new_state();
+    for q in 0..l.joint_names().len() {
+        s0.set_joint(q as u32, 0.0);
+    }
+    let at = |q: f64| {
+        let mut st = s0.clone();
+        st.set_joint(j, q);
+        v.labels(&s0, &st)
+    };
+    // Opening is q < −0.14: σ = −1, so the event is −(q − q0) > τ_j = 0.05.
+    assert_eq!(ch(&v, &at(-0.03), name), 0.0);
+    assert_eq!(ch(&v, &at(-0.07), name), 1.0);
+    assert_eq!(ch(&v, &at(0.07), name), 0.0, "the wrong direction");
+    assert!((ch(&v, &at(-0.07), prog) - 0.5).abs() < 1e-12);
+    assert_eq!(ch(&v, &at(-0.15), prog), 1.0);
+    assert_eq!(ch(&v, &at(0.05), prog), 0.0);
+    assert_eq!(ch(&v, &at(-0.15), "success"), 1.0);
+    assert!(v.score(&at(-0.15)).physical > v.score(&at(-0.03)).physical);
+    // Joint not recorded: unknown.
+    let mut st = s0.clone();
+    st.joints[j as usize] = None;
+    assert_eq!(ch(&v, &v.labels(&s0, &st), name), 0.5);
+    assert!(ch(&v, &v.labels(&s0, &st), prog).is_nan());
+}
+
+#[test]
+fn score_terms_by_hand() {
+    let v = Verifier::from_spec(&wine_rack_text(), Profile::Libero).unwrap();
+    let n = v.schema().len();
+    // All-zero vector: s = 0, p = 0, d = 0 → S_task = 0.20.
+    let zero = vec![0.0; n];
+    let s = v.score(&zero);
+    assert!((s.task - 0.20).abs() < 1e-12, "{s:?}");
+    // d = d_max → exp(−1).
+    let mut e = zero.clone();
+    e[v.schema()
+        .index("dist(wine_bottle_1, wine_rack_1_top_region)")
+        .unwrap()] = 1.0;
+    e[v.schema().index("success").unwrap()] = 1.0;
+    e[v.schema().index("subgoal[0]").unwrap()] = 1.0;
+    let s = v.score(&e);
+    assert!((s.task - (0.45 + 0.35 + 0.20 * (-1.0f64).exp())).abs() < 1e-12);
+    let want = s.task + 0.5 * s.semantic + 0.25 * s.physical - 0.1 * s.uncertainty;
+    assert!((s.total - want).abs() < 1e-12);
+    // A short or empty vector still scores (as unknown).
+    assert!(v.score(&[]).total.is_finite());
+}
+
+#[test]
+fn batch_and_single_state_agree() {
+    let v =
+        Verifier::from_spec_in(&wine_rack_text(), Some(&agent_scene()), Profile::Strict).unwrap();
+    let s0 = initial(&v);
+    let mut st = s0.clone();
+    place_bottle_on_rack(&v, &mut st);
+    let batch = StateBatch::from_states(v.layout(), &[s0.clone(), st.clone()]);
+    let scores = v.score_batch(&s0, &batch);
+    assert_eq!(scores[0], v.score(&v.labels(&s0, &s0)));
+    assert_eq!(scores[1], v.score(&v.labels(&s0, &st)));
+}
+
+#[test]
+fn unknown_spec_is_an_error_not_a_panic() {
+    let e =
+        Verifier::from_spec("(define (problem x) (:domain nowhere))", Profile::Libero).unwrap_err();
+    assert!(e.to_string().contains("does not compile"));
+    assert!(Verifier::from_spec("(((", Profile::Libero).is_err());
+}
+
+proptest! {
+    /// Any event vector, finite or not, of any length, scores finite.
+    #[test]
+    fn scores_are_finite(values in proptest::collection::vec(
+        prop_oneof![any::<f64>(), -10.0f64..10.0, Just(f64::NAN), Just(f64::INFINITY)], 0..40)) {
+        let v = Verifier::from_spec(&wine_rack_text(), Profile::Libero).unwrap();
+        let s = v.score(&values);
+        for x in [s.task, s.semantic, s.physical, s.uncertainty, s.total] {
+            prop_assert!(x.is_finite(), "{s:?} from {values:?}");
+        }
+    }
+
+    /// Labels of finite random states score finite, in both profiles.
+    #[test]
+    fn labelled_scores_are_finite(seed in any::<u64>(), strict in any::<bool>()) {
+        let profile = if strict { Profile::Strict } else { Profile::Libero };
+        let v = Verifier::from_spec_in(&wine_rack_text(), Some(&agent_scene()), profile).unwrap();
+        let s0 = initial(&v);
+        let mut x = seed | 1;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let mut st = s0.clone();
+        for s in 0..v.layout().len() as u32 {
+            if let Some(p) = st.position(s) {
+                st.set_pose(s, p + Vector3::new(next(), next(), next()) * 0.2, st.rotation(s));
+            }
+        }
+        let s = v.score(&v.labels(&s0, &st));
+        for x in [s.task, s.semantic, s.physical, s.uncertainty, s.total] {
+            prop_assert!(x.is_finite(), "{s:?}");
+        }
+    }
+}
