@@ -4,6 +4,7 @@
 pub mod check;
 pub mod eval;
 pub mod log;
+pub mod record;
 pub mod program;
 pub mod verifier;
 

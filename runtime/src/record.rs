@@ -1,0 +1,177 @@
+//! Writing evwm logs, so that every episode a simulator runs can be checked the same way.
+//!
+//! - [`McapLogWriter`]: MCAP with channels `/evwm/scene` and `/evwm/frame` (message encoding
+//!   `json`), each registered with its `jsonschema` schema (`evwm.scene/1`, `evwm.frame/1`, the
+//!   files in `runtime/schema/`, copies of `../shared/schema/`), zstd-compressed chunks, the spec
+//!   text as an attachment and a metadata record `evwm` holding the task name. Message log times
+//!   are the frames' `t` in nanoseconds.
+//! - [`JsonlLogWriter`]: JSON Lines, the scene record, then one frame record per line.
+//!
+//! Both write the records exactly as [`crate::log::LogReader`] reads them back.
+
+use crate::log::{FRAME_TOPIC, SCENE_TOPIC};
+use evwm_stdlib::state::{Frame, Scene};
+use std::borrow::Cow;
+use std::collections::BTreeMap;
+use std::io::{Seek, Write};
+
+/// The `evwm.scene/1` JSON schema.
+pub const SCENE_SCHEMA: &str = include_str!("../schema/evwm.scene.schema.json");
+/// The `evwm.frame/1` JSON schema.
+pub const FRAME_SCHEMA: &str = include_str!("../schema/evwm.frame.schema.json");
+
+/// What goes into a log besides its records.
+#[derive(Clone, Debug, Default)]
+pub struct LogInfo {
+    /// The task name (usually the spec's file stem), stored in the metadata record.
+    pub task: Option<String>,
+    /// Free text: which simulator or robot wrote the log.
+    pub source: Option<String>,
+    /// The spec as (file name, text), embedded as an attachment.
+    pub spec: Option<(String, String)>,
+}
+
+/// Writing failed (I/O or encoding).
+#[derive(Debug)]
+pub struct WriteError(pub String);
+
+impl std::fmt::Display for WriteError {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+impl std::error::Error for WriteError {}
+
+fn err(e: impl std::fmt::Display) -> WriteError {
+    WriteError(e.to_string())
+}
+
+fn nanos(t: f64) -> u64 {
+    if t.is_finite() && t > 0.0 {
+        (t * 1e9).round().min(u64::MAX as f64) as u64
+    } else {
+        0
+    }
+}
+
+/// An MCAP evwm log.
+pub struct McapLogWriter<W: Write + Seek> {
+    w: mcap::Writer<W>,
+    scene: u16,
+    frame: u16,
+    seq: u32,
+    last_time: u64,
+}
+
+impl<W: Write + Seek> McapLogWriter<W> {
+    pub fn new(out: W, info: &LogInfo) -> Result<Self, WriteError> {
+        let opts = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .profile("")
+            .library(concat!("evwm ", env!("CARGO_PKG_VERSION")));
+        let mut w = opts.create(out).map_err(err)?;
+        let scene_schema = w
+            .add_schema("evwm.scene/1", "jsonschema", SCENE_SCHEMA.as_bytes())
+            .map_err(err)?;
+        let frame_schema = w
+            .add_schema("evwm.frame/1", "jsonschema", FRAME_SCHEMA.as_bytes())
+            .map_err(err)?;
+        let none = BTreeMap::new();
+        let scene = w
+            .add_channel(scene_schema, SCENE_TOPIC, "json", &none)
+            .map_err(err)?;
+        let frame = w
+            .add_channel(frame_schema, FRAME_TOPIC, "json", &none)
+            .map_err(err)?;
+        let mut meta = BTreeMap::new();
+        if let Some(t) = &info.task {
+            meta.insert("task".to_string(), t.clone());
+        }
+        if let Some(s) = &info.source {
+            meta.insert("source".to_string(), s.clone());
+        }
+        if let Some((name, _)) = &info.spec {
+            meta.insert("spec".to_string(), name.clone());
+        }
+        w.write_metadata(&mcap::records::Metadata {
+            name: "evwm".into(),
+            metadata: meta,
+        })
+        .map_err(err)?;
+        if let Some((name, text)) = &info.spec {
+            w.attach(&mcap::Attachment {
+                log_time: 0,
+                create_time: 0,
+                name: name.clone(),
+                media_type: "text/x-bddl".into(),
+                data: Cow::Borrowed(text.as_bytes()),
+            })
+            .map_err(err)?;
+        }
+        Ok(McapLogWriter {
+            w,
+            scene,
+            frame,
+            seq: 0,
+            last_time: 0,
+        })
+    }
+
+    fn message(&mut self, channel: u16, time: u64, data: &[u8]) -> Result<(), WriteError> {
+        self.seq = self.seq.wrapping_add(1);
+        self.w
+            .write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id: channel,
+                    sequence: self.seq,
+                    log_time: time,
+                    publish_time: time,
+                },
+                data,
+            )
+            .map_err(err)
+    }
+
+    /// The scene record (before the first frame), at the time of the last frame written.
+    pub fn scene(&mut self, s: &Scene) -> Result<(), WriteError> {
+        let data = serde_json::to_vec(s).map_err(err)?;
+        let t = self.last_time;
+        self.message(self.scene, t, &data)
+    }
+
+    pub fn frame(&mut self, f: &Frame) -> Result<(), WriteError> {
+        let data = serde_json::to_vec(f).map_err(err)?;
+        let t = nanos(f.t);
+        self.last_time = t;
+        self.message(self.frame, t, &data)
+    }
+
+    /// Write the summary and footer; returns the output.
+    pub fn finish(mut self) -> Result<W, WriteError> {
+        self.w.finish().map_err(err)?;
+        Ok(self.w.into_inner())
+    }
+}
+
+/// A JSON Lines evwm log.
+pub struct JsonlLogWriter<W: Write> {
+    w: W,
+}
+
+impl<W: Write> JsonlLogWriter<W> {
+    pub fn new(w: W) -> Self {
+        JsonlLogWriter { w }
+    }
+    pub fn scene(&mut self, s: &Scene) -> Result<(), WriteError> {
+        serde_json::to_writer(&mut self.w, s).map_err(err)?;
+        self.w.write_all(b"\n").map_err(err)
+    }
+    pub fn frame(&mut self, f: &Frame) -> Result<(), WriteError> {
+        serde_json::to_writer(&mut self.w, f).map_err(err)?;
+        self.w.write_all(b"\n").map_err(err)
+    }
+    pub fn finish(mut self) -> Result<W, WriteError> {
+        self.w.flush().map_err(err)?;
+        Ok(self.w)
+    }
+}
