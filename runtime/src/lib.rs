@@ -4,8 +4,8 @@
 pub mod check;
 pub mod eval;
 pub mod log;
-pub mod record;
 pub mod program;
+pub mod record;
 pub mod verifier;
 
 pub use eval::Interpreter;
