@@ -30,12 +30,29 @@ struct Builder {
 impl Builder {
     // Hash-consing tables map a value's hash to the handles with that hash, so values are
     // stored once (in the arena) rather than cloned as map keys.
-    fn intern_atom(&mut self, atom: Atom, span: Span) -> AtomId {
-        let key = hash_of(&atom);
+    fn intern_atom(&mut self, predicate: &str, args: Vec<EntityId>, span: Span) -> AtomId {
+        // Hashes like `Atom` (a str, then a slice), so the predicate is copied only when new.
+        #[derive(Hash)]
+        struct Key<'k> {
+            predicate: &'k str,
+            args: &'k [EntityId],
+        }
+        let key = hash_of(&Key {
+            predicate,
+            args: &args,
+        });
         let bucket = self.atom_map.entry(key).or_default();
-        if let Some(&h) = bucket.iter().find(|&&h| self.atoms[h] == atom) {
+        if let Some(&h) = bucket
+            .iter()
+            .find(|&&h| self.atoms[h].predicate == predicate && self.atoms[h].args == args)
+        {
             return h;
         }
+        let atom = Atom {
+            predicate: predicate.to_string(),
+            args,
+        };
+        debug_assert_eq!(hash_of(&atom), key);
         let h = self.atoms.append(atom, span);
         bucket.push(h);
         h
@@ -760,11 +777,11 @@ impl<'a> Resolver<'a> {
 
     /// Ground a checked formula. `at` replaces node spans for formulas that come from a domain
     /// (derived predicates), so every span in the graph points into the problem's text.
-    fn ground(
+    fn ground<'x>(
         &mut self,
-        arena: &Arena<Formula>,
+        arena: &'x Arena<Formula>,
         f: FId,
-        env: &mut Vec<(String, EntityId)>,
+        env: &mut Vec<(&'x str, EntityId)>,
         at: Option<Span>,
     ) -> Option<NodeId> {
         let span = at.unwrap_or_else(|| arena.span(f));
@@ -795,7 +812,7 @@ impl<'a> Resolver<'a> {
                 for combo in cartesian(&domains) {
                     let n = env.len();
                     for (v, &e) in vars.iter().zip(&combo) {
-                        env.push((v.name.text.clone(), e));
+                        env.push((v.name.text.as_str(), e));
                     }
                     let b = self.ground(arena, *body, env, at);
                     env.truncate(n);
@@ -823,8 +840,8 @@ impl<'a> Resolver<'a> {
                             continue;
                         }
                         let k = env.len();
-                        env.push((a.name.text.clone(), r));
-                        env.push((b.name.text.clone(), c));
+                        env.push((a.name.text.as_str(), r));
+                        env.push((b.name.text.as_str(), c));
                         let g = self.ground(arena, *body, env, at);
                         env.truncate(k);
                         cells.push(Some(g?));
@@ -859,11 +876,11 @@ impl<'a> Resolver<'a> {
                 if let Some(di) = sig.derived {
                     let dom = self.dom;
                     let dd = &dom.derived[di];
-                    let mut inner: Vec<(String, EntityId)> = dd
+                    let mut inner: Vec<(&str, EntityId)> = dd
                         .sig
                         .params
                         .iter()
-                        .map(|p| p.name.text.clone())
+                        .map(|p| p.name.text.as_str())
                         .zip(ents.iter().copied())
                         .collect();
                     let body = self.ground(&dom.formulas, dd.body, &mut inner, Some(span))?;
@@ -873,13 +890,7 @@ impl<'a> Resolver<'a> {
                         body,
                     }
                 } else {
-                    let atom = self.b.intern_atom(
-                        Atom {
-                            predicate: pred.text.clone(),
-                            args: ents,
-                        },
-                        span,
-                    );
+                    let atom = self.b.intern_atom(&pred.text, ents, span);
                     Node::Atom { atom }
                 }
             }
@@ -891,11 +902,11 @@ impl<'a> Resolver<'a> {
         h
     }
 
-    fn ground_all(
+    fn ground_all<'x>(
         &mut self,
-        arena: &Arena<Formula>,
+        arena: &'x Arena<Formula>,
         v: &[FId],
-        env: &mut Vec<(String, EntityId)>,
+        env: &mut Vec<(&'x str, EntityId)>,
         at: Option<Span>,
     ) -> Option<Vec<NodeId>> {
         v.iter().map(|&c| self.ground(arena, c, env, at)).collect()

@@ -279,8 +279,11 @@ pub enum AtomClass {
 }
 
 pub fn classify(text: &str) -> AtomClass {
-    if let Some(n) = parse_number(text) {
-        return AtomClass::Number(n);
+    let first = text.as_bytes().first().copied().unwrap_or(b'?');
+    if first.is_ascii_digit() || matches!(first, b'-' | b'+' | b'.') {
+        if let Some(n) = parse_number(text) {
+            return AtomClass::Number(n);
+        }
     }
     let (class, rest) = if let Some(r) = text.strip_prefix('?') {
         (AtomClass::Variable, r)
@@ -291,6 +294,13 @@ pub fn classify(text: &str) -> AtomClass {
     };
     if rest.is_empty() {
         return AtomClass::Invalid(text.chars().next().unwrap_or('?'));
+    }
+    // Identifier characters are ASCII: check bytes, and decode only to name a bad character.
+    if rest
+        .bytes()
+        .all(|b| b.is_ascii() && is_ident_char(b as char))
+    {
+        return class;
     }
     match rest.chars().find(|c| !is_ident_char(*c)) {
         Some(c) => AtomClass::Invalid(c),
