@@ -486,3 +486,46 @@ fn parallel_map_keeps_order() {
     assert_eq!(v, (0..100).map(|i| i * 2).collect::<Vec<_>>());
     assert!(evwm_runtime::check::parallel_map(0, 2, |i| i).is_empty());
 }
+
+#[test]
+fn long_logs_keep_bounded_timelines_and_draw_svg() {
+    let (g, text) = constraints_graph();
+    let c = Checker::new(&g, &text, CheckOptions::default());
+    let ep = read_episode(fixture(TASK, "episode_00_init_scripted.mcap")).unwrap();
+    // 5000 frames: the drawer is open for frames 1600..3199 (bin and cell boundaries).
+    let frames: Vec<Frame> = (0..5000)
+        .map(|i| {
+            let mut f = ep.frames[i % ep.frames.len()].clone();
+            f.t = i as f64 * 0.05;
+            f.frame = Some(i as u64);
+            let q = if (1600..3200).contains(&i) {
+                -0.15
+            } else {
+                0.0
+            };
+            f.joints.insert("wooden_cabinet_1_top_level".into(), q);
+            f
+        })
+        .collect();
+    let r = c.check_episode("long", ep.scene.as_ref(), &frames, &mut |_| {});
+    let open = &r
+        .atoms
+        .iter()
+        .find(|a| a.atom == "(open wooden_cabinet_1_top_region)")
+        .unwrap()
+        .track;
+    assert!(open.timeline.bins.len() <= evwm_runtime::check::TIMELINE_BINS);
+    assert_eq!(open.timeline.frames, 5000);
+    assert_eq!(open.timeline.frames_per_bin, 16);
+    assert_eq!(open.flips, 2);
+    let strip = evwm_runtime::check::render::strip(&open.timeline, 50);
+    assert_eq!(
+        strip,
+        format!("{}{}{}", ".".repeat(16), "#".repeat(16), ".".repeat(18))
+    );
+    let svg = evwm_runtime::check::render::timeline_svg(&[r]);
+    assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
+    assert!(svg.contains("(open wooden_cabinet_1_top_region)"));
+    // Runs of equal bins are one rectangle each: the drawer row has three.
+    assert!(svg.contains("<title>frames 1600..3199</title>"), "{svg}");
+}

@@ -237,12 +237,14 @@ pub fn log_quiet(r: &LogReport) -> String {
             );
         }
     } else if r.outcome == Outcome::Fail {
-        let _ = writeln!(
-            s,
-            "{}: FAIL: goal {} at the last frame",
-            r.log,
-            verdict(&r.goal.last)
-        );
+        if r.goal.last.value != Some(true) {
+            let _ = writeln!(
+                s,
+                "{}: FAIL: goal {} at the last frame",
+                r.log,
+                verdict(&r.goal.last)
+            );
+        }
         for c in r
             .constraints
             .iter()
@@ -325,4 +327,91 @@ pub fn totals(reports: &[LogReport], opts: &CheckOptions) -> String {
 /// The legend of the timeline strips.
 pub fn legend() -> &'static str {
     "timeline: # true, . false, ? unknown, + mixed within a cell\n"
+}
+
+fn xml(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// A per-atom timeline of every log as one SVG document (no fonts or scripts needed): one row
+/// for the goal and one per atom, time running left to right over the log's frames; green true,
+/// grey false, yellow unknown, orange a bin holding more than one value.
+pub fn timeline_svg(reports: &[LogReport]) -> String {
+    const LABEL_W: f64 = 430.0;
+    const STRIP_W: f64 = 640.0;
+    const ROW_H: f64 = 16.0;
+    const GAP: f64 = 10.0;
+    let rows: usize = reports.iter().map(|r| r.atoms.len() + 2).sum();
+    let height = rows as f64 * ROW_H + reports.len() as f64 * GAP + 30.0;
+    let width = LABEL_W + STRIP_W + 20.0;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" viewBox="0 0 {width} {height}" font-family="monospace" font-size="11">"#
+    );
+    let _ = writeln!(
+        s,
+        r##"<text x="4" y="14">evwm check timeline: <tspan fill="#2e9d4c">true</tspan> <tspan fill="#9a9a9a">false</tspan> <tspan fill="#d9b300">unknown</tspan> <tspan fill="#e07b00">mixed</tspan></text>"##
+    );
+    let mut y = 24.0;
+    for r in reports {
+        let _ = writeln!(
+            s,
+            r#"<text x="4" y="{:.1}" font-weight="bold">{} ({} frames, t {}..{} s)</text>"#,
+            y + 12.0,
+            xml(&r.log),
+            r.frames,
+            time(r.t_first),
+            time(r.t_last)
+        );
+        y += ROW_H;
+        let tracks = std::iter::once(("(goal)", &r.goal))
+            .chain(r.atoms.iter().map(|a| (a.atom.as_str(), &a.track)));
+        for (name, t) in tracks {
+            let _ = writeln!(
+                s,
+                r#"<text x="12" y="{:.1}">{}</text>"#,
+                y + 11.0,
+                xml(name)
+            );
+            let tl = &t.timeline;
+            if tl.frames > 0 {
+                let per = STRIP_W / tl.frames as f64;
+                // Runs of equal bins become one rectangle.
+                let mut i = 0;
+                while i < tl.bins.len() {
+                    let m = tl.bins[i];
+                    let mut j = i + 1;
+                    while j < tl.bins.len() && tl.bins[j] == m {
+                        j += 1;
+                    }
+                    let a = i as u64 * tl.frames_per_bin;
+                    let b = (j as u64 * tl.frames_per_bin).min(tl.frames);
+                    let colour = match m {
+                        Timeline::TRUE => "#2e9d4c",
+                        Timeline::FALSE => "#9a9a9a",
+                        Timeline::UNKNOWN => "#d9b300",
+                        _ => "#e07b00",
+                    };
+                    let _ = writeln!(
+                        s,
+                        r#"<rect x="{:.2}" y="{:.1}" width="{:.2}" height="{:.1}" fill="{colour}"><title>frames {a}..{}</title></rect>"#,
+                        LABEL_W + a as f64 * per,
+                        y + 2.0,
+                        ((b - a) as f64 * per).max(0.5),
+                        ROW_H - 4.0,
+                        b.saturating_sub(1)
+                    );
+                    i = j;
+                }
+            }
+            y += ROW_H;
+        }
+        y += GAP;
+    }
+    s.push_str("</svg>\n");
+    s
 }

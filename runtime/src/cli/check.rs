@@ -32,6 +32,9 @@ pub struct Args {
     /// Table format: print only errors, disagreements, failing logs and the totals.
     #[arg(long, short)]
     quiet: bool,
+    /// Also draw every log's per-atom timeline into this SVG file.
+    #[arg(long, value_name = "FILE.svg")]
+    timeline: Option<PathBuf>,
     /// Logs checked in parallel (default: the number of CPUs).
     #[arg(long, value_name = "N")]
     jobs: Option<usize>,
@@ -245,6 +248,12 @@ pub fn run(args: Args, color: bool) -> u8 {
                 eprint!("{}", render::log_quiet(r));
             }
             eprint!("{}", render::totals(&reports, &opts));
+        }
+    }
+    if let Some(path) = &args.timeline {
+        if let Err(e) = std::fs::write(path, render::timeline_svg(&reports)) {
+            eprintln!("error: cannot write `{}`: {e}", path.display());
+            return EXIT_USAGE;
         }
     }
     match reports.iter().map(|r| r.outcome).max() {

@@ -3,6 +3,7 @@
 mod check;
 mod compile;
 mod fmt;
+mod record;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use std::io::IsTerminal;
@@ -46,6 +47,8 @@ enum Command {
     Fmt(fmt::Args),
     /// Evaluate a spec over recorded episodes (MCAP, JSON Lines) and report verdicts.
     Check(check::Args),
+    /// Write an evwm log (MCAP or JSON Lines) from another log or from JSON Lines on stdin.
+    Record(record::Args),
 }
 
 pub fn main() -> ExitCode {
@@ -65,6 +68,7 @@ pub fn main() -> ExitCode {
         Command::Compile(a) => compile::run(a, color),
         Command::Fmt(a) => fmt::run(a, color),
         Command::Check(a) => check::run(a, color),
+        Command::Record(a) => record::run(a),
     };
     ExitCode::from(code)
 }

@@ -1,0 +1,1 @@
+record -o target/evwm-record-never-written.mcap no/such/input.jsonl
