@@ -24,8 +24,11 @@ fn expected(label: &Label) -> Option<Truth> {
     }
 }
 
-/// Every fixture episode with its compiled spec (as `tests/libero_fixtures.rs` reads them).
-fn episodes() -> Vec<(String, String, Vec<(String, Episode)>)> {
+/// A task's name, its spec's text and its named episodes.
+type Task = (String, String, Vec<(String, Episode)>);
+
+/// Every fixture episode with its spec (as `tests/libero_fixtures.rs` reads them).
+fn episodes() -> Vec<Task> {
     let shared = evwm_tests::shared();
     let logs = shared.join("fixtures").join("libero-logs");
     let specs = shared.join("corpus").join("libero").join("libero_goal");

@@ -879,23 +879,22 @@ impl Verifier {
         // S_semantic: success agrees with its subgoals, atoms agree with their proxy events,
         // objects the goal does not mention stay where they were.
         let all_sub = tm.subgoals.iter().map(|&c| unit(c)).fold(1.0f64, f64::min);
-        let mut sem = vec![1.0 - (s - all_sub).abs()];
-        sem.extend(
-            tm.agreements
-                .iter()
-                .map(|&(a, b)| 1.0 - (unit(a) - unit(b)).abs()),
-        );
-        sem.extend(tm.distractors.iter().map(|&c| 1.0 - unit(c)));
-        let semantic = mean(&mut sem.into_iter()).unwrap_or(0.0);
+        let sem = std::iter::once(1.0 - (s - all_sub).abs())
+            .chain(
+                tm.agreements
+                    .iter()
+                    .map(|&(a, b)| 1.0 - (unit(a) - unit(b)).abs()),
+            )
+            .chain(tm.distractors.iter().map(|&c| 1.0 - unit(c)));
+        let semantic = mean(&mut { sem }).unwrap_or(0.0);
 
         // S_physical: goal-atom margins squashed to [0, 1], joint and contact progress.
-        let mut phys: Vec<f64> = tm
+        let phys = tm
             .margins
             .iter()
             .filter_map(|&(c, scale)| real(c).map(|m| 0.5 + 0.5 * (m / scale).tanh()))
-            .collect();
-        phys.extend(tm.progress.iter().map(|&c| unit(c)));
-        let physical = mean(&mut phys.into_iter()).unwrap_or(0.0);
+            .chain(tm.progress.iter().map(|&c| unit(c)));
+        let physical = mean(&mut { phys }).unwrap_or(0.0);
 
         let uncertainty = unit(tm.uncertainty);
         let total = task + w.lambda_s * semantic + w.lambda_p * physical - w.lambda_u * uncertainty;

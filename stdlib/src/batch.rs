@@ -307,6 +307,67 @@ impl StateBatch {
     }
 }
 
+/// The position columns of one slot, resolved once per atom.
+struct PosCols<'a> {
+    x: &'a [f64],
+    y: &'a [f64],
+    z: &'a [f64],
+    known: &'a [bool],
+}
+
+impl PosCols<'_> {
+    #[inline]
+    fn get(&self, i: usize) -> Option<V3> {
+        if self.known[i] {
+            Some(V3::new(self.x[i], self.y[i], self.z[i]))
+        } else {
+            None
+        }
+    }
+}
+
+/// The orientation columns of one slot.
+struct RotCols<'a> {
+    e: [&'a [f64]; 9],
+    known: &'a [bool],
+}
+
+impl RotCols<'_> {
+    #[inline]
+    fn get(&self, i: usize) -> Option<M3> {
+        if self.known[i] {
+            let e = &self.e;
+            Some(M3::new(
+                e[0][i], e[1][i], e[2][i], e[3][i], e[4][i], e[5][i], e[6][i], e[7][i], e[8][i],
+            ))
+        } else {
+            None
+        }
+    }
+}
+
+impl StateBatch {
+    /// Columns of a slot below `self.slots`.
+    fn pos_cols(&self, slot: Slot) -> PosCols<'_> {
+        let (s, n) = (slot as usize, self.n);
+        let col = |k: usize| &self.pos[(s * 3 + k) * n..(s * 3 + k + 1) * n];
+        PosCols {
+            x: col(0),
+            y: col(1),
+            z: col(2),
+            known: &self.pos_known[s * n..(s + 1) * n],
+        }
+    }
+    fn rot_cols(&self, slot: Slot) -> RotCols<'_> {
+        let (s, n) = (slot as usize, self.n);
+        let col = |k: usize| &self.rot[(s * 9 + k) * n..(s * 9 + k + 1) * n];
+        RotCols {
+            e: std::array::from_fn(col),
+            known: &self.rot_known[s * n..(s + 1) * n],
+        }
+    }
+}
+
 struct ContactView<'a> {
     known: &'a [bool],
     col: Option<&'a [bool]>,
@@ -368,8 +429,9 @@ pub fn eval_atom_batch(
             if layout.entity(a).role != Role::Body {
                 return fill(out_t, out_m, Eval::UNKNOWN);
             }
+            let pa = batch.pos_cols(a);
             for i in 0..n {
-                let e = match batch.position(i, a) {
+                let e = match pa.get(i) {
                     Some(p) => geom::up(&p),
                     None => Eval::UNKNOWN,
                 };
@@ -418,8 +480,9 @@ fn on_batch(
     match eb.role {
         Role::Body => {
             let c = batch.contact_view(a, b);
+            let (pa, pb) = (batch.pos_cols(a), batch.pos_cols(b));
             for i in 0..batch.len() {
-                let e = match (batch.position(i, a), batch.position(i, b)) {
+                let e = match (pa.get(i), pb.get(i)) {
                     (Some(pa), Some(pb)) => geom::on_body(&pa, &pb, c.get(i)),
                     _ => Eval::UNKNOWN,
                 };
@@ -439,12 +502,9 @@ fn on_batch(
                     None => SiteContact::Never,
                 },
             };
+            let (pa, pb, rb) = (batch.pos_cols(a), batch.pos_cols(b), batch.rot_cols(b));
             for i in 0..batch.len() {
-                let e = match (
-                    batch.position(i, a),
-                    batch.position(i, b),
-                    batch.rotation(i, b),
-                ) {
+                let e = match (pa.get(i), pb.get(i), rb.get(i)) {
                     (Some(pa), Some(ps), Some(rs)) => {
                         let c = match &contact {
                             SiteContact::Pair(v) => v.get(i),
@@ -480,12 +540,9 @@ fn in_batch(
             let Some(h) = eb.half_extents else {
                 return fill(out_t, out_m, Eval::UNKNOWN);
             };
+            let (pa, pb, rb) = (batch.pos_cols(a), batch.pos_cols(b), batch.rot_cols(b));
             for i in 0..batch.len() {
-                let e = match (
-                    batch.position(i, a),
-                    batch.position(i, b),
-                    batch.rotation(i, b),
-                ) {
+                let e = match (pa.get(i), pb.get(i), rb.get(i)) {
                     (Some(pa), Some(ps), Some(rs)) => geom::in_site(&pa, &ps, &rs, &h),
                     _ => Eval::UNKNOWN,
                 };
@@ -494,23 +551,22 @@ fn in_batch(
         }
         Role::Body => {
             let c = batch.contact_view(a, b);
+            let (pa, pb, rb) = (batch.pos_cols(a), batch.pos_cols(b), batch.rot_cols(b));
             for i in 0..batch.len() {
                 let contact = c.get(i);
-                let e = match batch.position(i, a) {
+                let e = match pa.get(i) {
                     None => Eval::UNKNOWN,
                     Some(pa) => match profile {
                         Profile::Libero => geom::in_body_libero(contact),
-                        Profile::Strict => {
-                            match (batch.position(i, b), batch.rotation(i, b), eb.half_extents) {
-                                (Some(pb), Some(rb), Some(hb)) => {
-                                    geom::in_body_strict(&pa, &pb, &rb, &hb, contact)
-                                }
-                                _ if contact == Some(false) => {
-                                    Eval::known(false, -crate::kernels::table::CONTACT_MARGIN)
-                                }
-                                _ => Eval::UNKNOWN,
+                        Profile::Strict => match (pb.get(i), rb.get(i), eb.half_extents) {
+                            (Some(pb), Some(rb), Some(hb)) => {
+                                geom::in_body_strict(&pa, &pb, &rb, &hb, contact)
                             }
-                        }
+                            _ if contact == Some(false) => {
+                                Eval::known(false, -crate::kernels::table::CONTACT_MARGIN)
+                            }
+                            _ => Eval::UNKNOWN,
+                        },
                     },
                 };
                 put(out_t, out_m, i, e);
@@ -549,6 +605,7 @@ fn joints_batch(
 
 /// An event atom over every lane, each lane compared with the one initial state `s0`:
 /// lane `i` gets [`events::eval_event`]`(layout, s0, lane i, ...)`.
+#[allow(clippy::too_many_arguments)]
 pub fn eval_event_batch(
     layout: &Layout,
     s0: &WorldState,
@@ -573,8 +630,9 @@ pub fn eval_event_batch(
             let Some(p0) = s0.position(args[0]) else {
                 return fill(out_t, out_m, Eval::UNKNOWN);
             };
+            let pa = batch.pos_cols(args[0]);
             for i in 0..n {
-                let e = match batch.position(i, args[0]) {
+                let e = match pa.get(i) {
                     Some(pt) if pred == EventPred::Moved => events::moved(&p0, &pt, th.tau_move),
                     Some(pt) => events::lifted(&p0, &pt, th.tau_lift),
                     None => Eval::UNKNOWN,
@@ -583,8 +641,9 @@ pub fn eval_event_batch(
             }
         }
         EventPred::Near => {
+            let (pa, pb) = (batch.pos_cols(args[0]), batch.pos_cols(args[1]));
             for i in 0..n {
-                let e = match (batch.position(i, args[0]), batch.position(i, args[1])) {
+                let e = match (pa.get(i), pb.get(i)) {
                     (Some(a), Some(b)) => events::near(&a, &b, th.tau_place),
                     _ => Eval::UNKNOWN,
                 };
