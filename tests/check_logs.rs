@@ -94,6 +94,8 @@ fn every_fixture_label_agrees_through_the_check_api() {
                 profile: Profile::Libero,
                 compare_labels: true,
                 explain: None,
+                // Decode on two threads here; the parallel test below shows it is the same.
+                decode_threads: 2,
             },
         );
         let mut files: Vec<PathBuf> = std::fs::read_dir(task)
@@ -528,4 +530,53 @@ fn long_logs_keep_bounded_timelines_and_draw_svg() {
     assert!(svg.contains("(open wooden_cabinet_1_top_region)"));
     // Runs of equal bins are one rectangle each: the drawer row has three.
     assert!(svg.contains("<title>frames 1600..3199</title>"), "{svg}");
+}
+
+#[test]
+fn parallel_decoding_gives_the_same_reports() {
+    let (g, text) = constraints_graph();
+    let opts = |threads| CheckOptions {
+        compare_labels: true,
+        explain: Some(5),
+        decode_threads: threads,
+        ..Default::default()
+    };
+    let seq = Checker::new(&g, &text, opts(0));
+    let par = Checker::new(&g, &text, opts(3));
+    let dir = std::env::temp_dir().join(format!("evwm-check-par-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mcap = fixture_mcap();
+    let jsonl = std::fs::read(fixture(TASK, "episode_07_teleport.jsonl")).unwrap();
+    let mut cases: Vec<Vec<u8>> = vec![mcap.clone(), jsonl.clone(), Vec::new()];
+    for cut in (0..mcap.len()).step_by(997) {
+        cases.push(mcap[..cut].to_vec());
+    }
+    for cut in (0..jsonl.len()).step_by(1999) {
+        cases.push(jsonl[..cut].to_vec());
+    }
+    let mut bad = jsonl.clone();
+    let third_line = bad
+        .iter()
+        .enumerate()
+        .filter(|(_, &b)| b == b'\n')
+        .nth(3)
+        .unwrap()
+        .0;
+    bad[third_line + 10] = b'#';
+    cases.push(bad);
+    for (i, bytes) in cases.iter().enumerate() {
+        let path = dir.join(format!("case{i}.log"));
+        std::fs::write(&path, bytes).unwrap();
+        let (mut a_frames, mut b_frames) = (Vec::new(), Vec::new());
+        let a = seq.check_path(&path, "x", &mut |f| a_frames.push((f.frame, f.goal.truth)));
+        let b = par.check_path(&path, "x", &mut |f| b_frames.push((f.frame, f.goal.truth)));
+        assert_eq!(a, b, "case {i}");
+        assert_eq!(a_frames, b_frames, "case {i}");
+    }
+    let missing = dir.join("missing.mcap");
+    assert_eq!(
+        seq.check_path(&missing, "m", &mut |_| {}),
+        par.check_path(&missing, "m", &mut |_| {})
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -16,7 +16,7 @@ pub mod render;
 pub mod temporal;
 
 use crate::eval::Interpreter;
-use crate::log::{Format, LogError, LogReader};
+use crate::log::{Format, LogError, LogReader, RawRecord};
 use evwm_compiler::ast::TemporalOp;
 use evwm_compiler::graph::{Graph, Node, NodeId};
 use evwm_compiler::span::LineIndex;
@@ -42,6 +42,9 @@ pub struct CheckOptions {
     pub compare_labels: bool,
     /// Explain the goal at this frame number (besides the last frame when the log fails).
     pub explain: Option<u64>,
+    /// [`Checker::check_path`]: decode records on this many threads while the calling thread
+    /// evaluates (0 or 1: decode on the calling thread). Results are the same either way.
+    pub decode_threads: usize,
 }
 
 /// The outcome of one log, or of a run (the worst of its logs).
@@ -526,10 +529,140 @@ impl<'g> Checker<'g> {
         name: &str,
         on_frame: &mut dyn FnMut(&FrameView),
     ) -> LogReport {
+        if self.opts.decode_threads > 1 {
+            return self.check_path_parallel(path, name, self.opts.decode_threads, on_frame);
+        }
         match LogReader::open(path) {
             Ok(r) => self.check_reader(name, r, on_frame),
             Err(e) => self.check_records(name, None, std::iter::once(Err(e)), on_frame),
         }
+    }
+
+    /// [`Checker::check_path`] with JSON decoding on `threads` threads: one thread reads raw
+    /// records in batches, the decoders turn batches into records, and this thread evaluates
+    /// them in file order. Channels are bounded, so memory stays bounded by a few batches.
+    fn check_path_parallel(
+        &self,
+        path: &Path,
+        name: &str,
+        threads: usize,
+        on_frame: &mut dyn FnMut(&FrameView),
+    ) -> LogReport {
+        use std::collections::VecDeque;
+        use std::sync::mpsc::sync_channel;
+        use std::sync::{Arc, Mutex};
+        const BATCH: usize = 128;
+        type RawBatch = (usize, Vec<RawRecord>, Option<LogError>);
+        type Decoded = (usize, Vec<Result<Record, LogError>>);
+        std::thread::scope(|s| {
+            let (raw_tx, raw_rx) = sync_channel::<RawBatch>(threads * 2);
+            let (dec_tx, dec_rx) = sync_channel::<Decoded>(threads * 2);
+            let (fmt_tx, fmt_rx) = sync_channel::<Option<Format>>(1);
+            s.spawn(move || {
+                let mut reader = match LogReader::open(path) {
+                    Ok(r) => {
+                        let _ = fmt_tx.send(Some(r.format()));
+                        r
+                    }
+                    Err(e) => {
+                        let _ = fmt_tx.send(None);
+                        let _ = raw_tx.send((0, Vec::new(), Some(e)));
+                        return;
+                    }
+                };
+                let mut idx = 0;
+                let mut batch = Vec::with_capacity(BATCH);
+                loop {
+                    match reader.next_raw() {
+                        Some(Ok(r)) => {
+                            batch.push(r);
+                            if batch.len() == BATCH {
+                                let b = std::mem::replace(&mut batch, Vec::with_capacity(BATCH));
+                                if raw_tx.send((idx, b, None)).is_err() {
+                                    return;
+                                }
+                                idx += 1;
+                            }
+                        }
+                        Some(Err(e)) => {
+                            let _ = raw_tx.send((idx, batch, Some(e)));
+                            return;
+                        }
+                        None => {
+                            if !batch.is_empty() {
+                                let _ = raw_tx.send((idx, batch, None));
+                            }
+                            return;
+                        }
+                    }
+                }
+            });
+            let raw_rx = Arc::new(Mutex::new(raw_rx));
+            for _ in 0..threads {
+                let rx = raw_rx.clone();
+                let tx = dec_tx.clone();
+                s.spawn(move || loop {
+                    let msg = match rx.lock() {
+                        Ok(g) => g.recv(),
+                        Err(_) => return,
+                    };
+                    let Ok((idx, raws, err)) = msg else { return };
+                    let mut out = Vec::with_capacity(raws.len() + 1);
+                    let mut failed = false;
+                    for r in &raws {
+                        match r.decode(0) {
+                            Ok(rec) => out.push(Ok(rec)),
+                            Err(e) => {
+                                out.push(Err(e));
+                                failed = true;
+                                break;
+                            }
+                        }
+                    }
+                    if let (Some(e), false) = (err, failed) {
+                        out.push(Err(e));
+                    }
+                    if tx.send((idx, out)).is_err() {
+                        return;
+                    }
+                });
+            }
+            drop(raw_rx);
+            drop(dec_tx);
+            let format = fmt_rx.recv().ok().flatten();
+            let mut pending: BTreeMap<usize, Vec<Result<Record, LogError>>> = BTreeMap::new();
+            let mut current: VecDeque<Result<Record, LogError>> = VecDeque::new();
+            let mut next = 0;
+            let mut frames = 0usize;
+            let records = std::iter::from_fn(move || loop {
+                if let Some(r) = current.pop_front() {
+                    return Some(match r {
+                        Ok(rec) => {
+                            if matches!(rec, Record::Frame(_)) {
+                                frames += 1;
+                            }
+                            Ok(rec)
+                        }
+                        Err(mut e) => {
+                            e.frames_read = frames;
+                            Err(e)
+                        }
+                    });
+                }
+                if let Some(b) = pending.remove(&next) {
+                    current.extend(b);
+                    next += 1;
+                    continue;
+                }
+                match dec_rx.recv() {
+                    Ok((i, b)) => {
+                        pending.insert(i, b);
+                    }
+                    Err(_) => return None,
+                }
+            });
+            self.check_records(name, format, records, on_frame)
+        })
     }
 
     /// Check one log from a reader.

@@ -35,7 +35,8 @@ pub struct Args {
     /// Also draw every log's per-atom timeline into this SVG file.
     #[arg(long, value_name = "FILE.svg")]
     timeline: Option<PathBuf>,
-    /// Logs checked in parallel (default: the number of CPUs).
+    /// Threads (default: the number of CPUs): logs are checked in parallel, and threads left
+    /// over decode each log's JSON in parallel.
     #[arg(long, value_name = "N")]
     jobs: Option<usize>,
     /// The task spec.
@@ -182,11 +183,22 @@ pub fn run(args: Args, color: bool) -> u8 {
         },
         compare_labels: args.compare_labels,
         explain: args.explain,
+        decode_threads: 0,
     };
-    let checker = Checker::new(graph, &src.text, opts.clone());
-    let jobs = args
+    let threads = args
         .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    // Logs in parallel; threads left over decode JSON for each log.
+    let jobs = threads.min(logs.len()).max(1);
+    let checker = Checker::new(
+        graph,
+        &src.text,
+        CheckOptions {
+            decode_threads: threads / jobs,
+            ..opts.clone()
+        },
+    );
     let progress = std::io::stderr().is_terminal();
     let done = AtomicUsize::new(0);
     let ordered = Ordered {

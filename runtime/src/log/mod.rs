@@ -92,6 +92,51 @@ struct Probe<'a> {
     kind: Option<std::borrow::Cow<'a, str>>,
 }
 
+/// Which evwm record a raw message holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RecordKind {
+    Scene,
+    Frame,
+}
+
+/// One record as read but not yet decoded: its kind, its JSON bytes and where it was read, so
+/// that decoding can happen elsewhere (e.g. on other threads) with the same errors as
+/// [`LogReader`]'s own iterator.
+#[derive(Clone, Debug)]
+pub struct RawRecord {
+    pub kind: RecordKind,
+    pub data: Vec<u8>,
+    offset: u64,
+    /// MCAP: `message N on /topic`, prefixed to decode errors.
+    context: Option<String>,
+}
+
+impl RawRecord {
+    /// Decode the JSON; on failure the error says `frames_read` frames were read before it.
+    pub fn decode(&self, frames_read: usize) -> Result<Record, LogError> {
+        let kind = match self.kind {
+            RecordKind::Scene => "scene",
+            RecordKind::Frame => "frame",
+        };
+        match LogReader::decode(kind, &self.data) {
+            Ok(Some(r)) => Ok(r),
+            Ok(None) => Err(LogError {
+                offset: self.offset,
+                frames_read,
+                message: "not an evwm record".into(),
+            }),
+            Err(e) => Err(LogError {
+                offset: self.offset,
+                frames_read,
+                message: match &self.context {
+                    Some(c) => format!("{c}: {e}"),
+                    None => e,
+                },
+            }),
+        }
+    }
+}
+
 impl LogReader {
     /// Read from any source; the format is detected from the first bytes (MCAP magic or not).
     pub fn new(source: impl Read + 'static) -> Result<LogReader, LogError> {
@@ -159,7 +204,7 @@ impl LogReader {
         self.frames_read
     }
 
-    fn fail(&mut self, offset: u64, message: String) -> Option<Result<Record, LogError>> {
+    fn fail<T>(&mut self, offset: u64, message: String) -> Option<Result<T, LogError>> {
         self.done = true;
         Some(Err(LogError {
             offset,
@@ -180,7 +225,7 @@ impl LogReader {
         }
     }
 
-    fn next_mcap(&mut self) -> Option<Result<Record, LogError>> {
+    fn next_mcap(&mut self) -> Option<Result<RawRecord, LogError>> {
         loop {
             let Inner::Mcap { reader, consumed } = &mut self.inner else {
                 return None;
@@ -193,8 +238,8 @@ impl LogReader {
                 Err(e) => return self.fail(consumed, format!("corrupt or truncated MCAP: {e}")),
             };
             let kind = match msg.channel.topic.as_str() {
-                SCENE_TOPIC => "scene",
-                FRAME_TOPIC => "frame",
+                SCENE_TOPIC => RecordKind::Scene,
+                FRAME_TOPIC => RecordKind::Frame,
                 _ => continue,
             };
             if msg.channel.message_encoding != "json" {
@@ -206,20 +251,16 @@ impl LogReader {
                     ),
                 );
             }
-            match Self::decode(kind, &msg.data) {
-                Ok(Some(rec)) => return Some(Ok(rec)),
-                Ok(None) => continue,
-                Err(e) => {
-                    return self.fail(
-                        consumed,
-                        format!("message {} on {}: {e}", msg.sequence, msg.channel.topic),
-                    )
-                }
-            }
+            return Some(Ok(RawRecord {
+                kind,
+                data: msg.data.into_owned(),
+                offset: consumed,
+                context: Some(format!("message {} on {}", msg.sequence, msg.channel.topic)),
+            }));
         }
     }
 
-    fn next_line(&mut self) -> Option<Result<Record, LogError>> {
+    fn next_line(&mut self) -> Option<Result<RawRecord, LogError>> {
         loop {
             let Inner::Lines {
                 source,
@@ -264,12 +305,17 @@ impl LogReader {
             let Some(kind) = kind else {
                 return self.fail(start, "a record without a \"type\" field".to_string());
             };
-            let line = line.to_vec();
-            match Self::decode(&kind, &line) {
-                Ok(Some(rec)) => return Some(Ok(rec)),
-                Ok(None) => continue,
-                Err(e) => return self.fail(start, e),
-            }
+            let kind = match kind.as_str() {
+                "scene" => RecordKind::Scene,
+                "frame" => RecordKind::Frame,
+                _ => continue,
+            };
+            return Some(Ok(RawRecord {
+                kind,
+                data: line.to_vec(),
+                offset: start,
+                context: None,
+            }));
         }
     }
 }
@@ -286,9 +332,11 @@ fn trim_ascii(b: &[u8]) -> &[u8] {
     &b[start..end.max(start)]
 }
 
-impl Iterator for LogReader {
-    type Item = Result<Record, LogError>;
-    fn next(&mut self) -> Option<Self::Item> {
+impl LogReader {
+    /// The next record without decoding its JSON (JSON Lines records are probed for their
+    /// `type` only). Counts frame records as read; [`RawRecord::decode`] gives the same record
+    /// or error as the iterator would.
+    pub fn next_raw(&mut self) -> Option<Result<RawRecord, LogError>> {
         if self.done {
             return None;
         }
@@ -297,11 +345,31 @@ impl Iterator for LogReader {
             Format::JsonLines => self.next_line(),
         };
         match &r {
-            Some(Ok(Record::Frame(_))) => self.frames_read += 1,
+            Some(Ok(raw)) if raw.kind == RecordKind::Frame => self.frames_read += 1,
             None => self.done = true,
             _ => {}
         }
         r
+    }
+}
+
+impl Iterator for LogReader {
+    type Item = Result<Record, LogError>;
+    fn next(&mut self) -> Option<Self::Item> {
+        let raw = match self.next_raw()? {
+            Ok(raw) => raw,
+            Err(e) => return Some(Err(e)),
+        };
+        let is_frame = raw.kind == RecordKind::Frame;
+        let before = self.frames_read - usize::from(is_frame);
+        match raw.decode(before) {
+            Ok(rec) => Some(Ok(rec)),
+            Err(e) => {
+                self.frames_read = before;
+                self.done = true;
+                Some(Err(e))
+            }
+        }
     }
 }
 
