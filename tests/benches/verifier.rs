@@ -72,6 +72,56 @@ fn atoms(c: &mut Criterion) {
             })
         });
     }
+    // All ten LIBERO-goal specs share one tabletop: run each on the frames of one recorded
+    // episode (converted through each spec's own layout).
+    let first = files(&logs, "mcap").into_iter().next().unwrap();
+    let ep = read_episode(&first).unwrap();
+    let mut all = Vec::new();
+    for spec in files(&specs, "bddl") {
+        let text = std::fs::read_to_string(&spec).unwrap();
+        let graph = evwm_compiler::compile(&text, &domains).graph.unwrap();
+        let interp = Interpreter::new(&graph, ep.scene.as_ref());
+        let states: Vec<WorldState> = ep.frames.iter().map(|f| interp.state(f)).collect();
+        let roots = lower::task_roots(&graph);
+        let program = lower::lower(&graph, &roots);
+        let bound = BoundProgram::new(&graph, program, interp.layout().clone());
+        let batch = StateBatch::from_states(interp.layout(), &states);
+        let root_nodes: Vec<_> = roots.iter().map(|(_, n)| *n).collect();
+        all.push((graph.clone(), bound, batch, states, root_nodes));
+    }
+    let evals: usize = all
+        .iter()
+        .map(|(_, b, _, s, _)| b.atom_count() * s.len())
+        .sum();
+    g.throughput(Throughput::Elements(evals as u64));
+    let mut regs = Registers::new();
+    g.bench_function("program/libero_goal_all_10", |b| {
+        b.iter(|| {
+            let mut t = 0usize;
+            for (_, bound, batch, _, _) in &all {
+                bound.eval_batch(batch, Profile::Libero, None, &mut regs);
+                t += regs.truth(0)[0] as usize;
+            }
+            t
+        })
+    });
+    let interps: Vec<_> = all
+        .iter()
+        .map(|(g, _, _, _, _)| Interpreter::new(g, ep.scene.as_ref()))
+        .collect();
+    g.bench_function("interpreter/libero_goal_all_10", |b| {
+        b.iter(|| {
+            let mut t = 0usize;
+            for ((_, _, _, states, roots), interp) in all.iter().zip(&interps) {
+                for st in states {
+                    for &r in roots {
+                        t += interp.eval(st, Profile::Libero, r).truth as usize;
+                    }
+                }
+            }
+            t
+        })
+    });
     g.finish();
 }
 
