@@ -109,6 +109,40 @@ pub struct RawRecord {
     offset: u64,
     /// MCAP: `message N on /topic`, prefixed to decode errors.
     context: Option<String>,
+    /// JSON Lines: the type was read from the line's first bytes; a decode failure is
+    /// reported as the full probe would have reported it.
+    unprobed: bool,
+}
+
+/// `{"type": "frame"` or `{"type":"scene"` (with or without the space) at the start of a line.
+fn fast_kind(line: &[u8]) -> Option<RecordKind> {
+    let rest = line.strip_prefix(b"{\"type\":")?;
+    let rest = rest.strip_prefix(b" ").unwrap_or(rest);
+    if rest.starts_with(b"\"frame\"") {
+        Some(RecordKind::Frame)
+    } else if rest.starts_with(b"\"scene\"") {
+        Some(RecordKind::Scene)
+    } else {
+        None
+    }
+}
+
+/// A JSON Lines record's `type`, or the error for a line that is not a typed JSON record.
+fn probe(line: &[u8]) -> Result<Option<String>, String> {
+    match serde_json::from_slice::<Probe>(line) {
+        Ok(p) => match p.kind {
+            Some(k) => Ok(Some(k.into_owned())),
+            None => Err("a record without a \"type\" field".to_string()),
+        },
+        Err(e) => {
+            let what = if e.is_eof() {
+                "truncated JSON record"
+            } else {
+                "bad JSON record"
+            };
+            Err(format!("{what}: {e}"))
+        }
+    }
 }
 
 impl RawRecord {
@@ -118,7 +152,17 @@ impl RawRecord {
             RecordKind::Scene => "scene",
             RecordKind::Frame => "frame",
         };
-        match LogReader::decode(kind, &self.data) {
+        let decoded = LogReader::decode(kind, &self.data);
+        if let (Err(_), true) = (&decoded, self.unprobed) {
+            if let Err(e) = probe(&self.data) {
+                return Err(LogError {
+                    offset: self.offset,
+                    frames_read,
+                    message: e,
+                });
+            }
+        }
+        match decoded {
             Ok(Some(r)) => Ok(r),
             Ok(None) => Err(LogError {
                 offset: self.offset,
@@ -256,6 +300,7 @@ impl LogReader {
                 data: msg.data.into_owned(),
                 offset: consumed,
                 context: Some(format!("message {} on {}", msg.sequence, msg.channel.topic)),
+                unprobed: false,
             }));
         }
     }
@@ -291,20 +336,23 @@ impl LogReader {
             if line.is_empty() {
                 continue;
             }
-            let kind = match serde_json::from_slice::<Probe>(line) {
-                Ok(p) => p.kind.map(|k| k.into_owned()),
-                Err(e) => {
-                    let what = if e.is_eof() {
-                        "truncated JSON record"
-                    } else {
-                        "bad JSON record"
-                    };
-                    return self.fail(start, format!("{what}: {e}"));
-                }
+            // Fast path: a record whose first key is its type (as evwm's writer and Python's
+            // json.dumps write them) is not parsed twice; a decode failure re-probes it, so
+            // errors are the same either way.
+            if let Some(kind) = fast_kind(line) {
+                return Some(Ok(RawRecord {
+                    kind,
+                    data: line.to_vec(),
+                    offset: start,
+                    context: None,
+                    unprobed: true,
+                }));
+            }
+            let kind = match probe(line) {
+                Ok(k) => k,
+                Err(e) => return self.fail(start, e),
             };
-            let Some(kind) = kind else {
-                return self.fail(start, "a record without a \"type\" field".to_string());
-            };
+            let Some(kind) = kind else { continue };
             let kind = match kind.as_str() {
                 "scene" => RecordKind::Scene,
                 "frame" => RecordKind::Frame,
@@ -315,6 +363,7 @@ impl LogReader {
                 data: line.to_vec(),
                 offset: start,
                 context: None,
+                unprobed: false,
             }));
         }
     }
