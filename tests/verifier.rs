@@ -332,3 +332,20 @@ proptest! {
         }
     }
 }
+
+proptest! {
+    /// The event kernels' margins are positive exactly when they are true (away from ties).
+    #[test]
+    fn event_margins_agree_with_verdicts(
+        a in proptest::array::uniform3(-1.0f64..1.0),
+        b in proptest::array::uniform3(-1.0f64..1.0),
+        tau in 0.001f64..0.5,
+    ) {
+        use evwm_stdlib::kernels::events::{lifted, moved, near};
+        let (a, b) = (Vector3::from(a), Vector3::from(b));
+        for e in [moved(&a, &b, tau), lifted(&a, &b, tau), near(&a, &b, tau)] {
+            prop_assume!(e.margin.abs() > 1e-12);
+            prop_assert_eq!(e.truth == evwm_runtime::Truth::True, e.margin > 0.0);
+        }
+    }
+}

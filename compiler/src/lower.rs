@@ -283,3 +283,77 @@ pub fn task_roots(g: &Graph) -> Vec<(String, NodeId)> {
     }
     roots
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::DomainSet;
+
+    const DOMAIN: &str = "(define (domain toy)
+  (:requirements :typing)
+  (:types thing - category)
+  (:predicates (hot ?x - thing) (near ?a - thing ?b - thing))
+  (:derived (warm ?x - thing) (or (hot ?x) (exists (?y - thing) (near ?x ?y)))))";
+
+    const PROBLEM: &str = "(define (problem p)
+  (:domain toy)
+  (:objects a b c - thing)
+  (:init (hot a))
+  (:goal (and (warm a) (not (warm a)) (forn (2) (?x - thing) (hot ?x))
+              (forpairs (?x - thing) (?y - thing) (near ?x ?y))
+              (imply (hot b) (hot c)))))";
+
+    fn graph() -> Graph {
+        let mut set = DomainSet::new();
+        let r = set.add_source("toy.bddl", DOMAIN);
+        assert!(r.diagnostics.is_empty(), "{:?}", r.diagnostics);
+        let out = crate::compile(PROBLEM, &set);
+        out.graph.unwrap_or_else(|| panic!("{:?}", out.diagnostics))
+    }
+
+    #[test]
+    fn registers_read_only_lower_registers() {
+        let g = graph();
+        let p = lower(&g, &task_roots(&g));
+        for (i, ins) in p.instrs.iter().enumerate() {
+            let reads: Vec<Reg> = match *ins {
+                Instr::Not(r) => vec![r],
+                Instr::Imply(a, c) => vec![a, c],
+                Instr::And(o) | Instr::Or(o) | Instr::Exactly { args: o, .. } => p.args(o).to_vec(),
+                Instr::Cover { cells, .. } => p
+                    .args(cells)
+                    .iter()
+                    .copied()
+                    .filter(|&r| r != NO_CELL)
+                    .collect(),
+                _ => vec![],
+            };
+            assert!(reads.iter().all(|&r| (r as usize) < i), "r{i} = {ins:?}");
+        }
+        // One `atom` instruction per distinct atom; the derived predicate is its body's
+        // register, shared by `(warm a)` and `(not (warm a))`.
+        let atoms: std::collections::HashSet<_> = p.atoms.iter().map(|(_, a)| *a).collect();
+        assert_eq!(atoms.len(), p.atoms.len());
+        assert!(p
+            .instrs
+            .iter()
+            .any(|i| matches!(i, Instr::Exactly { n: 2, .. })));
+        assert!(p.instrs.iter().any(|i| matches!(
+            i,
+            Instr::Cover {
+                need: 3,
+                rows: 3,
+                cols: 3,
+                ..
+            }
+        )));
+        let text = p.render(&g);
+        assert!(text.contains("out goal = r"), "{text}");
+        assert_eq!(p.outputs.len(), 1 + goal_conjuncts(&g).len() + g.init.len());
+        for (n, node) in g.nodes.iter() {
+            if let (Node::Derived { body, .. }, Some(r)) = (node, p.node_reg(n)) {
+                assert_eq!(Some(r), p.node_reg(*body));
+            }
+        }
+    }
+}
