@@ -349,3 +349,20 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn progress_is_bounded() {
+    let v = Verifier::from_spec(&wine_rack_text(), Profile::Libero).unwrap();
+    let mut s0 = initial(&v);
+    let bottle = v.slot("wine_bottle_1").unwrap();
+    let site = v.slot("wine_rack_1_top_region").unwrap();
+    // The bottle starts at the site's centre and moves 1 cm away.
+    let ps = s0.position(site).unwrap();
+    s0.set_pose(bottle, ps, None);
+    let mut st = s0.clone();
+    st.set_pose(bottle, ps + Vector3::new(0.01, 0.0, 0.0), None);
+    let name = "progress(wine_bottle_1, wine_rack_1_top_region)";
+    assert_eq!(ch(&v, &v.labels(&s0, &st), name), -1.0);
+    let back = ch(&v, &v.labels(&st, &s0), name);
+    assert!((back - 0.01 / (0.01 + 1e-6)).abs() < 1e-9, "{back}");
+}

@@ -88,7 +88,8 @@ pub enum Source {
     Composite,
     /// ‖p_a(t) − p_target(t)‖.
     Dist(Slot, Slot),
-    /// ρ = (d₀ − d_t) / (d₀ + ε) of the distance to the target.
+    /// ρ = (d₀ − d_t) / (d₀ + ε) of the distance to the target, clamped to [−1, 1] (it is at
+    /// most 1; an object that starts at its target would otherwise make it unbounded below).
     Progress(Slot, Slot),
     /// ‖p_o(t) − p_o(0)‖.
     MoveDist(Slot),
@@ -718,7 +719,7 @@ impl Verifier {
                         match (s0.position(*x), s0.position(*t), pos(*x), pos(*t)) {
                             (Some(a0), Some(b0), Some(a), Some(b)) => {
                                 let d0 = (a0 - b0).norm();
-                                (d0 - (a - b).norm()) / (d0 + RHO_EPS)
+                                ((d0 - (a - b).norm()) / (d0 + RHO_EPS)).clamp(-1.0, 1.0)
                             }
                             _ => f64::NAN,
                         }
