@@ -1,0 +1,180 @@
+//! `evwm check` throughput and memory on generated LIBERO-sized logs.
+//!
+//! `cargo bench -p evwm-tests --bench check` writes logs of 100 000 and 1 000 000 frames (set
+//! `EVWM_BENCH_FRAMES=N,M,...` for other sizes) into `target/tmp/`, MCAP (zstd) and JSON Lines,
+//! by cycling the frames of a LIBERO fixture episode (21 poses, cabinet and stove joints,
+//! contacts, the action; the producer's label grid is dropped) with fresh times and frame
+//! numbers. For each file it runs, each in a fresh child process so that peak memory (VmHWM)
+//! is that run's alone:
+//!
+//! - `floor`: read and decode every record (`LogReader`, typed `Frame`s) — the least any check
+//!   must do;
+//! - `check`: `Checker::check_path` with the task's LIBERO spec (goal, init and their atoms,
+//!   summaries, timelines), the library path `evwm check` runs;
+//! - `check-par`: `check` with JSON decoding on two threads (`decode_threads: 2`), what
+//!   `evwm check` does for one log on two CPUs;
+//! - `check+constraints`: `check` with `tests/data/check/drawer_constraints.bddl`, whose five
+//!   trajectory constraints keep their operand signals (O(frames) memory by design).
+//!
+//! Output: one line per run with frames/s and peak RSS. Deterministic input; wall-clock numbers
+//! are what this machine gave (see docs/PERFORMANCE.md, `## Check`).
+
+use evwm_runtime::check::{CheckOptions, Checker};
+
+/// The allocator the `evwm` binary uses.
+#[global_allocator]
+static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
+use evwm_runtime::log::{read_episode, LogReader};
+use evwm_runtime::record::{JsonlLogWriter, LogInfo, McapLogWriter};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+const TASK: &str = "open_the_top_drawer_and_put_the_bowl_inside";
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn shared() -> PathBuf {
+    std::env::var_os("EVWM_SHARED")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo().join("..").join("shared"))
+}
+
+fn generate(n: usize, mcap: &Path, jsonl: &Path) {
+    let ep = read_episode(
+        shared()
+            .join("fixtures/libero-logs")
+            .join(TASK)
+            .join("episode_00_init_scripted.mcap"),
+    )
+    .expect("fixture");
+    let scene = ep.scene.clone().expect("scene");
+    let info = LogInfo {
+        task: Some(TASK.into()),
+        source: Some("evwm check bench (fixture frames cycled)".into()),
+        spec: None,
+    };
+    let m = std::io::BufWriter::new(std::fs::File::create(mcap).unwrap());
+    let j = std::io::BufWriter::new(std::fs::File::create(jsonl).unwrap());
+    let mut mw = McapLogWriter::new(m, &info).unwrap();
+    let mut jw = JsonlLogWriter::new(j);
+    mw.scene(&scene).unwrap();
+    jw.scene(&scene).unwrap();
+    for i in 0..n {
+        let mut f = ep.frames[i % ep.frames.len()].clone();
+        f.labels.clear();
+        f.t = i as f64 * 0.05;
+        f.frame = Some(i as u64);
+        mw.frame(&f).unwrap();
+        jw.frame(&f).unwrap();
+    }
+    mw.finish().unwrap();
+    jw.finish().unwrap();
+}
+
+fn vm_hwm_kib() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|v| v.parse().ok())
+        })
+        .unwrap_or(0)
+}
+
+fn child(mode: &str, file: &Path) {
+    let spec = match mode {
+        "check+constraints" => repo().join("tests/data/check/drawer_constraints.bddl"),
+        _ => shared()
+            .join("corpus/libero/libero_goal")
+            .join(format!("{TASK}.bddl")),
+    };
+    let text = std::fs::read_to_string(spec).unwrap();
+    let (domains, _) = evwm_stdlib::domain_set();
+    let graph = evwm_compiler::compile(&text, &domains).graph.unwrap();
+    let start = Instant::now();
+    let frames = if mode == "floor" {
+        let mut n = 0u64;
+        for r in LogReader::open(file).unwrap() {
+            if let evwm_runtime::state::Record::Frame(_) = r.unwrap() {
+                n += 1;
+            }
+        }
+        n
+    } else {
+        let c = Checker::new(
+            &graph,
+            &text,
+            CheckOptions {
+                decode_threads: if mode == "check-par" { 2 } else { 0 },
+                ..Default::default()
+            },
+        );
+        let r = c.check_path(file, "bench", &mut |_| {});
+        assert!(r.error.is_none());
+        r.frames
+    };
+    let secs = start.elapsed().as_secs_f64();
+    println!("{frames} {secs} {}", vm_hwm_kib());
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    if args.len() >= 4 && args[1] == "--child" {
+        child(&args[2], Path::new(&args[3]));
+        return;
+    }
+    let sizes: Vec<usize> = std::env::var("EVWM_BENCH_FRAMES")
+        .unwrap_or_else(|_| "100000,1000000".into())
+        .split(',')
+        .filter_map(|s| s.trim().parse().ok())
+        .collect();
+    let dir = repo().join("target/tmp");
+    std::fs::create_dir_all(&dir).unwrap();
+    let exe = std::env::current_exe().unwrap();
+    println!(
+        "{:<34} {:>9} {:>10} {:>8} {:>12} {:>10}",
+        "file", "size MB", "mode", "secs", "frames/s", "peak MiB"
+    );
+    for n in sizes {
+        let mcap = dir.join(format!("evwm-check-bench-{n}.mcap"));
+        let jsonl = dir.join(format!("evwm-check-bench-{n}.jsonl"));
+        if !mcap.exists() || !jsonl.exists() {
+            let t = Instant::now();
+            generate(n, &mcap, &jsonl);
+            eprintln!("generated {n} frames in {:.1} s", t.elapsed().as_secs_f64());
+        }
+        for file in [&mcap, &jsonl] {
+            let size = std::fs::metadata(file).map(|m| m.len()).unwrap_or(0) as f64 / 1e6;
+            for mode in ["floor", "check", "check-par", "check+constraints"] {
+                let out = Command::new(&exe)
+                    .args(["--child", mode])
+                    .arg(file)
+                    .output()
+                    .unwrap();
+                let text = String::from_utf8_lossy(&out.stdout);
+                let v: Vec<f64> = text
+                    .split_whitespace()
+                    .filter_map(|x| x.parse().ok())
+                    .collect();
+                if v.len() != 3 {
+                    eprintln!("{mode} failed: {}", String::from_utf8_lossy(&out.stderr));
+                    continue;
+                }
+                println!(
+                    "{:<34} {:>9.1} {:>10} {:>8.2} {:>12.0} {:>10.1}",
+                    file.file_name().unwrap().to_string_lossy(),
+                    size,
+                    mode,
+                    v[1],
+                    v[0] / v[1],
+                    v[2] / 1024.0
+                );
+            }
+        }
+    }
+}
