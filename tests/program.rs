@@ -373,6 +373,18 @@ fn wine_rack_spec_agrees() {
 }
 
 #[test]
+fn navigation_spec_agrees() {
+    let text =
+        std::fs::read_to_string(evwm_tests::repo().join("specs/navigation/pointmaze_umaze.bddl"))
+            .unwrap();
+    let g = compile(&text).unwrap();
+    let mut r = Rng::new(11);
+    for _ in 0..20 {
+        check(&g, &mut r, 32, false).unwrap();
+    }
+}
+
+#[test]
 fn handle_layout_roles() {
     // Sanity for the generators: the random robosuite spec has sites, bodies and a surface.
     let mut r = Rng::new(1);

@@ -366,3 +366,40 @@ fn progress_is_bounded() {
     let back = ch(&v, &v.labels(&st, &s0), name);
     assert!((back - 0.01 / (0.01 + 1e-6)).abs() < 1e-9, "{back}");
 }
+
+#[test]
+fn navigation_task_score() {
+    let text =
+        std::fs::read_to_string(evwm_tests::repo().join("specs/navigation/pointmaze_umaze.bddl"))
+            .unwrap();
+    let v = Verifier::from_spec(&text, Profile::Libero).unwrap();
+    assert!(v.terms().navigation);
+    assert_eq!(v.layout().tau_g, 0.5);
+    let (agent, goal) = (v.slot("point_mass_1").unwrap(), v.slot("goal_1").unwrap());
+    let state = |x: f64| {
+        let mut st = v.new_state();
+        st.set_pose(agent, Vector3::new(x, 0.8, 0.0), None);
+        st.set_pose(goal, Vector3::new(0.8, 0.8, 0.0), None);
+        st
+    };
+    let (s0, st) = (state(2.8), state(1.1));
+    let ev = v.labels(&s0, &st);
+    assert_eq!(ch(&v, &ev, "(at point_mass_1 goal_1)"), 1.0);
+    assert_eq!(ch(&v, &ev, "success"), 1.0);
+    let d = ch(&v, &ev, "dist(point_mass_1, goal_1)");
+    assert!((d - 0.3).abs() < 1e-12);
+    let rho = ch(&v, &ev, "progress(point_mass_1, goal_1)");
+    assert!((rho - 1.7 / (2.0 + 1e-6)).abs() < 1e-12, "{rho}");
+    assert!((ch(&v, &ev, "margin(goal)") - 0.2).abs() < 1e-12);
+    // S_task = 0.45 s + 0.35 ρ + 0.20 exp(−d/d_max).
+    let s = v.score(&ev);
+    let want = 0.45 + 0.35 * rho + 0.20 * (-0.3f64).exp();
+    assert!((s.task - want).abs() < 1e-12, "{s:?}");
+    // Moving away: not at the goal, negative progress, lower score.
+    let away = v.labels(&s0, &state(3.0));
+    assert_eq!(ch(&v, &away, "success"), 0.0);
+    assert!(ch(&v, &away, "progress(point_mass_1, goal_1)") < 0.0);
+    assert!(v.score(&away).total < s.total);
+    // The goal marker is not an object that should stay put.
+    assert!(v.schema().index("moved(goal_1)").is_none());
+}

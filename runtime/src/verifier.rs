@@ -180,10 +180,14 @@ pub struct Score {
 /// Which channels each score term reads (indices into the schema).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct ScoreTerms {
+    /// A navigation task (domain `navigation`): S_task's p is the progress ρ, not the subgoals.
+    pub navigation: bool,
     pub success: usize,
     pub subgoals: Vec<usize>,
     /// Target distances read by the exp(−d/d_max) term of S_task.
     pub distances: Vec<usize>,
+    /// Progress channels ρ (navigation: S_task's p).
+    pub rho: Vec<usize>,
     /// `(atom verdict, proxy event)` pairs that must agree (S_semantic).
     pub agreements: Vec<(usize, usize)>,
     /// `moved(o)` of objects the goal does not mention: should stay 0 (S_semantic).
@@ -336,6 +340,8 @@ impl Verifier {
             ch.len() - 1
         };
         let geometric = layout.domain == evwm_stdlib::world::DomainKind::Geometric;
+        let navigation = g.domain == "navigation";
+        terms.navigation = navigation;
 
         // The end-effector: a scene `agent`, else an entity of category `gripper`.
         self.eef = layout
@@ -400,8 +406,8 @@ impl Verifier {
                     Group::B,
                     Source::Lifted(x),
                 )),
-                // Event atoms and contact are their own proxies.
-                (Some(Primitive::Event | Primitive::InContact), _) => Some(vi),
+                // Event, contact and goal-radius atoms are their own proxies.
+                (Some(Primitive::Event | Primitive::InContact | Primitive::At), _) => Some(vi),
                 _ => None,
             };
             match proxy {
@@ -422,6 +428,7 @@ impl Verifier {
                 e.kind == EntityKind::Object
                     && layout.entity(i as Slot).role == Role::Body
                     && Some(i as Slot) != eef
+                    && !e.has_type("landmark")
             })
             .map(|i| i as Slot)
             .collect();
@@ -437,6 +444,9 @@ impl Verifier {
                 moved.push(m);
                 if !mentioned[o as usize] {
                     terms.distractors.push(m);
+                }
+                if navigation {
+                    continue;
                 }
                 push(
                     &mut ch,
@@ -491,8 +501,13 @@ impl Verifier {
                 Primitive::resolve(layout, &atom.predicate),
                 slots.as_slice(),
             ) {
-                (Some(Primitive::On | Primitive::In), &[x, t]) => {
-                    terms.margins.push((mi, th.tau_place));
+                (Some(p @ (Primitive::On | Primitive::In | Primitive::At)), &[x, t]) => {
+                    let scale = if p == Primitive::At {
+                        layout.tau_g
+                    } else {
+                        th.tau_place
+                    };
+                    terms.margins.push((mi, scale));
                     let d = push(
                         &mut ch,
                         format!("dist({}, {})", name(x), name(t)),
@@ -500,12 +515,13 @@ impl Verifier {
                         Source::Dist(x, t),
                     );
                     terms.distances.push(d);
-                    push(
+                    let r = push(
                         &mut ch,
                         format!("progress({}, {})", name(x), name(t)),
                         Group::R,
                         Source::Progress(x, t),
                     );
+                    terms.rho.push(r);
                 }
                 (Some(Primitive::Up), _) => terms.margins.push((mi, th.tau_lift)),
                 (
@@ -525,6 +541,9 @@ impl Verifier {
                     Group::R,
                     Source::MoveDist(o),
                 );
+                if navigation {
+                    continue;
+                }
                 push(
                     &mut ch,
                     format!("eef_dist({})", name(o)),
@@ -858,9 +877,22 @@ impl Verifier {
             (k > 0).then(|| s / k as f64)
         };
 
-        // S_task = 0.45 s + 0.35 p + 0.20 exp(−d/d_max).
+        // S_task = 0.45 s + 0.35 p + 0.20 exp(−d/d_max); p is subgoal completion, or for
+        // navigation the progress ρ ∈ [−1, 1].
         let s = unit(tm.success);
-        let p = mean(&mut tm.subgoals.iter().map(|&c| unit(c))).unwrap_or(s);
+        let subgoals = mean(&mut tm.subgoals.iter().map(|&c| unit(c))).unwrap_or(s);
+        let p = if tm.navigation {
+            mean(
+                &mut tm
+                    .rho
+                    .iter()
+                    .filter_map(|&c| real(c))
+                    .map(|r| r.clamp(-1.0, 1.0)),
+            )
+            .unwrap_or(subgoals)
+        } else {
+            subgoals
+        };
         let d_max = if w.d_max > 0.0 { w.d_max } else { 1.0 };
         let d = mean(
             &mut tm

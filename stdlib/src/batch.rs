@@ -438,6 +438,16 @@ pub fn eval_atom_batch(
                 put(out_t, out_m, i, e);
             }
         }
+        (At, &[a, g]) => {
+            let (pa, pg) = (batch.pos_cols(a), batch.pos_cols(g));
+            for i in 0..n {
+                let e = match (pa.get(i), pg.get(i)) {
+                    (Some(x), Some(y)) => geom::at(&x, &y, layout.tau_g),
+                    _ => Eval::UNKNOWN,
+                };
+                put(out_t, out_m, i, e);
+            }
+        }
         (InContact, &[a, b]) => {
             let c = batch.contact_view(a, b);
             for i in 0..n {

@@ -16,6 +16,11 @@ pub const DOMAINS: &[(&str, &str, &str)] = &[
         "<stdlib>/omnigibson.bddl",
         include_str!("../domains/omnigibson.bddl"),
     ),
+    (
+        "navigation",
+        "<stdlib>/navigation.bddl",
+        include_str!("../domains/navigation.bddl"),
+    ),
 ];
 
 use evwm_compiler::domain::{DomainReport, DomainSet};

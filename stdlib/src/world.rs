@@ -43,7 +43,7 @@ pub enum Role {
 /// Which family of kernels a layout's atoms use.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum DomainKind {
-    /// robosuite: geometric and joint kernels.
+    /// robosuite and navigation: geometric and joint kernels.
     Geometric,
     /// omnigibson and other symbolic domains: every atom is read from `facts`.
     Symbolic,
@@ -80,6 +80,8 @@ pub struct Layout {
     predicates: Vec<String>,
     pred_by_name: HashMap<String, PredSlot>,
     graph_entities: usize,
+    /// The goal radius of `at` (navigation): the spec's `tau_g`, else its documented default.
+    pub tau_g: f64,
 }
 
 fn is_surface_name(s: &str) -> bool {
@@ -90,7 +92,7 @@ impl Layout {
     /// Build the layout of a spec (if any) and a scene (if any).
     pub fn new(graph: Option<&Graph>, scene: Option<&Scene>) -> Layout {
         let domain = match graph {
-            Some(g) if g.domain != "robosuite" => DomainKind::Symbolic,
+            Some(g) if g.domain != "robosuite" && g.domain != "navigation" => DomainKind::Symbolic,
             _ => DomainKind::Geometric,
         };
         let mut l = Layout {
@@ -102,6 +104,9 @@ impl Layout {
             predicates: Vec::new(),
             pred_by_name: HashMap::new(),
             graph_entities: graph.map_or(0, |g| g.entities.len()),
+            tau_g: graph
+                .and_then(|g| g.verifier.get("tau_g").copied())
+                .unwrap_or(table::GOAL_RADIUS),
         };
         let scene_entity = |name: &str| scene.and_then(|s| s.entities.get(name));
 

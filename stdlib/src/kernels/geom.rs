@@ -12,6 +12,7 @@
 //! | `In(a, b)`, b a body | false without contact; unknown with contact (LIBERO raises) | −0.01 without contact, NaN otherwise |
 //! | `Up(a)` | z_a ≥ 1.0 | z_a − 1.0 |
 //! | `InContact(a, b)` | contact(a, b) | ±0.01 |
+//! | `At(a, g)` (navigation) | ‖p_a − p_g‖ < τ_g (the spec's `tau_g`, default 0.5) | τ_g − ‖p_a − p_g‖ |
 //!
 //! The contact term of a margin is −[`CONTACT_MARGIN`] when a required contact is absent and is
 //! left out when it is present (it never caps a geometric margin). Metres throughout.
@@ -109,6 +110,12 @@ pub fn in_body_strict(pa: &V3, pb: &V3, rb: &M3, hb: &V3, contact: Option<bool>)
     let e = (rb * hb).abs();
     let r = in_box(pa, &(pb - e), &(pb + e));
     with_contact(r.truth == Truth::True, r.margin, contact)
+}
+
+/// `At(a, g)`: the agent within `tau` of the goal's position.
+pub fn at(pa: &V3, pg: &V3, tau: f64) -> Eval {
+    let d = (pa - pg).norm();
+    Eval::known(d < tau, tau - d)
 }
 
 /// `Up(a)`: z_a ≥ 1.0.

@@ -7,7 +7,7 @@
 //! known, so an unknown verdict may still carry a usable margin. Verdicts are computed with the
 //! reference's own comparisons (not from the margin's sign), so they match LIBERO bit for bit.
 //!
-//! - [`geom`]: On, In, Up and contact (robosuite).
+//! - [`geom`]: On, In, Up and contact (robosuite); At (navigation).
 //! - [`joints`]: Open, Close, TurnOn, TurnOff with the class thresholds of [`table`].
 //! - symbolic atoms (omnigibson): read from the state's `facts`, closed world; margin ±1.
 //!
@@ -151,6 +151,8 @@ pub enum Primitive {
     TurnOff,
     Up,
     InContact,
+    /// Navigation: the agent within the goal radius of the goal.
+    At,
     /// Event predicates that compare with the episode's first state (`moved`, `lifted`) or need
     /// the labeler's thresholds (`near`): not defined on one state, always unknown here.
     Event,
@@ -173,6 +175,7 @@ impl Primitive {
                 "turnoff" => Primitive::TurnOff,
                 "up" => Primitive::Up,
                 "incontact" => Primitive::InContact,
+                "at" => Primitive::At,
                 "moved" | "lifted" | "near" => Primitive::Event,
                 _ => return None,
             }),
@@ -183,7 +186,7 @@ impl Primitive {
     pub fn arity(self) -> Option<usize> {
         use Primitive::*;
         match self {
-            On | In | InContact => Some(2),
+            On | In | InContact | At => Some(2),
             Open | Close | TurnOn | TurnOff | Up => Some(1),
             Event | Symbolic(_) => None,
         }
@@ -210,6 +213,10 @@ pub fn eval_atom(
             _ => Eval::UNKNOWN,
         },
         (InContact, &[a, b]) => geom::contact_term(st.in_contact(a, b)),
+        (At, &[a, g]) => match (st.position(a), st.position(g)) {
+            (Some(pa), Some(pg)) => geom::at(&pa, &pg, layout.tau_g),
+            _ => Eval::UNKNOWN,
+        },
         (Open, &[x]) => joints::articulated(layout, st, x, joints::State::Open),
         (Close, &[x]) => joints::articulated(layout, st, x, joints::State::Close),
         (TurnOn, &[x]) => joints::articulated(layout, st, x, joints::State::TurnOn),

@@ -12,6 +12,9 @@ pub const ON_SITE_ABOVE: f64 = 0.10;
 pub const IN_SITE_Z_SLACK: f64 = 0.01;
 /// `Up(x)`: z_x must be at least this (metres, world frame).
 pub const UP_HEIGHT: f64 = 1.0;
+/// `At(a, g)` (navigation): default goal radius, the `tau_g` of
+/// `evwm_compiler::graph::VERIFIER_OPTIONS` (PointMaze's success radius).
+pub const GOAL_RADIUS: f64 = 0.5;
 /// Workspace zones built from a spec's `:ranges`: half-height of the site box.
 pub const ZONE_HALF_HEIGHT: f64 = 0.007;
 /// Margin contributed by a required contact that is absent (a nominal gap, metres). A contact
