@@ -403,3 +403,27 @@ fn navigation_task_score() {
     // The goal marker is not an object that should stay put.
     assert!(v.schema().index("moved(goal_1)").is_none());
 }
+
+#[test]
+fn predicted_event_batches_score_like_vectors() {
+    use evwm_runtime::verifier::EventBatch;
+    let v = Verifier::from_spec(&wine_rack_text(), Profile::Libero).unwrap();
+    let n = v.schema().len();
+    // Two predicted lanes: probabilities, one lane claiming success.
+    let mut ev = EventBatch {
+        lanes: 2,
+        channels: n,
+        values: vec![0.3; 2 * n],
+    };
+    let s = v.schema().index("success").unwrap();
+    ev.values[s * 2 + 1] = 0.9;
+    let mut out = Vec::new();
+    v.score_events(&ev, &mut out);
+    assert_eq!(out[0], v.score(&ev.lane(0)));
+    assert_eq!(out[1], v.score(&ev.lane(1)));
+    assert!(out[1].task > out[0].task);
+    // A malformed batch (too few values) scores as unknown, without panicking.
+    ev.values.truncate(3);
+    v.score_events(&ev, &mut out);
+    assert!(out.iter().all(|s| s.total.is_finite()));
+}

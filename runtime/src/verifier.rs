@@ -227,11 +227,21 @@ pub struct EventBatch {
 }
 
 impl EventBatch {
+    /// One channel's values over the lanes (empty when the batch has no such channel).
     pub fn channel(&self, c: usize) -> &[f64] {
-        &self.values[c * self.lanes..(c + 1) * self.lanes]
+        self.values
+            .get(c * self.lanes..(c + 1) * self.lanes)
+            .unwrap_or(&[])
     }
+    /// One value; NaN outside the batch.
     pub fn get(&self, c: usize, lane: usize) -> f64 {
-        self.values[c * self.lanes + lane]
+        if lane >= self.lanes {
+            return f64::NAN;
+        }
+        self.values
+            .get(c * self.lanes + lane)
+            .copied()
+            .unwrap_or(f64::NAN)
     }
     /// The event vector of one lane.
     pub fn lane(&self, lane: usize) -> Vec<f64> {
@@ -959,6 +969,12 @@ impl Verifier {
         out: &mut Vec<Score>,
     ) {
         self.labels_into(s0, batch, regs, ev);
+        self.score_events(ev, out);
+    }
+
+    /// Score every lane of an event batch (labelled, or written by an event predictor in this
+    /// schema's channel order) into `out`.
+    pub fn score_events(&self, ev: &EventBatch, out: &mut Vec<Score>) {
         out.clear();
         let mut lane = vec![0.0; ev.channels];
         for i in 0..ev.lanes {
