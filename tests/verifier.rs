@@ -427,3 +427,9 @@ fn predicted_event_batches_score_like_vectors() {
     v.score_events(&ev, &mut out);
     assert!(out.iter().all(|s| s.total.is_finite()));
 }
+
+#[test]
+fn verifier_is_shareable_across_threads() {
+    fn is_send_sync<T: Send + Sync>() {}
+    is_send_sync::<Verifier>();
+}
