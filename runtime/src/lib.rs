@@ -6,6 +6,7 @@ pub mod eval;
 pub mod log;
 pub mod program;
 pub mod record;
+pub mod ros2;
 pub mod verifier;
 
 pub use eval::Interpreter;

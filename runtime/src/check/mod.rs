@@ -665,6 +665,27 @@ impl<'g> Checker<'g> {
         })
     }
 
+    /// Check a ROS 2 bag (`tf2_msgs/msg/TFMessage`, `sensor_msgs/msg/JointState`) with its
+    /// scene file, frames formed on `clock` (see [`crate::ros2`]). Contacts are unknown.
+    pub fn check_ros2(
+        &self,
+        path: &Path,
+        name: &str,
+        scene: &crate::ros2::Ros2Scene,
+        clock: crate::ros2::Clock,
+        on_frame: &mut dyn FnMut(&FrameView),
+    ) -> LogReport {
+        let mut r = match crate::ros2::Ros2Reader::open(path, scene, clock) {
+            Ok(reader) => self.check_records(name, None, reader, on_frame),
+            Err(e) => return self.check_records(name, None, std::iter::once(Err(e)), on_frame),
+        };
+        r.format = Some("ros2");
+        r.notes.push(
+            "ROS 2 log: contacts are not recorded, so atoms that need them are unknown".into(),
+        );
+        r
+    }
+
     /// Check one log from a reader.
     pub fn check_reader(
         &self,

@@ -35,6 +35,21 @@ pub struct Args {
     /// Also draw every log's per-atom timeline into this SVG file.
     #[arg(long, value_name = "FILE.svg")]
     timeline: Option<PathBuf>,
+    /// Read the logs as ROS 2 bags (tf and joint states, CDR), with this scene file mapping
+    /// tf frame ids and joint names to the spec's entities.
+    #[arg(long, value_name = "FILE")]
+    ros2_scene: Option<PathBuf>,
+    /// ROS 2 bags: form a frame after every message on this topic.
+    #[arg(
+        long,
+        value_name = "TOPIC",
+        requires = "ros2_scene",
+        conflicts_with = "rate"
+    )]
+    clock: Option<String>,
+    /// ROS 2 bags: form frames at this rate (Hz) of log time (default 10).
+    #[arg(long, value_name = "HZ", requires = "ros2_scene")]
+    rate: Option<f64>,
     /// Threads (default: the number of CPUs): logs are checked in parallel, and threads left
     /// over decode each log's JSON in parallel.
     #[arg(long, value_name = "N")]
@@ -176,6 +191,36 @@ pub fn run(args: Args, color: bool) -> u8 {
             return EXIT_USAGE;
         }
     };
+    let ros2 = match &args.ros2_scene {
+        None => None,
+        Some(p) => {
+            let scene = std::fs::read_to_string(p)
+                .map_err(|e| format!("error: cannot read `{}`: {e}", p.display()))
+                .and_then(|t| {
+                    evwm_runtime::ros2::Ros2Scene::from_json(&t)
+                        .map_err(|e| format!("error: {}: {e}", p.display()))
+                });
+            let scene = match scene {
+                Ok(s) => s,
+                Err(e) => {
+                    eprintln!("{e}");
+                    return EXIT_USAGE;
+                }
+            };
+            let clock = match (&args.clock, args.rate) {
+                (Some(t), _) => evwm_runtime::ros2::Clock::Topic(t.clone()),
+                (None, Some(hz)) if hz.is_finite() && hz > 0.0 && hz <= 1e6 => {
+                    evwm_runtime::ros2::Clock::Rate(hz)
+                }
+                (None, Some(hz)) => {
+                    eprintln!("error: --rate {hz}: a rate is a positive number of Hz, at most 1e6");
+                    return EXIT_USAGE;
+                }
+                (None, None) => evwm_runtime::ros2::Clock::Rate(10.0),
+            };
+            Some((scene, clock))
+        }
+    };
     let opts = CheckOptions {
         profile: match args.profile {
             ProfileArg::Libero => Profile::Libero,
@@ -210,14 +255,20 @@ pub fn run(args: Args, color: bool) -> u8 {
         let path: &Path = &logs[i];
         let name = path.display().to_string();
         let mut buf = Vec::new();
-        let report = checker.check_path(path, &name, &mut |f| {
+        let mut on_frame = |f: &check::FrameView| {
             if jsonl {
                 f.write_jsonl(&mut buf);
                 if buf.len() >= 1 << 16 {
                     ordered.flush_head(i, &mut buf);
                 }
             }
-        });
+        };
+        let report = match &ros2 {
+            Some((scene, clock)) => {
+                checker.check_ros2(path, &name, scene, clock.clone(), &mut on_frame)
+            }
+            None => checker.check_path(path, &name, &mut on_frame),
+        };
         if jsonl {
             ordered.finish(i, buf);
         }

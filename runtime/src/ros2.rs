@@ -1,0 +1,477 @@
+//! ROS 2 bags (MCAP, `ros2` profile, CDR messages) as evwm records.
+//!
+//! Read: `tf2_msgs/msg/TFMessage` (on `/tf`, and `/tf_static`, whose transforms hold for the
+//! whole log) and `sensor_msgs/msg/JointState` (any topic), recognised by their schema names.
+//! A [`Ros2Scene`] (JSON) maps the spec's entities to tf frame ids and evwm joint names to ROS
+//! joint names, and carries the `evwm.scene/1` scene (kinds, site sizes, joints). Frames are
+//! formed on a [`Clock`]: after each message on a topic, or at a fixed rate; each frame holds the
+//! latest value of every input. Every mapped entity's pose is its tf frame composed through the
+//! tf tree up to the world frame (absent, so unknown, when the chain does not reach it).
+//! Contacts are not in such logs: they stay unknown. Times are seconds since the first message's
+//! log time.
+//!
+//! The CDR decoder is written here for exactly these two messages (little- and big-endian
+//! plain CDR, alignment relative to the 4-byte encapsulation header) and tested against bags
+//! written by Python's `mcap-ros2-support` (`tests/data/ros2/`). Nothing here panics on bad
+//! input: malformed messages end the stream with a [`LogError`] naming the byte offset.
+
+use crate::log::{LogError, MAX_RECORD};
+use evwm_stdlib::state::{Frame, Pose, Record, Scene};
+use std::cell::Cell;
+use std::collections::{BTreeMap, HashMap, VecDeque};
+use std::io::{BufReader, Read};
+use std::path::Path;
+use std::rc::Rc;
+
+pub const TF_SCHEMA: &str = "tf2_msgs/msg/TFMessage";
+pub const JOINT_STATE_SCHEMA: &str = "sensor_msgs/msg/JointState";
+pub const TF_STATIC_TOPIC: &str = "/tf_static";
+
+/// The scene file of a ROS 2 log.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Ros2Scene {
+    /// The tf frame that is evwm's world frame.
+    #[serde(default = "default_world")]
+    pub world_frame: String,
+    /// Entity name (as the spec spells it) → tf frame id.
+    #[serde(default)]
+    pub frames: BTreeMap<String, String>,
+    /// evwm joint name (as the scene's `joints` lists it) → ROS joint name.
+    #[serde(default)]
+    pub joints: BTreeMap<String, String>,
+    /// What each entity is (`evwm.scene/1`).
+    pub scene: Scene,
+}
+
+fn default_world() -> String {
+    "world".into()
+}
+
+impl Ros2Scene {
+    pub fn from_json(text: &str) -> Result<Ros2Scene, String> {
+        serde_json::from_str(text).map_err(|e| format!("bad ROS 2 scene file: {e}"))
+    }
+}
+
+/// When frames are formed.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Clock {
+    /// After every message on this topic.
+    Topic(String),
+    /// At t = 0, 1/hz, 2/hz, ... up to the last message.
+    Rate(f64),
+}
+
+/// A rigid transform: translation and unit quaternion (w, x, y, z).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Transform {
+    pub translation: [f64; 3],
+    pub rotation: [f64; 4],
+}
+
+impl Transform {
+    pub const IDENTITY: Transform = Transform {
+        translation: [0.0; 3],
+        rotation: [1.0, 0.0, 0.0, 0.0],
+    };
+
+    /// `self ∘ b`: `b` is expressed in `self`'s child frame.
+    pub fn compose(&self, b: &Transform) -> Transform {
+        let r = rotate(self.rotation, b.translation);
+        Transform {
+            translation: [
+                self.translation[0] + r[0],
+                self.translation[1] + r[1],
+                self.translation[2] + r[2],
+            ],
+            rotation: qmul(self.rotation, b.rotation),
+        }
+    }
+}
+
+fn qmul(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
+    let [aw, ax, ay, az] = a;
+    let [bw, bx, by, bz] = b;
+    [
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    ]
+}
+
+fn rotate(q: [f64; 4], v: [f64; 3]) -> [f64; 3] {
+    let c = [q[0], -q[1], -q[2], -q[3]];
+    let r = qmul(qmul(q, [0.0, v[0], v[1], v[2]]), c);
+    [r[1], r[2], r[3]]
+}
+
+/// One `geometry_msgs/TransformStamped`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StampedTransform {
+    pub parent: String,
+    pub child: String,
+    pub transform: Transform,
+}
+
+/// A plain-CDR reader over one message's bytes.
+struct Cdr<'a> {
+    data: &'a [u8],
+    pos: usize,
+    little: bool,
+}
+
+impl<'a> Cdr<'a> {
+    fn new(data: &'a [u8]) -> Result<Self, String> {
+        if data.len() < 4 {
+            return Err("CDR message shorter than its 4-byte header".into());
+        }
+        let little = match data[1] {
+            0 => false,
+            1 => true,
+            k => return Err(format!("unsupported CDR encapsulation kind {k}")),
+        };
+        Ok(Cdr {
+            data: &data[4..],
+            pos: 0,
+            little,
+        })
+    }
+    fn take(&mut self, n: usize, align: usize) -> Result<&'a [u8], String> {
+        let start = self.pos.div_ceil(align) * align;
+        let end = start
+            .checked_add(n)
+            .filter(|&e| e <= self.data.len())
+            .ok_or("CDR message ends early")?;
+        self.pos = end;
+        Ok(&self.data[start..end])
+    }
+    fn u32(&mut self) -> Result<u32, String> {
+        let b: [u8; 4] = self.take(4, 4)?.try_into().map_err(|_| "CDR")?;
+        Ok(if self.little {
+            u32::from_le_bytes(b)
+        } else {
+            u32::from_be_bytes(b)
+        })
+    }
+    fn f64(&mut self) -> Result<f64, String> {
+        let b: [u8; 8] = self.take(8, 8)?.try_into().map_err(|_| "CDR")?;
+        Ok(if self.little {
+            f64::from_le_bytes(b)
+        } else {
+            f64::from_be_bytes(b)
+        })
+    }
+    fn count(&mut self, elem: usize) -> Result<usize, String> {
+        let n = self.u32()? as usize;
+        // Each element needs at least `elem` bytes: refuse counts the message cannot hold.
+        if n.saturating_mul(elem) > self.data.len() {
+            return Err(format!(
+                "CDR sequence of {n} elements is longer than the message"
+            ));
+        }
+        Ok(n)
+    }
+    fn string(&mut self) -> Result<String, String> {
+        let n = self.count(1)?;
+        let b = self.take(n, 1)?;
+        let b = b.strip_suffix(&[0]).unwrap_or(b);
+        String::from_utf8(b.to_vec()).map_err(|_| "CDR string is not UTF-8".to_string())
+    }
+    fn header(&mut self) -> Result<String, String> {
+        self.u32()?; // stamp.sec
+        self.u32()?; // stamp.nanosec
+        self.string()
+    }
+}
+
+fn frame_id(s: String) -> String {
+    match s.strip_prefix('/') {
+        Some(t) => t.to_string(),
+        None => s,
+    }
+}
+
+/// Decode a `tf2_msgs/msg/TFMessage`.
+pub fn decode_tf(data: &[u8]) -> Result<Vec<StampedTransform>, String> {
+    let mut c = Cdr::new(data)?;
+    let n = c.count(4)?;
+    let mut out = Vec::with_capacity(n);
+    for _ in 0..n {
+        let parent = frame_id(c.header()?);
+        let child = frame_id(c.string()?);
+        let t = [c.f64()?, c.f64()?, c.f64()?];
+        let (x, y, z, w) = (c.f64()?, c.f64()?, c.f64()?, c.f64()?);
+        let norm = (w * w + x * x + y * y + z * z).sqrt();
+        if !(norm.is_finite() && norm > 0.0) || t.iter().any(|v| !v.is_finite()) {
+            return Err(format!("transform {parent} -> {child} is not finite"));
+        }
+        out.push(StampedTransform {
+            parent,
+            child,
+            transform: Transform {
+                translation: t,
+                rotation: [w / norm, x / norm, y / norm, z / norm],
+            },
+        });
+    }
+    Ok(out)
+}
+
+/// Decode a `sensor_msgs/msg/JointState` into (name, position) pairs.
+pub fn decode_joint_state(data: &[u8]) -> Result<Vec<(String, f64)>, String> {
+    let mut c = Cdr::new(data)?;
+    c.header()?;
+    let n = c.count(4)?;
+    let names = (0..n).map(|_| c.string()).collect::<Result<Vec<_>, _>>()?;
+    let m = c.count(8)?;
+    let pos = (0..m).map(|_| c.f64()).collect::<Result<Vec<_>, _>>()?;
+    Ok(names.into_iter().zip(pos).collect())
+}
+
+struct Counting<R> {
+    inner: R,
+    count: Rc<Cell<u64>>,
+}
+
+impl<R: Read> Read for Counting<R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.inner.read(buf)?;
+        self.count.set(self.count.get() + n as u64);
+        Ok(n)
+    }
+}
+
+/// A streaming reader of a ROS 2 bag as evwm records: the scene, then frames.
+pub struct Ros2Reader {
+    reader: Box<mcap::io::MessageReader<Counting<Box<dyn Read>>>>,
+    consumed: Rc<Cell<u64>>,
+    scene: Option<Scene>,
+    frames: Vec<(String, String)>,
+    joints: Vec<(String, String)>,
+    world: String,
+    clock: Clock,
+    tf: HashMap<String, (String, Transform)>,
+    tf_static: HashMap<String, (String, Transform)>,
+    joint_values: HashMap<String, f64>,
+    t0: Option<u64>,
+    last_t: f64,
+    ticks: u64,
+    emitted: usize,
+    pending: VecDeque<Frame>,
+    /// An error found while frames were still pending: delivered after them.
+    error: Option<LogError>,
+    done: bool,
+}
+
+impl Ros2Reader {
+    /// A reader of `source`. A rate clock must be positive and at most 1 MHz (the CLI checks;
+    /// here an invalid rate is taken as 1 Hz rather than looping).
+    pub fn new(source: impl Read + 'static, scene: &Ros2Scene, clock: Clock) -> Self {
+        let clock = match clock {
+            Clock::Rate(hz) if !(hz.is_finite() && hz > 0.0 && hz <= 1e6) => Clock::Rate(1.0),
+            c => c,
+        };
+        let consumed = Rc::new(Cell::new(0));
+        let opts =
+            mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(MAX_RECORD);
+        let reader = mcap::io::MessageReader::new_with_options(
+            Counting {
+                inner: Box::new(BufReader::with_capacity(1 << 16, source)) as Box<dyn Read>,
+                count: consumed.clone(),
+            },
+            opts,
+        );
+        Ros2Reader {
+            reader: Box::new(reader),
+            consumed,
+            scene: Some(scene.scene.clone()),
+            frames: scene
+                .frames
+                .iter()
+                .map(|(e, f)| (e.clone(), frame_id(f.clone())))
+                .collect(),
+            joints: scene
+                .joints
+                .iter()
+                .map(|(a, b)| (a.clone(), b.clone()))
+                .collect(),
+            world: frame_id(scene.world_frame.clone()),
+            clock,
+            tf: HashMap::new(),
+            tf_static: HashMap::new(),
+            joint_values: HashMap::new(),
+            t0: None,
+            last_t: 0.0,
+            ticks: 0,
+            emitted: 0,
+            pending: VecDeque::new(),
+            error: None,
+            done: false,
+        }
+    }
+
+    pub fn open(path: &Path, scene: &Ros2Scene, clock: Clock) -> Result<Self, LogError> {
+        let f = std::fs::File::open(path).map_err(|e| LogError {
+            offset: 0,
+            frames_read: 0,
+            message: format!("cannot open {}: {e}", path.display()),
+        })?;
+        Ok(Ros2Reader::new(f, scene, clock))
+    }
+
+    /// The world pose of a tf frame, composed through the tree (`None` if it does not reach
+    /// the world frame within 64 links).
+    pub fn world_pose(&self, frame: &str) -> Option<Transform> {
+        let mut chain = Vec::new();
+        let mut cur = frame;
+        for _ in 0..64 {
+            if cur == self.world {
+                let mut t = Transform::IDENTITY;
+                for link in chain.iter().rev() {
+                    t = t.compose(link);
+                }
+                return Some(t);
+            }
+            let (parent, t) = self.tf.get(cur).or_else(|| self.tf_static.get(cur))?;
+            chain.push(*t);
+            cur = parent;
+        }
+        None
+    }
+
+    fn frame_at(&mut self, t: f64) -> Frame {
+        let mut f = Frame::new(t);
+        f.frame = Some(self.emitted as u64);
+        for (entity, id) in &self.frames {
+            if let Some(p) = self.world_pose(id) {
+                f.poses.insert(
+                    entity.clone(),
+                    Pose {
+                        pos: p.translation,
+                        quat_wxyz: Some(p.rotation),
+                        rot: None,
+                    },
+                );
+            }
+        }
+        for (evwm, ros) in &self.joints {
+            if let Some(&q) = self.joint_values.get(ros) {
+                f.joints.insert(evwm.clone(), q);
+            }
+        }
+        self.emitted += 1;
+        f
+    }
+
+    /// End the stream with an error, after the frames already formed.
+    fn fail(&mut self, message: String) -> Option<Result<Record, LogError>> {
+        self.done = true;
+        self.error = Some(LogError {
+            offset: self.consumed.get(),
+            frames_read: self.emitted,
+            message,
+        });
+        self.next()
+    }
+
+    fn tick_time(&self, k: u64) -> f64 {
+        match self.clock {
+            Clock::Rate(hz) => k as f64 / hz,
+            Clock::Topic(_) => f64::INFINITY,
+        }
+    }
+}
+
+impl Iterator for Ros2Reader {
+    type Item = Result<Record, LogError>;
+    fn next(&mut self) -> Option<Self::Item> {
+        if let Some(s) = self.scene.take() {
+            return Some(Ok(Record::Scene(s)));
+        }
+        loop {
+            if let Some(f) = self.pending.pop_front() {
+                return Some(Ok(Record::Frame(f)));
+            }
+            if let Some(e) = self.error.take() {
+                return Some(Err(e));
+            }
+            if self.done {
+                return None;
+            }
+            let msg = match self.reader.next() {
+                None => {
+                    self.done = true;
+                    // Rate clock: the ticks up to the last message see everything.
+                    if self.t0.is_some() {
+                        while self.tick_time(self.ticks) <= self.last_t + 1e-9 {
+                            let t = self.tick_time(self.ticks);
+                            let f = self.frame_at(t);
+                            self.pending.push_back(f);
+                            self.ticks += 1;
+                        }
+                    }
+                    continue;
+                }
+                Some(Err(e)) => return self.fail(format!("corrupt or truncated MCAP: {e}")),
+                Some(Ok(m)) => m,
+            };
+            let Some(schema) = msg.channel.schema.as_ref() else {
+                continue;
+            };
+            let is_tf = schema.name == TF_SCHEMA;
+            let is_js = schema.name == JOINT_STATE_SCHEMA;
+            let t0 = *self.t0.get_or_insert(msg.log_time);
+            let t = msg.log_time.saturating_sub(t0) as f64 / 1e9;
+            // Rate clock: ticks before this message see the state before it.
+            while self.tick_time(self.ticks) < t - 1e-9 {
+                let tt = self.tick_time(self.ticks);
+                let f = self.frame_at(tt);
+                self.pending.push_back(f);
+                self.ticks += 1;
+            }
+            self.last_t = self.last_t.max(t);
+            if (is_tf || is_js) && msg.channel.message_encoding != "cdr" {
+                return self.fail(format!(
+                    "channel {} has message encoding `{}`; ROS 2 messages are `cdr`",
+                    msg.channel.topic, msg.channel.message_encoding
+                ));
+            }
+            if is_tf {
+                let tfs = match decode_tf(&msg.data) {
+                    Ok(t) => t,
+                    Err(e) => {
+                        return self.fail(format!(
+                            "message {} on {}: {e}",
+                            msg.sequence, msg.channel.topic
+                        ))
+                    }
+                };
+                let map = if msg.channel.topic == TF_STATIC_TOPIC {
+                    &mut self.tf_static
+                } else {
+                    &mut self.tf
+                };
+                for s in tfs {
+                    map.insert(s.child, (s.parent, s.transform));
+                }
+            } else if is_js {
+                match decode_joint_state(&msg.data) {
+                    Ok(js) => self.joint_values.extend(js),
+                    Err(e) => {
+                        return self.fail(format!(
+                            "message {} on {}: {e}",
+                            msg.sequence, msg.channel.topic
+                        ))
+                    }
+                }
+            }
+            if let Clock::Topic(topic) = &self.clock {
+                if msg.channel.topic == *topic {
+                    let f = self.frame_at(t);
+                    self.pending.push_back(f);
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,222 @@
+//! ROS 2 bags written by an independent encoder (Python's `mcap-ros2-support`, see
+//! `tests/data/ros2/generate.py`) decode to the poses and joint positions that were written,
+//! composed through the tf tree; checking the bag gives the verdicts of the LIBERO episode it was
+//! made from; broken bags end with an error, never a panic.
+
+use evwm_runtime::check::{CheckOptions, Checker, Outcome};
+use evwm_runtime::log::read_episode;
+use evwm_runtime::ros2::{decode_joint_state, decode_tf, Clock, Ros2Reader, Ros2Scene};
+use evwm_runtime::state::{Frame, Record};
+use evwm_runtime::{Eval, Truth};
+use serde_json::Value;
+use std::io::Cursor;
+use std::path::{Path, PathBuf};
+
+fn data(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("data/ros2")
+        .join(name)
+}
+
+fn shared() -> PathBuf {
+    std::env::var_os("EVWM_SHARED")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("..")
+                .join("..")
+                .join("shared")
+        })
+}
+
+fn scene() -> Ros2Scene {
+    Ros2Scene::from_json(&std::fs::read_to_string(data("drawer.scene.json")).unwrap()).unwrap()
+}
+
+fn frames(bytes: Vec<u8>, clock: Clock) -> (Vec<Frame>, Option<evwm_runtime::log::LogError>) {
+    let mut out = Vec::new();
+    for r in Ros2Reader::new(Cursor::new(bytes), &scene(), clock) {
+        match r {
+            Ok(Record::Frame(f)) => out.push(f),
+            Ok(Record::Scene(_)) => {}
+            Err(e) => return (out, Some(e)),
+        }
+    }
+    (out, None)
+}
+
+fn num(v: &Value) -> f64 {
+    v.as_f64().unwrap()
+}
+
+#[test]
+fn bag_decodes_to_the_written_poses_and_joints() {
+    let expected: Value =
+        serde_json::from_str(&std::fs::read_to_string(data("expected.json")).unwrap()).unwrap();
+    let want = expected["frames"].as_array().unwrap();
+    let (got, err) = frames(
+        std::fs::read(data("drawer.mcap")).unwrap(),
+        Clock::Topic("/joint_states".into()),
+    );
+    assert!(err.is_none(), "{err:?}");
+    assert_eq!(got.len(), want.len());
+    assert!(got.len() >= 10);
+    for (g, w) in got.iter().zip(want) {
+        assert!((g.t - num(&w["t"])).abs() < 1e-9, "t {} vs {}", g.t, w["t"]);
+        let poses = w["poses"].as_object().unwrap();
+        assert_eq!(g.poses.len(), poses.len());
+        for (name, p) in poses {
+            let gp = &g.poses[name];
+            for k in 0..3 {
+                assert!((gp.pos[k] - num(&p["pos"][k])).abs() < 1e-12, "{name} pos");
+            }
+            let q = gp.quat_wxyz.unwrap();
+            for k in 0..4 {
+                assert!(
+                    (q[k] - num(&p["quat_wxyz"][k])).abs() < 1e-12,
+                    "{name} quat"
+                );
+            }
+        }
+        let joints = w["joints"].as_object().unwrap();
+        assert_eq!(g.joints.len(), joints.len());
+        for (name, q) in joints {
+            assert_eq!(g.joints[name], num(q), "{name}");
+        }
+        // Contacts are not in ROS 2 bags: unknown, not empty.
+        assert!(g.contacts.is_none());
+    }
+}
+
+fn same(a: &Eval, b: &Eval) -> bool {
+    a.truth == b.truth
+        && ((a.margin - b.margin).abs() < 1e-9 || (a.margin.is_nan() && b.margin.is_nan()))
+}
+
+#[test]
+fn checking_the_bag_gives_the_episode_verdicts() {
+    let (domains, _) = evwm_stdlib::domain_set();
+    let spec = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/check/drawer_constraints.bddl");
+    let text = std::fs::read_to_string(spec).unwrap();
+    let g = evwm_compiler::compile(&text, &domains).graph.unwrap();
+    let c = Checker::new(&g, &text, CheckOptions::default());
+    let mut bag = Vec::new();
+    let r = c.check_ros2(
+        &data("drawer.mcap"),
+        "bag",
+        &scene(),
+        Clock::Topic("/joint_states".into()),
+        &mut |f| bag.push((f.goal, f.atoms.to_vec())),
+    );
+    assert_eq!(r.format, Some("ros2"));
+    assert!(r.error.is_none());
+    let ep = read_episode(
+        shared()
+            .join("fixtures/libero-logs/open_the_top_drawer_and_put_the_bowl_inside")
+            .join("episode_07_teleport.jsonl"),
+    )
+    .unwrap();
+    let mut orig = Vec::new();
+    c.check_episode(
+        "orig",
+        ep.scene.as_ref(),
+        &ep.frames[..bag.len()],
+        &mut |f| orig.push((f.goal, f.atoms.to_vec())),
+    );
+    // Every atom of this spec is decided without contacts (zones without a parent, joints,
+    // `In`), so the verdicts and margins are the episode's.
+    for (i, (b, o)) in bag.iter().zip(&orig).enumerate() {
+        assert!(same(&b.0, &o.0), "frame {i} goal {:?} vs {:?}", b.0, o.0);
+        for (k, (x, y)) in b.1.iter().zip(&o.1).enumerate() {
+            assert!(same(x, y), "frame {i} atom {k}: {x:?} vs {y:?}");
+            assert_ne!(x.truth, Truth::Unknown);
+        }
+    }
+}
+
+#[test]
+fn a_rate_clock_holds_the_latest_values() {
+    let (got, err) = frames(
+        std::fs::read(data("drawer.mcap")).unwrap(),
+        Clock::Rate(20.0),
+    );
+    assert!(err.is_none());
+    // Messages span 0 .. 1.05 s (static tf at 0, the episode's frames from 0.5 s): ticks at
+    // 0, 0.05, ..., 1.05.
+    assert_eq!(
+        got.len(),
+        22,
+        "{:?}",
+        got.iter().map(|f| f.t).collect::<Vec<_>>()
+    );
+    // Before 0.5 s only /tf_static is known: static frames have poses, the bowl and the
+    // drawer (on /tf) and the joints do not.
+    let early = &got[3];
+    assert!(early.poses.contains_key("wooden_cabinet_1"));
+    assert!(!early.poses.contains_key("akita_black_bowl_1"));
+    assert!(early.joints.is_empty());
+    let late = got.last().unwrap();
+    assert!(late.poses.contains_key("akita_black_bowl_1") && !late.joints.is_empty());
+    for w in got.windows(2) {
+        assert!(w[1].t > w[0].t);
+    }
+}
+
+#[test]
+fn broken_bags_end_with_an_error() {
+    let bytes = std::fs::read(data("drawer.mcap")).unwrap();
+    let (full, _) = frames(bytes.clone(), Clock::Topic("/joint_states".into()));
+    for cut in (0..bytes.len()).step_by(13) {
+        let (got, err) = frames(bytes[..cut].to_vec(), Clock::Topic("/joint_states".into()));
+        assert!(got.len() <= full.len());
+        assert_eq!(&full[..got.len()], &got[..]);
+        if cut > 0 {
+            let e = err.unwrap_or_else(|| panic!("cut {cut}"));
+            assert!(e.offset <= cut as u64);
+            assert_eq!(e.frames_read, got.len());
+        }
+    }
+    let mut seed = 0x1234_5678_9abc_def0_u64;
+    let mut next = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        seed
+    };
+    for _ in 0..300 {
+        let mut b = bytes.clone();
+        let i = (next() % b.len() as u64) as usize;
+        b[i] ^= 1 << (next() % 8);
+        let _ = frames(b, Clock::Rate(50.0));
+    }
+    // The CDR decoders on arbitrary bytes: errors, never panics or huge allocations.
+    for n in 0..2000 {
+        let len = (next() % 64) as usize;
+        let mut b: Vec<u8> = (0..len).map(|_| next() as u8).collect();
+        if n % 2 == 0 && b.len() > 1 {
+            b[0] = 0;
+            b[1] = 1;
+        }
+        let _ = decode_tf(&b);
+        let _ = decode_joint_state(&b);
+    }
+    assert!(decode_tf(&[0, 1, 0, 0, 255, 255, 255, 255]).is_err());
+}
+
+#[test]
+fn the_check_cli_path_reports_ros2() {
+    let (domains, _) = evwm_stdlib::domain_set();
+    let spec = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/check/drawer_constraints.bddl");
+    let text = std::fs::read_to_string(spec).unwrap();
+    let g = evwm_compiler::compile(&text, &domains).graph.unwrap();
+    let c = Checker::new(&g, &text, CheckOptions::default());
+    let r = c.check_ros2(
+        Path::new("no/such.mcap"),
+        "missing",
+        &scene(),
+        Clock::Rate(10.0),
+        &mut |_| {},
+    );
+    assert_eq!(r.outcome, Outcome::Error);
+    assert!(r.error.unwrap().message.contains("cannot open"));
+}
