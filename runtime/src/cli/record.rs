@@ -35,7 +35,7 @@ enum OutFormat {
 }
 
 enum Sink {
-    Mcap(McapLogWriter<std::io::BufWriter<std::fs::File>>),
+    Mcap(Box<McapLogWriter<std::io::BufWriter<std::fs::File>>>),
     Jsonl(JsonlLogWriter<std::io::BufWriter<std::fs::File>>),
 }
 
@@ -115,7 +115,7 @@ pub fn run(args: Args) -> u8 {
     };
     let mut sink = match format {
         OutFormat::Mcap => match McapLogWriter::new(file, &info) {
-            Ok(w) => Sink::Mcap(w),
+            Ok(w) => Sink::Mcap(Box::new(w)),
             Err(e) => {
                 eprintln!("error: {}: {e}", args.output.display());
                 return EXIT_USAGE;
