@@ -57,7 +57,8 @@ pub struct Args {
     /// The task spec.
     #[arg(value_name = "SPEC")]
     spec: PathBuf,
-    /// Logs (MCAP or JSON Lines); a directory stands for its `.mcap` and `.jsonl` files.
+    /// Logs (MCAP or JSON Lines); a directory stands for its `.mcap` and `.jsonl` files, `-`
+    /// for standard input.
     #[arg(required = true, value_name = "LOG")]
     logs: Vec<PathBuf>,
 }
@@ -266,6 +267,14 @@ pub fn run(args: Args, color: bool) -> u8 {
         let report = match &ros2 {
             Some((scene, clock)) => {
                 checker.check_ros2(path, &name, scene, clock.clone(), &mut on_frame)
+            }
+            None if path.as_os_str() == "-" => {
+                match evwm_runtime::log::LogReader::new(std::io::stdin()) {
+                    Ok(r) => checker.check_reader("-", r, &mut on_frame),
+                    Err(e) => {
+                        checker.check_records("-", None, std::iter::once(Err(e)), &mut on_frame)
+                    }
+                }
             }
             None => checker.check_path(path, &name, &mut on_frame),
         };

@@ -1,0 +1,1 @@
+check --explain 99 tests/data/check/drawer_constraints.bddl tests/data/check/drawer_3_frames.jsonl
