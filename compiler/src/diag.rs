@@ -13,6 +13,18 @@ use serde::Serialize;
 pub enum Severity {
     Error,
     Warning,
+    /// A lint: the file is fine, but it may not mean what it seems to.
+    Note,
+}
+
+impl Severity {
+    pub fn name(self) -> &'static str {
+        match self {
+            Severity::Error => "error",
+            Severity::Warning => "warning",
+            Severity::Note => "note",
+        }
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -42,6 +54,14 @@ impl Diagnostic {
         label: impl Into<String>,
     ) -> Self {
         Self::new(Severity::Error, code, message, span, label)
+    }
+    pub fn note(
+        code: &'static str,
+        message: impl Into<String>,
+        span: Span,
+        label: impl Into<String>,
+    ) -> Self {
+        Self::new(Severity::Note, code, message, span, label)
     }
     pub fn warning(
         code: &'static str,
@@ -110,6 +130,7 @@ impl Diagnostic {
         let level = match self.severity {
             Severity::Error => Level::Error,
             Severity::Warning => Level::Warning,
+            Severity::Note => Level::Note,
         };
         // Hand the renderer only the lines the labels cover: rendering cost then depends on
         // the excerpt, not on the file.
@@ -180,7 +201,7 @@ impl Diagnostic {
             // The renderer is a library: never let a bug in it take the process down.
             Err(_) => {
                 let (line, col) = self.line_col(text);
-                let sev = if self.is_error() { "error" } else { "warning" };
+                let sev = self.severity.name();
                 format!(
                     "{sev}[{}]: {}\n  --> {origin}:{line}:{col}",
                     self.code, self.message
@@ -199,7 +220,7 @@ impl Diagnostic {
     /// labels on very long lines (minified or generated files).
     pub fn render_compact(&self, origin: &str, text: &str) -> String {
         let (line, col) = self.line_col(text);
-        let sev = if self.is_error() { "error" } else { "warning" };
+        let sev = self.severity.name();
         let p = self.span();
         let mut a = (p.start as usize).min(text.len());
         while !text.is_char_boundary(a) {

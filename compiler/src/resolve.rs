@@ -625,7 +625,28 @@ impl<'a> Resolver<'a> {
                 self.check(arena, *body, scope, ctx);
                 scope.truncate(n);
             }
-            FormulaKind::Pairs { a, b, body, .. } => {
+            FormulaKind::Pairs {
+                n: count,
+                a,
+                b,
+                body,
+            } => {
+                let (op, rule) = match count {
+                    None => ("forpairs", "min(rows, columns)".to_string()),
+                    Some(k) => ("fornpairs", format!("{k}")),
+                };
+                self.diags.push(
+                    Diagnostic::note(
+                        "N0501",
+                        format!("`{op}` is a coverage test, not a one-to-one matching"),
+                        span,
+                        format!("true when at least {rule} rows and as many columns each have a true cell"),
+                    )
+                    .with_note(
+                        "this is how BEHAVIOR's bddl computes it: a 3x3 grid can be true with no perfect matching, \
+                         e.g. when one row relates to all three columns and the other two rows only to the same one",
+                    ),
+                );
                 let n = scope.len();
                 self.declare_vars(&[a, b], scope);
                 self.check(arena, *body, scope, ctx);

@@ -105,7 +105,11 @@ pub fn run(args: Args, color: bool) -> u8 {
         }
         print_diagnostics(&src.origin, &src.text, &out.diagnostics, color);
         let errors = out.diagnostics.iter().filter(|d| d.is_error()).count();
-        let warnings = out.diagnostics.len() - errors;
+        let warnings = out
+            .diagnostics
+            .iter()
+            .filter(|d| d.severity == evwm_compiler::Severity::Warning)
+            .count();
         n_warn += warnings;
         if errors > 0 {
             n_err_files += 1;
