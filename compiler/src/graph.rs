@@ -199,6 +199,11 @@ pub const VERIFIER_OPTIONS: &[(&str, f64, &str)] = &[
         1.0,
         "navigation: horizon H (steps) of the progress rho",
     ),
+    (
+        "tau_chamfer",
+        0.25,
+        "deformable: Chamfer distance below which a shape matches its target",
+    ),
 ];
 
 /// The typed predicate graph of one problem.

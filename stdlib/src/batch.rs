@@ -12,6 +12,7 @@
 use crate::kernels::events::{self, EventPred, Thresholds};
 use crate::kernels::geom;
 use crate::kernels::joints;
+use crate::kernels::shape;
 use crate::kernels::{Eval, Primitive, Profile, Truth};
 use crate::world::{FactSet, JointSlot, Layout, Role, Slot, WorldState};
 use nalgebra::{Matrix3, Vector3};
@@ -448,6 +449,27 @@ pub fn eval_atom_batch(
                 put(out_t, out_m, i, e);
             }
         }
+        (ShapeMatches, &[r, g]) => {
+            let parts = || layout.parts(r).iter().chain(layout.parts(g));
+            if parts().any(|&s| s as usize >= batch.slots()) {
+                // A part the batch has no column for is never known (as on one state).
+                return fill(out_t, out_m, Eval::UNKNOWN);
+            }
+            let cols = |s: Slot| batch.pos_cols(s);
+            let (pr, pg): (Vec<PosCols>, Vec<PosCols>) = (
+                layout.parts(r).iter().map(|&s| cols(s)).collect(),
+                layout.parts(g).iter().map(|&s| cols(s)).collect(),
+            );
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            for i in 0..n {
+                let e = if gather_lane(&pr, i, &mut a) && gather_lane(&pg, i, &mut b) {
+                    shape::shape_matches(&a, &b, layout.tau_chamfer)
+                } else {
+                    Eval::UNKNOWN
+                };
+                put(out_t, out_m, i, e);
+            }
+        }
         (InContact, &[a, b]) => {
             let c = batch.contact_view(a, b);
             for i in 0..n {
@@ -472,6 +494,18 @@ pub fn eval_atom_batch(
         }
         _ => fill(out_t, out_m, Eval::UNKNOWN),
     }
+}
+
+/// The positions of one lane from resolved part columns, as [`shape::gather`] collects them.
+fn gather_lane(cols: &[PosCols], i: usize, out: &mut Vec<V3>) -> bool {
+    out.clear();
+    for c in cols {
+        match c.get(i) {
+            Some(p) => out.push(p),
+            None => return false,
+        }
+    }
+    true
 }
 
 fn on_batch(

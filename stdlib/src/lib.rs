@@ -21,6 +21,11 @@ pub const DOMAINS: &[(&str, &str, &str)] = &[
         "<stdlib>/navigation.bddl",
         include_str!("../domains/navigation.bddl"),
     ),
+    (
+        "deformable",
+        "<stdlib>/deformable.bddl",
+        include_str!("../domains/deformable.bddl"),
+    ),
 ];
 
 use evwm_compiler::domain::{DomainReport, DomainSet};

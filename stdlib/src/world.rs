@@ -43,7 +43,7 @@ pub enum Role {
 /// Which family of kernels a layout's atoms use.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum DomainKind {
-    /// robosuite and navigation: geometric and joint kernels.
+    /// robosuite, navigation and deformable: geometric, joint and shape kernels.
     Geometric,
     /// omnigibson and other symbolic domains: every atom is read from `facts`.
     Symbolic,
@@ -82,6 +82,12 @@ pub struct Layout {
     graph_entities: usize,
     /// The goal radius of `at` (navigation): the spec's `tau_g`, else its documented default.
     pub tau_g: f64,
+    /// The Chamfer threshold of `shape_matches` (deformable): the spec's `tau_chamfer`, else
+    /// its documented default.
+    pub tau_chamfer: f64,
+    /// Parts of each entity: the slots whose parent it is, in slot order (a deformable
+    /// object's links, a target shape's points, a fixture's sites).
+    parts: Vec<Vec<Slot>>,
 }
 
 fn is_surface_name(s: &str) -> bool {
@@ -92,7 +98,9 @@ impl Layout {
     /// Build the layout of a spec (if any) and a scene (if any).
     pub fn new(graph: Option<&Graph>, scene: Option<&Scene>) -> Layout {
         let domain = match graph {
-            Some(g) if g.domain != "robosuite" && g.domain != "navigation" => DomainKind::Symbolic,
+            Some(g) if !matches!(g.domain.as_str(), "robosuite" | "navigation" | "deformable") => {
+                DomainKind::Symbolic
+            }
             _ => DomainKind::Geometric,
         };
         let mut l = Layout {
@@ -107,6 +115,10 @@ impl Layout {
             tau_g: graph
                 .and_then(|g| g.verifier.get("tau_g").copied())
                 .unwrap_or(table::GOAL_RADIUS),
+            tau_chamfer: graph
+                .and_then(|g| g.verifier.get("tau_chamfer").copied())
+                .unwrap_or(table::CHAMFER_THRESHOLD),
+            parts: Vec::new(),
         };
         let scene_entity = |name: &str| scene.and_then(|s| s.entities.get(name));
 
@@ -280,6 +292,12 @@ impl Layout {
                 l.intern_predicate(&a.predicate);
             }
         }
+        l.parts = vec![Vec::new(); l.entities.len()];
+        for (i, e) in l.entities.iter().enumerate() {
+            if let Some(p) = e.parent {
+                l.parts[p as usize].push(i as Slot);
+            }
+        }
         l
     }
 
@@ -346,6 +364,11 @@ impl Layout {
     }
     pub fn is_empty(&self) -> bool {
         self.entities.is_empty()
+    }
+    /// The entities whose parent is `s` (the parts of a deformable object or a target shape),
+    /// in slot order; empty for a slot outside the layout.
+    pub fn parts(&self, s: Slot) -> &[Slot] {
+        self.parts.get(s as usize).map_or(&[], |v| v.as_slice())
     }
     pub fn slot(&self, name: &str) -> Option<Slot> {
         self.by_name.get(name).copied()

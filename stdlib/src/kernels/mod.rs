@@ -8,6 +8,7 @@
 //! reference's own comparisons (not from the margin's sign), so they match LIBERO bit for bit.
 //!
 //! - [`geom`]: On, In, Up and contact (robosuite); At (navigation).
+//! - [`shape`]: ShapeMatches by Chamfer distance between part sets (deformable).
 //! - [`joints`]: Open, Close, TurnOn, TurnOff with the class thresholds of [`table`].
 //! - symbolic atoms (omnigibson): read from the state's `facts`, closed world; margin ±1.
 //!
@@ -17,6 +18,7 @@
 pub mod events;
 pub mod geom;
 pub mod joints;
+pub mod shape;
 pub mod table;
 
 use crate::world::{DomainKind, Layout, PredSlot, Role, Slot, WorldState};
@@ -153,6 +155,9 @@ pub enum Primitive {
     InContact,
     /// Navigation: the agent within the goal radius of the goal.
     At,
+    /// Deformable: the Chamfer distance between an object's parts and a target's parts below
+    /// `tau_chamfer`.
+    ShapeMatches,
     /// Event predicates that compare with the episode's first state (`moved`, `lifted`) or need
     /// the labeler's thresholds (`near`): not defined on one state, always unknown here.
     Event,
@@ -176,6 +181,7 @@ impl Primitive {
                 "up" => Primitive::Up,
                 "incontact" => Primitive::InContact,
                 "at" => Primitive::At,
+                "shape_matches" => Primitive::ShapeMatches,
                 "moved" | "lifted" | "near" => Primitive::Event,
                 _ => return None,
             }),
@@ -186,7 +192,7 @@ impl Primitive {
     pub fn arity(self) -> Option<usize> {
         use Primitive::*;
         match self {
-            On | In | InContact | At => Some(2),
+            On | In | InContact | At | ShapeMatches => Some(2),
             Open | Close | TurnOn | TurnOff | Up => Some(1),
             Event | Symbolic(_) => None,
         }
@@ -217,6 +223,14 @@ pub fn eval_atom(
             (Some(pa), Some(pg)) => geom::at(&pa, &pg, layout.tau_g),
             _ => Eval::UNKNOWN,
         },
+        (ShapeMatches, &[r, g]) => shape::eval(
+            layout,
+            |s| st.position(s),
+            r,
+            g,
+            &mut Vec::new(),
+            &mut Vec::new(),
+        ),
         (Open, &[x]) => joints::articulated(layout, st, x, joints::State::Open),
         (Close, &[x]) => joints::articulated(layout, st, x, joints::State::Close),
         (TurnOn, &[x]) => joints::articulated(layout, st, x, joints::State::TurnOn),

@@ -15,6 +15,10 @@ pub const UP_HEIGHT: f64 = 1.0;
 /// `At(a, g)` (navigation): default goal radius, the `tau_g` of
 /// `evwm_compiler::graph::VERIFIER_OPTIONS` (PointMaze's success radius).
 pub const GOAL_RADIUS: f64 = 0.5;
+/// `ShapeMatches(r, g)` (deformable): default Chamfer threshold, the `tau_chamfer` of
+/// `evwm_compiler::graph::VERIFIER_OPTIONS`: a tenth of the benchmark rope's length (2.5), so a
+/// rope whose every point lies within about 0.12 of the target (and vice versa) matches.
+pub const CHAMFER_THRESHOLD: f64 = 0.25;
 /// Workspace zones built from a spec's `:ranges`: half-height of the site box.
 pub const ZONE_HALF_HEIGHT: f64 = 0.007;
 /// Margin contributed by a required contact that is absent (a nominal gap, metres). A contact
