@@ -1064,6 +1064,16 @@ impl<'c, 'g> Run<'c, 'g> {
                 }
             }
         }
+        if report
+            .labels
+            .as_ref()
+            .is_some_and(|l| l.compared == 0 && l.unevaluable.is_empty())
+            && report.frames > 0
+        {
+            report
+                .notes
+                .push("--compare-labels: the log has no boolean or null labels to compare".into());
+        }
         if report.frames == 0 && report.error.is_none() {
             report.notes.push("the log has no frames".into());
         }
