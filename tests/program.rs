@@ -11,6 +11,7 @@ use evwm_compiler::graph::Graph;
 use evwm_compiler::lower;
 use evwm_runtime::eval::Interpreter;
 use evwm_runtime::program::{BoundProgram, Registers};
+use evwm_runtime::state::{Scene, SceneEntity, SceneKind};
 use evwm_runtime::verifier::Verifier;
 use evwm_runtime::world::{Layout, Role, WorldState};
 use evwm_runtime::{Profile, StateBatch, Truth};
@@ -268,7 +269,18 @@ fn same(a: f64, b: f64) -> bool {
 
 /// Evaluate both ways on `lanes` random states; return the number of registers compared.
 fn check(g: &Graph, r: &mut Rng, lanes: usize, symbolic: bool) -> Result<usize, String> {
-    let interp = Interpreter::new(g, None);
+    check_in(g, None, r, lanes, symbolic)
+}
+
+/// [`check`] in a scene (which may add entities, e.g. a rope's links).
+fn check_in(
+    g: &Graph,
+    scene: Option<&Scene>,
+    r: &mut Rng,
+    lanes: usize,
+    symbolic: bool,
+) -> Result<usize, String> {
+    let interp = Interpreter::new(g, scene);
     let layout = interp.layout().clone();
     let roots = lower::task_roots(g);
     let program = lower::lower(g, &roots);
@@ -340,7 +352,7 @@ fn check(g: &Graph, r: &mut Rng, lanes: usize, symbolic: bool) -> Result<usize, 
         }
     }
     // Scores are finite for finite inputs, and labels are deterministic.
-    let v = Verifier::new(g.clone(), None, Profile::Libero);
+    let v = Verifier::new(g.clone(), scene, Profile::Libero);
     let scores = v.score_batch(&s0, &batch);
     for (i, s) in scores.iter().enumerate() {
         for x in [s.task, s.semantic, s.physical, s.uncertainty, s.total] {
@@ -382,6 +394,120 @@ fn navigation_spec_agrees() {
     for _ in 0..20 {
         check(&g, &mut r, 32, false).unwrap();
     }
+}
+
+/// Two ropes and two target shapes, each a different number of parts (objects and sites).
+fn rope_scene() -> Scene {
+    let mut s = Scene::new();
+    for (parent, kind, n) in [
+        ("rope_1", SceneKind::Object, 6),
+        ("rope_2", SceneKind::Site, 4),
+        ("rope_1_goal", SceneKind::Site, 5),
+        ("rope_2_goal", SceneKind::Site, 3),
+    ] {
+        for k in 0..n {
+            s.entities.insert(
+                format!("{parent}_part_{k}"),
+                SceneEntity {
+                    parent: Some(Some(parent.into())),
+                    ..SceneEntity::new(kind)
+                },
+            );
+        }
+    }
+    s
+}
+
+fn rope_atom(r: &mut Rng, var: Option<&str>) -> String {
+    let rope = |r: &mut Rng| match var {
+        Some(v) if r.below(2) == 0 => v.to_string(),
+        _ => r.pick(&["rope_1", "rope_2"]).to_string(),
+    };
+    let goal = |r: &mut Rng| {
+        r.pick(&["rope_1_goal", "rope_2_goal", "rope_1"])
+            .to_string()
+    };
+    match r.below(6) {
+        0..=3 => format!("(shape_matches {} {})", rope(r), goal(r)),
+        4 => format!("(moved {})", rope(r)),
+        _ => format!("(near {} {})", rope(r), goal(r)),
+    }
+}
+
+/// A random deformable spec: shape atoms (and events) under connectives and quantifiers over
+/// the ropes, with a random Chamfer threshold.
+fn rope_spec(r: &mut Rng) -> String {
+    let goal = formula(r, 3, None, &rope_atom, "deformable");
+    format!(
+        "(define (problem p) (:domain deformable)
+  (:fixtures rope_1_goal rope_2_goal - target_shape)
+  (:objects rope_1 rope_2 - rope)
+  (:goal {goal})
+  (:verifier (tau_chamfer {})))",
+        r.range(0.02, 0.5)
+    )
+}
+
+#[test]
+fn rope_spec_agrees() {
+    let text =
+        std::fs::read_to_string(evwm_tests::repo().join("specs/rope/push_rope.bddl")).unwrap();
+    let g = compile(&text).unwrap();
+    let mut scene = Scene::new();
+    for (parent, kind) in [
+        ("rope_1", SceneKind::Object),
+        ("rope_1_goal", SceneKind::Site),
+    ] {
+        for k in 0..7 {
+            scene.entities.insert(
+                format!("{parent}_{k}"),
+                SceneEntity {
+                    parent: Some(Some(parent.into())),
+                    ..SceneEntity::new(kind)
+                },
+            );
+        }
+    }
+    let mut r = Rng::new(13);
+    for _ in 0..20 {
+        check_in(&g, Some(&scene), &mut r, 32, false).unwrap();
+        check(&g, &mut r, 8, false).unwrap();
+    }
+}
+
+/// Random deformable specs: program and interpreter agree, and shape atoms take every verdict.
+#[test]
+fn random_rope_specs_agree() {
+    let scene = rope_scene();
+    let mut r = Rng::new(17);
+    let mut compiled = 0;
+    let mut tally = [0usize; 3];
+    for _ in 0..150 {
+        let text = rope_spec(&mut r);
+        let Some(g) = compile(&text) else { continue };
+        compiled += 1;
+        check_in(&g, Some(&scene), &mut r, 16, false)
+            .unwrap_or_else(|e| panic!("{e}\nspec:\n{text}"));
+        let layout = Layout::new(Some(&g), Some(&scene));
+        let anchor = vec![Vector3::new(0.0, 0.0, 0.9), Vector3::new(0.1, -0.1, 0.95)];
+        for _ in 0..8 {
+            let st = random_state(&mut r, &layout, &anchor);
+            for a in g.atoms.values() {
+                if a.predicate == "shape_matches" {
+                    let prim = evwm_stdlib::Primitive::resolve(&layout, &a.predicate).unwrap();
+                    let args: Vec<u32> = a.args.iter().map(|&e| layout.graph_slot(e)).collect();
+                    let e =
+                        evwm_stdlib::kernels::eval_atom(&layout, &st, Profile::Libero, prim, &args);
+                    tally[e.truth as usize] += 1;
+                }
+            }
+        }
+    }
+    assert!(compiled > 100, "compiled {compiled}/150");
+    assert!(
+        tally.iter().all(|&c| c > 20),
+        "[false, unknown, true] {tally:?}"
+    );
 }
 
 #[test]

@@ -433,3 +433,121 @@ fn verifier_is_shareable_across_threads() {
     fn is_send_sync<T: Send + Sync>() {}
     is_send_sync::<Verifier>();
 }
+
+/// The rope scene: `links` links of rope_1 (objects) and as many target points of rope_1_goal
+/// (sites), each with its scene parent.
+fn rope_scene(links: usize) -> Scene {
+    let mut s = Scene::new();
+    for k in 0..links {
+        for (name, kind, parent) in [
+            (format!("rope_1_link_{k}"), SceneKind::Object, "rope_1"),
+            (format!("rope_1_goal_{k}"), SceneKind::Site, "rope_1_goal"),
+        ] {
+            s.entities.insert(
+                name,
+                SceneEntity {
+                    parent: Some(Some(parent.into())),
+                    ..SceneEntity::new(kind)
+                },
+            );
+        }
+    }
+    s.entities
+        .insert("pusher".into(), SceneEntity::new(SceneKind::Agent));
+    s
+}
+
+/// Brute-force symmetric Chamfer distance, written out independently of the kernel.
+fn chamfer_brute(a: &[Vector3<f64>], b: &[Vector3<f64>]) -> f64 {
+    let nn = |p: &Vector3<f64>, set: &[Vector3<f64>]| {
+        set.iter()
+            .map(|q| (p - q).norm())
+            .fold(f64::INFINITY, f64::min)
+    };
+    a.iter().map(|p| nn(p, b)).sum::<f64>() / a.len() as f64
+        + b.iter().map(|q| nn(q, a)).sum::<f64>() / b.len() as f64
+}
+
+#[test]
+fn rope_task_labels_and_score() {
+    let text =
+        std::fs::read_to_string(evwm_tests::repo().join("specs/rope/push_rope.bddl")).unwrap();
+    let n = 8;
+    let scene = rope_scene(n);
+    let v = Verifier::from_spec_in(&text, Some(&scene), Profile::Libero).unwrap();
+    assert!(v.terms().deformable && !v.terms().navigation);
+    assert_eq!(v.layout().tau_chamfer, 0.25);
+    let rope = v.slot("rope_1").unwrap();
+    let goal = v.slot("rope_1_goal").unwrap();
+    assert_eq!(v.layout().parts(rope).len(), n);
+    assert_eq!(v.layout().parts(goal).len(), n);
+    // The target: a straight rope of length 2.5 along x; the rope: the same line rotated by
+    // `angle` about its first point and shifted by `dy`.
+    let target: Vec<Vector3<f64>> = (0..n)
+        .map(|k| Vector3::new(2.5 * k as f64 / (n - 1) as f64, 0.0, 0.0))
+        .collect();
+    let rope_at = |angle: f64, dy: f64| -> Vec<Vector3<f64>> {
+        target
+            .iter()
+            .map(|p| Vector3::new(p.x * angle.cos(), p.x * angle.sin() + dy, 0.0))
+            .collect()
+    };
+    let state = |pts: &[Vector3<f64>]| {
+        let mut st = v.new_state();
+        for k in 0..n {
+            let l = v.slot(&format!("rope_1_link_{k}")).unwrap();
+            let g = v.slot(&format!("rope_1_goal_{k}")).unwrap();
+            st.set_pose(l, pts[k], None);
+            st.set_pose(g, target[k], None);
+        }
+        st
+    };
+    let (p0, pt) = (rope_at(0.6, 0.5), rope_at(0.02, 0.01));
+    let (s0, st) = (state(&p0), state(&pt));
+    let ev = v.labels(&s0, &st);
+    let (c0, ct) = (chamfer_brute(&p0, &target), chamfer_brute(&pt, &target));
+    assert!(c0 > 0.25 && ct < 0.25, "{c0} {ct}");
+    let c = ch(&v, &ev, "chamfer(rope_1, rope_1_goal)");
+    assert!((c - ct).abs() < 1e-12, "{c} vs {ct}");
+    assert_eq!(ch(&v, &ev, "(shape_matches rope_1 rope_1_goal)"), 1.0);
+    assert_eq!(ch(&v, &ev, "success"), 1.0);
+    assert!((ch(&v, &ev, "margin(goal)") - (0.25 - ct)).abs() < 1e-12);
+    let rho = ch(&v, &ev, "chamfer_progress(rope_1, rope_1_goal)");
+    assert!((rho - (c0 - ct) / (c0 + 1e-6)).abs() < 1e-12, "{rho}");
+    assert_eq!(ch(&v, &ev, "uncertainty"), 0.0);
+    // S_task = 0.45 s + 0.35 ρ + 0.20 exp(−CD/d_max).
+    let s = v.score(&ev);
+    let want = 0.45 + 0.35 * rho + 0.20 * (-ct).exp();
+    assert!((s.task - want).abs() < 1e-12, "{s:?} want {want}");
+    // Back to the start: no match, negative progress, lower score.
+    let back = v.labels(&st, &s0);
+    assert_eq!(ch(&v, &back, "success"), 0.0);
+    assert!(ch(&v, &back, "chamfer_progress(rope_1, rope_1_goal)") < 0.0);
+    assert!(v.score(&back).total < s.total);
+    // The rope and the target are not per-object channels.
+    assert!(v.schema().index("moved(rope_1)").is_none());
+    assert!(v.schema().index("moved(rope_1_goal)").is_none());
+    // One link's pose missing: unknown, the distance NaN.
+    let mut partial = st.clone();
+    partial.pos[v.slot("rope_1_link_3").unwrap() as usize] = None;
+    let ev = v.labels(&s0, &partial);
+    assert_eq!(ch(&v, &ev, "success"), 0.5);
+    assert!(ch(&v, &ev, "chamfer(rope_1, rope_1_goal)").is_nan());
+    assert!(ch(&v, &ev, "uncertainty") > 0.0);
+    assert!(v.score(&ev).total.is_finite());
+    // A batch labels each lane as one state does.
+    let batch = StateBatch::from_states(v.layout(), &[st.clone(), s0.clone(), partial]);
+    let eb = v.labels_batch(&s0, &batch);
+    for (i, one) in [&st, &s0].into_iter().enumerate() {
+        let a = v.labels(&s0, one);
+        assert!(eb
+            .lane(i)
+            .iter()
+            .zip(&a)
+            .all(|(x, y)| x == y || (x.is_nan() && y.is_nan())));
+    }
+    // Without a scene the rope has no parts: the atom is unknown, never a panic.
+    let bare = Verifier::from_spec(&text, Profile::Libero).unwrap();
+    let ev = bare.labels(&bare.new_state(), &bare.new_state());
+    assert_eq!(ch(&bare, &ev, "success"), 0.5);
+}

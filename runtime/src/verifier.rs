@@ -23,6 +23,7 @@ use evwm_compiler::lower::{self, Instr, Reg, NO_CELL};
 use evwm_compiler::Diagnostic;
 use evwm_stdlib::batch::StateBatch;
 use evwm_stdlib::kernels::events::Thresholds;
+use evwm_stdlib::kernels::shape;
 use evwm_stdlib::kernels::table::{Cmp, JointTest};
 use evwm_stdlib::kernels::{Eval, Primitive, Profile, Truth};
 use evwm_stdlib::state::{Frame, Scene};
@@ -91,6 +92,11 @@ pub enum Source {
     /// ρ = (d₀ − d_t) / (d₀ + ε) of the distance to the target, clamped to [−1, 1] (it is at
     /// most 1; an object that starts at its target would otherwise make it unbounded below).
     Progress(Slot, Slot),
+    /// The Chamfer distance between the parts of an object and of its target shape
+    /// (`evwm_stdlib::kernels::shape`).
+    Chamfer(Slot, Slot),
+    /// ρ = (c₀ − c_t) / (c₀ + ε) of the Chamfer distance, clamped to [−1, 1].
+    ChamferProgress(Slot, Slot),
     /// ‖p_o(t) − p_o(0)‖.
     MoveDist(Slot),
     /// ‖p_o(t) − p_eef(t)‖.
@@ -182,11 +188,14 @@ pub struct Score {
 pub struct ScoreTerms {
     /// A navigation task (domain `navigation`): S_task's p is the progress ρ, not the subgoals.
     pub navigation: bool,
+    /// A deformable task (domain `deformable`): S_task's p is the Chamfer progress ρ and d the
+    /// Chamfer distance.
+    pub deformable: bool,
     pub success: usize,
     pub subgoals: Vec<usize>,
     /// Target distances read by the exp(−d/d_max) term of S_task.
     pub distances: Vec<usize>,
-    /// Progress channels ρ (navigation: S_task's p).
+    /// Progress channels ρ (navigation and deformable: S_task's p).
     pub rho: Vec<usize>,
     /// `(atom verdict, proxy event)` pairs that must agree (S_semantic).
     pub agreements: Vec<(usize, usize)>,
@@ -352,6 +361,8 @@ impl Verifier {
         let geometric = layout.domain == evwm_stdlib::world::DomainKind::Geometric;
         let navigation = g.domain == "navigation";
         terms.navigation = navigation;
+        let deformable = g.domain == "deformable";
+        terms.deformable = deformable;
 
         // The end-effector: a scene `agent`, else an entity of category `gripper`.
         self.eef = layout
@@ -416,8 +427,16 @@ impl Verifier {
                     Group::B,
                     Source::Lifted(x),
                 )),
-                // Event, contact and goal-radius atoms are their own proxies.
-                (Some(Primitive::Event | Primitive::InContact | Primitive::At), _) => Some(vi),
+                // Event, contact, goal-radius and shape atoms are their own proxies.
+                (
+                    Some(
+                        Primitive::Event
+                        | Primitive::InContact
+                        | Primitive::At
+                        | Primitive::ShapeMatches,
+                    ),
+                    _,
+                ) => Some(vi),
                 _ => None,
             };
             match proxy {
@@ -439,6 +458,10 @@ impl Verifier {
                     && layout.entity(i as Slot).role == Role::Body
                     && Some(i as Slot) != eef
                     && !e.has_type("landmark")
+                    // A deformable object is its parts (its Chamfer channels below); a target
+                    // shape is a marker, not something that should stay put.
+                    && !e.has_type("deformable")
+                    && !e.has_type("target_shape")
             })
             .map(|i| i as Slot)
             .collect();
@@ -455,7 +478,7 @@ impl Verifier {
                 if !mentioned[o as usize] {
                     terms.distractors.push(m);
                 }
-                if navigation {
+                if navigation || deformable {
                     continue;
                 }
                 push(
@@ -533,6 +556,23 @@ impl Verifier {
                     );
                     terms.rho.push(r);
                 }
+                (Some(Primitive::ShapeMatches), &[x, t]) => {
+                    terms.margins.push((mi, layout.tau_chamfer));
+                    let d = push(
+                        &mut ch,
+                        format!("chamfer({}, {})", name(x), name(t)),
+                        Group::R,
+                        Source::Chamfer(x, t),
+                    );
+                    terms.distances.push(d);
+                    let r = push(
+                        &mut ch,
+                        format!("chamfer_progress({}, {})", name(x), name(t)),
+                        Group::R,
+                        Source::ChamferProgress(x, t),
+                    );
+                    terms.rho.push(r);
+                }
                 (Some(Primitive::Up), _) => terms.margins.push((mi, th.tau_lift)),
                 (
                     Some(
@@ -551,7 +591,7 @@ impl Verifier {
                     Group::R,
                     Source::MoveDist(o),
                 );
-                if navigation {
+                if navigation || deformable {
                     continue;
                 }
                 push(
@@ -753,6 +793,12 @@ impl Verifier {
                             _ => f64::NAN,
                         }
                     }
+                    Source::Chamfer(x, t) => shape::distance(self.layout(), pos, *x, *t),
+                    Source::ChamferProgress(x, t) => {
+                        let c0 = shape::distance(self.layout(), |s| s0.position(s), *x, *t);
+                        let ct = shape::distance(self.layout(), pos, *x, *t);
+                        ((c0 - ct) / (c0 + RHO_EPS)).clamp(-1.0, 1.0)
+                    }
                     Source::MoveDist(o) => match (s0.position(*o), pos(*o)) {
                         (Some(a), Some(b)) => (b - a).norm(),
                         _ => f64::NAN,
@@ -888,10 +934,11 @@ impl Verifier {
         };
 
         // S_task = 0.45 s + 0.35 p + 0.20 exp(−d/d_max); p is subgoal completion, or for
-        // navigation the progress ρ ∈ [−1, 1].
+        // navigation and deformable tasks the progress ρ ∈ [−1, 1] (of the goal distance, of
+        // the Chamfer distance).
         let s = unit(tm.success);
         let subgoals = mean(&mut tm.subgoals.iter().map(|&c| unit(c))).unwrap_or(s);
-        let p = if tm.navigation {
+        let p = if tm.navigation || tm.deformable {
             mean(
                 &mut tm
                     .rho
