@@ -6,6 +6,7 @@
 use evwm_runtime::eval::{and, coverage, exactly, not, or};
 use evwm_stdlib::kernels::geom::{in_body_strict, in_site, on_body, on_site, up, with_contact};
 use evwm_stdlib::kernels::joints::{quantify, test as joint_test};
+use evwm_stdlib::kernels::shape::{chamfer, shape_matches};
 use evwm_stdlib::kernels::table::{Cmp, JointTest, JOINT_CLASSES};
 use evwm_stdlib::{Eval, Truth};
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
@@ -89,6 +90,17 @@ proptest! {
     fn in_body_strict_margin_agrees(pa in v3(0.3), pb in v3(0.3), r in rotation(), h in half(), c in contact()) {
         let e = in_body_strict(&pa, &pb, &r, &h, c);
         prop_assert!(agrees(e), "{e:?}");
+    }
+
+    #[test]
+    fn shape_matches_margin_agrees(a in proptest::collection::vec(v3(0.5), 1..12), b in proptest::collection::vec(v3(0.5), 1..12), tau in 0.01..1.0f64) {
+        let e = shape_matches(&a, &b, tau);
+        prop_assert!(agrees(e));
+        prop_assert!(e.margin.is_finite());
+        if e.margin != 0.0 {
+            prop_assert_eq!(e.truth == Truth::True, e.margin > 0.0);
+        }
+        prop_assert_eq!(e.truth == Truth::True, chamfer(&a, &b) < tau);
     }
 
     #[test]
