@@ -551,3 +551,43 @@ fn rope_task_labels_and_score() {
     let ev = bare.labels(&bare.new_state(), &bare.new_state());
     assert_eq!(ch(&bare, &ev, "success"), 0.5);
 }
+
+/// Parts may also be declared in the spec, as regions on the rope and on the target.
+#[test]
+fn rope_parts_declared_as_regions() {
+    let text = "(define (problem rr)
+  (:domain deformable)
+  (:regions
+    (link_0 (:target rope_1))
+    (link_1 (:target rope_1))
+    (point_0 (:target rope_1_goal)))
+  (:fixtures rope_1_goal - target_shape)
+  (:objects rope_1 - rope)
+  (:goal (shape_matches rope_1 rope_1_goal))
+  (:verifier (tau_chamfer 0.5)))";
+    let v = Verifier::from_spec(text, Profile::Libero).unwrap();
+    let parts = |n: &str| v.layout().parts(v.slot(n).unwrap()).to_vec();
+    assert_eq!(
+        parts("rope_1"),
+        vec![
+            v.slot("rope_1_link_0").unwrap(),
+            v.slot("rope_1_link_1").unwrap()
+        ]
+    );
+    assert_eq!(
+        parts("rope_1_goal"),
+        vec![v.slot("rope_1_goal_point_0").unwrap()]
+    );
+    let mut st = v.new_state();
+    let set = |st: &mut WorldState, n: &str, x: f64| {
+        st.set_pose(v.slot(n).unwrap(), Vector3::new(x, 0.0, 0.0), None)
+    };
+    set(&mut st, "rope_1_link_0", 0.0);
+    set(&mut st, "rope_1_link_1", 0.4);
+    set(&mut st, "rope_1_goal_point_0", 0.1);
+    // CD = (0.1 + 0.3) / 2 + 0.1 = 0.3 < 0.5.
+    let ev = v.labels(&st, &st);
+    assert!((ch(&v, &ev, "chamfer(rope_1, rope_1_goal)") - 0.3).abs() < 1e-12);
+    assert_eq!(ch(&v, &ev, "success"), 1.0);
+    assert!((ch(&v, &ev, "margin(goal)") - 0.2).abs() < 1e-12);
+}
