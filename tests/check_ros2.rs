@@ -106,6 +106,7 @@ fn checking_the_bag_gives_the_episode_verdicts() {
         "bag",
         &scene(),
         Clock::Topic("/joint_states".into()),
+        false,
         &mut |f| bag.push((f.goal, f.atoms.to_vec())),
     );
     assert_eq!(r.format, Some("ros2"));
@@ -215,8 +216,70 @@ fn the_check_cli_path_reports_ros2() {
         "missing",
         &scene(),
         Clock::Rate(10.0),
+        false,
         &mut |_| {},
     );
     assert_eq!(r.outcome, Outcome::Error);
     assert!(r.error.unwrap().message.contains("cannot open"));
+}
+
+#[test]
+fn contacts_from_geometry() {
+    use evwm_runtime::geometry::Shape;
+    let run = |scene: &Ros2Scene| -> Vec<Frame> {
+        Ros2Reader::new(
+            Cursor::new(std::fs::read(data("drawer.mcap")).unwrap()),
+            scene,
+            Clock::Topic("/joint_states".into()),
+        )
+        .with_contacts_from_geometry(scene)
+        .filter_map(|r| match r.unwrap() {
+            Record::Frame(f) => Some(f),
+            Record::Scene(_) => None,
+        })
+        .collect()
+    };
+    // The bowl (a 4 cm ball) sits in the top drawer's region box; the stove is far away.
+    let mut s = scene();
+    s.shapes
+        .insert("akita_black_bowl_1".into(), Shape::Sphere(0.04));
+    s.shapes.insert(
+        "wooden_cabinet_1_top_region".into(),
+        Shape::Box([0.02993, 0.07561, 0.10224]),
+    );
+    s.shapes
+        .insert("flat_stove_1".into(), Shape::Box([0.1, 0.1, 0.02]));
+    let frames = run(&s);
+    assert_eq!(frames.len(), 12);
+    for f in &frames {
+        assert_eq!(
+            f.contacts.as_deref(),
+            Some(
+                &[[
+                    "akita_black_bowl_1".to_string(),
+                    "wooden_cabinet_1_top_region".to_string()
+                ]][..]
+            )
+        );
+    }
+    // Far apart: contacts are known and empty.
+    let mut far = scene();
+    far.shapes
+        .insert("akita_black_bowl_1".into(), Shape::Sphere(0.01));
+    far.shapes
+        .insert("flat_stove_1".into(), Shape::Sphere(0.01));
+    assert!(run(&far)
+        .iter()
+        .all(|f| f.contacts.as_ref().is_some_and(|c| c.is_empty())));
+    // A shaped entity without a pose leaves contacts unknown.
+    let mut missing = far.clone();
+    missing.shapes.insert("plate_1".into(), Shape::Sphere(0.1));
+    assert!(run(&missing).iter().all(|f| f.contacts.is_none()));
+    // The scene file accepts shapes as JSON.
+    let text = r#"{"frames": {}, "scene": {"type": "scene", "schema": "evwm.scene/1", "entities": {}},
+                  "shapes": {"a": {"box": [0.1, 0.2, 0.3]}, "b": {"sphere": 0.5}}, "contact_tolerance": 0.01}"#;
+    let s = Ros2Scene::from_json(text).unwrap();
+    assert_eq!(s.shapes["a"], Shape::Box([0.1, 0.2, 0.3]));
+    assert_eq!(s.shapes["b"], Shape::Sphere(0.5));
+    assert_eq!(s.world_frame, "world");
 }

@@ -3,6 +3,7 @@
 
 pub mod check;
 pub mod eval;
+pub mod geometry;
 pub mod log;
 pub mod program;
 pub mod record;

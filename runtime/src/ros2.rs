@@ -41,6 +41,17 @@ pub struct Ros2Scene {
     pub joints: BTreeMap<String, String>,
     /// What each entity is (`evwm.scene/1`).
     pub scene: Scene,
+    /// Shapes for `--contacts-from-geometry`, in each entity's frame, centred at its origin:
+    /// `{"box": [hx, hy, hz]}` or `{"sphere": r}`.
+    #[serde(default)]
+    pub shapes: BTreeMap<String, crate::geometry::Shape>,
+    /// Shapes closer than this (metres) are in contact.
+    #[serde(default = "default_tolerance")]
+    pub contact_tolerance: f64,
+}
+
+fn default_tolerance() -> f64 {
+    0.005
 }
 
 fn default_world() -> String {
@@ -259,6 +270,8 @@ pub struct Ros2Reader {
     ticks: u64,
     emitted: usize,
     pending: VecDeque<Frame>,
+    /// `--contacts-from-geometry`: the shaped entities and the tolerance.
+    shapes: Option<(Vec<(String, crate::geometry::Shape)>, f64)>,
     /// An error found while frames were still pending: delivered after them.
     error: Option<LogError>,
     done: bool,
@@ -306,9 +319,22 @@ impl Ros2Reader {
             ticks: 0,
             emitted: 0,
             pending: VecDeque::new(),
+            shapes: None,
             error: None,
             done: false,
         }
+    }
+
+    /// Decide contacts from the scene's shapes: every pair of shaped entities is in contact
+    /// iff their shapes, each grown by half the tolerance, overlap; entities without a shape
+    /// are never in contact. A frame where some shaped entity has no pose keeps contacts
+    /// unknown.
+    pub fn with_contacts_from_geometry(mut self, scene: &Ros2Scene) -> Self {
+        self.shapes = Some((
+            scene.shapes.iter().map(|(e, s)| (e.clone(), *s)).collect(),
+            scene.contact_tolerance,
+        ));
+        self
     }
 
     pub fn open(path: &Path, scene: &Ros2Scene, clock: Clock) -> Result<Self, LogError> {
@@ -359,6 +385,33 @@ impl Ros2Reader {
             if let Some(&q) = self.joint_values.get(ros) {
                 f.joints.insert(evwm.clone(), q);
             }
+        }
+        if let Some((shapes, tol)) = &self.shapes {
+            let placed: Option<Vec<(&String, crate::geometry::Placed)>> = shapes
+                .iter()
+                .map(|(e, shape)| {
+                    let p = f.poses.get(e)?;
+                    Some((
+                        e,
+                        crate::geometry::Placed {
+                            shape: *shape,
+                            centre: p.pos,
+                            rot: crate::geometry::quat_matrix(p.quat_wxyz?),
+                        },
+                    ))
+                })
+                .collect();
+            f.contacts = placed.map(|placed| {
+                let mut pairs = Vec::new();
+                for (i, (a, pa)) in placed.iter().enumerate() {
+                    for (b, pb) in &placed[i + 1..] {
+                        if crate::geometry::in_contact(pa, pb, *tol) {
+                            pairs.push([(*a).clone(), (*b).clone()]);
+                        }
+                    }
+                }
+                pairs
+            });
         }
         self.emitted += 1;
         f

@@ -666,23 +666,33 @@ impl<'g> Checker<'g> {
     }
 
     /// Check a ROS 2 bag (`tf2_msgs/msg/TFMessage`, `sensor_msgs/msg/JointState`) with its
-    /// scene file, frames formed on `clock` (see [`crate::ros2`]). Contacts are unknown.
+    /// scene file, frames formed on `clock` (see [`crate::ros2`]). Contacts are unknown unless
+    /// `contacts_from_geometry` decides them from the scene file's shapes.
     pub fn check_ros2(
         &self,
         path: &Path,
         name: &str,
         scene: &crate::ros2::Ros2Scene,
         clock: crate::ros2::Clock,
+        contacts_from_geometry: bool,
         on_frame: &mut dyn FnMut(&FrameView),
     ) -> LogReport {
         let mut r = match crate::ros2::Ros2Reader::open(path, scene, clock) {
+            Ok(reader) if contacts_from_geometry => self.check_records(
+                name,
+                None,
+                reader.with_contacts_from_geometry(scene),
+                on_frame,
+            ),
             Ok(reader) => self.check_records(name, None, reader, on_frame),
             Err(e) => return self.check_records(name, None, std::iter::once(Err(e)), on_frame),
         };
         r.format = Some("ros2");
-        r.notes.push(
-            "ROS 2 log: contacts are not recorded, so atoms that need them are unknown".into(),
-        );
+        r.notes.push(if contacts_from_geometry {
+            "ROS 2 log: contacts from the scene file's shapes (entities without one are never in contact)".into()
+        } else {
+            "ROS 2 log: contacts are not recorded, so atoms that need them are unknown".into()
+        });
         r
     }
 

@@ -50,6 +50,9 @@ pub struct Args {
     /// ROS 2 bags: form frames at this rate (Hz) of log time (default 10).
     #[arg(long, value_name = "HZ", requires = "ros2_scene")]
     rate: Option<f64>,
+    /// ROS 2 bags: decide contacts from the scene file's `shapes` (otherwise unknown).
+    #[arg(long, requires = "ros2_scene")]
+    contacts_from_geometry: bool,
     /// Threads (default: the number of CPUs): logs are checked in parallel, and threads left
     /// over decode each log's JSON in parallel.
     #[arg(long, value_name = "N")]
@@ -265,9 +268,14 @@ pub fn run(args: Args, color: bool) -> u8 {
             }
         };
         let report = match &ros2 {
-            Some((scene, clock)) => {
-                checker.check_ros2(path, &name, scene, clock.clone(), &mut on_frame)
-            }
+            Some((scene, clock)) => checker.check_ros2(
+                path,
+                &name,
+                scene,
+                clock.clone(),
+                args.contacts_from_geometry,
+                &mut on_frame,
+            ),
             None if path.as_os_str() == "-" => {
                 match evwm_runtime::log::LogReader::new(std::io::stdin()) {
                     Ok(r) => checker.check_reader("-", r, &mut on_frame),

@@ -14,7 +14,8 @@ them, with `mcap-ros2-support` (`pip install mcap-ros2-support`, tested with 0.6
 - `/joint_states` (each frame, after /tf): the cabinet and stove joints under ROS names.
 
 `drawer.scene.json` maps tf frame ids and joint names to the spec's entities and gives the
-scene (kinds, site sizes, joints). `expected.json` holds, for each /joint_states message, the
+scene (kinds, site sizes, joints); `drawer_shapes.scene.json` adds shapes for
+`--contacts-from-geometry`. `expected.json` holds, for each /joint_states message, the
 world pose of every mapped entity (composed here, in plain Python) and the joint positions, so
 the Rust reader's CDR decoding and tf composition are checked against independent values.
 
@@ -208,6 +209,17 @@ def main():
         "scene": scene,
     }
     with open(os.path.join(HERE, "drawer.scene.json"), "w") as f:
+        json.dump(ros_scene, f, indent=1)
+        f.write("\n")
+    # The same with shapes, for --contacts-from-geometry: the bowl as a 4 cm ball, the drawer
+    # region as its site box, the stove as a slab.
+    ros_scene["shapes"] = {
+        "akita_black_bowl_1": {"sphere": 0.04},
+        "wooden_cabinet_1_top_region": {"box": [0.02993, 0.07561, 0.10224]},
+        "flat_stove_1": {"box": [0.1, 0.1, 0.02]},
+    }
+    ros_scene["contact_tolerance"] = 0.005
+    with open(os.path.join(HERE, "drawer_shapes.scene.json"), "w") as f:
         json.dump(ros_scene, f, indent=1)
         f.write("\n")
     with open(os.path.join(HERE, "expected.json"), "w") as f:
