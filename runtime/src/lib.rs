@@ -8,6 +8,7 @@ pub mod log;
 pub mod program;
 pub mod record;
 pub mod ros2;
+pub mod sim;
 pub mod verifier;
 
 pub use eval::Interpreter;

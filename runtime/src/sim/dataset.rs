@@ -1,0 +1,173 @@
+//! Collecting many episodes in parallel: trajectories (proprioceptive states, actions and, on
+//! request, 64×64 observation images) as flat little-endian arrays, optionally each episode's
+//! MCAP log too.
+//!
+//! Episode `i` uses seed `seed + i`, so a dataset is the same whatever the number of threads.
+//!
+//! On disk (`Dataset::write`): `DIR/dataset.json` (format `evwm.dataset/1`: task, episodes,
+//! steps, dims, seeds, policy), `DIR/proprio.f32` (episodes × (steps+1) × proprio_dim),
+//! `DIR/actions.f32` (episodes × steps × action_dim), `DIR/obs.u8` (episodes × (steps+1) × 64 ×
+//! 64 × 3, when images were asked for), all row-major little-endian.
+
+use super::policy::PolicyKind;
+use super::render::Image;
+use super::{run_episode, Env, Episode};
+
+/// What to collect.
+#[derive(Clone, Debug)]
+pub struct Collect {
+    pub episodes: usize,
+    pub steps: usize,
+    pub seed: u64,
+    pub policy: PolicyKind,
+    pub images: bool,
+    pub jobs: usize,
+}
+
+/// A collected dataset in memory.
+#[derive(Clone, Debug, Default)]
+pub struct Dataset {
+    pub task: String,
+    pub episodes: usize,
+    pub steps: usize,
+    pub seed: u64,
+    pub proprio_dim: usize,
+    pub action_dim: usize,
+    pub proprio: Vec<f32>,
+    pub actions: Vec<f32>,
+    pub images: Option<Vec<u8>>,
+}
+
+/// One collected episode: its arrays, and the episode itself when `keep` asked for it.
+pub struct Collected {
+    pub proprio: Vec<f32>,
+    pub actions: Vec<f32>,
+    pub images: Vec<u8>,
+    pub episode: Option<Episode>,
+}
+
+/// Run one episode of a collection on `env`.
+pub fn collect_one(env: &mut dyn Env, c: &Collect, i: usize, keep: bool) -> Collected {
+    let mut policy = c.policy.build();
+    let seed = c.seed.wrapping_add(i as u64);
+    let mut images = Vec::new();
+    let ep = if c.images {
+        // Images are drawn as the episode runs (the env holds one state at a time).
+        let mut img = Image::observation();
+        let mut ep = Episode {
+            scene: env.scene(),
+            ..Episode::default()
+        };
+        ep.frames.push(env.reset(seed));
+        ep.proprio.push(env.proprio());
+        env.render(&mut img);
+        images.extend_from_slice(&img.rgb);
+        policy.reset(super::policy::policy_seed(seed));
+        for _ in 0..c.steps {
+            let a = policy.act(env);
+            let f = env.step(&a);
+            ep.actions.push(f.action.clone().unwrap_or_default());
+            ep.frames.push(f);
+            ep.proprio.push(env.proprio());
+            env.render(&mut img);
+            images.extend_from_slice(&img.rgb);
+        }
+        ep
+    } else {
+        run_episode(env, policy.as_mut(), seed, c.steps)
+    };
+    Collected {
+        proprio: ep.proprio.iter().flatten().map(|&x| x as f32).collect(),
+        actions: ep.actions.iter().flatten().map(|&x| x as f32).collect(),
+        images,
+        episode: keep.then_some(ep),
+    }
+}
+
+/// Collect `c.episodes` episodes on `c.jobs` threads, each thread with its own environment from
+/// `make_env`. `on_episode(i, &collected)` is called as each finishes (any order; e.g. to write
+/// its log and advance a progress bar); the arrays come back in episode order.
+pub fn collect(
+    make_env: &(dyn Fn() -> Box<dyn Env> + Sync),
+    c: &Collect,
+    keep_episodes: bool,
+    on_episode: &(dyn Fn(usize, &Collected) + Sync),
+) -> Dataset {
+    let jobs = c.jobs.max(1).min(c.episodes.max(1));
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let parts: std::sync::Mutex<Vec<Option<Collected>>> =
+        std::sync::Mutex::new((0..c.episodes).map(|_| None).collect());
+    let probe = make_env();
+    std::thread::scope(|s| {
+        for _ in 0..jobs {
+            s.spawn(|| {
+                let mut env = make_env();
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    if i >= c.episodes {
+                        break;
+                    }
+                    let mut r = collect_one(env.as_mut(), c, i, keep_episodes);
+                    on_episode(i, &r);
+                    if !keep_episodes {
+                        r.episode = None;
+                    }
+                    if let Ok(mut p) = parts.lock() {
+                        p[i] = Some(r);
+                    }
+                }
+            });
+        }
+    });
+    let mut d = Dataset {
+        task: probe.name().to_string(),
+        episodes: c.episodes,
+        steps: c.steps,
+        seed: c.seed,
+        proprio_dim: probe.proprio_dim(),
+        action_dim: probe.action_dim(),
+        images: c.images.then(Vec::new),
+        ..Dataset::default()
+    };
+    for r in parts.into_inner().unwrap_or_default().into_iter().flatten() {
+        d.proprio.extend_from_slice(&r.proprio);
+        d.actions.extend_from_slice(&r.actions);
+        if let Some(im) = d.images.as_mut() {
+            im.extend_from_slice(&r.images);
+        }
+    }
+    d
+}
+
+fn f32_bytes(v: &[f32]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+impl Dataset {
+    /// The `dataset.json` description.
+    pub fn describe(&self, policy: &str) -> serde_json::Value {
+        serde_json::json!({
+            "format": "evwm.dataset/1",
+            "task": self.task,
+            "episodes": self.episodes,
+            "steps": self.steps,
+            "seeds": {"first": self.seed, "last": self.seed.wrapping_add(self.episodes.saturating_sub(1) as u64)},
+            "policy": policy,
+            "proprio": {"file": "proprio.f32", "shape": [self.episodes, self.steps + 1, self.proprio_dim], "dtype": "f32le"},
+            "actions": {"file": "actions.f32", "shape": [self.episodes, self.steps, self.action_dim], "dtype": "f32le"},
+            "obs": self.images.as_ref().map(|_| serde_json::json!({"file": "obs.u8", "shape": [self.episodes, self.steps + 1, 64, 64, 3], "dtype": "u8"})),
+        })
+    }
+
+    /// Write the arrays and `dataset.json` into `dir` (created if missing).
+    pub fn write(&self, dir: &std::path::Path, policy: &str) -> std::io::Result<()> {
+        std::fs::create_dir_all(dir)?;
+        std::fs::write(dir.join("proprio.f32"), f32_bytes(&self.proprio))?;
+        std::fs::write(dir.join("actions.f32"), f32_bytes(&self.actions))?;
+        if let Some(im) = &self.images {
+            std::fs::write(dir.join("obs.u8"), im)?;
+        }
+        let doc = serde_json::to_string_pretty(&self.describe(policy)).unwrap_or_default();
+        std::fs::write(dir.join("dataset.json"), doc + "\n")
+    }
+}

@@ -1,0 +1,265 @@
+//! The simulated tasks (runtime/src/sim): scripted experts reach the spec's goal as the compiled
+//! verifier judges it on the recorded log read back from disk; same seed, same bytes; physics
+//! sanity; the renderer.
+
+use evwm_runtime::check::{CheckOptions, Checker};
+use evwm_runtime::record::LogInfo;
+use evwm_runtime::sim::policy::PolicyKind;
+use evwm_runtime::sim::render::{palette, Image};
+use evwm_runtime::sim::{self, env_for_spec, Env, EnvOptions, GoalMode};
+use std::path::{Path, PathBuf};
+
+fn spec(name: &str) -> (String, evwm_compiler::graph::Graph) {
+    let path = evwm_tests::repo().join("specs/navigation").join(name);
+    let text = std::fs::read_to_string(path).unwrap();
+    let out = evwm_compiler::compile(&text, &evwm_tests::stdlib());
+    (text, out.graph.expect("spec compiles"))
+}
+
+fn tmp(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("evwm-sim-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn record(env: &mut dyn Env, policy: PolicyKind, seed: u64, steps: usize, text: &str) -> Vec<u8> {
+    let mut p = policy.build();
+    let ep = sim::run_episode(env, p.as_mut(), seed, steps);
+    let info = LogInfo {
+        task: Some(env.name().into()),
+        source: Some("evwm sim test".into()),
+        spec: Some(("spec.bddl".into(), text.into())),
+    };
+    ep.write_mcap(std::io::Cursor::new(Vec::new()), &info)
+        .unwrap()
+        .into_inner()
+}
+
+/// Record `seeds` episodes to disk and count those the verifier says satisfy the spec.
+fn successes(
+    file: &str,
+    opts: EnvOptions,
+    policy: PolicyKind,
+    seeds: std::ops::Range<u64>,
+    steps: usize,
+) -> (usize, usize) {
+    let (text, graph) = spec(file);
+    let mut env = env_for_spec(&graph, opts).unwrap();
+    let dir = tmp(&format!("{file}-{}-{policy:?}", seeds.start).replace([' ', '{', '}', ':'], ""));
+    let checker = Checker::new(&graph, &text, CheckOptions::default());
+    let mut ok = 0;
+    let n = seeds.clone().count();
+    for seed in seeds {
+        let bytes = record(env.as_mut(), policy, seed, steps, &text);
+        let path = dir.join(format!("{seed}.mcap"));
+        std::fs::write(&path, &bytes).unwrap();
+        let report = checker.check_path(Path::new(&path), "log", &mut |_| {});
+        assert!(report.error.is_none(), "{:?}", report.error);
+        assert_eq!(report.frames, steps as u64 + 1);
+        if report.satisfied() {
+            ok += 1;
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    eprintln!("{file} {policy:?}: {ok}/{n} satisfy the spec");
+    (ok, n)
+}
+
+#[test]
+fn pointmaze_expert_reaches_dataset_goals() {
+    let (ok, n) = successes(
+        "pointmaze_umaze.bddl",
+        EnvOptions::default(),
+        PolicyKind::Expert { noise: 0.1 },
+        0..20,
+        100,
+    );
+    assert!(ok * 10 >= n * 9, "{ok}/{n}");
+}
+
+#[test]
+fn pointmaze_expert_reaches_random_state_goals() {
+    let (ok, n) = successes(
+        "pointmaze_umaze.bddl",
+        EnvOptions {
+            goal_mode: GoalMode::RandomState,
+        },
+        PolicyKind::Expert { noise: 0.1 },
+        100..120,
+        150,
+    );
+    assert!(ok * 10 >= n * 9, "{ok}/{n}");
+}
+
+#[test]
+fn wall_expert_reaches_goals_in_the_other_room() {
+    let (ok, n) = successes(
+        "wall_single.bddl",
+        EnvOptions::default(),
+        PolicyKind::Expert { noise: 0.1 },
+        0..20,
+        60,
+    );
+    assert!(ok * 10 >= n * 9, "{ok}/{n}");
+}
+
+#[test]
+fn wall_random_actions_rarely_succeed() {
+    let (ok, n) = successes(
+        "wall_single.bddl",
+        EnvOptions::default(),
+        PolicyKind::Random,
+        0..10,
+        50,
+    );
+    assert!(ok * 2 < n, "{ok}/{n}");
+}
+
+#[test]
+fn same_seed_same_bytes() {
+    for file in ["pointmaze_umaze.bddl", "wall_single.bddl"] {
+        let (text, graph) = spec(file);
+        for policy in [PolicyKind::Expert { noise: 0.2 }, PolicyKind::Random] {
+            let mut a = env_for_spec(&graph, EnvOptions::default()).unwrap();
+            let mut b = env_for_spec(&graph, EnvOptions::default()).unwrap();
+            let x = record(a.as_mut(), policy, 7, 40, &text);
+            // A different episode in between must not leak into the next one.
+            let _ = record(b.as_mut(), policy, 8, 10, &text);
+            let y = record(b.as_mut(), policy, 7, 40, &text);
+            assert!(x == y, "{file} {policy:?}: logs differ");
+            let z = record(b.as_mut(), policy, 9, 40, &text);
+            assert!(x != z, "{file}: another seed, the same log");
+        }
+    }
+}
+
+#[test]
+fn pointmaze_physics_stays_in_free_space() {
+    use evwm_runtime::sim::pointmaze::PointMaze;
+    let (_, graph) = spec("pointmaze_umaze.bddl");
+    let names = sim::NavNames::from_graph(&graph, "maze").unwrap();
+    let mut env = sim::Sim::new(PointMaze::new(names, GoalMode::RandomState));
+    let mut touched = 0;
+    for seed in 0..5 {
+        env.reset(seed);
+        let mut p = PolicyKind::Random.build();
+        p.reset(seed);
+        for _ in 0..200 {
+            // Full force along a diagonal often pins the ball to a wall.
+            let a = p.act(&env);
+            let f = env.step(&[a[0].signum(), a[1]]);
+            let s = env.proprio();
+            assert!(
+                evwm_runtime::sim::pointmaze::PIECES
+                    .iter()
+                    .any(|r| s[0] >= r[0] - 0.02
+                        && s[0] <= r[2] + 0.02
+                        && s[1] >= r[1] - 0.02
+                        && s[1] <= r[3] + 0.02),
+                "seed {seed}: left the maze at {s:?}"
+            );
+            // Inside the inner block means it passed through a wall.
+            assert!(!(s[0] > 1.25 && s[0] < 2.35 && s[1] < 2.35), "{s:?}");
+            // Clipped to ±5 before each step, then at most F/m·0.05 ≈ 1.19 more.
+            assert!(s[2].abs() < 6.25 && s[3].abs() < 6.25, "{s:?}");
+            touched += f.contacts.as_ref().map_or(0, |c| c.len());
+        }
+    }
+    assert!(
+        touched > 0,
+        "rapier's narrow phase never reported a wall contact"
+    );
+}
+
+#[test]
+fn pointmaze_force_accelerates_the_ball() {
+    use evwm_runtime::sim::pointmaze::PointMaze;
+    use evwm_runtime::sim::Task;
+    let (_, graph) = spec("pointmaze_umaze.bddl");
+    let names = sim::NavNames::from_graph(&graph, "maze").unwrap();
+    let task = PointMaze::new(names, GoalMode::RandomState);
+    let mut s = task.reset(3);
+    // Stop it first (max force against the velocity), then push +y from rest.
+    for _ in 0..20 {
+        let v = task.proprio(&s);
+        task.step(
+            &mut s,
+            &[(-v[2]).clamp(-1.0, 1.0), (-v[3]).clamp(-1.0, 1.0)],
+        );
+    }
+    let v0 = task.proprio(&s);
+    task.step(&mut s, &[0.0, 1.0]);
+    let v1 = task.proprio(&s);
+    // a = F/m = 100 / 4.19 ≈ 23.9 m/s² for 0.05 s: Δv ≈ 1.19 (less damping), unless a wall.
+    let dv = v1[3] - v0[3];
+    assert!((0.0..1.3).contains(&dv), "{v0:?} -> {v1:?}");
+}
+
+#[test]
+fn renderer_is_deterministic_and_draws_the_scene() {
+    for file in ["pointmaze_umaze.bddl", "wall_single.bddl"] {
+        let (_, graph) = spec(file);
+        let mut env = env_for_spec(&graph, EnvOptions::default()).unwrap();
+        let f = env.reset(5);
+        let (mut a, mut b) = (Image::observation(), Image::observation());
+        env.render(&mut a);
+        env.render(&mut b);
+        assert_eq!((a.width, a.height, a.rgb.len()), (64, 64, 64 * 64 * 3));
+        assert!(a == b);
+        let count = |c: [u8; 3]| a.rgb.chunks_exact(3).filter(|p| *p == c).count();
+        assert!(count(palette::AGENT) > 0, "{file}: no agent pixels");
+        assert!(count(palette::WALL) > 100, "{file}: no walls");
+        assert!(count(palette::FLOOR) > 100, "{file}: no floor");
+        // The agent's pixel is where its pose is.
+        let p = &f.poses["point_mass_1"].pos;
+        let (x1, y1) = if file.starts_with("wall") {
+            (65.0, 65.0)
+        } else {
+            (3.6, 3.6)
+        };
+        let col = (p[0] / x1 * 64.0) as usize;
+        let row = ((y1 - p[1]) / y1 * 64.0) as usize;
+        assert_eq!(a.pixel(col, row), palette::AGENT, "{file} at {p:?}");
+        env.step(&[1.0, 1.0]);
+        env.render(&mut b);
+        assert!(a != b, "{file}: moving changed nothing");
+        assert_eq!(&a.to_ppm()[..11], b"P6\n64 64\n25");
+    }
+}
+
+#[test]
+fn a_tabletop_spec_is_refused_not_simulated() {
+    let text = std::fs::read_to_string(
+        evwm_tests::repo().join("specs/libero_goal/put_the_wine_bottle_on_the_rack.bddl"),
+    )
+    .unwrap();
+    let g = evwm_compiler::compile(&text, &evwm_tests::stdlib())
+        .graph
+        .unwrap();
+    let e = env_for_spec(&g, EnvOptions::default()).err().unwrap();
+    assert!(e.0.contains("no simulator"), "{e}");
+}
+
+#[test]
+fn dataset_is_the_same_on_any_number_of_threads() {
+    use evwm_runtime::sim::dataset::{collect, Collect};
+    let (_, graph) = spec("pointmaze_umaze.bddl");
+    let make = || env_for_spec(&graph, EnvOptions::default()).unwrap();
+    let mut c = Collect {
+        episodes: 6,
+        steps: 20,
+        seed: 11,
+        policy: PolicyKind::Random,
+        images: true,
+        jobs: 1,
+    };
+    let one = collect(&make, &c, false, &|_, _| {});
+    c.jobs = 3;
+    let three = collect(&make, &c, false, &|_, _| {});
+    assert_eq!(one.proprio, three.proprio);
+    assert_eq!(one.actions, three.actions);
+    assert_eq!(one.images, three.images);
+    assert_eq!(one.proprio.len(), 6 * 21 * 4);
+    assert_eq!(one.actions.len(), 6 * 20 * 2);
+    assert_eq!(one.images.as_ref().unwrap().len(), 6 * 21 * 64 * 64 * 3);
+}
