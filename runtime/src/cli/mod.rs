@@ -4,6 +4,7 @@ mod check;
 mod compile;
 mod fmt;
 mod record;
+mod run;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use std::io::IsTerminal;
@@ -49,6 +50,11 @@ enum Command {
     Check(check::Args),
     /// Write an evwm log (MCAP or JSON Lines) from another log or from JSON Lines on stdin.
     Record(record::Args),
+    /// Simulate a spec's task (PointMaze or Wall-Single; default: PointMaze) with a policy,
+    /// record the episode to MCAP and check it with the compiled verifier.
+    Run(run::RunArgs),
+    /// Collect many simulated episodes (states, actions, optional images and MCAP logs).
+    Dataset(run::DatasetArgs),
 }
 
 pub fn main() -> ExitCode {
@@ -69,6 +75,8 @@ pub fn main() -> ExitCode {
         Command::Fmt(a) => fmt::run(a, color),
         Command::Check(a) => check::run(a, color),
         Command::Record(a) => record::run(a),
+        Command::Run(a) => run::run(a, color),
+        Command::Dataset(a) => run::dataset(a, color),
     };
     ExitCode::from(code)
 }

@@ -221,13 +221,15 @@ impl NavNames {
         })
     }
 
-    /// The scene record: the agent (kind `agent`), the goal marker, the fixture and the
-    /// region sites with their box half-sizes (z half-height 0.5).
+    /// The scene record: the agent and the goal marker (kind `object`, as the spec declares
+    /// them: the geometric kernels take the agent as a body; kind `agent` is the tabletop's
+    /// end-effector), the fixture and the region sites with their box half-sizes (z half-height
+    /// 0.5).
     pub fn scene(&self, task: &str, agent_category: &str, fixture_category: &str) -> Scene {
         let mut s = Scene::new();
         s.task = Some(task.to_string());
         s.source = Some(concat!("evwm ", env!("CARGO_PKG_VERSION"), " sim").to_string());
-        let mut a = SceneEntity::new(SceneKind::Agent);
+        let mut a = SceneEntity::new(SceneKind::Object);
         a.category = Some(agent_category.into());
         s.entities.insert(self.agent.clone(), a);
         let mut gl = SceneEntity::new(SceneKind::Object);
@@ -272,39 +274,60 @@ pub struct EnvOptions {
     pub goal_mode: GoalMode,
 }
 
-/// Build the environment a compiled spec describes: a navigation spec with a `maze` fixture is
-/// PointMaze, one with a `wall` fixture is Wall-Single. Anything else is an error (the tabletop
-/// is not built yet).
+/// Which simulator a spec asks for, with the names it needs: validated once, then
+/// [`TaskSpec::build`] makes as many environments as wanted (one per thread) and cannot fail.
+#[derive(Clone, Debug, PartialEq)]
+pub enum TaskSpec {
+    PointMaze(NavNames, GoalMode),
+    WallSingle(NavNames),
+}
+
+impl TaskSpec {
+    /// A navigation spec with a `maze` fixture is PointMaze, one with a `wall` fixture is
+    /// Wall-Single. Anything else is an error (the tabletop is not built yet).
+    pub fn from_graph(g: &Graph, opts: EnvOptions) -> Result<TaskSpec, SimError> {
+        if g.domain != "navigation" {
+            return Err(SimError(format!(
+                "no simulator for domain `{}` yet: evwm simulates navigation specs with a \
+                 `maze` fixture (PointMaze) or a `wall` fixture (Wall-Single)",
+                g.domain
+            )));
+        }
+        let has = |t: &str| {
+            g.entities
+                .values()
+                .iter()
+                .any(|e| e.kind == EntityKind::Fixture && e.has_type(t))
+        };
+        if has("maze") {
+            Ok(TaskSpec::PointMaze(
+                NavNames::from_graph(g, "maze")?,
+                opts.goal_mode,
+            ))
+        } else if has("wall") {
+            Ok(TaskSpec::WallSingle(NavNames::from_graph(g, "wall")?))
+        } else {
+            Err(SimError(
+                "a navigation spec needs a `maze` fixture (PointMaze) or a `wall` fixture \
+                 (Wall-Single) to be simulated"
+                    .into(),
+            ))
+        }
+    }
+
+    pub fn build(&self) -> Box<dyn Env> {
+        match self {
+            TaskSpec::PointMaze(n, mode) => {
+                Box::new(Sim::new(pointmaze::PointMaze::new(n.clone(), *mode)))
+            }
+            TaskSpec::WallSingle(n) => Box::new(Sim::new(wall::WallSingle::new(n.clone()))),
+        }
+    }
+}
+
+/// Build the environment a compiled spec describes ([`TaskSpec::from_graph`]).
 pub fn env_for_spec(g: &Graph, opts: EnvOptions) -> Result<Box<dyn Env>, SimError> {
-    if g.domain != "navigation" {
-        return Err(SimError(format!(
-            "no simulator for domain `{}` yet: evwm simulates navigation specs with a `maze` \
-             fixture (PointMaze) or a `wall` fixture (Wall-Single)",
-            g.domain
-        )));
-    }
-    let has = |t: &str| {
-        g.entities
-            .values()
-            .iter()
-            .any(|e| e.kind == EntityKind::Fixture && e.has_type(t))
-    };
-    if has("maze") {
-        let names = NavNames::from_graph(g, "maze")?;
-        Ok(Box::new(Sim::new(pointmaze::PointMaze::new(
-            names,
-            opts.goal_mode,
-        ))))
-    } else if has("wall") {
-        let names = NavNames::from_graph(g, "wall")?;
-        Ok(Box::new(Sim::new(wall::WallSingle::new(names))))
-    } else {
-        Err(SimError(
-            "a navigation spec needs a `maze` fixture (PointMaze) or a `wall` fixture \
-             (Wall-Single) to be simulated"
-                .into(),
-        ))
-    }
+    TaskSpec::from_graph(g, opts).map(|t| t.build())
 }
 
 /// One recorded episode.

@@ -1,0 +1,401 @@
+//! `evwm run` and `evwm dataset`: build the simulated task a spec describes, drive it with a
+//! policy, record MCAP, and (for `run`) check the log with the compiled verifier, exactly as
+//! `evwm check` would.
+
+use super::{print_diagnostics, read_source, Source, EXIT_FAIL, EXIT_OK, EXIT_USAGE};
+use clap::ValueEnum;
+use evwm_runtime::check::{render, CheckOptions, Checker, Outcome};
+use evwm_runtime::record::LogInfo;
+use evwm_runtime::sim::dataset::{collect, Collect};
+use evwm_runtime::sim::policy::PolicyKind;
+use evwm_runtime::sim::render::Image;
+use evwm_runtime::sim::{self, env_for_spec, EnvOptions, GoalMode, TaskSpec};
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+
+/// The spec `evwm run` uses without one: PointMaze, shipped in the binary.
+const DEFAULT_SPEC_PATH: &str = "specs/navigation/pointmaze_umaze.bddl";
+const DEFAULT_SPEC: &str = include_str!("../../../specs/navigation/pointmaze_umaze.bddl");
+
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+enum PolicyArg {
+    /// The task's scripted controller (waypoints and PD feedback) with `--noise`.
+    Expert,
+    /// Uniform random actions in [-1, 1].
+    Random,
+}
+
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+enum GoalArg {
+    /// The state 25 random steps after the start (reachable in 25 steps).
+    Dataset,
+    /// Uniform over free space, independent of the start.
+    RandomState,
+}
+
+#[derive(clap::Args)]
+pub struct Common {
+    /// Policy driving the task.
+    #[arg(long, value_enum, default_value_t = PolicyArg::Expert)]
+    policy: PolicyArg,
+    /// Expert action noise: standard deviation of Gaussian noise added per action component.
+    #[arg(long, default_value_t = 0.1, value_name = "SIGMA")]
+    noise: f64,
+    /// PointMaze goal sampler.
+    #[arg(long, value_enum, default_value_t = GoalArg::Dataset)]
+    goal: GoalArg,
+    /// Environment steps per episode (default: 100 for PointMaze, 60 for Wall-Single).
+    #[arg(long, value_name = "N")]
+    steps: Option<usize>,
+}
+
+#[derive(clap::Args)]
+pub struct RunArgs {
+    #[command(flatten)]
+    common: Common,
+    /// Episode seed: the start, the goal and the policy's noise all follow from it.
+    #[arg(long, default_value_t = 0, value_name = "N")]
+    seed: u64,
+    /// Where to write the episode's MCAP log.
+    #[arg(long, short, default_value = "evwm-run.mcap", value_name = "FILE.mcap")]
+    out: PathBuf,
+    /// Also write the last observation (64x64 RGB, top-down) as a PPM image.
+    #[arg(long, value_name = "FILE.ppm")]
+    image: Option<PathBuf>,
+    /// Print only the verdict line and the totals.
+    #[arg(long, short)]
+    quiet: bool,
+    /// Task spec: a navigation spec with a `maze` fixture (PointMaze) or a `wall` fixture
+    /// (Wall-Single). Default: the built-in PointMaze spec (specs/navigation/pointmaze_umaze.bddl);
+    /// the LIBERO tabletop is not simulated yet.
+    #[arg(value_name = "SPEC")]
+    spec: Option<PathBuf>,
+}
+
+#[derive(clap::Args)]
+pub struct DatasetArgs {
+    #[command(flatten)]
+    common: Common,
+    /// Number of episodes; episode i uses seed `--seed` + i.
+    #[arg(long, default_value_t = 100, value_name = "N")]
+    episodes: usize,
+    /// Seed of the first episode.
+    #[arg(long, default_value_t = 0, value_name = "N")]
+    seed: u64,
+    /// Also store every frame's 64x64 RGB observation (obs.u8).
+    #[arg(long)]
+    images: bool,
+    /// Also write each episode's MCAP log (DIR/episode_NNNNN.mcap).
+    #[arg(long)]
+    mcap: bool,
+    /// Threads (default: the number of CPUs).
+    #[arg(long, value_name = "N")]
+    jobs: Option<usize>,
+    /// Output directory (dataset.json, proprio.f32, actions.f32, obs.u8).
+    #[arg(long, short, value_name = "DIR")]
+    out: PathBuf,
+    /// Task spec (default: the built-in PointMaze spec, as for `evwm run`).
+    #[arg(value_name = "SPEC")]
+    spec: Option<PathBuf>,
+}
+
+fn load_spec(spec: &Option<PathBuf>) -> Result<Source, String> {
+    match spec {
+        Some(p) => read_source(p),
+        None => Ok(Source {
+            origin: DEFAULT_SPEC_PATH.to_string(),
+            text: DEFAULT_SPEC.to_string(),
+            decode_error: None,
+        }),
+    }
+}
+
+/// Compile the spec; diagnostics and a reason on failure.
+fn compile(src: &Source, color: bool) -> Option<evwm_compiler::graph::Graph> {
+    let (domains, reports) = evwm_stdlib::domain_set();
+    for r in &reports {
+        print_diagnostics(&r.origin, &r.source, &r.diagnostics, color);
+    }
+    let mut out = evwm_compiler::compile(&src.text, &domains);
+    if let Some(d) = src.decode_error.clone() {
+        out.diagnostics.insert(0, d);
+        out.graph = None;
+    }
+    if out.graph.is_none() {
+        print_diagnostics(&src.origin, &src.text, &out.diagnostics, color);
+        eprintln!("error: `{}` does not compile; nothing run", src.origin);
+    }
+    out.graph
+}
+
+impl Common {
+    fn policy(&self) -> Result<PolicyKind, String> {
+        if !(self.noise.is_finite() && self.noise >= 0.0) {
+            return Err(format!(
+                "error: --noise {}: a noise level is a non-negative number",
+                self.noise
+            ));
+        }
+        Ok(match self.policy {
+            PolicyArg::Expert => PolicyKind::Expert { noise: self.noise },
+            PolicyArg::Random => PolicyKind::Random,
+        })
+    }
+    fn policy_name(&self) -> String {
+        match self.policy {
+            PolicyArg::Expert => format!("expert (noise {})", self.noise),
+            PolicyArg::Random => "random".into(),
+        }
+    }
+    fn env_options(&self) -> EnvOptions {
+        EnvOptions {
+            goal_mode: match self.goal {
+                GoalArg::Dataset => GoalMode::Dataset,
+                GoalArg::RandomState => GoalMode::RandomState,
+            },
+        }
+    }
+    fn steps(&self, task: &str) -> Result<usize, String> {
+        let n = self
+            .steps
+            .unwrap_or(if task == "wall_single" { 60 } else { 100 });
+        if n == 0 || n > 1_000_000 {
+            return Err(format!("error: --steps {n}: give 1 to 1000000 steps"));
+        }
+        Ok(n)
+    }
+}
+
+fn task_name(src: &Source) -> String {
+    Path::new(&src.origin)
+        .file_stem()
+        .map_or("task".into(), |s| s.to_string_lossy().into_owned())
+}
+
+pub fn run(args: RunArgs, color: bool) -> u8 {
+    let src = match load_spec(&args.spec) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("{e}");
+            return EXIT_USAGE;
+        }
+    };
+    let Some(graph) = compile(&src, color) else {
+        return EXIT_USAGE;
+    };
+    let policy = match args.common.policy() {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("{e}");
+            return EXIT_USAGE;
+        }
+    };
+    let mut env = match env_for_spec(&graph, args.common.env_options()) {
+        Ok(e) => e,
+        Err(e) => {
+            eprintln!("error: `{}`: {e}", src.origin);
+            return EXIT_USAGE;
+        }
+    };
+    let steps = match args.common.steps(env.name()) {
+        Ok(n) => n,
+        Err(e) => {
+            eprintln!("{e}");
+            return EXIT_USAGE;
+        }
+    };
+    let mut p = policy.build();
+    let ep = sim::run_episode(env.as_mut(), p.as_mut(), args.seed, steps);
+    let info = LogInfo {
+        task: Some(task_name(&src)),
+        source: Some(format!(
+            "evwm run ({}, {}, seed {})",
+            env.name(),
+            args.common.policy_name(),
+            args.seed
+        )),
+        spec: Some((
+            Path::new(&src.origin)
+                .file_name()
+                .map_or("spec.bddl".into(), |n| n.to_string_lossy().into_owned()),
+            src.text.clone(),
+        )),
+    };
+    let file = match std::fs::File::create(&args.out) {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!("error: cannot write `{}`: {e}", args.out.display());
+            return EXIT_USAGE;
+        }
+    };
+    if let Err(e) = ep.write_mcap(std::io::BufWriter::new(file), &info) {
+        eprintln!("error: cannot write `{}`: {e}", args.out.display());
+        return EXIT_USAGE;
+    }
+    if let Some(path) = &args.image {
+        let mut img = Image::observation();
+        env.render(&mut img);
+        if let Err(e) = std::fs::write(path, img.to_ppm()) {
+            eprintln!("error: cannot write `{}`: {e}", path.display());
+            return EXIT_USAGE;
+        }
+    }
+    println!(
+        "ran {} from `{}`: policy {}, seed {}, {steps} steps ({:.2} s) -> {}",
+        env.name(),
+        src.origin,
+        args.common.policy_name(),
+        args.seed,
+        ep.frames.last().map_or(0.0, |f| f.t),
+        args.out.display()
+    );
+    // The recorded log, read back from disk and checked as `evwm check` would.
+    let opts = CheckOptions::default();
+    let checker = Checker::new(&graph, &src.text, opts.clone());
+    let name = args.out.display().to_string();
+    let report = checker.check_path(&args.out, &name, &mut |_| {});
+    let mut s = String::new();
+    if args.quiet {
+        s.push_str(&render::log_quiet(&report));
+    } else {
+        s.push_str(&render::log_table(&report, &src.origin));
+        if report.frames > 0 {
+            s.push_str(render::legend());
+        }
+    }
+    s.push_str(&render::totals(std::slice::from_ref(&report), &opts));
+    print!("{s}");
+    match report.outcome {
+        Outcome::Error => EXIT_USAGE,
+        Outcome::Fail => EXIT_FAIL,
+        Outcome::Pass => EXIT_OK,
+    }
+}
+
+pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
+    let src = match load_spec(&args.spec) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("{e}");
+            return EXIT_USAGE;
+        }
+    };
+    let Some(graph) = compile(&src, color) else {
+        return EXIT_USAGE;
+    };
+    let policy = match args.common.policy() {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("{e}");
+            return EXIT_USAGE;
+        }
+    };
+    let opts = args.common.env_options();
+    let task = match TaskSpec::from_graph(&graph, opts) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("error: `{}`: {e}", src.origin);
+            return EXIT_USAGE;
+        }
+    };
+    let probe = task.build();
+    let steps = match args.common.steps(probe.name()) {
+        Ok(n) => n,
+        Err(e) => {
+            eprintln!("{e}");
+            return EXIT_USAGE;
+        }
+    };
+    if args.episodes == 0 {
+        eprintln!("error: --episodes 0: collect at least one episode");
+        return EXIT_USAGE;
+    }
+    if let Err(e) = std::fs::create_dir_all(&args.out) {
+        eprintln!("error: cannot create `{}`: {e}", args.out.display());
+        return EXIT_USAGE;
+    }
+    let jobs = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    let c = Collect {
+        episodes: args.episodes,
+        steps,
+        seed: args.seed,
+        policy,
+        images: args.images,
+        jobs,
+    };
+    let bar = std::io::stderr().is_terminal().then(|| {
+        let b = indicatif::ProgressBar::new(args.episodes as u64);
+        if let Ok(style) = indicatif::ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:40}] {pos}/{len} episodes ({per_sec}, eta {eta})",
+        ) {
+            b.set_style(style.progress_chars("=> "));
+        }
+        b
+    });
+    let info = LogInfo {
+        task: Some(task_name(&src)),
+        source: Some(format!("evwm dataset ({})", args.common.policy_name())),
+        spec: Some(("spec.bddl".into(), src.text.clone())),
+    };
+    let write_error = std::sync::Mutex::new(None::<String>);
+    let started = std::time::Instant::now();
+    let make = || task.build();
+    let d = collect(&make, &c, args.mcap, &|i, r| {
+        if let Some(ep) = &r.episode {
+            let path = args.out.join(format!("episode_{i:05}.mcap"));
+            let res = std::fs::File::create(&path)
+                .map_err(|e| e.to_string())
+                .and_then(|f| {
+                    ep.write_mcap(std::io::BufWriter::new(f), &info)
+                        .map(drop)
+                        .map_err(|e| e.to_string())
+                });
+            if let Err(e) = res {
+                if let Ok(mut w) = write_error.lock() {
+                    w.get_or_insert(format!("error: cannot write `{}`: {e}", path.display()));
+                }
+            }
+        }
+        if let Some(b) = &bar {
+            b.inc(1);
+        }
+    });
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
+    if let Some(e) = write_error.into_inner().ok().flatten() {
+        eprintln!("{e}");
+        return EXIT_USAGE;
+    }
+    if let Err(e) = d.write(&args.out, &args.common.policy_name()) {
+        eprintln!("error: cannot write into `{}`: {e}", args.out.display());
+        return EXIT_USAGE;
+    }
+    println!(
+        "wrote {}/dataset.json: {} episode{} x {steps} steps of {} ({}, seeds {}..={}){}",
+        args.out.display(),
+        args.episodes,
+        if args.episodes == 1 { "" } else { "s" },
+        d.task,
+        args.common.policy_name(),
+        args.seed,
+        args.seed.wrapping_add(args.episodes as u64 - 1),
+        if args.mcap {
+            format!(", and {} MCAP logs", args.episodes)
+        } else {
+            String::new()
+        }
+    );
+    // Timing only on a terminal, so the output is the same on every run otherwise.
+    if bar.is_some() {
+        eprintln!(
+            "collected in {:.2} s on {jobs} thread{}",
+            started.elapsed().as_secs_f64(),
+            if jobs == 1 { "" } else { "s" }
+        );
+    }
+    EXIT_OK
+}

@@ -1,0 +1,1 @@
+run --noise nan --out /tmp/evwm-cli-run-nan.mcap

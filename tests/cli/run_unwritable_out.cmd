@@ -1,0 +1,1 @@
+run --out /no/such/dir/run.mcap

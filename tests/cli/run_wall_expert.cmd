@@ -1,0 +1,1 @@
+run specs/navigation/wall_single.bddl --seed 1 --out /tmp/evwm-cli-run-wall.mcap

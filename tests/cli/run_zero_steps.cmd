@@ -1,0 +1,1 @@
+run --steps 0 --out /tmp/evwm-cli-run-zero.mcap
