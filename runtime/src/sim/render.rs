@@ -69,12 +69,19 @@ impl Image {
         }
     }
 
-    fn paint(&mut self, v: &View, c: [u8; 3], inside: impl Fn(f64, f64) -> bool) {
-        for row in 0..self.height {
-            for col in 0..self.width {
-                let (x, y) = self.centre(v, col, row);
+    /// Set every pixel whose centre is `inside`, among those whose centre can lie in the
+    /// world box `bbox` = [x0, y0, x1, y1] (a superset: the test decides).
+    fn paint(&mut self, v: &View, bbox: [f64; 4], c: [u8; 3], inside: impl Fn(f64, f64) -> bool) {
+        let (w, h) = (self.width as f64, self.height as f64);
+        let col = |x: f64| ((x - v.x0) / (v.x1 - v.x0) * w).clamp(0.0, w);
+        let row = |y: f64| ((v.y1 - y) / (v.y1 - v.y0) * h).clamp(0.0, h);
+        let (c0, c1) = (col(bbox[0]).floor() as usize, col(bbox[2]).ceil() as usize);
+        let (r0, r1) = (row(bbox[3]).floor() as usize, row(bbox[1]).ceil() as usize);
+        for r in r0..r1.min(self.height) {
+            for k in c0..c1.min(self.width) {
+                let (x, y) = self.centre(v, k, r);
                 if inside(x, y) {
-                    let i = (row * self.width + col) * 3;
+                    let i = (r * self.width + k) * 3;
                     self.rgb[i..i + 3].copy_from_slice(&c);
                 }
             }
@@ -84,7 +91,7 @@ impl Image {
     /// An axis-aligned box [x0, x1] × [y0, y1] in world coordinates.
     pub fn fill_rect(&mut self, v: &View, r: [f64; 4], c: [u8; 3]) {
         let [x0, y0, x1, y1] = r;
-        self.paint(v, c, |x, y| x >= x0 && x <= x1 && y >= y0 && y <= y1);
+        self.paint(v, r, c, |x, y| x >= x0 && x <= x1 && y >= y0 && y <= y1);
     }
 
     /// A disc; its radius is at least `min_px` pixels so small bodies stay visible.
@@ -94,7 +101,10 @@ impl Image {
         if !(cx.is_finite() && cy.is_finite()) {
             return;
         }
-        self.paint(v, c, |x, y| (x - cx).powi(2) + (y - cy).powi(2) <= r * r);
+        let bbox = [cx - r, cy - r, cx + r, cy + r];
+        self.paint(v, bbox, c, |x, y| {
+            (x - cx).powi(2) + (y - cy).powi(2) <= r * r
+        });
     }
 
     /// Binary PPM (P6): viewable anywhere, no encoder needed.
@@ -111,4 +121,46 @@ pub mod palette {
     pub const WALL: [u8; 3] = [70, 70, 80];
     pub const AGENT: [u8; 3] = [220, 40, 30];
     pub const GOAL: [u8; 3] = [40, 170, 60];
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Painting only the shape's pixel box gives exactly the pixels a full scan gives.
+    #[test]
+    fn bounding_boxes_lose_no_pixel() {
+        let v = View {
+            x0: 0.0,
+            y0: 0.0,
+            x1: 3.6,
+            y1: 3.6,
+        };
+        let mut rng = crate::sim::rng::Rng::new(5);
+        for _ in 0..200 {
+            let (cx, cy, r) = (
+                rng.uniform(-0.5, 4.0),
+                rng.uniform(-0.5, 4.0),
+                rng.uniform(0.0, 1.0),
+            );
+            let mut a = Image::observation();
+            a.fill_disc(&v, cx, cy, r, 0.0, [1, 2, 3]);
+            let rect = [cx - r, cy - r, cx + r * 0.7, cy + r * 1.3];
+            a.fill_rect(&v, rect, [4, 5, 6]);
+            let mut b = Image::observation();
+            for row in 0..SIZE {
+                for col in 0..SIZE {
+                    let (x, y) = b.centre(&v, col, row);
+                    let i = (row * SIZE + col) * 3;
+                    if (x - cx).powi(2) + (y - cy).powi(2) <= r * r {
+                        b.rgb[i..i + 3].copy_from_slice(&[1, 2, 3]);
+                    }
+                    if x >= rect[0] && x <= rect[2] && y >= rect[1] && y <= rect[3] {
+                        b.rgb[i..i + 3].copy_from_slice(&[4, 5, 6]);
+                    }
+                }
+            }
+            assert!(a == b);
+        }
+    }
 }

@@ -1,0 +1,122 @@
+//! Simulator throughput: environment steps per second per task (single-threaded), the scripted
+//! expert and the renderer, and PointMaze dataset collection (BENCHMARKS.md's 2000 trajectories
+//! × 100 steps) on one thread and on every CPU.
+//!
+//! Run: `cargo bench -p evwm-tests --bench sim`. Numbers go in docs/PERFORMANCE.md.
+//!
+//! - `step/<task>`: `Env::step` with uniform random actions drawn beforehand; a reset every
+//!   100 steps (episode length), so reset cost is included at its real rate. Throughput
+//!   elements are env steps (PointMaze: 5 rapier steps each).
+//! - `expert/<task>`: the expert's action plus the step.
+//! - `render/<task>`: one 64×64 observation.
+//! - `dataset/pointmaze_2000x100/<jobs>`: `sim::dataset::collect` of 2000 × 100 random-action
+//!   episodes, arrays in memory, no images or logs.
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use evwm_runtime::sim::dataset::{collect, Collect};
+use evwm_runtime::sim::policy::PolicyKind;
+use evwm_runtime::sim::render::Image;
+use evwm_runtime::sim::rng::Rng;
+use evwm_runtime::sim::{EnvOptions, TaskSpec};
+use std::time::Duration;
+
+fn task(file: &str) -> TaskSpec {
+    let text =
+        std::fs::read_to_string(evwm_tests::repo().join("specs/navigation").join(file)).unwrap();
+    let g = evwm_compiler::compile(&text, &evwm_tests::stdlib())
+        .graph
+        .unwrap();
+    TaskSpec::from_graph(&g, EnvOptions::default()).unwrap()
+}
+
+const TASKS: [(&str, &str); 2] = [
+    ("pointmaze", "pointmaze_umaze.bddl"),
+    ("wall_single", "wall_single.bddl"),
+];
+
+fn steps(c: &mut Criterion) {
+    let mut g = c.benchmark_group("step");
+    g.measurement_time(Duration::from_secs(3))
+        .warm_up_time(Duration::from_secs(1))
+        .throughput(Throughput::Elements(1));
+    for (name, file) in TASKS {
+        let mut env = task(file).build();
+        let mut rng = Rng::new(1);
+        let actions: Vec<[f64; 2]> = (0..1000)
+            .map(|_| [rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0)])
+            .collect();
+        env.reset(0);
+        let mut i = 0u64;
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                i += 1;
+                if i % 100 == 0 {
+                    env.reset(i);
+                }
+                env.step(&actions[(i % 1000) as usize])
+            })
+        });
+    }
+    g.finish();
+    let mut g = c.benchmark_group("expert");
+    g.measurement_time(Duration::from_secs(3))
+        .warm_up_time(Duration::from_secs(1))
+        .throughput(Throughput::Elements(1));
+    for (name, file) in TASKS {
+        let mut env = task(file).build();
+        env.reset(0);
+        let mut i = 0u64;
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                i += 1;
+                if i % 100 == 0 {
+                    env.reset(i);
+                }
+                let a = env.expert();
+                env.step(&a)
+            })
+        });
+    }
+    g.finish();
+    let mut g = c.benchmark_group("render");
+    g.measurement_time(Duration::from_secs(2))
+        .warm_up_time(Duration::from_secs(1));
+    for (name, file) in TASKS {
+        let mut env = task(file).build();
+        env.reset(0);
+        let mut img = Image::observation();
+        g.bench_function(name, |b| b.iter(|| env.render(&mut img)));
+    }
+    g.finish();
+}
+
+fn dataset(c: &mut Criterion) {
+    let t = task("pointmaze_umaze.bddl");
+    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut g = c.benchmark_group("dataset");
+    g.sample_size(10)
+        .measurement_time(Duration::from_secs(20))
+        .warm_up_time(Duration::from_secs(1))
+        .throughput(Throughput::Elements(2000 * 100));
+    let mut jobs = vec![1];
+    if cpus > 1 {
+        jobs.push(cpus);
+    }
+    for j in jobs {
+        let spec = Collect {
+            episodes: 2000,
+            steps: 100,
+            seed: 0,
+            policy: PolicyKind::Random,
+            images: false,
+            jobs: j,
+        };
+        g.bench_function(format!("pointmaze_2000x100/{j}"), |b| {
+            b.iter(|| collect(&|| t.build(), &spec, false, &|_, _| {}))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, steps, dataset);
+criterion_main!(benches);
