@@ -46,14 +46,16 @@ fn steps(c: &mut Criterion) {
             .map(|_| [rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0)])
             .collect();
         env.reset(0);
-        let mut i = 0u64;
+        let (mut i, mut episode) = (0u64, 0u64);
         g.bench_function(name, |b| {
             b.iter(|| {
                 i += 1;
-                if i % 100 == 0 {
-                    env.reset(i);
+                if i == 100 {
+                    i = 0;
+                    episode += 1;
+                    env.reset(episode);
                 }
-                env.step(&actions[(i % 1000) as usize])
+                env.step(&actions[((episode * 100 + i) % 1000) as usize])
             })
         });
     }
@@ -65,12 +67,14 @@ fn steps(c: &mut Criterion) {
     for (name, file) in TASKS {
         let mut env = task(file).build();
         env.reset(0);
-        let mut i = 0u64;
+        let (mut i, mut episode) = (0u64, 0u64);
         g.bench_function(name, |b| {
             b.iter(|| {
                 i += 1;
-                if i % 100 == 0 {
-                    env.reset(i);
+                if i == 100 {
+                    i = 0;
+                    episode += 1;
+                    env.reset(episode);
                 }
                 let a = env.expert();
                 env.step(&a)
