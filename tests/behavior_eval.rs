@@ -17,19 +17,9 @@ use evwm_compiler::DomainSet;
 use evwm_runtime::eval::Interpreter;
 use evwm_runtime::state::Frame;
 use evwm_runtime::{Profile, Truth};
+use evwm_tests::shared;
 use std::collections::HashSet;
-use std::path::{Path, PathBuf};
-
-fn shared() -> PathBuf {
-    std::env::var_os("EVWM_SHARED")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            Path::new(env!("CARGO_MANIFEST_DIR"))
-                .join("..")
-                .join("..")
-                .join("shared")
-        })
-}
+use std::path::PathBuf;
 
 /// xorshift64*: a small seeded generator, so every run draws the same cases.
 struct Rng(u64);

@@ -9,19 +9,9 @@ use evwm_runtime::log::{read_episode, LogReader};
 use evwm_runtime::record::{JsonlLogWriter, LogInfo, McapLogWriter};
 use evwm_runtime::state::{Frame, Scene};
 use evwm_runtime::{Eval, Profile, Truth};
+use evwm_tests::shared;
 use std::io::Cursor;
 use std::path::{Path, PathBuf};
-
-fn shared() -> PathBuf {
-    std::env::var_os("EVWM_SHARED")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            Path::new(env!("CARGO_MANIFEST_DIR"))
-                .join("..")
-                .join("..")
-                .join("shared")
-        })
-}
 
 const TASK: &str = "open_the_top_drawer_and_put_the_bowl_inside";
 

@@ -8,6 +8,7 @@ use evwm_runtime::log::read_episode;
 use evwm_runtime::ros2::{decode_joint_state, decode_tf, Clock, Ros2Reader, Ros2Scene};
 use evwm_runtime::state::{Frame, Record};
 use evwm_runtime::{Eval, Truth};
+use evwm_tests::shared;
 use serde_json::Value;
 use std::io::Cursor;
 use std::path::{Path, PathBuf};
@@ -16,17 +17,6 @@ fn data(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("data/ros2")
         .join(name)
-}
-
-fn shared() -> PathBuf {
-    std::env::var_os("EVWM_SHARED")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            Path::new(env!("CARGO_MANIFEST_DIR"))
-                .join("..")
-                .join("..")
-                .join("shared")
-        })
 }
 
 fn scene() -> Ros2Scene {

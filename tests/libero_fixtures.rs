@@ -9,18 +9,8 @@ use evwm_runtime::eval::Interpreter;
 use evwm_runtime::log::{read_episode, Episode};
 use evwm_runtime::state::Label;
 use evwm_runtime::{Eval, Profile, Truth};
-use std::path::{Path, PathBuf};
-
-fn shared() -> PathBuf {
-    std::env::var_os("EVWM_SHARED")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            Path::new(env!("CARGO_MANIFEST_DIR"))
-                .join("..")
-                .join("..")
-                .join("shared")
-        })
-}
+use evwm_tests::shared;
+use std::path::PathBuf;
 
 fn expected(label: &Label) -> Option<Truth> {
     match label {

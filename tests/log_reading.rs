@@ -4,18 +4,8 @@
 
 use evwm_runtime::log::{collect, read_episode, Episode, Format, LogReader};
 use evwm_runtime::state::{Frame, Scene};
-use std::path::{Path, PathBuf};
-
-fn shared() -> PathBuf {
-    std::env::var_os("EVWM_SHARED")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            Path::new(env!("CARGO_MANIFEST_DIR"))
-                .join("..")
-                .join("..")
-                .join("shared")
-        })
-}
+use evwm_tests::shared;
+use std::path::PathBuf;
 
 fn logs() -> Vec<PathBuf> {
     let root = shared().join("fixtures").join("libero-logs");

@@ -26,6 +26,7 @@ use evwm_runtime::check::{CheckOptions, Checker};
 static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
 use evwm_runtime::log::{read_episode, LogReader};
 use evwm_runtime::record::{JsonlLogWriter, LogInfo, McapLogWriter};
+use evwm_tests::shared;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
@@ -34,12 +35,6 @@ const TASK: &str = "open_the_top_drawer_and_put_the_bowl_inside";
 
 fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn shared() -> PathBuf {
-    std::env::var_os("EVWM_SHARED")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| repo().join("..").join("shared"))
 }
 
 fn generate(n: usize, mcap: &Path, jsonl: &Path) {
