@@ -641,23 +641,37 @@ impl<'a> Reader<'a> {
         d
     }
 
-    fn predicate_decl(&mut self, id: SId) -> Option<PredicateDecl> {
+    /// `(NAME rest...)`: a non-empty list headed by a name; reports `code` otherwise.
+    fn headed_list(
+        &mut self,
+        id: SId,
+        code: &'static str,
+        expected: &str,
+        label: &str,
+        what: &str,
+    ) -> Option<(Span, Name, Vec<SId>)> {
         if self.tree.is_error(id) {
             return None;
         }
         let span = self.tree.span(id);
         let items = self.tree.items(id);
         if !self.tree.is_list(id) || items.is_empty() {
-            self.err(
-                "E0207",
-                "expected a predicate signature `(name ?x ...)`",
-                span,
-                "malformed signature",
-            );
+            self.err(code, format!("expected {expected}"), span, label);
             return None;
         }
-        let name = self.name(items[0], "a predicate name")?;
-        let params = self.typed_list(&items[1..], false, "a parameter");
+        let name = self.name(items[0], what)?;
+        Some((span, name, items[1..].to_vec()))
+    }
+
+    fn predicate_decl(&mut self, id: SId) -> Option<PredicateDecl> {
+        let (span, name, rest) = self.headed_list(
+            id,
+            "E0207",
+            "a predicate signature `(name ?x ...)`",
+            "malformed signature",
+            "a predicate name",
+        )?;
+        let params = self.typed_list(&rest, false, "a parameter");
         for p in &params {
             if !p.name.text.starts_with('?') {
                 self.err(
@@ -756,21 +770,13 @@ impl<'a> Reader<'a> {
     }
 
     fn region(&mut self, id: SId) -> Option<Region> {
-        if self.tree.is_error(id) {
-            return None;
-        }
-        let span = self.tree.span(id);
-        let items = self.tree.items(id);
-        if !self.tree.is_list(id) || items.is_empty() {
-            self.err(
-                "E0209",
-                "expected a region `(name (:target ...) ...)`",
-                span,
-                "malformed region",
-            );
-            return None;
-        }
-        let name = self.name(items[0], "a region name")?;
+        let (span, name, props) = self.headed_list(
+            id,
+            "E0209",
+            "a region `(name (:target ...) ...)`",
+            "malformed region",
+            "a region name",
+        )?;
         let mut reg = Region {
             name,
             target: None,
@@ -780,7 +786,7 @@ impl<'a> Reader<'a> {
             span,
         };
         const PROPS: &[&str] = &["target", "ranges", "yaw_rotation", "rgba"];
-        for &prop in &items[1..] {
+        for &prop in &props {
             let pitems = self.tree.items(prop);
             let key = pitems.first().and_then(|&h| self.word(h));
             let pspan = self.tree.span(prop);

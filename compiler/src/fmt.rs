@@ -122,7 +122,7 @@ impl<'a> Formatter<'a> {
             Some("define") => true,
             Some(":language") => false,
             Some(h) if is_section && h.starts_with(':') => {
-                !(atoms_only && !kids.iter().any(|&k| self.text(k) == "-"))
+                !atoms_only || kids.iter().any(|&k| self.text(k) == "-")
             }
             _ => false,
         };
