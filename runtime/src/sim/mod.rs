@@ -16,6 +16,7 @@
 //! [`wall::WallSingle`] (two rooms and a door; kinematic, as the benchmark defines it).
 
 pub mod dataset;
+pub mod physics;
 pub mod pointmaze;
 pub mod policy;
 pub mod render;

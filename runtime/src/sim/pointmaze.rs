@@ -19,6 +19,7 @@
 //!   the contacts of rapier's narrow phase (`[maze, agent]` while the ball touches a wall).
 //!   Success is the spec's goal (`at`: within τ_g = 0.5), decided by the verifier alone.
 
+use super::physics::Physics;
 use super::render::{palette, Image, View};
 use super::rng::{derive, Rng};
 use super::{GoalMode, NavNames, Task};
@@ -75,30 +76,29 @@ pub struct PointMaze {
 
 /// One episode: the rapier world, the ball, the goal.
 pub struct MazeState {
-    world: PhysicsWorld,
+    physics: Physics,
     ball: RigidBodyHandle,
-    ball_collider: ColliderHandle,
     goal: [f64; 2],
-    force: [f64; 2],
 }
 
 impl MazeState {
     pub fn position(&self) -> [f64; 2] {
-        let t = self.world.bodies[self.ball].translation();
-        [t.x as f64, t.y as f64]
+        let p = self
+            .physics
+            .pose(self.ball)
+            .map_or([f64::NAN; 3], |p| p.pos);
+        [p[0], p[1]]
     }
     pub fn velocity(&self) -> [f64; 2] {
-        let v = self.world.bodies[self.ball].linvel();
-        [v.x as f64, v.y as f64]
+        let v = self.physics.linvel(self.ball);
+        [v[0], v[1]]
     }
     pub fn goal(&self) -> [f64; 2] {
         self.goal
     }
     /// Whether the ball touches a wall (rapier's narrow phase).
     pub fn touching(&self) -> bool {
-        self.world
-            .contact_pairs_with(self.ball_collider)
-            .any(|p| p.has_any_active_contact())
+        self.physics.touching(self.ball)
     }
 }
 
@@ -121,10 +121,8 @@ pub fn sample_free(rng: &mut Rng) -> [f64; 2] {
     }
 }
 
-fn build_world(pos: [f64; 2], vel: [f64; 2]) -> (PhysicsWorld, RigidBodyHandle, ColliderHandle) {
-    let mut world = PhysicsWorld::new();
-    world.gravity = Vector::ZERO;
-    world.integration_parameters.dt = PHYSICS_DT as f32;
+fn build_world(names: &NavNames, pos: [f64; 2], vel: [f64; 2]) -> (Physics, RigidBodyHandle) {
+    let mut p = Physics::new(PHYSICS_DT, [0.0; 3]);
     let mass = DENSITY * 4.0 / 3.0 * std::f64::consts::PI * RADIUS.powi(3);
     let body = RigidBodyBuilder::dynamic()
         .translation(Vector::new(pos[0] as f32, pos[1] as f32, 0.0))
@@ -138,26 +136,28 @@ fn build_world(pos: [f64; 2], vel: [f64; 2]) -> (PhysicsWorld, RigidBodyHandle, 
         .friction_combine_rule(CoefficientCombineRule::Min)
         .restitution(0.0)
         .restitution_combine_rule(CoefficientCombineRule::Min);
-    let (b, c) = world.insert(body, ball);
-    let maze = world.insert_body(RigidBodyBuilder::fixed());
-    for [x0, y0, x1, y1] in WALLS {
-        let wall = ColliderBuilder::cuboid(((x1 - x0) / 2.0) as f32, ((y1 - y0) / 2.0) as f32, 0.5)
-            .translation(Vector::new(
-                ((x0 + x1) / 2.0) as f32,
-                ((y0 + y1) / 2.0) as f32,
-                0.0,
-            ))
-            .friction(0.0)
-            .restitution(0.0);
-        world.insert_collider(wall, Some(maze));
-    }
-    (world, b, c)
+    let (b, _) = p.insert(&names.agent, body, vec![ball]);
+    let walls = WALLS
+        .iter()
+        .map(|&[x0, y0, x1, y1]| {
+            ColliderBuilder::cuboid(((x1 - x0) / 2.0) as f32, ((y1 - y0) / 2.0) as f32, 0.5)
+                .translation(Vector::new(
+                    ((x0 + x1) / 2.0) as f32,
+                    ((y0 + y1) / 2.0) as f32,
+                    0.0,
+                ))
+                .friction(0.0)
+                .restitution(0.0)
+        })
+        .collect();
+    p.insert(&names.fixture, RigidBodyBuilder::fixed(), walls);
+    (p, b)
 }
 
-fn physics_step(world: &mut PhysicsWorld, ball: RigidBodyHandle, a: &[f64]) {
+fn physics_step(p: &mut Physics, ball: RigidBodyHandle, a: &[f64]) {
     let fx = a.first().copied().unwrap_or(0.0);
     let fy = a.get(1).copied().unwrap_or(0.0);
-    let body = &mut world.bodies[ball];
+    let body = &mut p.world.bodies[ball];
     let v = body.linvel();
     let clip = MAX_SPEED as f32;
     body.set_linvel(
@@ -170,7 +170,7 @@ fn physics_step(world: &mut PhysicsWorld, ball: RigidBodyHandle, a: &[f64]) {
         true,
     );
     for _ in 0..SUBSTEPS {
-        world.step();
+        p.step();
     }
 }
 
@@ -242,42 +242,31 @@ impl Task for PointMaze {
         let goal = match self.goal_mode {
             GoalMode::RandomState => sample_free(&mut rng),
             GoalMode::Dataset => {
-                let (mut w, b, _) = build_world(start, vel);
+                let (mut w, b) = build_world(&self.names, start, vel);
                 let mut arng = Rng::new(derive(seed, 1));
                 for _ in 0..DATASET_HORIZON {
                     let a = [arng.uniform(-1.0, 1.0), arng.uniform(-1.0, 1.0)];
                     physics_step(&mut w, b, &a);
                 }
-                let t = w.bodies[b].translation();
-                [t.x as f64, t.y as f64]
+                let p = w.pose(b).map_or([f64::NAN; 3], |p| p.pos);
+                [p[0], p[1]]
             }
         };
-        let (world, ball, ball_collider) = build_world(start, vel);
+        let (physics, ball) = build_world(&self.names, start, vel);
         let mut s = MazeState {
-            world,
+            physics,
             ball,
-            ball_collider,
             goal,
-            force: [0.0; 2],
         };
         // Let the narrow phase see the start configuration (contacts of frame 0).
-        s.world.detect_collisions(&(), &());
+        s.physics.detect();
         s
     }
     fn step(&self, s: &mut MazeState, action: &[f64]) {
-        physics_step(&mut s.world, s.ball, action);
-        s.force = [
-            action.first().copied().unwrap_or(0.0),
-            action.get(1).copied().unwrap_or(0.0),
-        ];
+        physics_step(&mut s.physics, s.ball, action);
     }
     fn frame(&self, s: &MazeState) -> Frame {
-        let contacts = if s.touching() {
-            vec![[self.names.fixture.clone(), self.names.agent.clone()]]
-        } else {
-            vec![]
-        };
-        self.names.frame(s.position(), s.goal, contacts)
+        self.names.frame(s.position(), s.goal, s.physics.contacts())
     }
     fn proprio(&self, s: &MazeState) -> Vec<f64> {
         let (p, v) = (s.position(), s.velocity());

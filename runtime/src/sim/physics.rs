@@ -1,0 +1,212 @@
+//! rapier3d with named entities: the one boundary between rapier's glam/f32 types and evwm's
+//! `evwm.frame/1` records (f64 poses, entity-name contact pairs). Every physics task builds on
+//! it: each collider is tagged (`user_data`) with the entity it belongs to, so the contacts of
+//! rapier's narrow phase become the frame's entity-level `contacts`, and a body's pose becomes
+//! a [`Pose`] with `quat_wxyz`.
+
+use evwm_stdlib::state::Pose;
+use rapier3d::prelude::*;
+
+/// A rapier3d world whose colliders belong to named entities.
+pub struct Physics {
+    pub world: PhysicsWorld,
+    names: Vec<String>,
+}
+
+impl Physics {
+    /// An empty world with this step (seconds) and gravity (m/s²).
+    pub fn new(dt: f64, gravity: [f64; 3]) -> Physics {
+        let mut world = PhysicsWorld::new();
+        world.gravity = Vector::new(gravity[0] as f32, gravity[1] as f32, gravity[2] as f32);
+        world.integration_parameters.dt = dt as f32;
+        Physics {
+            world,
+            names: Vec::new(),
+        }
+    }
+
+    fn entity(&mut self, name: &str) -> u128 {
+        match self.names.iter().position(|n| n == name) {
+            Some(i) => i as u128,
+            None => {
+                self.names.push(name.to_string());
+                (self.names.len() - 1) as u128
+            }
+        }
+    }
+
+    /// Insert a body with its colliders, all belonging to `entity`.
+    pub fn insert(
+        &mut self,
+        entity: &str,
+        body: RigidBodyBuilder,
+        colliders: Vec<ColliderBuilder>,
+    ) -> (RigidBodyHandle, Vec<ColliderHandle>) {
+        let tag = self.entity(entity);
+        let b = self.world.insert_body(body);
+        let cs = colliders
+            .into_iter()
+            .map(|c| self.world.insert_collider(c.user_data(tag), Some(b)))
+            .collect();
+        (b, cs)
+    }
+
+    /// One rapier step.
+    pub fn step(&mut self) {
+        self.world.step();
+    }
+
+    /// Update the narrow phase without moving anything (contacts of a fresh world).
+    ///
+    /// rapier pitfall: `detect_collisions` on a fresh world consumes the "bodies changed" list
+    /// before the island manager has seen the new bodies, and they then never integrate
+    /// (gravity does nothing) until something changes them (`wake_up_all` is not enough: the
+    /// islands do not know them yet); so every body's velocity is set again, which re-registers
+    /// it for the next step.
+    pub fn detect(&mut self) {
+        self.world.detect_collisions(&(), &());
+        for (_, b) in self.world.bodies.iter_mut() {
+            if b.is_dynamic() {
+                let v = b.linvel();
+                b.set_linvel(v, true);
+            }
+        }
+    }
+
+    /// The entity a collider belongs to.
+    pub fn entity_of(&self, c: ColliderHandle) -> Option<&str> {
+        let tag = self.world.colliders.get(c)?.user_data;
+        self.names
+            .get(usize::try_from(tag).ok()?)
+            .map(String::as_str)
+    }
+
+    /// Pairs of distinct entities with an active contact in the narrow phase, each pair sorted
+    /// by name, the list sorted and without duplicates.
+    pub fn contacts(&self) -> Vec<[String; 2]> {
+        let mut out: Vec<[String; 2]> = Vec::new();
+        for pair in self.world.contact_pairs() {
+            if !pair.has_any_active_contact() {
+                continue;
+            }
+            let (Some(a), Some(b)) = (
+                self.entity_of(pair.collider1),
+                self.entity_of(pair.collider2),
+            ) else {
+                continue;
+            };
+            if a == b {
+                continue;
+            }
+            let p = if a < b { [a, b] } else { [b, a] };
+            out.push([p[0].to_string(), p[1].to_string()]);
+        }
+        out.sort();
+        out.dedup();
+        out
+    }
+
+    /// Whether some collider of `body` touches something.
+    pub fn touching(&self, body: RigidBodyHandle) -> bool {
+        let Some(b) = self.world.bodies.get(body) else {
+            return false;
+        };
+        b.colliders().iter().any(|&c| {
+            self.world
+                .contact_pairs_with(c)
+                .any(|p| p.has_any_active_contact())
+        })
+    }
+
+    /// A body's world pose (position and unit quaternion w, x, y, z).
+    pub fn pose(&self, body: RigidBodyHandle) -> Option<Pose> {
+        let b = self.world.bodies.get(body)?;
+        let t = b.translation();
+        let q = b.rotation();
+        Some(Pose {
+            pos: [t.x as f64, t.y as f64, t.z as f64],
+            quat_wxyz: Some([q.w as f64, q.x as f64, q.y as f64, q.z as f64]),
+            rot: None,
+        })
+    }
+
+    /// A body's linear velocity.
+    pub fn linvel(&self, body: RigidBodyHandle) -> [f64; 3] {
+        self.world.bodies.get(body).map_or([0.0; 3], |b| {
+            let v = b.linvel();
+            [v.x as f64, v.y as f64, v.z as f64]
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn table_and_box(drop_from: f32) -> (Physics, RigidBodyHandle) {
+        let mut p = Physics::new(0.01, [0.0, 0.0, -9.81]);
+        p.insert(
+            "table",
+            RigidBodyBuilder::fixed(),
+            vec![ColliderBuilder::cuboid(1.0, 1.0, 0.05).translation(Vector::new(0.0, 0.0, -0.05))],
+        );
+        let (b, _) = p.insert(
+            "box",
+            RigidBodyBuilder::dynamic()
+                .translation(Vector::new(0.1, -0.2, drop_from))
+                .can_sleep(false),
+            vec![ColliderBuilder::cuboid(0.02, 0.02, 0.02).density(500.0)],
+        );
+        (p, b)
+    }
+
+    /// A released box falls, lands, and then rests on the table without drifting; the narrow
+    /// phase reports the contact by entity name.
+    #[test]
+    fn a_released_box_falls_and_rests() {
+        let (mut p, b) = table_and_box(0.3);
+        p.detect();
+        assert!(p.contacts().is_empty());
+        let z0 = p.pose(b).unwrap().pos[2];
+        for _ in 0..20 {
+            p.step();
+        }
+        assert!(
+            p.pose(b).unwrap().pos[2] < z0 - 0.01,
+            "it did not fall: {z0} {:?} {:?} {:?}",
+            p.pose(b),
+            p.linvel(b),
+            p.world.gravity
+        );
+        for _ in 0..200 {
+            p.step();
+        }
+        let rest = p.pose(b).unwrap().pos;
+        assert!((rest[2] - 0.02).abs() < 0.005, "{rest:?}");
+        assert_eq!(p.contacts(), vec![["box".to_string(), "table".to_string()]]);
+        assert!(p.touching(b));
+        for _ in 0..300 {
+            p.step();
+        }
+        let later = p.pose(b).unwrap().pos;
+        let drift = ((later[0] - rest[0]).powi(2) + (later[1] - rest[1]).powi(2)).sqrt();
+        assert!(
+            drift < 1e-3 && (later[2] - rest[2]).abs() < 1e-3,
+            "{rest:?} -> {later:?}"
+        );
+        let q = p.pose(b).unwrap().quat_wxyz.unwrap();
+        assert!((q[0].abs() - 1.0).abs() < 1e-3, "{q:?}");
+    }
+
+    #[test]
+    fn same_steps_same_states() {
+        let run = || {
+            let (mut p, b) = table_and_box(0.25);
+            for _ in 0..150 {
+                p.step();
+            }
+            p.pose(b).unwrap()
+        };
+        assert_eq!(run(), run());
+    }
+}
