@@ -28,3 +28,20 @@ for label, fn in [("parse_problem", parse_only), ("parse_problem + compile_state
         fn()
     dt = time.perf_counter() - t
     print(f"{label}: {len(texts) * reps / dt:,.0f} files/s ({len(texts)} files x {reps})")
+
+# bddl's public API, the way BEHAVIOR's own code loads an activity: Conditions (parses the
+# domain file and the problem), then the object scope and the compiled goal.
+from bddl.activity import Conditions, get_goal_conditions, get_object_scope
+
+def public_api():
+    for name, text in texts:
+        conds = Conditions(name, 0, "omnigibson", predefined_problem=text)
+        get_goal_conditions(conds, backend, get_object_scope(conds))
+
+public_api()
+reps = 20
+t = time.perf_counter()
+for _ in range(reps):
+    public_api()
+dt = time.perf_counter() - t
+print(f"Conditions + get_goal_conditions (bddl.activity API): {len(texts) * reps / dt:,.0f} files/s ({len(texts)} files x {reps})")
