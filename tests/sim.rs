@@ -251,6 +251,7 @@ fn dataset_is_the_same_on_any_number_of_threads() {
         seed: 11,
         policy: PolicyKind::Random,
         images: true,
+        keep_images: true,
         jobs: 1,
     };
     let one = collect(&make, &c, false, &|_, _| {});
@@ -262,4 +263,30 @@ fn dataset_is_the_same_on_any_number_of_threads() {
     assert_eq!(one.proprio.len(), 6 * 21 * 4);
     assert_eq!(one.actions.len(), 6 * 20 * 2);
     assert_eq!(one.images.as_ref().unwrap().len(), 6 * 21 * 64 * 64 * 3);
+}
+
+#[test]
+fn streamed_observations_equal_the_in_memory_ones() {
+    use evwm_runtime::sim::dataset::{collect, Collect, ObsFile};
+    let (_, graph) = spec("wall_single.bddl");
+    let make = || env_for_spec(&graph, EnvOptions::default()).unwrap();
+    let mut c = Collect {
+        episodes: 5,
+        steps: 8,
+        seed: 3,
+        policy: PolicyKind::Expert { noise: 0.3 },
+        images: true,
+        keep_images: true,
+        jobs: 2,
+    };
+    let held = collect(&make, &c, false, &|_, _| {});
+    let dir = tmp("obs");
+    let path = dir.join("obs.u8");
+    let obs = ObsFile::create(&path, 5, 8).unwrap();
+    c.keep_images = false;
+    let streamed = collect(&make, &c, false, &|i, r| obs.write(i, &r.images).unwrap());
+    assert!(streamed.images.is_none());
+    drop(obs);
+    assert!(std::fs::read(&path).unwrap() == held.images.unwrap());
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -113,6 +113,7 @@ fn dataset(c: &mut Criterion) {
             seed: 0,
             policy: PolicyKind::Random,
             images: false,
+            keep_images: false,
             jobs: j,
         };
         g.bench_function(format!("pointmaze_2000x100/{j}"), |b| {

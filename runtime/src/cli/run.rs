@@ -6,7 +6,7 @@ use super::{print_diagnostics, read_source, Source, EXIT_FAIL, EXIT_OK, EXIT_USA
 use clap::ValueEnum;
 use evwm_runtime::check::{render, CheckOptions, Checker, Outcome};
 use evwm_runtime::record::LogInfo;
-use evwm_runtime::sim::dataset::{collect, Collect};
+use evwm_runtime::sim::dataset::{collect, Collect, ObsFile};
 use evwm_runtime::sim::policy::PolicyKind;
 use evwm_runtime::sim::render::Image;
 use evwm_runtime::sim::{self, env_for_spec, EnvOptions, GoalMode, TaskSpec};
@@ -306,8 +306,22 @@ pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
             return EXIT_USAGE;
         }
     };
-    if args.episodes == 0 {
-        eprintln!("error: --episodes 0: collect at least one episode");
+    if args.episodes == 0 || args.episodes > 10_000_000 {
+        eprintln!(
+            "error: --episodes {}: collect 1 to 10000000 episodes",
+            args.episodes
+        );
+        return EXIT_USAGE;
+    }
+    // The state and action arrays are held in memory: refuse what would not fit comfortably.
+    let floats = args.episodes as u128 * (steps as u128 + 1) * 6;
+    if floats > 1 << 29 {
+        eprintln!(
+            "error: {} episodes x {steps} steps would hold {:.1} GB of states and actions in \
+             memory; collect fewer at a time (--seed moves the seeds on)",
+            args.episodes,
+            floats as f64 * 4.0 / 1e9
+        );
         return EXIT_USAGE;
     }
     if let Err(e) = std::fs::create_dir_all(&args.out) {
@@ -324,7 +338,19 @@ pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
         seed: args.seed,
         policy,
         images: args.images,
+        keep_images: false,
         jobs,
+    };
+    let obs = if args.images {
+        match ObsFile::create(&args.out.join("obs.u8"), args.episodes, steps) {
+            Ok(f) => Some(f),
+            Err(e) => {
+                eprintln!("error: cannot write into `{}`: {e}", args.out.display());
+                return EXIT_USAGE;
+            }
+        }
+    } else {
+        None
     };
     let bar = std::io::stderr().is_terminal().then(|| {
         let b = indicatif::ProgressBar::new(args.episodes as u64);
@@ -344,6 +370,13 @@ pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
     let started = std::time::Instant::now();
     let make = || task.build();
     let d = collect(&make, &c, args.mcap, &|i, r| {
+        if let Some(f) = &obs {
+            if let Err(e) = f.write(i, &r.images) {
+                if let Ok(mut w) = write_error.lock() {
+                    w.get_or_insert(format!("error: cannot write obs.u8: {e}"));
+                }
+            }
+        }
         if let Some(ep) = &r.episode {
             let path = args.out.join(format!("episode_{i:05}.mcap"));
             let res = std::fs::File::create(&path)
@@ -370,7 +403,7 @@ pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
         eprintln!("{e}");
         return EXIT_USAGE;
     }
-    if let Err(e) = d.write(&args.out, &args.common.policy_name()) {
+    if let Err(e) = d.write(&args.out, &args.common.policy_name(), args.images) {
         eprintln!("error: cannot write into `{}`: {e}", args.out.display());
         return EXIT_USAGE;
     }

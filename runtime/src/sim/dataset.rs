@@ -8,6 +8,9 @@
 //! steps, dims, seeds, policy), `DIR/proprio.f32` (episodes × (steps+1) × proprio_dim),
 //! `DIR/actions.f32` (episodes × steps × action_dim), `DIR/obs.u8` (episodes × (steps+1) × 64 ×
 //! 64 × 3, when images were asked for), all row-major little-endian.
+//!
+//! Images need not be held in memory (2000 × 101 frames are 2.5 GB): with `keep_images` off,
+//! each episode's images go to the callback only, and [`ObsFile`] writes them at their offset.
 
 use super::policy::PolicyKind;
 use super::render::Image;
@@ -21,6 +24,9 @@ pub struct Collect {
     pub seed: u64,
     pub policy: PolicyKind,
     pub images: bool,
+    /// Keep the images in [`Dataset::images`]; otherwise each episode's images are only handed
+    /// to the callback (which can write them out), so memory stays bounded.
+    pub keep_images: bool,
     pub jobs: usize,
 }
 
@@ -112,6 +118,9 @@ pub fn collect(
                     if !keep_episodes {
                         r.episode = None;
                     }
+                    if !c.keep_images {
+                        r.images = Vec::new();
+                    }
                     if let Ok(mut p) = parts.lock() {
                         p[i] = Some(r);
                     }
@@ -126,7 +135,7 @@ pub fn collect(
         seed: c.seed,
         proprio_dim: probe.proprio_dim(),
         action_dim: probe.action_dim(),
-        images: c.images.then(Vec::new),
+        images: (c.images && c.keep_images).then(Vec::new),
         ..Dataset::default()
     };
     for r in parts.into_inner().unwrap_or_default().into_iter().flatten() {
@@ -145,7 +154,7 @@ fn f32_bytes(v: &[f32]) -> Vec<u8> {
 
 impl Dataset {
     /// The `dataset.json` description.
-    pub fn describe(&self, policy: &str) -> serde_json::Value {
+    pub fn describe(&self, policy: &str, images: bool) -> serde_json::Value {
         serde_json::json!({
             "format": "evwm.dataset/1",
             "task": self.task,
@@ -155,19 +164,61 @@ impl Dataset {
             "policy": policy,
             "proprio": {"file": "proprio.f32", "shape": [self.episodes, self.steps + 1, self.proprio_dim], "dtype": "f32le"},
             "actions": {"file": "actions.f32", "shape": [self.episodes, self.steps, self.action_dim], "dtype": "f32le"},
-            "obs": self.images.as_ref().map(|_| serde_json::json!({"file": "obs.u8", "shape": [self.episodes, self.steps + 1, 64, 64, 3], "dtype": "u8"})),
+            "obs": images.then(|| serde_json::json!({"file": "obs.u8", "shape": [self.episodes, self.steps + 1, 64, 64, 3], "dtype": "u8"})),
         })
     }
 
-    /// Write the arrays and `dataset.json` into `dir` (created if missing).
-    pub fn write(&self, dir: &std::path::Path, policy: &str) -> std::io::Result<()> {
+    /// Write the arrays and `dataset.json` into `dir` (created if missing). `obs.u8` is written
+    /// from [`Dataset::images`] when held; `images_written` says the caller streamed it.
+    pub fn write(
+        &self,
+        dir: &std::path::Path,
+        policy: &str,
+        images_written: bool,
+    ) -> std::io::Result<()> {
         std::fs::create_dir_all(dir)?;
         std::fs::write(dir.join("proprio.f32"), f32_bytes(&self.proprio))?;
         std::fs::write(dir.join("actions.f32"), f32_bytes(&self.actions))?;
         if let Some(im) = &self.images {
             std::fs::write(dir.join("obs.u8"), im)?;
         }
-        let doc = serde_json::to_string_pretty(&self.describe(policy)).unwrap_or_default();
+        let images = images_written || self.images.is_some();
+        let doc = serde_json::to_string_pretty(&self.describe(policy, images)).unwrap_or_default();
         std::fs::write(dir.join("dataset.json"), doc + "\n")
+    }
+}
+
+/// `obs.u8` written episode by episode at each episode's offset, in any order.
+pub struct ObsFile {
+    file: std::sync::Mutex<std::fs::File>,
+    per_episode: u64,
+}
+
+impl ObsFile {
+    /// Create the file at its full size (episodes × (steps + 1) 64×64 RGB images).
+    pub fn create(
+        path: &std::path::Path,
+        episodes: usize,
+        steps: usize,
+    ) -> std::io::Result<ObsFile> {
+        let per_episode =
+            (steps as u64 + 1) * (super::render::SIZE * super::render::SIZE * 3) as u64;
+        let file = std::fs::File::create(path)?;
+        file.set_len(per_episode * episodes as u64)?;
+        Ok(ObsFile {
+            file: std::sync::Mutex::new(file),
+            per_episode,
+        })
+    }
+
+    /// Write episode `i`'s images.
+    pub fn write(&self, i: usize, images: &[u8]) -> std::io::Result<()> {
+        use std::io::{Seek, SeekFrom, Write};
+        let mut f = self
+            .file
+            .lock()
+            .map_err(|_| std::io::Error::other("obs.u8 writer poisoned"))?;
+        f.seek(SeekFrom::Start(i as u64 * self.per_episode))?;
+        f.write_all(images)
     }
 }

@@ -1,0 +1,1 @@
+dataset --episodes 2000000 -o /tmp/evwm-cli-dataset-big

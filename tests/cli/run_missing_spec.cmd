@@ -1,0 +1,1 @@
+run tests/data/sim/missing.bddl
