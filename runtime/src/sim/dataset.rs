@@ -92,11 +92,12 @@ pub fn collect_one(env: &mut dyn Env, c: &Collect, i: usize, keep: bool) -> Coll
 
 /// Collect `c.episodes` episodes on `c.jobs` threads, each thread with its own environment from
 /// `make_env`. `on_episode(i, &collected)` is called as each finishes (any order; e.g. to write
-/// its log and advance a progress bar); the arrays come back in episode order.
+/// its log and advance a progress bar), with the whole [`Episode`] when `with_episodes` asks for
+/// it; the episode is dropped after the callback, and the arrays come back in episode order.
 pub fn collect(
     make_env: &(dyn Fn() -> Box<dyn Env> + Sync),
     c: &Collect,
-    keep_episodes: bool,
+    with_episodes: bool,
     on_episode: &(dyn Fn(usize, &Collected) + Sync),
 ) -> Dataset {
     let jobs = c.jobs.max(1).min(c.episodes.max(1));
@@ -113,11 +114,9 @@ pub fn collect(
                     if i >= c.episodes {
                         break;
                     }
-                    let mut r = collect_one(env.as_mut(), c, i, keep_episodes);
+                    let mut r = collect_one(env.as_mut(), c, i, with_episodes);
                     on_episode(i, &r);
-                    if !keep_episodes {
-                        r.episode = None;
-                    }
+                    r.episode = None;
                     if !c.keep_images {
                         r.images = Vec::new();
                     }
