@@ -245,4 +245,39 @@ mod tests {
         let (q, hit) = advance([5.0, 5.0], [-2.0, -2.0]);
         assert!(hit && q == [4.5, 4.5]);
     }
+
+    /// Random moves from random free points never end inside a wall or outside the arena, and
+    /// never cross from one room to the other except through the door.
+    #[test]
+    fn random_moves_stay_out_of_the_walls() {
+        let mut rng = Rng::new(11);
+        let free = |p: [f64; 2]| {
+            (BORDER_LO..=BORDER_HI).contains(&p[0])
+                && (BORDER_LO..=BORDER_HI).contains(&p[1])
+                && (!in_slab(p[0]) || in_door(p[1]))
+        };
+        let mut p = [10.0, 10.0];
+        let mut crossings = 0;
+        for i in 0..200_000 {
+            if i % 1000 == 999 {
+                // Start some walks right at the door, where the jambs are.
+                p = [rng.uniform(26.0, 38.0), rng.uniform(22.0, 38.0)];
+                if !free(p) {
+                    p = [20.0, 30.0];
+                }
+            }
+            let d = [rng.uniform(-2.0, 2.0), rng.uniform(-2.0, 2.0)];
+            let (q, _) = advance(p, d);
+            assert!(free(q), "{p:?} + {d:?} -> {q:?}");
+            if room(p) * room(q) < 0 {
+                // Jumping the 6-wide wall in one step is impossible with |d| <= 2 per axis.
+                panic!("{p:?} -> {q:?} jumped the wall");
+            }
+            if room(p) != room(q) {
+                crossings += 1;
+            }
+            p = q;
+        }
+        assert!(crossings > 100, "the door was hardly used: {crossings}");
+    }
 }
