@@ -33,6 +33,14 @@ enum GoalArg {
     RandomState,
 }
 
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+enum OutFormat {
+    /// The readable table of `evwm check`.
+    Table,
+    /// `evwm check --format json`'s document (`evwm.check/1`); the summary goes to stderr.
+    Json,
+}
+
 #[derive(clap::Args)]
 pub struct Common {
     /// Policy driving the task.
@@ -65,6 +73,9 @@ pub struct RunArgs {
     /// Print only the verdict line and the totals.
     #[arg(long, short)]
     quiet: bool,
+    /// Report format.
+    #[arg(long, value_enum, default_value_t = OutFormat::Table)]
+    format: OutFormat,
     /// Task spec: a navigation spec with a `maze` fixture (PointMaze) or a `wall` fixture
     /// (Wall-Single). Default: the built-in PointMaze spec (specs/navigation/pointmaze_umaze.bddl);
     /// the LIBERO tabletop is not simulated yet.
@@ -240,7 +251,7 @@ pub fn run(args: RunArgs, color: bool) -> u8 {
             return EXIT_USAGE;
         }
     }
-    println!(
+    let ran = format!(
         "ran {} from `{}`: policy {}, seed {}, {steps} steps ({:.2} s) -> {}",
         env.name(),
         src.origin,
@@ -249,11 +260,28 @@ pub fn run(args: RunArgs, color: bool) -> u8 {
         ep.frames.last().map_or(0.0, |f| f.t),
         args.out.display()
     );
+    let json = args.format == OutFormat::Json;
+    if json {
+        eprintln!("{ran}");
+    } else {
+        println!("{ran}");
+    }
     // The recorded log, read back from disk and checked as `evwm check` would.
     let opts = CheckOptions::default();
     let checker = Checker::new(&graph, &src.text, opts.clone());
     let name = args.out.display().to_string();
     let report = checker.check_path(&args.out, &name, &mut |_| {});
+    if json {
+        let doc = evwm_runtime::check::run_json(&src.origin, &opts, std::slice::from_ref(&report));
+        println!("{}", serde_json::to_string_pretty(&doc).unwrap_or_default());
+        eprint!("{}", render::log_quiet(&report));
+        eprint!("{}", render::totals(std::slice::from_ref(&report), &opts));
+        return match report.outcome {
+            Outcome::Error => EXIT_USAGE,
+            Outcome::Fail => EXIT_FAIL,
+            Outcome::Pass => EXIT_OK,
+        };
+    }
     let mut s = String::new();
     if args.quiet {
         s.push_str(&render::log_quiet(&report));
