@@ -156,7 +156,7 @@ impl Node {
 }
 
 /// Verifier options set in `(:verifier ...)`, with defaults filled in.
-pub type VerifierConfig = std::collections::BTreeMap<String, f64>;
+pub type VerifierConfig = std::collections::BTreeMap<&'static str, f64>;
 
 /// Options `(:verifier ...)` accepts, their defaults and meaning.
 pub const VERIFIER_OPTIONS: &[(&str, f64, &str)] = &[

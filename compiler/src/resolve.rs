@@ -89,6 +89,9 @@ struct Resolver<'a> {
     diags: &'a mut Vec<Diagnostic>,
     b: Builder,
     too_big: bool,
+    /// Instances of each type asked about so far. Every object, fixture and region is declared
+    /// before any formula is read, and symbols are never instances, so entries stay valid.
+    instances: std::cell::RefCell<HashMap<String, std::rc::Rc<[EntityId]>>>,
 }
 
 pub fn resolve(p: &Problem, domains: &DomainSet, diags: &mut Vec<Diagnostic>) -> Option<Graph> {
@@ -124,6 +127,7 @@ pub fn resolve(p: &Problem, domains: &DomainSet, diags: &mut Vec<Diagnostic>) ->
             node_map: HashMap::default(),
         },
         too_big: false,
+        instances: Default::default(),
     };
     r.declare(p);
     let obj_of_interest: Vec<EntityId> = p
@@ -382,10 +386,7 @@ impl<'a> Resolver<'a> {
     }
 
     fn verifier(&mut self, p: &Problem) -> VerifierConfig {
-        let mut cfg: VerifierConfig = VERIFIER_OPTIONS
-            .iter()
-            .map(|(k, v, _)| (k.to_string(), *v))
-            .collect();
+        let mut cfg: VerifierConfig = VERIFIER_OPTIONS.iter().map(|(k, v, _)| (*k, *v)).collect();
         let mut seen: HashMap<String, Span> = HashMap::default();
         for opt in &p.verifier {
             let key = opt.key.text.as_str();
@@ -441,7 +442,9 @@ impl<'a> Resolver<'a> {
                 ));
                 continue;
             }
-            cfg.insert(key.to_string(), opt.value);
+            if let Some((k, _, _)) = VERIFIER_OPTIONS.iter().find(|(k, _, _)| *k == key) {
+                cfg.insert(k, opt.value);
+            }
         }
         cfg
     }
@@ -456,23 +459,25 @@ impl<'a> Resolver<'a> {
         self.diags.push(d);
     }
 
-    fn instances_of(&self, t: &str) -> Vec<EntityId> {
-        self.b
+    fn instances_of(&self, t: &str) -> std::rc::Rc<[EntityId]> {
+        if let Some(v) = self.instances.borrow().get(t) {
+            return v.clone();
+        }
+        let v: std::rc::Rc<[EntityId]> = self
+            .b
             .entities
             .iter()
             .filter(|(_, e)| e.kind != EntityKind::Symbol && e.has_type(t))
             .map(|(h, _)| h)
-            .collect()
+            .collect();
+        self.instances.borrow_mut().insert(t.to_string(), v.clone());
+        v
     }
 
     fn type_exists(&self, t: &str) -> bool {
-        self.dom.has_type(t)
-            || self
-                .b
-                .entities
-                .values()
-                .iter()
-                .any(|e| e.category.as_deref() == Some(t))
+        // A type some declared entity has is its category or an ancestor of it, a kind, or a
+        // region type: all of them exist.
+        self.dom.has_type(t) || !self.instances_of(t).is_empty()
     }
 
     fn declare_vars(&mut self, vars: &[&TypedName], scope: &mut Vec<Scope>) {
@@ -504,7 +509,7 @@ impl<'a> Resolver<'a> {
                         }
                         self.diags.push(d);
                     }
-                    for e in self.instances_of(&alt.text) {
+                    for &e in self.instances_of(&alt.text).iter() {
                         if !instances.contains(&e) {
                             instances.push(e);
                         }
@@ -936,7 +941,7 @@ impl<'a> Resolver<'a> {
     fn var_instances(&self, v: &TypedName) -> Vec<EntityId> {
         let mut out = Vec::new();
         for alt in v.ty.iter().flat_map(|t| t.alternatives.iter()) {
-            for e in self.instances_of(&alt.text) {
+            for &e in self.instances_of(&alt.text).iter() {
                 if !out.contains(&e) {
                     out.push(e);
                 }

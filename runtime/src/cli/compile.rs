@@ -88,57 +88,25 @@ pub fn run(args: Args, color: bool) -> u8 {
             failed = true;
         }
     }
+    // Files compile in parallel (one worker per CPU); output keeps argument order.
+    let outcomes = compile_all(&args.specs, &domains, args.emit, color);
     let mut files = Vec::new();
     let (mut n_err_files, mut n_warn) = (0, 0);
-    for path in &args.specs {
-        let src = match read_source(path) {
-            Ok(s) => s,
-            Err(e) => {
+    for outcome in outcomes {
+        let done = match outcome {
+            Outcome::Unreadable(e) => {
                 eprintln!("{e}");
                 return EXIT_USAGE;
             }
+            Outcome::Compiled(done) => done,
         };
-        let mut out = evwm_compiler::compile(&src.text, &domains);
-        if let Some(d) = src.decode_error.clone() {
-            out.diagnostics.insert(0, d);
-            out.graph = None;
-        }
-        print_diagnostics(&src.origin, &src.text, &out.diagnostics, color);
-        let errors = out.diagnostics.iter().filter(|d| d.is_error()).count();
-        let warnings = out
-            .diagnostics
-            .iter()
-            .filter(|d| d.severity == evwm_compiler::Severity::Warning)
-            .count();
-        n_warn += warnings;
-        if errors > 0 {
+        eprint!("{}", done.diagnostics);
+        print!("{}", done.stdout);
+        n_warn += done.warnings;
+        if done.errors > 0 {
             n_err_files += 1;
         }
-        match args.emit {
-            Emit::Summary => {
-                if let Some(g) = &out.graph {
-                    print!("{}", emit::summary(g, &src.origin));
-                }
-            }
-            Emit::Dot => {
-                if let Some(g) = &out.graph {
-                    print!("{}", emit::dot(g));
-                }
-            }
-            Emit::Program => {
-                if let Some(g) = &out.graph {
-                    print!("{}", program_text(g, &src.origin));
-                }
-            }
-            Emit::Json => files.push(json!({
-                "file": src.origin,
-                "errors": errors,
-                "warnings": warnings,
-                "diagnostics": out.diagnostics.iter().map(|d| diag_json(d, &src.text)).collect::<Vec<_>>(),
-                "graph": out.graph.as_ref().map(|g| emit::json(g, &src.origin, &src.text)),
-            })),
-            Emit::None => {}
-        }
+        files.extend(done.json);
     }
     if args.emit == Emit::Json {
         let doc = json!({ "format": "evwm.compile/1", "files": files });
@@ -156,4 +124,105 @@ pub fn run(args: Args, color: bool) -> u8 {
     } else {
         EXIT_OK
     }
+}
+
+enum Outcome {
+    Unreadable(String),
+    Compiled(Done),
+}
+
+/// One file's results, rendered.
+struct Done {
+    diagnostics: String,
+    stdout: String,
+    json: Option<serde_json::Value>,
+    errors: usize,
+    warnings: usize,
+}
+
+fn compile_all(
+    specs: &[PathBuf],
+    domains: &evwm_compiler::DomainSet,
+    emit: Emit,
+    color: bool,
+) -> Vec<Outcome> {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    use std::sync::Mutex;
+    let workers = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
+        .clamp(1, specs.len().max(1));
+    let next = AtomicUsize::new(0);
+    let slots: Vec<Mutex<Option<Outcome>>> = specs.iter().map(|_| Mutex::new(None)).collect();
+    std::thread::scope(|scope| {
+        for _ in 0..workers {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                let Some(path) = specs.get(i) else { break };
+                let outcome = compile_one(path, domains, emit, color);
+                *slots[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(outcome);
+            });
+        }
+    });
+    slots
+        .into_iter()
+        .map(|m| {
+            m.into_inner()
+                .unwrap_or_else(|e| e.into_inner())
+                .unwrap_or_else(|| {
+                    Outcome::Unreadable("error: internal: a file was not compiled".into())
+                })
+        })
+        .collect()
+}
+
+fn compile_one(
+    path: &PathBuf,
+    domains: &evwm_compiler::DomainSet,
+    emit: Emit,
+    color: bool,
+) -> Outcome {
+    let src = match read_source(path) {
+        Ok(s) => s,
+        Err(e) => return Outcome::Unreadable(e),
+    };
+    let mut out = evwm_compiler::compile(&src.text, domains);
+    if let Some(d) = src.decode_error.clone() {
+        out.diagnostics.insert(0, d);
+        out.graph = None;
+    }
+    let diagnostics: String = out
+        .diagnostics
+        .iter()
+        .map(|d| format!("{}\n\n", d.render(&src.origin, &src.text, color)))
+        .collect();
+    let errors = out.diagnostics.iter().filter(|d| d.is_error()).count();
+    let warnings = out
+        .diagnostics
+        .iter()
+        .filter(|d| d.severity == evwm_compiler::Severity::Warning)
+        .count();
+    let (stdout, json) = match (emit, &out.graph) {
+        (Emit::Summary, Some(g)) => (emit::summary(g, &src.origin), None),
+        (Emit::Dot, Some(g)) => (emit::dot(g), None),
+        (Emit::Program, Some(g)) => (program_text(g, &src.origin), None),
+        (Emit::Json, graph) => (
+            String::new(),
+            Some(json!({
+                "file": src.origin,
+                "errors": errors,
+                "warnings": warnings,
+                "diagnostics": out.diagnostics.iter().map(|d| diag_json(d, &src.text)).collect::<Vec<_>>(),
+                "graph": graph.as_ref().map(|g| emit::json(g, &src.origin, &src.text)),
+            })),
+        ),
+        _ => (String::new(), None),
+    };
+    Outcome::Compiled(Done {
+        diagnostics,
+        stdout,
+        json,
+        errors,
+        warnings,
+    })
 }
