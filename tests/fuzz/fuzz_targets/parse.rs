@@ -1,5 +1,5 @@
 //! Fuzz the whole front end: decode, parse, read, resolve, format and render diagnostics.
-//! Run: `cd compiler && cargo fuzz run parse` (needs cargo-fuzz; see docs/PERFORMANCE.md).
+//! Run: `cd tests && cargo fuzz run parse` (needs cargo-fuzz; see docs/PERFORMANCE.md).
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
