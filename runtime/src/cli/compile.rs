@@ -16,7 +16,8 @@ pub struct Args {
     /// What to print on stdout for each file.
     #[arg(long, value_enum, default_value_t = Emit::Summary)]
     emit: Emit,
-    /// Task specs to compile (`-` reads standard input).
+    /// Task specs to compile: files, directories (every `.bddl` below them, domain files left
+    /// out) or `-` for standard input.
     #[arg(required = true, value_name = "SPEC")]
     specs: Vec<PathBuf>,
 }
@@ -89,7 +90,8 @@ pub fn run(args: Args, color: bool) -> u8 {
         }
     }
     // Files compile in parallel (one worker per CPU); output keeps argument order.
-    let outcomes = compile_all(&args.specs, &domains, args.emit, color);
+    let specs = super::expand_specs(&args.specs);
+    let outcomes = compile_all(&specs, &domains, args.emit, color);
     let mut files = Vec::new();
     let (mut n_err_files, mut n_warn) = (0, 0);
     for outcome in outcomes {
@@ -112,7 +114,7 @@ pub fn run(args: Args, color: bool) -> u8 {
         let doc = json!({ "format": "evwm.compile/1", "files": files });
         println!("{}", serde_json::to_string_pretty(&doc).unwrap_or_default());
     }
-    let n = args.specs.len();
+    let n = specs.len();
     eprintln!(
         "compiled {n} file{}: {} ok, {n_err_files} with errors, {n_warn} warning{}",
         if n == 1 { "" } else { "s" },

@@ -8,14 +8,15 @@ pub struct Args {
     /// Change no file; list the files that are not formatted and exit 1 if there are any.
     #[arg(long)]
     check: bool,
-    /// Task specs or domain files to format (`-` formats standard input to standard output).
+    /// Task specs or domain files to format, or directories (every task `.bddl` below them); `-`
+    /// formats standard input to standard output.
     #[arg(required = true, value_name = "SPEC")]
     specs: Vec<PathBuf>,
 }
 
 pub fn run(args: Args, color: bool) -> u8 {
     let mut status = EXIT_OK;
-    for path in &args.specs {
+    for path in &super::expand_specs(&args.specs) {
         let src = match read_source(path) {
             Ok(s) => s,
             Err(e) => {

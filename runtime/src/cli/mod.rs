@@ -117,3 +117,37 @@ pub fn print_diagnostics(
         eprintln!("{}\n", d.render(origin, text, color));
     }
 }
+
+/// Spec arguments with every directory replaced by the `.bddl` files below it (sorted,
+/// recursively; files starting with `domain` are domain files and are left out). Plain files
+/// and `-` pass through as given.
+pub fn expand_specs(paths: &[PathBuf]) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for p in paths {
+        if !p.is_dir() {
+            out.push(p.clone());
+            continue;
+        }
+        let mut found = Vec::new();
+        let mut stack = vec![p.clone()];
+        while let Some(d) = stack.pop() {
+            let Ok(entries) = std::fs::read_dir(&d) else {
+                // Unreadable: pass it on so that reading it reports the error.
+                found.push(d);
+                continue;
+            };
+            for e in entries.flatten() {
+                let path = e.path();
+                let name = e.file_name().to_string_lossy().into_owned();
+                if path.is_dir() {
+                    stack.push(path);
+                } else if name.ends_with(".bddl") && !name.starts_with("domain") {
+                    found.push(path);
+                }
+            }
+        }
+        found.sort();
+        out.extend(found);
+    }
+    out
+}

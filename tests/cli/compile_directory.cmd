@@ -1,0 +1,1 @@
+compile --emit none --domain tests/data/compile/domains/stacking.bddl tests/data/compile/ok
