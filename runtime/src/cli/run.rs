@@ -46,13 +46,15 @@ pub struct Common {
     /// Policy driving the task.
     #[arg(long, value_enum, default_value_t = PolicyArg::Expert)]
     policy: PolicyArg,
-    /// Expert action noise: standard deviation of Gaussian noise added per action component.
-    #[arg(long, default_value_t = 0.1, value_name = "SIGMA")]
-    noise: f64,
+    /// Expert action noise: standard deviation of Gaussian noise added per action component
+    /// (default: 0.1; 0.02 for the rope, whose actions span the table).
+    #[arg(long, value_name = "SIGMA")]
+    noise: Option<f64>,
     /// PointMaze goal sampler.
     #[arg(long, value_enum, default_value_t = GoalArg::Dataset)]
     goal: GoalArg,
-    /// Environment steps per episode (default: 100 for PointMaze, 60 for Wall-Single).
+    /// Environment steps per episode (default: 100 for PointMaze, 60 for Wall-Single, 40
+    /// strokes for the rope).
     #[arg(long, value_name = "N")]
     steps: Option<usize>,
 }
@@ -77,8 +79,9 @@ pub struct RunArgs {
     #[arg(long, value_enum, default_value_t = OutFormat::Table)]
     format: OutFormat,
     /// Task spec: a navigation spec with a `maze` fixture (PointMaze) or a `wall` fixture
-    /// (Wall-Single). Default: the built-in PointMaze spec (specs/navigation/pointmaze_umaze.bddl);
-    /// the LIBERO tabletop is not simulated yet.
+    /// (Wall-Single), or a deformable spec (the rope, specs/rope/push_rope.bddl). Default: the
+    /// built-in PointMaze spec (specs/navigation/pointmaze_umaze.bddl); the LIBERO tabletop is
+    /// not simulated yet.
     #[arg(value_name = "SPEC")]
     spec: Option<PathBuf>,
 }
@@ -140,21 +143,26 @@ fn compile(src: &Source, color: bool) -> Option<evwm_compiler::graph::Graph> {
 }
 
 impl Common {
-    fn policy(&self) -> Result<PolicyKind, String> {
-        if !(self.noise.is_finite() && self.noise >= 0.0) {
+    /// `--noise`, or the task's default.
+    fn noise(&self, task: &str) -> f64 {
+        self.noise
+            .unwrap_or(if task == "rope" { 0.02 } else { 0.1 })
+    }
+    fn policy(&self, task: &str) -> Result<PolicyKind, String> {
+        let noise = self.noise(task);
+        if !(noise.is_finite() && noise >= 0.0) {
             return Err(format!(
-                "error: --noise {}: a noise level is a non-negative number",
-                self.noise
+                "error: --noise {noise}: a noise level is a non-negative number"
             ));
         }
         Ok(match self.policy {
-            PolicyArg::Expert => PolicyKind::Expert { noise: self.noise },
+            PolicyArg::Expert => PolicyKind::Expert { noise },
             PolicyArg::Random => PolicyKind::Random,
         })
     }
-    fn policy_name(&self) -> String {
+    fn policy_name(&self, task: &str) -> String {
         match self.policy {
-            PolicyArg::Expert => format!("expert (noise {})", self.noise),
+            PolicyArg::Expert => format!("expert (noise {})", self.noise(task)),
             PolicyArg::Random => "random".into(),
         }
     }
@@ -167,9 +175,11 @@ impl Common {
         }
     }
     fn steps(&self, task: &str) -> Result<usize, String> {
-        let n = self
-            .steps
-            .unwrap_or(if task == "wall_single" { 60 } else { 100 });
+        let n = self.steps.unwrap_or(match task {
+            "wall_single" => 60,
+            "rope" => 40,
+            _ => 100,
+        });
         if n == 0 || n > 1_000_000 {
             return Err(format!("error: --steps {n}: give 1 to 1000000 steps"));
         }
@@ -194,17 +204,17 @@ pub fn run(args: RunArgs, color: bool) -> u8 {
     let Some(graph) = compile(&src, color) else {
         return EXIT_USAGE;
     };
-    let policy = match args.common.policy() {
-        Ok(p) => p,
-        Err(e) => {
-            eprintln!("{e}");
-            return EXIT_USAGE;
-        }
-    };
     let mut env = match env_for_spec(&graph, args.common.env_options()) {
         Ok(e) => e,
         Err(e) => {
             eprintln!("error: `{}`: {e}", src.origin);
+            return EXIT_USAGE;
+        }
+    };
+    let policy = match args.common.policy(env.name()) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("{e}");
             return EXIT_USAGE;
         }
     };
@@ -222,7 +232,7 @@ pub fn run(args: RunArgs, color: bool) -> u8 {
         source: Some(format!(
             "evwm run ({}, {}, seed {})",
             env.name(),
-            args.common.policy_name(),
+            args.common.policy_name(env.name()),
             args.seed
         )),
         spec: Some((
@@ -255,7 +265,7 @@ pub fn run(args: RunArgs, color: bool) -> u8 {
         "ran {} from `{}`: policy {}, seed {}, {steps} steps ({:.2} s) -> {}",
         env.name(),
         src.origin,
-        args.common.policy_name(),
+        args.common.policy_name(env.name()),
         args.seed,
         ep.frames.last().map_or(0.0, |f| f.t),
         args.out.display()
@@ -311,13 +321,6 @@ pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
     let Some(graph) = compile(&src, color) else {
         return EXIT_USAGE;
     };
-    let policy = match args.common.policy() {
-        Ok(p) => p,
-        Err(e) => {
-            eprintln!("{e}");
-            return EXIT_USAGE;
-        }
-    };
     let opts = args.common.env_options();
     let task = match TaskSpec::from_graph(&graph, opts) {
         Ok(t) => t,
@@ -327,6 +330,14 @@ pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
         }
     };
     let probe = task.build();
+    let policy = match args.common.policy(probe.name()) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("{e}");
+            return EXIT_USAGE;
+        }
+    };
+    let policy_name = args.common.policy_name(probe.name());
     let steps = match args.common.steps(probe.name()) {
         Ok(n) => n,
         Err(e) => {
@@ -342,7 +353,9 @@ pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
         return EXIT_USAGE;
     }
     // The state and action arrays are held in memory: refuse what would not fit comfortably.
-    let floats = args.episodes as u128 * (steps as u128 + 1) * 6;
+    let floats = args.episodes as u128
+        * (steps as u128 + 1)
+        * (probe.proprio_dim() + probe.action_dim()) as u128;
     if floats > 1 << 29 {
         eprintln!(
             "error: {} episodes x {steps} steps would hold {:.1} GB of states and actions in \
@@ -391,7 +404,7 @@ pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
     });
     let info = LogInfo {
         task: Some(task_name(&src)),
-        source: Some(format!("evwm dataset ({})", args.common.policy_name())),
+        source: Some(format!("evwm dataset ({policy_name})")),
         spec: Some(("spec.bddl".into(), src.text.clone())),
     };
     let write_error = std::sync::Mutex::new(None::<String>);
@@ -431,7 +444,7 @@ pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
         eprintln!("{e}");
         return EXIT_USAGE;
     }
-    if let Err(e) = d.write(&args.out, &args.common.policy_name(), args.images) {
+    if let Err(e) = d.write(&args.out, &policy_name, args.images) {
         eprintln!("error: cannot write into `{}`: {e}", args.out.display());
         return EXIT_USAGE;
     }
@@ -441,7 +454,7 @@ pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
         args.episodes,
         if args.episodes == 1 { "" } else { "s" },
         d.task,
-        args.common.policy_name(),
+        policy_name,
         args.seed,
         args.seed.wrapping_add(args.episodes as u64 - 1),
         if args.mcap {

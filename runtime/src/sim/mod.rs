@@ -21,6 +21,7 @@ pub mod pointmaze;
 pub mod policy;
 pub mod render;
 pub mod rng;
+pub mod rope;
 pub mod wall;
 
 use crate::record::{LogInfo, McapLogWriter, WriteError};
@@ -281,12 +282,16 @@ pub struct EnvOptions {
 pub enum TaskSpec {
     PointMaze(NavNames, GoalMode),
     WallSingle(NavNames),
+    Rope(rope::RopeNames),
 }
 
 impl TaskSpec {
     /// A navigation spec with a `maze` fixture is PointMaze, one with a `wall` fixture is
     /// Wall-Single. Anything else is an error (the tabletop is not built yet).
     pub fn from_graph(g: &Graph, opts: EnvOptions) -> Result<TaskSpec, SimError> {
+        if g.domain == "deformable" {
+            return Ok(TaskSpec::Rope(rope::RopeNames::from_graph(g)?));
+        }
         if g.domain != "navigation" {
             return Err(SimError(format!(
                 "no simulator for domain `{}` yet: evwm simulates navigation specs with a \
@@ -322,6 +327,7 @@ impl TaskSpec {
                 Box::new(Sim::new(pointmaze::PointMaze::new(n.clone(), *mode)))
             }
             TaskSpec::WallSingle(n) => Box::new(Sim::new(wall::WallSingle::new(n.clone()))),
+            TaskSpec::Rope(n) => Box::new(Sim::new(rope::Rope::new(n.clone()))),
         }
     }
 }
