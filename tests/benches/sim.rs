@@ -5,8 +5,9 @@
 //! Run: `cargo bench -p evwm-tests --bench sim`. Numbers go in docs/PERFORMANCE.md.
 //!
 //! - `step/<task>`: `Env::step` with uniform random actions drawn beforehand; a reset every
-//!   100 steps (episode length), so reset cost is included at its real rate. Throughput
-//!   elements are env steps (PointMaze: 5 rapier steps each).
+//!   episode (100 steps; the rope: 40 strokes), so reset cost is included at its real rate.
+//!   Throughput elements are env steps (PointMaze: 5 rapier steps each; the rope: one stroke,
+//!   its length / 0.02 m rapier steps plus 40 of settling).
 //! - `expert/<task>`: the expert's action plus the step.
 //! - `render/<task>`: one 64×64 observation.
 //! - `dataset/pointmaze_2000x100/<jobs>`: `sim::dataset::collect` of 2000 × 100 random-action
@@ -21,17 +22,18 @@ use evwm_runtime::sim::{EnvOptions, TaskSpec};
 use std::time::Duration;
 
 fn task(file: &str) -> TaskSpec {
-    let text =
-        std::fs::read_to_string(evwm_tests::repo().join("specs/navigation").join(file)).unwrap();
+    let text = std::fs::read_to_string(evwm_tests::repo().join("specs").join(file)).unwrap();
     let g = evwm_compiler::compile(&text, &evwm_tests::stdlib())
         .graph
         .unwrap();
     TaskSpec::from_graph(&g, EnvOptions::default()).unwrap()
 }
 
-const TASKS: [(&str, &str); 2] = [
-    ("pointmaze", "pointmaze_umaze.bddl"),
-    ("wall_single", "wall_single.bddl"),
+/// (name, spec under specs/, episode length).
+const TASKS: [(&str, &str, u64); 3] = [
+    ("pointmaze", "navigation/pointmaze_umaze.bddl", 100),
+    ("wall_single", "navigation/wall_single.bddl", 100),
+    ("rope", "rope/push_rope.bddl", 40),
 ];
 
 fn steps(c: &mut Criterion) {
@@ -39,23 +41,24 @@ fn steps(c: &mut Criterion) {
     g.measurement_time(Duration::from_secs(3))
         .warm_up_time(Duration::from_secs(1))
         .throughput(Throughput::Elements(1));
-    for (name, file) in TASKS {
+    for (name, file, len) in TASKS {
         let mut env = task(file).build();
         let mut rng = Rng::new(1);
-        let actions: Vec<[f64; 2]> = (0..1000)
-            .map(|_| [rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0)])
+        let dim = env.action_dim();
+        let actions: Vec<Vec<f64>> = (0..1000)
+            .map(|_| (0..dim).map(|_| rng.uniform(-1.0, 1.0)).collect())
             .collect();
         env.reset(0);
         let (mut i, mut episode) = (0u64, 0u64);
         g.bench_function(name, |b| {
             b.iter(|| {
                 i += 1;
-                if i == 100 {
+                if i == len {
                     i = 0;
                     episode += 1;
                     env.reset(episode);
                 }
-                env.step(&actions[((episode * 100 + i) % 1000) as usize])
+                env.step(&actions[((episode * len + i) % 1000) as usize])
             })
         });
     }
@@ -64,14 +67,14 @@ fn steps(c: &mut Criterion) {
     g.measurement_time(Duration::from_secs(3))
         .warm_up_time(Duration::from_secs(1))
         .throughput(Throughput::Elements(1));
-    for (name, file) in TASKS {
+    for (name, file, len) in TASKS {
         let mut env = task(file).build();
         env.reset(0);
         let (mut i, mut episode) = (0u64, 0u64);
         g.bench_function(name, |b| {
             b.iter(|| {
                 i += 1;
-                if i == 100 {
+                if i == len {
                     i = 0;
                     episode += 1;
                     env.reset(episode);
@@ -85,7 +88,7 @@ fn steps(c: &mut Criterion) {
     let mut g = c.benchmark_group("render");
     g.measurement_time(Duration::from_secs(2))
         .warm_up_time(Duration::from_secs(1));
-    for (name, file) in TASKS {
+    for (name, file, _) in TASKS {
         let mut env = task(file).build();
         env.reset(0);
         let mut img = Image::observation();
@@ -95,7 +98,7 @@ fn steps(c: &mut Criterion) {
 }
 
 fn dataset(c: &mut Criterion) {
-    let t = task("pointmaze_umaze.bddl");
+    let t = task("navigation/pointmaze_umaze.bddl");
     let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
     let mut g = c.benchmark_group("dataset");
     g.sample_size(10)

@@ -21,6 +21,7 @@ pub mod pointmaze;
 pub mod policy;
 pub mod render;
 pub mod rng;
+pub mod tabletop;
 pub mod rope;
 pub mod wall;
 

@@ -1,0 +1,292 @@
+//! The LIBERO-goal tabletop (runtime/src/sim/tabletop.rs): physics sanity (objects rest, closed
+//! drawers stay closed, a released bottle falls, the gripper cannot pass through the cabinet),
+//! the spec's `:init` atoms hold at reset as the compiled interpreter judges them, and seeds
+//! decide everything.
+
+use evwm_runtime::eval::Interpreter;
+use evwm_runtime::sim::tabletop::{Tabletop, TabletopSpec, TabletopState, EEF, POS_SCALE};
+use evwm_runtime::sim::{Env, Sim, Task};
+use evwm_stdlib::{Profile, Truth};
+
+const WINE_RACK: &str = "specs/libero_goal/put_the_wine_bottle_on_the_rack.bddl";
+
+fn spec(path: &str) -> (String, evwm_compiler::graph::Graph) {
+    let text = std::fs::read_to_string(evwm_tests::repo().join(path)).unwrap();
+    let out = evwm_compiler::compile(&text, &evwm_tests::stdlib());
+    (text, out.graph.expect("spec compiles"))
+}
+
+fn task() -> (evwm_compiler::graph::Graph, Tabletop) {
+    let (_, g) = spec(WINE_RACK);
+    let t = Tabletop::new(TabletopSpec::from_graph(&g).expect("a tabletop spec"));
+    (g, t)
+}
+
+fn index(t: &Tabletop, name: &str) -> usize {
+    t.spec()
+        .objects
+        .iter()
+        .position(|o| o.name == name)
+        .unwrap()
+}
+
+/// An action that moves the gripper towards `p` (open or closed fingers).
+fn towards(s: &TabletopState, p: [f64; 3], close: bool) -> Vec<f64> {
+    let e = s.eef().p;
+    let mut a: Vec<f64> = (0..3)
+        .map(|i| ((p[i] - e[i]) / POS_SCALE).clamp(-1.0, 1.0))
+        .collect();
+    a.extend([0.0, 0.0, 0.0, if close { 1.0 } else { -1.0 }]);
+    a
+}
+
+fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt()
+}
+
+#[test]
+fn objects_rest_on_the_table_without_drifting() {
+    let (_, t) = task();
+    for seed in 0..3 {
+        let mut s = t.reset(seed);
+        let start: Vec<_> = (0..t.spec().objects.len()).map(|i| s.object(i)).collect();
+        for _ in 0..100 {
+            t.step(&mut s, &[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0]);
+        }
+        for (i, o) in t.spec().objects.iter().enumerate() {
+            let (a, b) = (start[i], s.object(i));
+            assert!(
+                dist(a.p, b.p) < 2e-3,
+                "seed {seed}: {} drifted {:?} -> {:?}",
+                o.name,
+                a.p,
+                b.p
+            );
+            let dot: f64 = (0..4).map(|k| a.q[k] * b.q[k]).sum();
+            assert!(dot.abs() > 0.9999, "seed {seed}: {} turned", o.name);
+            assert!(a.p[2] > 0.89 && a.p[2] < 0.93, "{} at {:?}", o.name, a.p);
+        }
+        let f = t.frame(&s);
+        let contacts = f.contacts.unwrap();
+        for o in &t.spec().objects {
+            let pair = [o.name.clone(), "main_table".to_string()];
+            let mut sorted = pair.clone();
+            sorted.sort();
+            assert!(
+                contacts.contains(&sorted),
+                "{} not on the table: {contacts:?}",
+                o.name
+            );
+        }
+    }
+}
+
+#[test]
+fn closed_drawers_stay_closed_and_the_knob_stays_off() {
+    let (_, t) = task();
+    let mut s = t.reset(4);
+    let q0 = s.drawer_q();
+    let k0 = s.knob_q();
+    for q in q0 {
+        assert!(q.abs() < 1e-3, "{q0:?}");
+    }
+    for _ in 0..100 {
+        t.step(&mut s, &[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0]);
+    }
+    let q1 = s.drawer_q();
+    for k in 0..3 {
+        assert!((q1[k] - q0[k]).abs() < 1e-3, "{q0:?} -> {q1:?}");
+    }
+    assert!((s.knob_q() - k0).abs() < 1e-3, "{k0} -> {}", s.knob_q());
+}
+
+/// Grasp the bottle by its neck, lift it 10 cm, open: it falls back to the table.
+#[test]
+fn a_grasped_bottle_lifts_and_a_released_bottle_falls() {
+    let (_, t) = task();
+    let b = index(&t, "wine_bottle_1");
+    let mut s = t.reset(1);
+    let base = s.object(b).p;
+    let neck = [base[0], base[1], base[2] + 0.24];
+    let above = [neck[0], neck[1], neck[2] + 0.1];
+    for _ in 0..40 {
+        let a = towards(&s, above, false);
+        t.step(&mut s, &a);
+    }
+    for _ in 0..30 {
+        let a = towards(&s, neck, false);
+        t.step(&mut s, &a);
+    }
+    assert!(dist(s.eef().p, neck) < 0.01, "{:?} vs {neck:?}", s.eef().p);
+    for _ in 0..15 {
+        let a = towards(&s, neck, true);
+        t.step(&mut s, &a);
+    }
+    assert_eq!(
+        s.grasped(),
+        Some(b),
+        "no grasp; fingers at {}",
+        s.finger_gap()
+    );
+    let lift = [neck[0], neck[1], neck[2] + 0.1];
+    for _ in 0..30 {
+        let a = towards(&s, lift, true);
+        t.step(&mut s, &a);
+    }
+    let up = s.object(b).p;
+    assert!(up[2] > base[2] + 0.08, "not lifted: {base:?} -> {up:?}");
+    let frame = t.frame(&s);
+    let c = frame.contacts.unwrap();
+    assert!(
+        !c.contains(&["main_table".into(), "wine_bottle_1".into()]),
+        "{c:?}"
+    );
+    // Release: the bottle falls.
+    let mut zs = Vec::new();
+    for _ in 0..20 {
+        let a = towards(&s, lift, false);
+        t.step(&mut s, &a);
+        zs.push(s.object(b).p[2]);
+    }
+    assert_eq!(s.grasped(), None);
+    assert!(zs[3] < up[2] - 0.01, "did not fall: {up:?} {zs:?}");
+    assert!(s.object(b).p[2] < base[2] + 0.05, "{zs:?}");
+}
+
+/// Driving the gripper into the cabinet's side: it stops at the wall.
+#[test]
+fn the_gripper_cannot_pass_through_the_cabinet() {
+    let (_, t) = task();
+    let mut s = t.reset(2);
+    let f0 = t.frame(&s);
+    let cab = f0.poses["wooden_cabinet_1"].pos;
+    // Start beside the cabinet (+x side, away from the rack), at its middle height, then push
+    // towards −x through it.
+    let side = [cab[0] + 0.25, cab[1], cab[2] + 0.15];
+    for _ in 0..40 {
+        let a = towards(&s, [side[0], side[1], 1.3], false);
+        t.step(&mut s, &a);
+    }
+    for _ in 0..40 {
+        let a = towards(&s, side, false);
+        t.step(&mut s, &a);
+    }
+    assert!(dist(s.eef().p, side) < 0.01, "{:?}", s.eef().p);
+    let mut touched = false;
+    let mut closest = f64::INFINITY;
+    for _ in 0..80 {
+        t.step(&mut s, &[-1.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0]);
+        let x = s.eef().p[0];
+        closest = closest.min(x);
+        // The shell's +x outer face is at cab.x + 0.1215 (yaw π). The gripper's origin lies
+        // between its fingers (1 cm half-width, the palm 2 cm), so an origin within 5 mm of the
+        // face would mean the fingers are at least 5 mm deep in the wall.
+        let face = cab[0] + 0.1215;
+        assert!(
+            x > face + 0.005,
+            "through the wall: x = {x}, face at {face}"
+        );
+        let c = t.frame(&s).contacts.unwrap();
+        touched |= c.contains(&[EEF.to_string(), "wooden_cabinet_1".to_string()]);
+    }
+    assert!(
+        closest < cab[0] + 0.1215 + 0.03,
+        "never reached the wall: {closest}"
+    );
+    // Still pushing after 80 steps (4 s), it has not crept in.
+    assert!(
+        s.eef().p[0] > closest - 0.002,
+        "{} after {closest}",
+        s.eef().p[0]
+    );
+    assert!(touched, "the gripper never touched the cabinet");
+}
+
+#[test]
+fn init_atoms_hold_at_reset() {
+    let (g, t) = task();
+    let scene = t.scene();
+    let interp = Interpreter::new(&g, Some(&scene));
+    for seed in 0..5 {
+        let mut env = Sim::new(Tabletop::new(t.spec().clone()));
+        let f = env.reset(seed);
+        let st = interp.state(&f);
+        for &n in &g.init {
+            let e = interp.eval(&st, Profile::Libero, n);
+            assert_eq!(
+                e.truth,
+                Truth::True,
+                "seed {seed}: {} is {:?} (margin {})",
+                g.node_text(n),
+                e.truth,
+                e.margin
+            );
+        }
+        // Nothing is on the rack yet.
+        assert_eq!(interp.goal(&st, Profile::Libero).truth, Truth::False);
+    }
+}
+
+#[test]
+fn the_scene_names_what_libero_names() {
+    let (_, t) = task();
+    let sc = t.scene();
+    let cab = &sc.entities["wooden_cabinet_1"];
+    assert_eq!(
+        cab.joints.as_deref().unwrap(),
+        [
+            "wooden_cabinet_1_top_level",
+            "wooden_cabinet_1_middle_level",
+            "wooden_cabinet_1_bottom_level"
+        ]
+    );
+    assert_eq!(
+        sc.entities["flat_stove_1"].joints.as_deref().unwrap(),
+        ["flat_stove_1_button"]
+    );
+    let top = &sc.entities["wine_rack_1_top_region"];
+    assert_eq!(top.parent, Some(Some("wine_rack_1".to_string())));
+    assert_eq!(top.half_extents, Some([0.10087, 0.022, 0.00251]));
+    let s = t.reset(0);
+    let f = t.frame(&s);
+    // The rack's tilted region as LIBERO's (rack at yaw π): its rotation matrix.
+    let rot = f.poses["wine_rack_1_top_region"].rot.unwrap();
+    let want = [
+        -1.0, 0.0, 0.0, 0.0, -0.461749, -0.887011, 0.0, -0.887011, 0.461749,
+    ];
+    for k in 0..9 {
+        assert!((rot[k] - want[k]).abs() < 1e-3, "{rot:?}");
+    }
+    for j in [
+        "wooden_cabinet_1_top_level",
+        "wooden_cabinet_1_middle_level",
+        "wooden_cabinet_1_bottom_level",
+        "flat_stove_1_button",
+    ] {
+        assert!(f.joints.contains_key(j), "{j}");
+    }
+    for site in [
+        "wooden_cabinet_1_top_region",
+        "wooden_cabinet_1_top_side",
+        "flat_stove_1_cook_region",
+        "main_table_wine_bottle_region",
+    ] {
+        assert!(f.poses[site].rot.is_some(), "{site}");
+    }
+}
+
+#[test]
+fn same_seed_same_frames() {
+    let (_, t) = task();
+    let run = |seed| {
+        let mut env = Sim::new(Tabletop::new(t.spec().clone()));
+        let mut frames = vec![env.reset(seed)];
+        for k in 0..20 {
+            let x = ((k as f64) * 0.7).sin();
+            frames.push(env.step(&[x, -x, 0.5 * x, 0.1, 0.0, -0.1, x]));
+        }
+        serde_json::to_string(&frames).unwrap()
+    };
+    assert_eq!(run(7), run(7));
+    assert_ne!(run(7), run(8));
+}
