@@ -21,8 +21,8 @@ pub mod pointmaze;
 pub mod policy;
 pub mod render;
 pub mod rng;
-pub mod tabletop;
 pub mod rope;
+pub mod tabletop;
 pub mod wall;
 
 use crate::record::{LogInfo, McapLogWriter, WriteError};
