@@ -5,7 +5,9 @@
 //! ```
 //!
 //! The spec (default `specs/navigation/pointmaze_umaze.bddl`; `specs/navigation/wall_single.bddl`
-//! works too) decides the task and its success. The scripted expert drives it; every frame the
+//! and `specs/rope/push_rope.bddl` work too) decides the task and its success. The verifier is
+//! built with the task's scene, which names the rope's links and the goal's points (the parts
+//! the deformable kernel reads). The scripted expert drives it; every frame the
 //! simulator emits is turned into a verifier state, labelled against the first frame (progress,
 //! distance to the goal, success) and scored, exactly as a planner would score imagined states.
 //! Same seed, same output.
@@ -13,6 +15,7 @@
 use evwm_runtime::sim::policy::PolicyKind;
 use evwm_runtime::sim::{EnvOptions, TaskSpec};
 use evwm_runtime::{Profile, Verifier};
+use evwm_stdlib::state::Scene;
 
 fn main() {
     let mut args = std::env::args().skip(1);
@@ -27,14 +30,14 @@ fn main() {
             std::process::exit(2);
         }
     };
-    let verifier = match Verifier::from_spec(&text, Profile::Libero) {
+    let spec = match Verifier::from_spec(&text, Profile::Libero) {
         Ok(v) => v,
         Err(e) => {
             eprintln!("{path} does not compile: {e:?}");
             std::process::exit(2);
         }
     };
-    let task = match TaskSpec::from_graph(verifier.graph(), EnvOptions::default()) {
+    let task = match TaskSpec::from_graph(spec.graph(), EnvOptions::default()) {
         Ok(t) => t,
         Err(e) => {
             eprintln!("{path}: {e}");
@@ -42,7 +45,10 @@ fn main() {
         }
     };
     let mut env = task.build();
-    let mut policy = PolicyKind::Expert { noise: 0.1 }.build();
+    let scene: Scene = env.scene();
+    let verifier = Verifier::new(spec.graph().clone(), Some(&scene), Profile::Libero);
+    let noise = if env.name() == "rope" { 0.02 } else { 0.1 };
+    let mut policy = PolicyKind::Expert { noise }.build();
     policy.reset(evwm_runtime::sim::policy::policy_seed(seed));
     let s0 = verifier.state(&env.reset(seed));
     let schema = verifier.schema();
@@ -56,9 +62,19 @@ fn main() {
             .find(|e| e.has_type(t))
             .map_or(String::new(), |e| e.name.clone())
     };
-    let (agent, goal) = (name("agent"), name("landmark"));
-    let dist = format!("dist({agent}, {goal})");
-    let progress = format!("progress({agent}, {goal})");
+    let (dist, progress) = if env.name() == "rope" {
+        let (rope, goal) = (name("deformable"), name("target_shape"));
+        (
+            format!("chamfer({rope}, {goal})"),
+            format!("chamfer_progress({rope}, {goal})"),
+        )
+    } else {
+        let (agent, goal) = (name("agent"), name("landmark"));
+        (
+            format!("dist({agent}, {goal})"),
+            format!("progress({agent}, {goal})"),
+        )
+    };
     println!("step  dist(goal)  progress  success  score");
     for step in 1..=60 {
         let a = policy.act(env.as_ref());
