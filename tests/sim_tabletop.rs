@@ -3,9 +3,12 @@
 //! the spec's `:init` atoms hold at reset as the compiled interpreter judges them, and seeds
 //! decide everything.
 
+use evwm_runtime::check::{CheckOptions, Checker};
 use evwm_runtime::eval::Interpreter;
+use evwm_runtime::record::LogInfo;
+use evwm_runtime::sim::policy::PolicyKind;
 use evwm_runtime::sim::tabletop::{Tabletop, TabletopSpec, TabletopState, EEF, POS_SCALE};
-use evwm_runtime::sim::{Env, Sim, Task};
+use evwm_runtime::sim::{self, Env, Sim, Task};
 use evwm_stdlib::{Profile, Truth};
 
 const WINE_RACK: &str = "specs/libero_goal/put_the_wine_bottle_on_the_rack.bddl";
@@ -289,4 +292,52 @@ fn same_seed_same_frames() {
     };
     assert_eq!(run(7), run(7));
     assert_ne!(run(7), run(8));
+}
+
+/// Record `seeds` episodes of `policy`, write each MCAP log to disk, and count those the
+/// compiled verifier (the log checker) says satisfy the spec.
+fn successes(policy: PolicyKind, seeds: std::ops::Range<u64>, steps: usize) -> (usize, Vec<u64>) {
+    let (text, g) = spec(WINE_RACK);
+    let t = Tabletop::new(TabletopSpec::from_graph(&g).unwrap());
+    let mut env = Sim::new(t);
+    let dir = std::env::temp_dir().join(format!("evwm-sim-tabletop-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let checker = Checker::new(&g, &text, CheckOptions::default());
+    let mut ok = 0;
+    let mut failed = Vec::new();
+    for seed in seeds {
+        let mut p = policy.build();
+        let ep = sim::run_episode(&mut env, p.as_mut(), seed, steps);
+        let info = LogInfo {
+            task: Some("put_the_wine_bottle_on_the_rack".into()),
+            source: Some("evwm sim_tabletop test".into()),
+            spec: Some(("spec.bddl".into(), text.clone())),
+        };
+        let path = dir.join(format!("{seed}-{policy:?}.mcap").replace([' ', '{', '}', ':'], ""));
+        let file = std::fs::File::create(&path).unwrap();
+        ep.write_mcap(std::io::BufWriter::new(file), &info).unwrap();
+        let report = checker.check_path(&path, "log", &mut |_| {});
+        assert!(report.error.is_none(), "{:?}", report.error);
+        assert_eq!(report.frames, steps as u64 + 1);
+        if report.satisfied() {
+            ok += 1;
+        } else {
+            failed.push(seed);
+        }
+    }
+    (ok, failed)
+}
+
+/// The wine-rack expert (action noise 0.1) puts the bottle on the rack's tilted top region,
+/// judged by the compiled goal on the recorded log read back from disk.
+#[test]
+fn the_wine_rack_expert_reaches_the_goal() {
+    let (ok, failed) = successes(PolicyKind::Expert { noise: 0.1 }, 0..10, 150);
+    assert!(ok >= 9, "{ok}/10 (failed seeds {failed:?})");
+}
+
+#[test]
+fn random_actions_do_not_put_the_bottle_on_the_rack() {
+    let (ok, _) = successes(PolicyKind::Random, 0..3, 150);
+    assert_eq!(ok, 0);
 }

@@ -245,6 +245,46 @@ fn zcyl(half_height: f64, radius: f64, at: V3) -> ColliderBuilder {
     ColliderBuilder::cylinder(half_height as f32, radius as f32).position(rpose(&Iso::new(at, q)))
 }
 
+/// Distance from `p` to the segment [a, b].
+fn segment_distance(p: V3, a: V3, b: V3) -> f64 {
+    let ab = sub(b, a);
+    let l2 = ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2];
+    let t = if l2 > 0.0 {
+        let ap = sub(p, a);
+        ((ap[0] * ab[0] + ap[1] * ab[1] + ap[2] * ab[2]) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    norm(sub(p, add(a, scale(ab, t))))
+}
+
+/// The shortest rotation taking unit vector `a` to unit vector `b`.
+fn rotation_between(a: V3, b: V3) -> Q {
+    let c = [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ];
+    let s = norm(c);
+    let d = a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    if s < 1e-12 {
+        return Iso::ID.q;
+    }
+    qexp(scale(c, s.atan2(d) / s))
+}
+
+/// The experts' grip height on the bottle (along its axis, from the base) and the height the
+/// gripper carries it at.
+pub const NECK_GRASP: f64 = 0.24;
+pub const SAFE_Z: f64 = 1.62;
+
+/// The goals that have a scripted expert.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ExpertGoal {
+    /// `(On wine_bottle rack_top_region)`: the object index of the bottle.
+    BottleOnRack(usize),
+}
+
 // ---- what the spec asks for ----
 
 /// The object shapes the tabletop knows, by category.
@@ -297,6 +337,8 @@ pub struct TabletopSpec {
     pub objects: Vec<ObjectSpec>,
     pub sites: Vec<SiteSpec>,
     pub joint_init: Vec<(String, [f64; 2])>,
+    /// The goal's `On(a, b)` atoms (argument names), for choosing an expert.
+    pub goal_on: Vec<(String, String)>,
 }
 
 fn err<T>(s: impl Into<String>) -> Result<T, SimError> {
@@ -484,7 +526,22 @@ impl TabletopSpec {
                 },
             });
         }
+        let mut goal_on = Vec::new();
+        let mut stack = vec![g.goal];
+        while let Some(n) = stack.pop() {
+            match &g.nodes[n] {
+                Node::Atom { atom } => {
+                    let a = &g.atoms[*atom];
+                    if let ("on", [x, y]) = (a.predicate.as_str(), a.args.as_slice()) {
+                        goal_on.push((g.entities[*x].name.clone(), g.entities[*y].name.clone()));
+                    }
+                }
+                Node::And { args } => stack.extend(args.iter().copied()),
+                _ => {}
+            }
+        }
         Ok(TabletopSpec {
+            goal_on,
             problem: g.problem.clone(),
             table: table_name,
             cabinet,
@@ -597,6 +654,105 @@ impl Tabletop {
     }
     pub fn spec(&self) -> &TabletopSpec {
         &self.spec
+    }
+
+    /// Which scripted expert the spec's goal calls for (None: the goal has none yet, and the
+    /// expert holds still).
+    pub fn expert_goal(&self) -> Option<ExpertGoal> {
+        let b = self
+            .spec
+            .objects
+            .iter()
+            .position(|o| o.category == "wine_bottle")?;
+        let rack_top = format!("{}_top_region", self.spec.rack.0);
+        let obj = &self.spec.objects[b].name;
+        self.spec
+            .goal_on
+            .iter()
+            .any(|(a, s)| a == obj && *s == rack_top)
+            .then_some(ExpertGoal::BottleOnRack(b))
+    }
+
+    /// Where the bottle's base rests on the rack (in the tilted site's frame: against the stop,
+    /// its side on the back plate) and the gripper's goal orientation for putting it there.
+    fn rack_target(&self, s: &TabletopState, lift: f64) -> (Iso, Q) {
+        let site = s
+            .iso(s.rack)
+            .mul(&fixture_site("wine_rack", "top_region").0);
+        let base = site.mul(&Iso::new(
+            [0.0, 0.005 - lift, BOTTLE[0] + 0.003 + 0.5 * lift],
+            qexp([PI / 2.0, 0.0, 0.0]),
+        ));
+        let axis = qrot(base.q, [0.0, 0.0, 1.0]);
+        (base, rotation_between([0.0, 0.0, 1.0], axis))
+    }
+
+    /// The wine-rack expert: grasp the bottle by the neck from above, lift it to a safe height,
+    /// carry it over the rack while tilting it to the rack's slope, lower it onto the back plate
+    /// just above the stop, release, and back off along the bottle's axis. Stateless: every
+    /// phase is decided from the current state.
+    fn rack_expert(&self, s: &TabletopState, b: usize) -> Vec<f64> {
+        let eef = s.eef();
+        let bottle = s.object(b);
+        let (rest, _) = self.rack_target(s, 0.0);
+        let tilt = qrot(bottle.q, [0.0, 0.0, 1.0]);
+        let on_rack = norm(sub(bottle.p, rest.p)) < 0.03 && tilt[2] < 0.97;
+        let (target, rot, close) = if s.grasp.map(|(i, _)| i) == Some(b) {
+            let (drop, q_star) = self.rack_target(s, 0.012);
+            // The grasp is rigid: put the gripper where it holds the bottle at `drop`, coming
+            // in along the region's normal from `pre`, 10 cm out in front of the back plate.
+            let normal = qrot(drop.q, [0.0, -1.0, 0.0]);
+            let normal = {
+                let site_z = qrot(
+                    s.iso(s.rack)
+                        .mul(&fixture_site("wine_rack", "top_region").0)
+                        .q,
+                    [0.0, 0.0, 1.0],
+                );
+                let _ = normal;
+                site_z
+            };
+            let rel = eef.inverse().mul(&bottle);
+            let want = sub(drop.p, qrot(q_star, rel.p));
+            let pre = add(want, scale(normal, 0.10));
+            let rot_err = norm(qlog(qmul(q_star, qconj(eef.q))));
+            let xy_pre = ((pre[0] - eef.p[0]).powi(2) + (pre[1] - eef.p[1]).powi(2)).sqrt();
+            if segment_distance(eef.p, pre, want) < 0.015 {
+                let there = norm(sub(want, eef.p)) < 0.01 && rot_err < 0.05;
+                (want, q_star, !there)
+            } else if xy_pre < 0.02 && eef.p[2] > pre[2] - 0.01 {
+                (pre, q_star, true)
+            } else if eef.p[2] < SAFE_Z - 0.03 {
+                ([eef.p[0], eef.p[1], SAFE_Z], Iso::ID.q, true)
+            } else {
+                ([pre[0], pre[1], SAFE_Z], q_star, true)
+            }
+        } else if on_rack {
+            // Back off along the bottle's axis, fingers open.
+            (bottle.apply([0.0, 0.0, 0.42]), eef.q, false)
+        } else {
+            let neck = bottle.apply([0.0, 0.0, NECK_GRASP]);
+            let above = [neck[0], neck[1], neck[2] + 0.12];
+            let xy = ((neck[0] - eef.p[0]).powi(2) + (neck[1] - eef.p[1]).powi(2)).sqrt();
+            if xy > 0.01 {
+                (
+                    [above[0], above[1], eef.p[2].max(above[2])],
+                    Iso::ID.q,
+                    false,
+                )
+            } else {
+                let close = norm(sub(neck, eef.p)) < 0.012;
+                (neck, Iso::ID.q, close)
+            }
+        };
+        let goal = s.goal;
+        let mut a: Vec<f64> = (0..3)
+            .map(|k| ((target[k] - goal.p[k]) / POS_SCALE).clamp(-1.0, 1.0))
+            .collect();
+        let w = qlog(qmul(rot, qconj(goal.q)));
+        a.extend((0..3).map(|k| (w[k] / ROT_SCALE).clamp(-1.0, 1.0)));
+        a.push(if close { 1.0 } else { -1.0 });
+        a
     }
 
     fn build(&self, seed: u64) -> TabletopState {
@@ -722,8 +878,8 @@ impl Tabletop {
                 cuboid([0.12, 0.12, 0.01], Iso::at([0.0, 0.0, -0.01])),
                 cuboid([0.10, 0.02, 0.09], Iso::at([0.0, -0.09, 0.09])),
                 cuboid(
-                    [0.11, 0.075, 0.01],
-                    site.mul(&Iso::at([0.0, -0.045, -0.01])),
+                    [0.11, 0.045, 0.01],
+                    site.mul(&Iso::at([0.0, -0.015, -0.01])),
                 ),
                 cuboid([0.11, 0.008, 0.04], site.mul(&Iso::at([0.0, 0.013, 0.04]))),
             ]
@@ -1080,9 +1236,13 @@ impl Task for Tabletop {
         ]
     }
     fn expert(&self, s: &TabletopState) -> Vec<f64> {
-        // Placeholder until the scripted experts land: hold still, keep the grasp.
-        let g = if s.grasp.is_some() { 1.0 } else { -1.0 };
-        vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.0, g]
+        match self.expert_goal() {
+            Some(ExpertGoal::BottleOnRack(b)) => self.rack_expert(s, b),
+            None => {
+                let g = if s.grasp.is_some() { 1.0 } else { -1.0 };
+                vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.0, g]
+            }
+        }
     }
     fn render(&self, s: &TabletopState, img: &mut Image) {
         let view = View {
