@@ -227,8 +227,10 @@ fn renderer_is_deterministic_and_draws_the_scene() {
     }
 }
 
+/// A robosuite spec is the LIBERO-goal tabletop (tests/sim_tabletop.rs tests it); one whose
+/// scene the tabletop does not have is refused with a reason.
 #[test]
-fn a_tabletop_spec_is_refused_not_simulated() {
+fn a_tabletop_spec_builds_the_tabletop() {
     let text = std::fs::read_to_string(
         evwm_tests::repo().join("specs/libero_goal/put_the_wine_bottle_on_the_rack.bddl"),
     )
@@ -236,8 +238,15 @@ fn a_tabletop_spec_is_refused_not_simulated() {
     let g = evwm_compiler::compile(&text, &evwm_tests::stdlib())
         .graph
         .unwrap();
+    let env = env_for_spec(&g, EnvOptions::default()).unwrap();
+    assert_eq!(env.name(), "tabletop");
+    assert_eq!(env.action_dim(), 7);
+    let other = text.replace("flat_stove_1 - flat_stove", "flat_stove_1 - microwave");
+    let g = evwm_compiler::compile(&other, &evwm_tests::stdlib())
+        .graph
+        .unwrap();
     let e = env_for_spec(&g, EnvOptions::default()).err().unwrap();
-    assert!(e.0.contains("no simulator"), "{e}");
+    assert!(e.0.contains("no fixture of category `microwave`"), "{e}");
 }
 
 #[test]

@@ -54,7 +54,7 @@ pub struct Common {
     #[arg(long, value_enum, default_value_t = GoalArg::Dataset)]
     goal: GoalArg,
     /// Environment steps per episode (default: 100 for PointMaze, 60 for Wall-Single, 40
-    /// strokes for the rope).
+    /// strokes for the rope, 150 for the tabletop).
     #[arg(long, value_name = "N")]
     steps: Option<usize>,
 }
@@ -79,9 +79,10 @@ pub struct RunArgs {
     #[arg(long, value_enum, default_value_t = OutFormat::Table)]
     format: OutFormat,
     /// Task spec: a navigation spec with a `maze` fixture (PointMaze) or a `wall` fixture
-    /// (Wall-Single), or a deformable spec (the rope, specs/rope/push_rope.bddl). Default: the
-    /// built-in PointMaze spec (specs/navigation/pointmaze_umaze.bddl); the LIBERO tabletop is
-    /// not simulated yet.
+    /// (Wall-Single), a deformable spec (the rope, specs/rope/push_rope.bddl), or a robosuite
+    /// spec (the LIBERO-goal tabletop; scripted expert for
+    /// specs/libero_goal/put_the_wine_bottle_on_the_rack.bddl). Default: the built-in PointMaze
+    /// spec (specs/navigation/pointmaze_umaze.bddl).
     #[arg(value_name = "SPEC")]
     spec: Option<PathBuf>,
 }
@@ -178,6 +179,7 @@ impl Common {
         let n = self.steps.unwrap_or(match task {
             "wall_single" => 60,
             "rope" => 40,
+            "tabletop" => 150,
             _ => 100,
         });
         if n == 0 || n > 1_000_000 {

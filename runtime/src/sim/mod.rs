@@ -284,14 +284,19 @@ pub enum TaskSpec {
     PointMaze(NavNames, GoalMode),
     WallSingle(NavNames),
     Rope(rope::RopeNames),
+    /// The LIBERO-goal tabletop (`robosuite` domain).
+    Tabletop(tabletop::TabletopSpec),
 }
 
 impl TaskSpec {
     /// A navigation spec with a `maze` fixture is PointMaze, one with a `wall` fixture is
-    /// Wall-Single. Anything else is an error (the tabletop is not built yet).
+    /// Wall-Single; a `deformable` spec is the rope, a `robosuite` spec the LIBERO-goal tabletop.
     pub fn from_graph(g: &Graph, opts: EnvOptions) -> Result<TaskSpec, SimError> {
         if g.domain == "deformable" {
             return Ok(TaskSpec::Rope(rope::RopeNames::from_graph(g)?));
+        }
+        if g.domain == "robosuite" {
+            return Ok(TaskSpec::Tabletop(tabletop::TabletopSpec::from_graph(g)?));
         }
         if g.domain != "navigation" {
             return Err(SimError(format!(
@@ -329,6 +334,7 @@ impl TaskSpec {
             }
             TaskSpec::WallSingle(n) => Box::new(Sim::new(wall::WallSingle::new(n.clone()))),
             TaskSpec::Rope(n) => Box::new(Sim::new(rope::Rope::new(n.clone()))),
+            TaskSpec::Tabletop(t) => Box::new(Sim::new(tabletop::Tabletop::new(t.clone()))),
         }
     }
 }

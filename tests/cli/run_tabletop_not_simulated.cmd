@@ -1,1 +1,0 @@
-run specs/libero_goal/put_the_wine_bottle_on_the_rack.bddl --out /tmp/evwm-cli-run-tabletop.mcap
