@@ -231,8 +231,9 @@ fn centroid(p: &[[f64; 2]]) -> [f64; 2] {
 }
 
 fn build_world(names: &RopeNames, centres: &[[f64; 2]], angles: &[f64]) -> RopeState {
+    // rapier's default 4 solver iterations hold the joints to 2·10⁻⁴ after random strokes
+    // (8 gave 2·10⁻⁵ at 1.6× the cost; tests/sim_rope.rs allows 0.01).
     let mut p = Physics::new(PHYSICS_DT, [0.0, 0.0, -9.81]);
-    p.world.integration_parameters.num_solver_iterations = 8;
     p.insert(
         &names.table,
         RigidBodyBuilder::fixed(),
