@@ -95,6 +95,33 @@ fn the_rope_spec_is_the_rope_task() {
         .expect("compiles");
     let e = TaskSpec::from_graph(&g, EnvOptions::default()).unwrap_err();
     assert!(e.0.contains("target shape"), "{e}");
+    // A spec that declares its pusher (and other names) gets them in the frames.
+    let text = "(define (problem p) (:domain deformable) (:fixtures shape_2 - target_shape) \
+                (:objects cord - rope stick - pusher) (:goal (shape_matches cord shape_2)))";
+    let g = evwm_compiler::compile(text, &evwm_tests::stdlib())
+        .graph
+        .expect("compiles");
+    let names = RopeNames::from_graph(&g).unwrap();
+    assert_eq!(
+        (
+            names.rope.as_str(),
+            names.goal.as_str(),
+            names.pusher.as_str()
+        ),
+        ("cord", "shape_2", "stick")
+    );
+    let t = Rope::new(names);
+    let f = t.frame(&t.reset(0));
+    for n in [
+        "cord",
+        "cord_link_0",
+        "cord_link_15",
+        "shape_2",
+        "shape_2_15",
+        "stick",
+    ] {
+        assert!(f.poses.contains_key(n), "{n} has no pose");
+    }
 }
 
 #[test]

@@ -12,8 +12,9 @@
 //! alone, and the policies ([`policy`]) draw their noise from their own seed, so the same seeds
 //! give the same frames, bit for bit, and the same log, byte for byte.
 //!
-//! Tasks: [`pointmaze::PointMaze`] (U-maze, a point mass in rapier3d locked to the plane) and
-//! [`wall::WallSingle`] (two rooms and a door; kinematic, as the benchmark defines it).
+//! Tasks: [`pointmaze::PointMaze`] (U-maze, a point mass in rapier3d locked to the plane),
+//! [`wall::WallSingle`] (two rooms and a door; kinematic, as the benchmark defines it) and
+//! [`rope::Rope`] (a capsule chain on a table pushed by strokes into a target shape, rapier3d).
 
 pub mod dataset;
 pub mod physics;

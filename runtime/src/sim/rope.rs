@@ -109,11 +109,20 @@ impl RopeNames {
                 )
             })?;
         let taken = |n: &str| g.entity_by_name(n).is_some();
-        let pusher = ["pusher_1", "evwm_pusher"]
-            .into_iter()
-            .find(|n| !taken(n) || ents.iter().any(|e| &e.name == n && e.has_type("pusher")))
-            .unwrap_or("evwm_pusher")
-            .to_string();
+        // The spec's pusher if it declares one, else `pusher_1` (or `evwm_pusher` when the spec
+        // uses that name for something else).
+        let pusher = ents
+            .iter()
+            .find(|e| e.kind == EntityKind::Object && e.has_type("pusher"))
+            .map(|e| e.name.clone())
+            .unwrap_or_else(|| {
+                if taken("pusher_1") {
+                    "evwm_pusher"
+                } else {
+                    "pusher_1"
+                }
+                .to_string()
+            });
         let table = if taken("table") {
             "evwm_table"
         } else {
