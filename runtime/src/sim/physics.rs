@@ -130,6 +130,13 @@ impl Physics {
         })
     }
 
+    /// A point given in a body's local frame, in world coordinates (e.g. a joint anchor).
+    pub fn world_point(&self, body: RigidBodyHandle, local: [f64; 3]) -> Option<[f64; 3]> {
+        let b = self.world.bodies.get(body)?;
+        let v = b.position() * Vector::new(local[0] as f32, local[1] as f32, local[2] as f32);
+        Some([v.x as f64, v.y as f64, v.z as f64])
+    }
+
     /// A body's linear velocity.
     pub fn linvel(&self, body: RigidBodyHandle) -> [f64; 3] {
         self.world.bodies.get(body).map_or([0.0; 3], |b| {

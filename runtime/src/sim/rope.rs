@@ -174,12 +174,11 @@ impl RopeState {
         self.links
             .iter()
             .map(|&b| {
-                let body = &self.physics.world.bodies[b];
-                let h = (LINK_LEN / 2.0) as f32;
-                let pos = body.position();
-                let e = |x: f32| {
-                    let v = pos * Vector::new(x, 0.0, 0.0);
-                    [v.x as f64, v.y as f64, v.z as f64]
+                let h = LINK_LEN / 2.0;
+                let e = |x: f64| {
+                    self.physics
+                        .world_point(b, [x, 0.0, 0.0])
+                        .unwrap_or([f64::NAN; 3])
                 };
                 (e(-h), e(h))
             })
