@@ -341,3 +341,59 @@ fn random_actions_do_not_put_the_bottle_on_the_rack() {
     let (ok, _) = successes(PolicyKind::Random, 0..3, 150);
     assert_eq!(ok, 0);
 }
+
+/// Grasp the top drawer's handle (gripper turned 90° so the fingers close on the handle's
+/// ends) and pull: the drawer slides out past LIBERO's open threshold (q < −0.14), the other
+/// drawers stay closed, and the drawer region rides with it.
+#[test]
+fn the_gripper_pulls_a_drawer_open() {
+    let (_, t) = task();
+    let mut s = t.reset(3);
+    let f0 = t.frame(&s);
+    let cab = f0.poses["wooden_cabinet_1"].pos;
+    let region0 = f0.poses["wooden_cabinet_1_top_region"].pos;
+    // The handle of the top drawer, in the world (cabinet at yaw π: its front faces +y).
+    let handle = [cab[0] - 0.0035, cab[1] + 0.097, cab[2] + 0.18563];
+    let act = |s: &TabletopState, p: [f64; 3], close: bool| {
+        let mut a = towards(s, p, close);
+        let q = s.eef().q;
+        let yaw = 2.0 * q[3].atan2(q[0]);
+        a[5] = ((std::f64::consts::FRAC_PI_2 - yaw) / 0.5).clamp(-1.0, 1.0);
+        a
+    };
+    let front = [handle[0], handle[1] + 0.08, handle[2] + 0.1];
+    for _ in 0..40 {
+        let a = act(&s, front, false);
+        t.step(&mut s, &a);
+    }
+    for target in [[handle[0], handle[1] + 0.08, handle[2]], handle] {
+        for _ in 0..30 {
+            let a = act(&s, target, false);
+            t.step(&mut s, &a);
+        }
+    }
+    assert!(
+        dist(s.eef().p, handle) < 0.01,
+        "{:?} vs {handle:?}",
+        s.eef().p
+    );
+    for _ in 0..10 {
+        let a = act(&s, handle, true);
+        t.step(&mut s, &a);
+    }
+    assert!(s.grasped().is_none(), "the handle is not an object");
+    assert!(s.finger_gap() < 0.045, "fingers did not close");
+    let out = [handle[0], handle[1] + 0.17, handle[2]];
+    for _ in 0..60 {
+        let a = act(&s, out, true);
+        t.step(&mut s, &a);
+    }
+    let q = s.drawer_q();
+    assert!(q[2] < -0.14, "top drawer at {q:?}");
+    assert!(q[0].abs() < 2e-3 && q[1].abs() < 2e-3, "{q:?}");
+    let region = t.frame(&s).poses["wooden_cabinet_1_top_region"].pos;
+    assert!(
+        (region[1] - region0[1] + q[2]).abs() < 2e-3,
+        "{region0:?} -> {region:?}"
+    );
+}

@@ -806,6 +806,13 @@ impl Tabletop {
             fixed_body(&cab),
             shell.into_iter().map(|c| c.friction(0.8)).collect(),
         );
+        // Drawers never touch one another (their gaps are millimetres; in rapier a fast drawer
+        // dragged its neighbours along), only everything else.
+        let drawer_groups = InteractionGroups::new(
+            Group::GROUP_2,
+            Group::ALL.difference(Group::GROUP_2),
+            InteractionTestMode::And,
+        );
         let mut drawers = Vec::new();
         for (level, z) in LEVELS {
             let joint = format!("{}_{level}_level", s.cabinet.0);
@@ -827,7 +834,11 @@ impl Tabletop {
                     .pose(rpose(&at))
                     .can_sleep(false),
                 tray.into_iter()
-                    .map(|c| c.density(400.0).friction(0.8))
+                    .map(|c| {
+                        c.density(400.0)
+                            .friction(0.8)
+                            .collision_groups(drawer_groups)
+                    })
                     .collect(),
             );
             let j = PrismaticJointBuilder::new(Vector::Y)
