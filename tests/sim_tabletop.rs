@@ -397,3 +397,25 @@ fn the_gripper_pulls_a_drawer_open() {
         "{region0:?} -> {region:?}"
     );
 }
+
+/// The same seed gives a byte-identical MCAP log (expert with noise: the task's and the
+/// policy's streams both follow from the seed).
+#[test]
+fn same_seed_same_log_bytes() {
+    let (text, g) = spec(WINE_RACK);
+    let record = |seed| {
+        let mut env = Sim::new(Tabletop::new(TabletopSpec::from_graph(&g).unwrap()));
+        let mut p = PolicyKind::Expert { noise: 0.1 }.build();
+        let ep = sim::run_episode(&mut env, p.as_mut(), seed, 60);
+        let info = LogInfo {
+            task: Some("t".into()),
+            source: Some("s".into()),
+            spec: Some(("spec.bddl".into(), text.clone())),
+        };
+        ep.write_mcap(std::io::Cursor::new(Vec::new()), &info)
+            .unwrap()
+            .into_inner()
+    };
+    assert_eq!(record(5), record(5));
+    assert_ne!(record(5), record(6));
+}
