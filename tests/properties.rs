@@ -109,7 +109,14 @@ fn problem(goal: &str) -> String {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig {
+        cases: 256,
+        // A fixed seed: the same cases on every run and machine; failures are reported, not
+        // persisted to files.
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0x65766d),
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn never_panics_on_arbitrary_bytes(bytes in prop::collection::vec(any::<u8>(), 0..1500)) {
@@ -185,6 +192,18 @@ fn fuzzer_regressions() {
         &[
             48, 180, 151, 151, 151, 151, 151, 151, 151, 151, 151, 59, 0, 13, 13,
         ],
+        // Tab-indented lines with invalid UTF-8 overflowed annotate-snippets' margin arithmetic
+        // (caught by `catch_unwind` in a release build; a panic under debug assertions).
+        &[
+            9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 9, 255, 255, 255, 255, 255, 255, 255, 255, 255,
+            255, 255, 255, 255, 255, 255, 255, 255, 255, 255, 255, 255, 255, 255, 255, 255, 255,
+            255, 255, 255, 255, 255, 255, 255, 255, 255, 255, 255, 255, 255, 255, 255, 255, 255, 9,
+            9, 9, 9, 250, 242, 129, 167, 129, 242, 129, 167, 93, 129, 250, 41, 250, 33, 250, 41,
+            251, 41,
+        ],
+        // A typed-list `-` followed by a comment took the comment as its type, so the closing
+        // parentheses were printed inside the comment (found by fmt_is_idempotent_on_token_trees).
+        b"(((problem - ;c\n)))",
     ];
     for bytes in cases {
         let (text, _) = evwm_compiler::decode(bytes);

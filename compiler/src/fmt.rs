@@ -186,7 +186,7 @@ impl<'a> Formatter<'a> {
                         line.push(' ');
                     }
                     line.push_str(self.text(rest[j]));
-                    if self.text(rest[j]) == "-" && j + 1 < rest.len() {
+                    if self.text(rest[j]) == "-" && j + 1 < rest.len() && !is_comment(rest[j + 1]) {
                         line.push(' ');
                         line.push_str(self.text(rest[j + 1]));
                         j += 2;
