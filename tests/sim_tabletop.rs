@@ -43,6 +43,16 @@ fn towards(s: &TabletopState, p: [f64; 3], close: bool) -> Vec<f64> {
     a
 }
 
+/// As `towards`, turning the gripper to yaw π/2 (fingers closing along world x, clear of the
+/// rack beside the bottle), as the experts grasp.
+fn turned(s: &TabletopState, p: [f64; 3], close: bool) -> Vec<f64> {
+    let mut a = towards(s, p, close);
+    let q = s.eef().q;
+    let yaw = 2.0 * q[3].atan2(q[0]);
+    a[5] = ((std::f64::consts::FRAC_PI_2 - yaw) / 0.5).clamp(-1.0, 1.0);
+    a
+}
+
 fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
     (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt()
 }
@@ -113,16 +123,16 @@ fn a_grasped_bottle_lifts_and_a_released_bottle_falls() {
     let neck = [base[0], base[1], base[2] + 0.24];
     let above = [neck[0], neck[1], neck[2] + 0.1];
     for _ in 0..40 {
-        let a = towards(&s, above, false);
+        let a = turned(&s, above, false);
         t.step(&mut s, &a);
     }
     for _ in 0..30 {
-        let a = towards(&s, neck, false);
+        let a = turned(&s, neck, false);
         t.step(&mut s, &a);
     }
     assert!(dist(s.eef().p, neck) < 0.01, "{:?} vs {neck:?}", s.eef().p);
     for _ in 0..15 {
-        let a = towards(&s, neck, true);
+        let a = turned(&s, neck, true);
         t.step(&mut s, &a);
     }
     assert_eq!(
@@ -133,7 +143,7 @@ fn a_grasped_bottle_lifts_and_a_released_bottle_falls() {
     );
     let lift = [neck[0], neck[1], neck[2] + 0.1];
     for _ in 0..30 {
-        let a = towards(&s, lift, true);
+        let a = turned(&s, lift, true);
         t.step(&mut s, &a);
     }
     let up = s.object(b).p;
@@ -147,7 +157,7 @@ fn a_grasped_bottle_lifts_and_a_released_bottle_falls() {
     // Release: the bottle falls.
     let mut zs = Vec::new();
     for _ in 0..20 {
-        let a = towards(&s, lift, false);
+        let a = turned(&s, lift, false);
         t.step(&mut s, &a);
         zs.push(s.object(b).p[2]);
     }
@@ -296,8 +306,17 @@ fn same_seed_same_frames() {
 
 /// Record `seeds` episodes of `policy`, write each MCAP log to disk, and count those the
 /// compiled verifier (the log checker) says satisfy the spec.
-fn successes(policy: PolicyKind, seeds: std::ops::Range<u64>, steps: usize) -> (usize, Vec<u64>) {
-    let (text, g) = spec(WINE_RACK);
+fn successes(
+    path: &str,
+    policy: PolicyKind,
+    seeds: std::ops::Range<u64>,
+    steps: usize,
+) -> (usize, Vec<u64>) {
+    let (text, g) = spec(path);
+    let stem = std::path::Path::new(path)
+        .file_stem()
+        .unwrap()
+        .to_string_lossy();
     let t = Tabletop::new(TabletopSpec::from_graph(&g).unwrap());
     let mut env = Sim::new(t);
     let dir = std::env::temp_dir().join(format!("evwm-sim-tabletop-{}", std::process::id()));
@@ -309,11 +328,12 @@ fn successes(policy: PolicyKind, seeds: std::ops::Range<u64>, steps: usize) -> (
         let mut p = policy.build();
         let ep = sim::run_episode(&mut env, p.as_mut(), seed, steps);
         let info = LogInfo {
-            task: Some("put_the_wine_bottle_on_the_rack".into()),
+            task: Some(stem.to_string()),
             source: Some("evwm sim_tabletop test".into()),
             spec: Some(("spec.bddl".into(), text.clone())),
         };
-        let path = dir.join(format!("{seed}-{policy:?}.mcap").replace([' ', '{', '}', ':'], ""));
+        let path =
+            dir.join(format!("{stem}-{seed}-{policy:?}.mcap").replace([' ', '{', '}', ':'], ""));
         let file = std::fs::File::create(&path).unwrap();
         ep.write_mcap(std::io::BufWriter::new(file), &info).unwrap();
         let report = checker.check_path(&path, "log", &mut |_| {});
@@ -332,13 +352,24 @@ fn successes(policy: PolicyKind, seeds: std::ops::Range<u64>, steps: usize) -> (
 /// judged by the compiled goal on the recorded log read back from disk.
 #[test]
 fn the_wine_rack_expert_reaches_the_goal() {
-    let (ok, failed) = successes(PolicyKind::Expert { noise: 0.1 }, 0..10, 150);
+    let (ok, failed) = successes(WINE_RACK, PolicyKind::Expert { noise: 0.1 }, 0..10, 150);
     assert!(ok >= 9, "{ok}/10 (failed seeds {failed:?})");
 }
 
 #[test]
 fn random_actions_do_not_put_the_bottle_on_the_rack() {
-    let (ok, _) = successes(PolicyKind::Random, 0..3, 150);
+    let (ok, _) = successes(WINE_RACK, PolicyKind::Random, 0..3, 150);
+    assert_eq!(ok, 0);
+}
+
+const CABINET_TOP: &str = "specs/libero_goal/put_the_wine_bottle_on_top_of_the_cabinet.bddl";
+
+/// The same expert, placing the bottle upright on the cabinet's top side.
+#[test]
+fn the_cabinet_top_expert_reaches_the_goal() {
+    let (ok, failed) = successes(CABINET_TOP, PolicyKind::Expert { noise: 0.1 }, 0..10, 150);
+    assert!(ok >= 9, "{ok}/10 (failed seeds {failed:?})");
+    let (ok, _) = successes(CABINET_TOP, PolicyKind::Random, 0..3, 150);
     assert_eq!(ok, 0);
 }
 

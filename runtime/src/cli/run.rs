@@ -80,9 +80,9 @@ pub struct RunArgs {
     format: OutFormat,
     /// Task spec: a navigation spec with a `maze` fixture (PointMaze) or a `wall` fixture
     /// (Wall-Single), a deformable spec (the rope, specs/rope/push_rope.bddl), or a robosuite
-    /// spec (the LIBERO-goal tabletop; scripted expert for
-    /// specs/libero_goal/put_the_wine_bottle_on_the_rack.bddl). Default: the built-in PointMaze
-    /// spec (specs/navigation/pointmaze_umaze.bddl).
+    /// spec (the LIBERO-goal tabletop; scripted experts for the wine-bottle goals in
+    /// specs/libero_goal/). Default: the built-in PointMaze spec
+    /// (specs/navigation/pointmaze_umaze.bddl).
     #[arg(value_name = "SPEC")]
     spec: Option<PathBuf>,
 }

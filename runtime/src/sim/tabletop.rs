@@ -67,9 +67,12 @@ const K_LIN: f64 = 30.0;
 const K_ANG: f64 = 20.0;
 const MAX_LIN: f64 = 1.0;
 const MAX_ANG: f64 = 4.0;
+/// The gripper's mass (kg) and rotational inertia (kg·m², about each axis): a wrist stiff
+/// enough that a bottle held by the neck does not swing it.
+const GRIPPER_INERTIA: f64 = 0.5;
 /// Actuator limits: the most the servo changes the velocity per second (m/s², rad/s²).
 const MAX_ACC: f64 = 20.0;
-const MAX_ANG_ACC: f64 = 200.0;
+const MAX_ANG_ACC: f64 = 2000.0;
 /// Fingers: half the open gap (m), closing speed per physics step (m), half-sizes.
 pub const FINGER_OPEN: f64 = 0.045;
 pub const FINGER_SPEED: f64 = 0.0015;
@@ -283,6 +286,8 @@ pub const SAFE_Z: f64 = 1.62;
 pub enum ExpertGoal {
     /// `(On wine_bottle rack_top_region)`: the object index of the bottle.
     BottleOnRack(usize),
+    /// `(On wine_bottle cabinet_top_side)`.
+    BottleOnCabinet(usize),
 }
 
 // ---- what the spec asks for ----
@@ -664,54 +669,72 @@ impl Tabletop {
             .objects
             .iter()
             .position(|o| o.category == "wine_bottle")?;
-        let rack_top = format!("{}_top_region", self.spec.rack.0);
         let obj = &self.spec.objects[b].name;
-        self.spec
-            .goal_on
-            .iter()
-            .any(|(a, s)| a == obj && *s == rack_top)
-            .then_some(ExpertGoal::BottleOnRack(b))
+        let wants = |site: String| {
+            self.spec
+                .goal_on
+                .iter()
+                .any(|(a, s)| a == obj && *s == site)
+        };
+        if wants(format!("{}_top_region", self.spec.rack.0)) {
+            Some(ExpertGoal::BottleOnRack(b))
+        } else if wants(format!("{}_top_side", self.spec.cabinet.0)) {
+            Some(ExpertGoal::BottleOnCabinet(b))
+        } else {
+            None
+        }
     }
 
-    /// Where the bottle's base rests on the rack (in the tilted site's frame: against the stop,
-    /// its side on the back plate) and the gripper's goal orientation for putting it there.
-    fn rack_target(&self, s: &TabletopState, lift: f64) -> (Iso, Q) {
-        let site = s
-            .iso(s.rack)
-            .mul(&fixture_site("wine_rack", "top_region").0);
-        let base = site.mul(&Iso::new(
-            [0.0, 0.005 - lift, BOTTLE[0] + 0.003 + 0.5 * lift],
-            qexp([PI / 2.0, 0.0, 0.0]),
-        ));
+    /// Where the bottle's base goes (`lift` metres back from its resting place: the expert
+    /// releases there), the gripper's goal orientation, and the direction it comes in from.
+    /// The rack: in the tilted site's frame, against the stop, its side on the back plate,
+    /// coming in along the region's normal. The cabinet: upright on the top side's centre,
+    /// coming down from above.
+    fn place_target(&self, s: &TabletopState, goal: ExpertGoal, lift: f64) -> (Iso, Q, V3) {
+        let (site, local) = match goal {
+            ExpertGoal::BottleOnRack(_) => (
+                s.iso(s.rack)
+                    .mul(&fixture_site("wine_rack", "top_region").0),
+                Iso::new(
+                    [0.0, 0.005 - 2.0 * lift, BOTTLE[0] + 0.003 + 0.5 * lift],
+                    qexp([PI / 2.0, 0.0, 0.0]),
+                ),
+            ),
+            ExpertGoal::BottleOnCabinet(_) => (
+                s.iso(s.cabinet)
+                    .mul(&fixture_site("wooden_cabinet", "top_side").0),
+                Iso::at([0.0, 0.0, 0.0015 + lift]),
+            ),
+        };
+        let base = site.mul(&local);
         let axis = qrot(base.q, [0.0, 0.0, 1.0]);
-        (base, rotation_between([0.0, 0.0, 1.0], axis))
+        let normal = qrot(site.q, [0.0, 0.0, 1.0]);
+        (base, rotation_between([0.0, 0.0, 1.0], axis), normal)
     }
 
-    /// The wine-rack expert: grasp the bottle by the neck from above, lift it to a safe height,
-    /// carry it over the rack while tilting it to the rack's slope, lower it onto the back plate
-    /// just above the stop, release, and back off along the bottle's axis. Stateless: every
-    /// phase is decided from the current state.
-    fn rack_expert(&self, s: &TabletopState, b: usize) -> Vec<f64> {
+    /// The bottle experts (rack, cabinet top): grasp the bottle by the neck from above, lift it
+    /// to a safe height, carry it over the target while turning it to the target's
+    /// orientation, lower it to 10 cm out along the target's normal, come in along the normal,
+    /// release just short of the resting place, and back off along the bottle's axis.
+    /// Stateless: every phase is decided from the current state.
+    fn bottle_expert(&self, s: &TabletopState, goal: ExpertGoal) -> Vec<f64> {
+        let b = match goal {
+            ExpertGoal::BottleOnRack(b) | ExpertGoal::BottleOnCabinet(b) => b,
+        };
         let eef = s.eef();
         let bottle = s.object(b);
-        let (rest, _) = self.rack_target(s, 0.0);
-        let tilt = qrot(bottle.q, [0.0, 0.0, 1.0]);
-        let on_rack = norm(sub(bottle.p, rest.p)) < 0.03 && tilt[2] < 0.97;
+        let (rest, _, _) = self.place_target(s, goal, 0.0);
+        let axis = qrot(bottle.q, [0.0, 0.0, 1.0]);
+        let rest_axis = qrot(rest.q, [0.0, 0.0, 1.0]);
+        let aligned = axis[0] * rest_axis[0] + axis[1] * rest_axis[1] + axis[2] * rest_axis[2];
+        let placed = norm(sub(bottle.p, rest.p)) < 0.03 && aligned > 0.98;
+        // Fingers closing along world x, so they stay clear of the rack beside the bottle.
+        let grip = yaw(PI / 2.0);
         let (target, rot, close) = if s.grasp.map(|(i, _)| i) == Some(b) {
-            let (drop, q_star) = self.rack_target(s, 0.012);
+            let (drop, q_star, normal) = self.place_target(s, goal, 0.012);
+            let q_star = qmul(q_star, grip);
             // The grasp is rigid: put the gripper where it holds the bottle at `drop`, coming
-            // in along the region's normal from `pre`, 10 cm out in front of the back plate.
-            let normal = qrot(drop.q, [0.0, -1.0, 0.0]);
-            let normal = {
-                let site_z = qrot(
-                    s.iso(s.rack)
-                        .mul(&fixture_site("wine_rack", "top_region").0)
-                        .q,
-                    [0.0, 0.0, 1.0],
-                );
-                let _ = normal;
-                site_z
-            };
+            // in along the normal from `pre`.
             let rel = eef.inverse().mul(&bottle);
             let want = sub(drop.p, qrot(q_star, rel.p));
             let pre = add(want, scale(normal, 0.10));
@@ -723,11 +746,11 @@ impl Tabletop {
             } else if xy_pre < 0.02 && eef.p[2] > pre[2] - 0.01 {
                 (pre, q_star, true)
             } else if eef.p[2] < SAFE_Z - 0.03 {
-                ([eef.p[0], eef.p[1], SAFE_Z], Iso::ID.q, true)
+                ([eef.p[0], eef.p[1], SAFE_Z], grip, true)
             } else {
                 ([pre[0], pre[1], SAFE_Z], q_star, true)
             }
-        } else if on_rack {
+        } else if placed {
             // Back off along the bottle's axis, fingers open.
             (bottle.apply([0.0, 0.0, 0.42]), eef.q, false)
         } else {
@@ -735,22 +758,26 @@ impl Tabletop {
             let above = [neck[0], neck[1], neck[2] + 0.12];
             let xy = ((neck[0] - eef.p[0]).powi(2) + (neck[1] - eef.p[1]).powi(2)).sqrt();
             if xy > 0.01 {
-                (
-                    [above[0], above[1], eef.p[2].max(above[2])],
-                    Iso::ID.q,
-                    false,
-                )
+                ([above[0], above[1], eef.p[2].max(above[2])], grip, false)
             } else {
                 let close = norm(sub(neck, eef.p)) < 0.012;
-                (neck, Iso::ID.q, close)
+                (neck, grip, close)
             }
         };
         let goal = s.goal;
-        let mut a: Vec<f64> = (0..3)
-            .map(|k| ((target[k] - goal.p[k]) / POS_SCALE).clamp(-1.0, 1.0))
-            .collect();
-        let w = qlog(qmul(rot, qconj(goal.q)));
-        a.extend((0..3).map(|k| (w[k] / ROT_SCALE).clamp(-1.0, 1.0)));
+        // Scaled as a whole (not clipped per component), so the gripper moves straight at
+        // its target: backing off along a tilted bottle must not drag a finger across it.
+        let unit = |v: V3, per: f64| {
+            let v = scale(v, 1.0 / per);
+            let m = v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            if m > 1.0 {
+                scale(v, 1.0 / m)
+            } else {
+                v
+            }
+        };
+        let mut a: Vec<f64> = unit(sub(target, goal.p), POS_SCALE).to_vec();
+        a.extend(unit(qlog(qmul(rot, qconj(goal.q))), ROT_SCALE));
         a.push(if close { 1.0 } else { -1.0 });
         a
     }
@@ -889,8 +916,8 @@ impl Tabletop {
                 cuboid([0.12, 0.12, 0.01], Iso::at([0.0, 0.0, -0.01])),
                 cuboid([0.10, 0.02, 0.09], Iso::at([0.0, -0.09, 0.09])),
                 cuboid(
-                    [0.11, 0.045, 0.01],
-                    site.mul(&Iso::at([0.0, -0.015, -0.01])),
+                    [0.11, 0.08, 0.005],
+                    site.mul(&Iso::at([0.0, -0.05, -0.005])),
                 ),
                 cuboid([0.11, 0.008, 0.04], site.mul(&Iso::at([0.0, 0.013, 0.04]))),
             ]
@@ -922,7 +949,11 @@ impl Tabletop {
             RigidBodyBuilder::dynamic()
                 .pose(rpose(&start))
                 .gravity_scale(0.0)
-                .additional_mass(2.0)
+                .additional_mass_properties(MassProperties::new(
+                    Vector::ZERO,
+                    2.0,
+                    Vector::splat(GRIPPER_INERTIA as f32),
+                ))
                 .ccd_enabled(true)
                 .can_sleep(false),
             vec![
@@ -1248,7 +1279,7 @@ impl Task for Tabletop {
     }
     fn expert(&self, s: &TabletopState) -> Vec<f64> {
         match self.expert_goal() {
-            Some(ExpertGoal::BottleOnRack(b)) => self.rack_expert(s, b),
+            Some(g) => self.bottle_expert(s, g),
             None => {
                 let g = if s.grasp.is_some() { 1.0 } else { -1.0 };
                 vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.0, g]
