@@ -144,6 +144,51 @@ impl Physics {
             [v.x as f64, v.y as f64, v.z as f64]
         })
     }
+
+    /// A body's angular velocity (rad/s, world axes).
+    pub fn angvel(&self, body: RigidBodyHandle) -> [f64; 3] {
+        self.world.bodies.get(body).map_or([0.0; 3], |b| {
+            let v = b.angvel();
+            [v.x as f64, v.y as f64, v.z as f64]
+        })
+    }
+
+    /// Set a body's linear and angular velocities (waking it).
+    pub fn set_velocity(&mut self, body: RigidBodyHandle, lin: [f64; 3], ang: [f64; 3]) {
+        let v = |a: [f64; 3]| Vector::new(a[0] as f32, a[1] as f32, a[2] as f32);
+        if let Some(b) = self.world.bodies.get_mut(body) {
+            b.set_linvel(v(lin), true);
+            b.set_angvel(v(ang), true);
+        }
+    }
+
+    /// Move a collider relative to its body (position, unit quaternion w, x, y, z).
+    pub fn set_collider_offset(&mut self, c: ColliderHandle, pos: [f64; 3], quat_wxyz: [f64; 4]) {
+        let q = quat_wxyz;
+        let pose = rapier3d::math::Pose::from_parts(
+            Vector::new(pos[0] as f32, pos[1] as f32, pos[2] as f32),
+            Rotation::from_xyzw(q[1] as f32, q[2] as f32, q[3] as f32, q[0] as f32),
+        );
+        if let Some(c) = self.world.colliders.get_mut(c) {
+            c.set_position_wrt_parent(pose);
+        }
+    }
+
+    /// The bodies a collider has an active contact with in the narrow phase, in pair order.
+    pub fn touching_bodies(&self, c: ColliderHandle) -> Vec<RigidBodyHandle> {
+        self.world
+            .contact_pairs_with(c)
+            .filter(|p| p.has_any_active_contact())
+            .filter_map(|p| {
+                let other = if p.collider1 == c {
+                    p.collider2
+                } else {
+                    p.collider1
+                };
+                self.world.colliders.get(other)?.parent()
+            })
+            .collect()
+    }
 }
 
 #[cfg(test)]

@@ -1032,30 +1032,11 @@ impl TabletopState {
     /// The dynamic object both fingers touch, if any.
     fn pinched(&self) -> Option<usize> {
         let touching = |f: ColliderHandle| -> Vec<usize> {
-            let mut v = Vec::new();
-            for pair in self.physics.world.contact_pairs_with(f) {
-                if !pair.has_any_active_contact() {
-                    continue;
-                }
-                let other = if pair.collider1 == f {
-                    pair.collider2
-                } else {
-                    pair.collider1
-                };
-                let Some(body) = self
-                    .physics
-                    .world
-                    .colliders
-                    .get(other)
-                    .and_then(|c| c.parent())
-                else {
-                    continue;
-                };
-                if let Some(i) = self.objects.iter().position(|&b| b == body) {
-                    v.push(i);
-                }
-            }
-            v
+            self.physics
+                .touching_bodies(f)
+                .into_iter()
+                .filter_map(|body| self.objects.iter().position(|&b| b == body))
+                .collect()
         };
         let a = touching(self.fingers[0]);
         let b = touching(self.fingers[1]);
@@ -1065,9 +1046,9 @@ impl TabletopState {
     fn set_fingers(&mut self, half_gap: f64) {
         self.finger = half_gap;
         for (k, side) in [(0, 1.0), (1, -1.0)] {
-            if let Some(c) = self.physics.world.colliders.get_mut(self.fingers[k]) {
-                c.set_position_wrt_parent(rpose(&finger_local(side, half_gap)));
-            }
+            let at = finger_local(side, half_gap);
+            self.physics
+                .set_collider_offset(self.fingers[k], at.p, at.q);
         }
     }
 
@@ -1095,14 +1076,13 @@ impl TabletopState {
                 cmd
             }
         };
-        if let Some(b) = self.physics.world.bodies.get_mut(self.gripper) {
-            let lv = b.linvel();
-            let av = b.angvel();
-            let lv = [lv.x as f64, lv.y as f64, lv.z as f64];
-            let av = [av.x as f64, av.y as f64, av.z as f64];
-            b.set_linvel(rv(limit(lv, v, MAX_ACC * PHYSICS_DT)), true);
-            b.set_angvel(rv(limit(av, w, MAX_ANG_ACC * PHYSICS_DT)), true);
-        }
+        let lv = self.physics.linvel(self.gripper);
+        let av = self.physics.angvel(self.gripper);
+        self.physics.set_velocity(
+            self.gripper,
+            limit(lv, v, MAX_ACC * PHYSICS_DT),
+            limit(av, w, MAX_ANG_ACC * PHYSICS_DT),
+        );
     }
 }
 
