@@ -1,1 +1,1 @@
-run --goal random-state --seed 3 --out /tmp/evwm-cli-run-pointmaze.mcap
+run specs/navigation/pointmaze_umaze.bddl --goal random-state --seed 3 --out /tmp/evwm-cli-run-pointmaze.mcap

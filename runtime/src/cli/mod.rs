@@ -50,8 +50,9 @@ enum Command {
     Check(check::Args),
     /// Write an evwm log (MCAP or JSON Lines) from another log or from JSON Lines on stdin.
     Record(record::Args),
-    /// Simulate a spec's task (PointMaze or Wall-Single; default: PointMaze) with a policy,
-    /// record the episode to MCAP and check it with the compiled verifier.
+    /// Simulate a spec's task (LIBERO-goal tabletop, PointMaze, Wall-Single or the rope; default:
+    /// the wine-rack task) with a policy, record the episode to MCAP and check it with the
+    /// compiled verifier.
     Run(run::RunArgs),
     /// Collect many simulated episodes (states, actions, optional images and MCAP logs).
     Dataset(run::DatasetArgs),

@@ -14,8 +14,17 @@ use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
 /// The spec `evwm run` uses without one: PointMaze, shipped in the binary.
-const DEFAULT_SPEC_PATH: &str = "specs/navigation/pointmaze_umaze.bddl";
-const DEFAULT_SPEC: &str = include_str!("../../../specs/navigation/pointmaze_umaze.bddl");
+/// `evwm run`'s default: the wine-rack task on the LIBERO-goal tabletop (built in, so the
+/// command works from any directory).
+const RUN_DEFAULT: (&str, &str) = (
+    "specs/libero_goal/put_the_wine_bottle_on_the_rack.bddl",
+    include_str!("../../../specs/libero_goal/put_the_wine_bottle_on_the_rack.bddl"),
+);
+/// `evwm dataset`'s default: PointMaze, the classic offline dataset.
+const DATASET_DEFAULT: (&str, &str) = (
+    "specs/navigation/pointmaze_umaze.bddl",
+    include_str!("../../../specs/navigation/pointmaze_umaze.bddl"),
+);
 
 #[derive(Clone, Copy, PartialEq, ValueEnum)]
 enum PolicyArg {
@@ -81,8 +90,8 @@ pub struct RunArgs {
     /// Task spec: a navigation spec with a `maze` fixture (PointMaze) or a `wall` fixture
     /// (Wall-Single), a deformable spec (the rope, specs/rope/push_rope.bddl), or a robosuite
     /// spec (the LIBERO-goal tabletop; scripted experts for the wine-bottle goals in
-    /// specs/libero_goal/). Default: the built-in PointMaze spec
-    /// (specs/navigation/pointmaze_umaze.bddl).
+    /// specs/libero_goal/). Default: the built-in wine-rack spec
+    /// (specs/libero_goal/put_the_wine_bottle_on_the_rack.bddl).
     #[arg(value_name = "SPEC")]
     spec: Option<PathBuf>,
 }
@@ -109,17 +118,17 @@ pub struct DatasetArgs {
     /// Output directory (dataset.json, proprio.f32, actions.f32, obs.u8).
     #[arg(long, short, value_name = "DIR")]
     out: PathBuf,
-    /// Task spec (default: the built-in PointMaze spec, as for `evwm run`).
+    /// Task spec (default: the built-in PointMaze spec, specs/navigation/pointmaze_umaze.bddl).
     #[arg(value_name = "SPEC")]
     spec: Option<PathBuf>,
 }
 
-fn load_spec(spec: &Option<PathBuf>) -> Result<Source, String> {
+fn load_spec(spec: &Option<PathBuf>, default: (&str, &str)) -> Result<Source, String> {
     match spec {
         Some(p) => read_source(p),
         None => Ok(Source {
-            origin: DEFAULT_SPEC_PATH.to_string(),
-            text: DEFAULT_SPEC.to_string(),
+            origin: default.0.to_string(),
+            text: default.1.to_string(),
             decode_error: None,
         }),
     }
@@ -196,7 +205,7 @@ fn task_name(src: &Source) -> String {
 }
 
 pub fn run(args: RunArgs, color: bool) -> u8 {
-    let src = match load_spec(&args.spec) {
+    let src = match load_spec(&args.spec, RUN_DEFAULT) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("{e}");
@@ -313,7 +322,7 @@ pub fn run(args: RunArgs, color: bool) -> u8 {
 }
 
 pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
-    let src = match load_spec(&args.spec) {
+    let src = match load_spec(&args.spec, DATASET_DEFAULT) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("{e}");
