@@ -206,6 +206,17 @@ pub const VERIFIER_OPTIONS: &[(&str, f64, &str)] = &[
     ),
 ];
 
+/// The value of verifier option `key` in `cfg`, or its documented default (0 for a key that is
+/// not an option). A compiled graph has every option filled in; this serves maps built by hand.
+pub fn verifier_option(cfg: &VerifierConfig, key: &str) -> f64 {
+    cfg.get(key).copied().unwrap_or_else(|| {
+        VERIFIER_OPTIONS
+            .iter()
+            .find(|(name, _, _)| *name == key)
+            .map_or(0.0, |(_, default, _)| *default)
+    })
+}
+
 /// The typed predicate graph of one problem.
 #[derive(Clone, Debug)]
 pub struct Graph {

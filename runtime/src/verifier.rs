@@ -155,14 +155,7 @@ pub struct Weights {
 
 impl Weights {
     pub fn from_options(cfg: &evwm_compiler::graph::VerifierConfig) -> Self {
-        let get = |k: &str| {
-            cfg.get(k).copied().unwrap_or_else(|| {
-                evwm_compiler::graph::VERIFIER_OPTIONS
-                    .iter()
-                    .find(|(n, _, _)| *n == k)
-                    .map_or(0.0, |(_, d, _)| *d)
-            })
-        };
+        let get = |k: &str| evwm_compiler::graph::verifier_option(cfg, k);
         Weights {
             lambda_s: get("lambda_s"),
             lambda_p: get("lambda_p"),

@@ -142,26 +142,14 @@ impl Ordered {
 }
 
 pub fn run(args: Args, color: bool) -> u8 {
-    let (mut domains, reports) = evwm_stdlib::domain_set();
-    for r in &reports {
-        print_diagnostics(&r.origin, &r.source, &r.diagnostics, color);
-    }
-    for path in &args.domains {
-        let src = match read_source(path) {
-            Ok(s) => s,
-            Err(e) => {
-                eprintln!("{e}");
-                return EXIT_USAGE;
-            }
-        };
-        let mut report = domains.add_source(&src.origin, &src.text);
-        report.diagnostics.splice(0..0, src.decode_error.clone());
-        print_diagnostics(&src.origin, &src.text, &report.diagnostics, color);
-        if report.diagnostics.iter().any(|d| d.is_error()) {
-            eprintln!("error: domain `{}` has errors; nothing checked", src.origin);
+    let domains = match super::load_domains(&args.domains, color) {
+        Ok((_, true)) => {
+            eprintln!("error: nothing checked");
             return EXIT_USAGE;
         }
-    }
+        Ok((d, false)) => d,
+        Err(code) => return code,
+    };
     let src = match read_source(&args.spec) {
         Ok(s) => s,
         Err(e) => {

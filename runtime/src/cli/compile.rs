@@ -1,6 +1,6 @@
 //! `evwm compile`.
 
-use super::{print_diagnostics, read_source, EXIT_FAIL, EXIT_OK, EXIT_USAGE};
+use super::{read_source, EXIT_FAIL, EXIT_OK, EXIT_USAGE};
 use clap::ValueEnum;
 use evwm_compiler::{emit, lower, Diagnostic};
 use evwm_runtime::verifier::Verifier;
@@ -68,27 +68,10 @@ fn program_text(g: &evwm_compiler::Graph, origin: &str) -> String {
 }
 
 pub fn run(args: Args, color: bool) -> u8 {
-    let (mut domains, reports) = evwm_stdlib::domain_set();
-    let mut failed = false;
-    for r in &reports {
-        // Stdlib domains are part of evwm; show anything they report.
-        print_diagnostics(&r.origin, &r.source, &r.diagnostics, color);
-    }
-    for path in &args.domains {
-        let src = match read_source(path) {
-            Ok(s) => s,
-            Err(e) => {
-                eprintln!("{e}");
-                return EXIT_USAGE;
-            }
-        };
-        let mut report = domains.add_source(&src.origin, &src.text);
-        report.diagnostics.splice(0..0, src.decode_error.clone());
-        print_diagnostics(&src.origin, &src.text, &report.diagnostics, color);
-        if report.diagnostics.iter().any(|d| d.is_error()) {
-            failed = true;
-        }
-    }
+    let (domains, failed) = match super::load_domains(&args.domains, color) {
+        Ok(d) => d,
+        Err(code) => return code,
+    };
     // Files compile in parallel (one worker per CPU); output keeps argument order.
     let specs = super::expand_specs(&args.specs);
     let outcomes = compile_all(&specs, &domains, args.emit, color);

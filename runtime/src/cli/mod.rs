@@ -152,3 +152,35 @@ pub fn expand_specs(paths: &[PathBuf]) -> Vec<PathBuf> {
     }
     out
 }
+
+/// The stdlib's domains plus the `--domain FILE`s (each adds a domain or replaces a stdlib one of
+/// the same name), printing what they report. `Err` holds the exit status when a file cannot be
+/// read; the flag says whether a domain file had errors (such a domain is not added).
+pub fn load_domains(
+    files: &[PathBuf],
+    color: bool,
+) -> Result<(evwm_compiler::DomainSet, bool), u8> {
+    let (mut domains, reports) = evwm_stdlib::domain_set();
+    for r in &reports {
+        // Stdlib domains are part of evwm; show anything they report.
+        print_diagnostics(&r.origin, &r.source, &r.diagnostics, color);
+    }
+    let mut had_errors = false;
+    for path in files {
+        let src = read_source(path).map_err(|e| {
+            eprintln!("{e}");
+            EXIT_USAGE
+        })?;
+        let mut report = domains.add_source(&src.origin, &src.text);
+        report.diagnostics.splice(0..0, src.decode_error.clone());
+        print_diagnostics(&src.origin, &src.text, &report.diagnostics, color);
+        if report.diagnostics.iter().any(|d| d.is_error()) {
+            had_errors = true;
+            eprintln!(
+                "error: domain `{}` has errors and was not added",
+                src.origin
+            );
+        }
+    }
+    Ok((domains, had_errors))
+}

@@ -136,10 +136,7 @@ fn load_spec(spec: &Option<PathBuf>, default: (&str, &str)) -> Result<Source, St
 
 /// Compile the spec; diagnostics and a reason on failure.
 fn compile(src: &Source, color: bool) -> Option<evwm_compiler::graph::Graph> {
-    let (domains, reports) = evwm_stdlib::domain_set();
-    for r in &reports {
-        print_diagnostics(&r.origin, &r.source, &r.diagnostics, color);
-    }
+    let (domains, _) = super::load_domains(&[], color).ok()?;
     let mut out = evwm_compiler::compile(&src.text, &domains);
     if let Some(d) = src.decode_error.clone() {
         out.diagnostics.insert(0, d);

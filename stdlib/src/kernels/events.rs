@@ -67,14 +67,7 @@ impl Default for Thresholds {
 impl Thresholds {
     /// From a `(:verifier ...)` map; options not set take the documented defaults.
     pub fn from_options(cfg: &evwm_compiler::graph::VerifierConfig) -> Self {
-        let get = |k: &str| {
-            cfg.get(k).copied().unwrap_or_else(|| {
-                evwm_compiler::graph::VERIFIER_OPTIONS
-                    .iter()
-                    .find(|(n, _, _)| *n == k)
-                    .map_or(0.0, |(_, d, _)| *d)
-            })
-        };
+        let get = |k: &str| evwm_compiler::graph::verifier_option(cfg, k);
         Thresholds {
             tau_move: get("tau_move"),
             tau_eef: get("tau_eef"),
