@@ -5,7 +5,8 @@
 //! Run: `cargo bench -p evwm-tests --bench sim`. Numbers go in docs/PERFORMANCE.md.
 //!
 //! - `step/<task>`: `Env::step` with uniform random actions drawn beforehand; a reset every
-//!   episode (100 steps; the rope: 40 strokes), so reset cost is included at its real rate.
+//!   episode (100 steps; the rope: 40 strokes; the tabletop: 150 control steps at 20 Hz), so
+//!   reset cost is included at its real rate.
 //!   Throughput elements are env steps (PointMaze: 5 rapier steps each; the rope: one stroke,
 //!   its length / 0.02 m rapier steps plus 40 of settling).
 //! - `expert/<task>`: the expert's action plus the step.
@@ -30,7 +31,12 @@ fn task(file: &str) -> TaskSpec {
 }
 
 /// (name, spec under specs/, episode length).
-const TASKS: [(&str, &str, u64); 3] = [
+const TASKS: [(&str, &str, u64); 4] = [
+    (
+        "tabletop",
+        "libero_goal/put_the_wine_bottle_on_the_rack.bddl",
+        150,
+    ),
     ("pointmaze", "navigation/pointmaze_umaze.bddl", 100),
     ("wall_single", "navigation/wall_single.bddl", 100),
     ("rope", "rope/push_rope.bddl", 40),
