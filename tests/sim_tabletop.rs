@@ -373,6 +373,18 @@ fn the_cabinet_top_expert_reaches_the_goal() {
     assert_eq!(ok, 0);
 }
 
+const BOWL_PLATE: &str = "specs/libero_goal/put_the_bowl_on_the_plate.bddl";
+
+/// The bowl expert: grasp the bowl's wall, carry it over the plate and set it down on it
+/// (LIBERO's On to an object: above it, in contact, centres within 3 cm).
+#[test]
+fn the_bowl_on_the_plate_expert_reaches_the_goal() {
+    let (ok, failed) = successes(BOWL_PLATE, PolicyKind::Expert { noise: 0.1 }, 0..10, 150);
+    assert!(ok >= 9, "{ok}/10 (failed seeds {failed:?})");
+    let (ok, _) = successes(BOWL_PLATE, PolicyKind::Random, 0..3, 150);
+    assert_eq!(ok, 0);
+}
+
 /// Grasp the top drawer's handle (gripper turned 90° so the fingers close on the handle's
 /// ends) and pull: the drawer slides out past LIBERO's open threshold (q < −0.14), the other
 /// drawers stay closed, and the drawer region rides with it.

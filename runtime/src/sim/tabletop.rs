@@ -288,7 +288,16 @@ pub enum ExpertGoal {
     BottleOnRack(usize),
     /// `(On wine_bottle cabinet_top_side)`.
     BottleOnCabinet(usize),
+    /// `(On akita_black_bowl plate)`: the bowl's and the plate's object indices.
+    BowlOnPlate(usize, usize),
 }
+
+/// The bowl expert's grip: the height of the gripper's origin above the bowl's base (the
+/// fingers then overlap the wall's upper 19 mm), the wall's radius, and the height it carries
+/// the bowl at (gripper z).
+pub const BOWL_GRIP: f64 = 0.04;
+pub const BOWL_WALL_R: f64 = 0.051;
+pub const BOWL_CARRY_Z: f64 = 1.1;
 
 // ---- what the spec asks for ----
 
@@ -664,6 +673,16 @@ impl Tabletop {
     /// Which scripted expert the spec's goal calls for (None: the goal has none yet, and the
     /// expert holds still).
     pub fn expert_goal(&self) -> Option<ExpertGoal> {
+        let find = |cat: &str| self.spec.objects.iter().position(|o| o.category == cat);
+        if let (Some(bowl), Some(plate)) = (find("akita_black_bowl"), find("plate")) {
+            let (a, b) = (
+                &self.spec.objects[bowl].name,
+                &self.spec.objects[plate].name,
+            );
+            if self.spec.goal_on.iter().any(|(x, y)| x == a && y == b) {
+                return Some(ExpertGoal::BowlOnPlate(bowl, plate));
+            }
+        }
         let b = self
             .spec
             .objects
@@ -700,7 +719,7 @@ impl Tabletop {
                     qexp([PI / 2.0, 0.0, 0.0]),
                 ),
             ),
-            ExpertGoal::BottleOnCabinet(_) => (
+            ExpertGoal::BottleOnCabinet(_) | ExpertGoal::BowlOnPlate(..) => (
                 s.iso(s.cabinet)
                     .mul(&fixture_site("wooden_cabinet", "top_side").0),
                 Iso::at([0.0, 0.0, 0.0015 + lift]),
@@ -720,6 +739,7 @@ impl Tabletop {
     fn bottle_expert(&self, s: &TabletopState, goal: ExpertGoal) -> Vec<f64> {
         let b = match goal {
             ExpertGoal::BottleOnRack(b) | ExpertGoal::BottleOnCabinet(b) => b,
+            ExpertGoal::BowlOnPlate(..) => return self.bowl_expert(s, goal),
         };
         let eef = s.eef();
         let bottle = s.object(b);
@@ -780,6 +800,102 @@ impl Tabletop {
         a.extend(unit(qlog(qmul(rot, qconj(goal.q))), ROT_SCALE));
         a.push(if close { 1.0 } else { -1.0 });
         a
+    }
+
+    /// Where the bowl's base rests at the goal (`lift` metres above it: the expert releases
+    /// there): the plate's top centre.
+    fn bowl_target(&self, s: &TabletopState, goal: ExpertGoal, lift: f64) -> V3 {
+        match goal {
+            ExpertGoal::BowlOnPlate(_, plate) => {
+                let p = s.object(plate).p;
+                [p[0], p[1], p[2] + 0.008 + 0.001 + lift]
+            }
+            _ => s.eef().p,
+        }
+    }
+
+    /// The bowl experts: grasp the bowl's wall nearest world +x from above (the palm then lies
+    /// along x, clear of the drawer handles on the cabinet's front and of the cream cheese), fingers closing across it, lift to [`BOWL_CARRY_Z`], carry over
+    /// the target, come straight down once within 2 cm of it sideways, release 12 mm
+    /// short of it, open fully and back off upwards. Stateless, as the bottle experts.
+    fn bowl_expert(&self, s: &TabletopState, goal: ExpertGoal) -> Vec<f64> {
+        let ExpertGoal::BowlOnPlate(b, _) = goal else {
+            return vec![0.0; 7];
+        };
+        let eef = s.eef();
+        let bowl = s.object(b);
+        let rest = self.bowl_target(s, goal, 0.0);
+        let up = qrot(bowl.q, [0.0, 0.0, 1.0]);
+        let xy_rest = ((bowl.p[0] - rest[0]).powi(2) + (bowl.p[1] - rest[1]).powi(2)).sqrt();
+        let dz = bowl.p[2] - rest[2];
+        let placed = xy_rest < 0.02 && dz > -0.01 && dz < 0.03 && up[2] > 0.98;
+        let level = |q: Q| {
+            let f = qrot(q, [1.0, 0.0, 0.0]);
+            yaw(f[1].atan2(f[0]))
+        };
+        let (target, rot, close) = if s.grasp.map(|(i, _)| i) == Some(b) {
+            let q_star = level(eef.q);
+            let rel = eef.inverse().mul(&bowl);
+            let drop = self.bowl_target(s, goal, 0.012);
+            let want = sub(drop, qrot(q_star, rel.p));
+            let rot_err = norm(qlog(qmul(q_star, qconj(eef.q))));
+            let xy = ((want[0] - eef.p[0]).powi(2) + (want[1] - eef.p[1]).powi(2)).sqrt();
+            if xy < 0.02 {
+                // Over the target: straight down, release there.
+                let there = norm(sub(want, eef.p)) < 0.01 && rot_err < 0.1;
+                (want, q_star, !there)
+            } else if xy < 0.06 {
+                // Close: correct sideways without coming lower.
+                let z = eef.p[2].max(want[2] + 0.03);
+                ([want[0], want[1], z], q_star, true)
+            } else if eef.p[2] < BOWL_CARRY_Z - 0.03 {
+                ([eef.p[0], eef.p[1], BOWL_CARRY_Z], q_star, true)
+            } else {
+                ([want[0], want[1], BOWL_CARRY_Z], q_star, true)
+            }
+        } else if placed {
+            // Open fully where it let go, then back off upwards.
+            let t = if s.finger < FINGER_OPEN - 0.002 && eef.p[2] < rest[2] + 0.1 {
+                eef.p
+            } else {
+                [eef.p[0], eef.p[1], rest[2] + 0.3]
+            };
+            (t, level(eef.q), false)
+        } else {
+            // The wall nearest world +x: walls stand every π/4 about the bowl's axis.
+            let f = qrot(bowl.q, [1.0, 0.0, 0.0]);
+            let psi = f[1].atan2(f[0]);
+            let k = (-psi / (PI / 4.0)).round();
+            let a = psi + k * PI / 4.0;
+            let wall = add(
+                bowl.p,
+                [BOWL_WALL_R * a.cos(), BOWL_WALL_R * a.sin(), BOWL_GRIP],
+            );
+            // Fingers close along the gripper's y: turn it so its y is radial.
+            let grip = yaw(a + PI / 2.0);
+            let above = [wall[0], wall[1], wall[2] + 0.10];
+            let xy = ((wall[0] - eef.p[0]).powi(2) + (wall[1] - eef.p[1]).powi(2)).sqrt();
+            if xy > 0.01 {
+                ([above[0], above[1], eef.p[2].max(above[2])], grip, false)
+            } else {
+                let close = norm(sub(wall, eef.p)) < 0.012;
+                (wall, grip, close)
+            }
+        };
+        let g = s.goal;
+        let unit = |v: V3, per: f64| {
+            let v = scale(v, 1.0 / per);
+            let m = v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            if m > 1.0 {
+                scale(v, 1.0 / m)
+            } else {
+                v
+            }
+        };
+        let mut act: Vec<f64> = unit(sub(target, g.p), POS_SCALE).to_vec();
+        act.extend(unit(qlog(qmul(rot, qconj(g.q))), ROT_SCALE));
+        act.push(if close { 1.0 } else { -1.0 });
+        act
     }
 
     fn build(&self, seed: u64) -> TabletopState {
@@ -1259,6 +1375,7 @@ impl Task for Tabletop {
     }
     fn expert(&self, s: &TabletopState) -> Vec<f64> {
         match self.expert_goal() {
+            Some(g @ ExpertGoal::BowlOnPlate(..)) => self.bowl_expert(s, g),
             Some(g) => self.bottle_expert(s, g),
             None => {
                 let g = if s.grasp.is_some() { 1.0 } else { -1.0 };
