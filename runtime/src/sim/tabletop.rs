@@ -290,6 +290,8 @@ pub enum ExpertGoal {
     BottleOnCabinet(usize),
     /// `(On akita_black_bowl plate)`: the bowl's and the plate's object indices.
     BowlOnPlate(usize, usize),
+    /// `(On akita_black_bowl flat_stove_cook_region)`: the bowl's object index.
+    BowlOnStove(usize),
 }
 
 /// The bowl expert's grip: the height of the gripper's origin above the bowl's base (the
@@ -683,6 +685,13 @@ impl Tabletop {
                 return Some(ExpertGoal::BowlOnPlate(bowl, plate));
             }
         }
+        if let Some(bowl) = find("akita_black_bowl") {
+            let a = &self.spec.objects[bowl].name;
+            let cook = format!("{}_cook_region", self.spec.stove.0);
+            if self.spec.goal_on.iter().any(|(x, y)| x == a && *y == cook) {
+                return Some(ExpertGoal::BowlOnStove(bowl));
+            }
+        }
         let b = self
             .spec
             .objects
@@ -719,7 +728,9 @@ impl Tabletop {
                     qexp([PI / 2.0, 0.0, 0.0]),
                 ),
             ),
-            ExpertGoal::BottleOnCabinet(_) | ExpertGoal::BowlOnPlate(..) => (
+            ExpertGoal::BottleOnCabinet(_)
+            | ExpertGoal::BowlOnPlate(..)
+            | ExpertGoal::BowlOnStove(_) => (
                 s.iso(s.cabinet)
                     .mul(&fixture_site("wooden_cabinet", "top_side").0),
                 Iso::at([0.0, 0.0, 0.0015 + lift]),
@@ -739,7 +750,9 @@ impl Tabletop {
     fn bottle_expert(&self, s: &TabletopState, goal: ExpertGoal) -> Vec<f64> {
         let b = match goal {
             ExpertGoal::BottleOnRack(b) | ExpertGoal::BottleOnCabinet(b) => b,
-            ExpertGoal::BowlOnPlate(..) => return self.bowl_expert(s, goal),
+            ExpertGoal::BowlOnPlate(..) | ExpertGoal::BowlOnStove(_) => {
+                return self.bowl_expert(s, goal)
+            }
         };
         let eef = s.eef();
         let bottle = s.object(b);
@@ -803,12 +816,23 @@ impl Tabletop {
     }
 
     /// Where the bowl's base rests at the goal (`lift` metres above it: the expert releases
-    /// there): the plate's top centre.
+    /// there): the plate's top centre, the centre of the stove's cook region on its top.
     fn bowl_target(&self, s: &TabletopState, goal: ExpertGoal, lift: f64) -> V3 {
         match goal {
             ExpertGoal::BowlOnPlate(_, plate) => {
                 let p = s.object(plate).p;
                 [p[0], p[1], p[2] + 0.008 + 0.001 + lift]
+            }
+            ExpertGoal::BowlOnStove(_) => {
+                // The cook region's centre on the stove's top (10 mm over its origin).
+                let site = s
+                    .iso(s.stove)
+                    .mul(&fixture_site("flat_stove", "cook_region").0);
+                [
+                    site.p[0],
+                    site.p[1],
+                    s.iso(s.stove).p[2] + 0.01 + 0.001 + lift,
+                ]
             }
             _ => s.eef().p,
         }
@@ -819,7 +843,7 @@ impl Tabletop {
     /// the target, come straight down once within 2 cm of it sideways, release 12 mm
     /// short of it, open fully and back off upwards. Stateless, as the bottle experts.
     fn bowl_expert(&self, s: &TabletopState, goal: ExpertGoal) -> Vec<f64> {
-        let ExpertGoal::BowlOnPlate(b, _) = goal else {
+        let (ExpertGoal::BowlOnPlate(b, _) | ExpertGoal::BowlOnStove(b)) = goal else {
             return vec![0.0; 7];
         };
         let eef = s.eef();
@@ -1375,7 +1399,9 @@ impl Task for Tabletop {
     }
     fn expert(&self, s: &TabletopState) -> Vec<f64> {
         match self.expert_goal() {
-            Some(g @ ExpertGoal::BowlOnPlate(..)) => self.bowl_expert(s, g),
+            Some(g @ (ExpertGoal::BowlOnPlate(..) | ExpertGoal::BowlOnStove(_))) => {
+                self.bowl_expert(s, g)
+            }
             Some(g) => self.bottle_expert(s, g),
             None => {
                 let g = if s.grasp.is_some() { 1.0 } else { -1.0 };
