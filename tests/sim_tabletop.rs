@@ -397,6 +397,17 @@ fn the_bowl_on_the_stove_expert_reaches_the_goal() {
     assert_eq!(ok, 0);
 }
 
+const BOWL_CABINET: &str = "specs/libero_goal/put_the_bowl_on_top_of_the_cabinet.bddl";
+
+/// The same bowl expert, carrying the bowl higher and setting it down on the cabinet's top side.
+#[test]
+fn the_bowl_on_the_cabinet_expert_reaches_the_goal() {
+    let (ok, failed) = successes(BOWL_CABINET, PolicyKind::Expert { noise: 0.1 }, 0..10, 150);
+    assert!(ok >= 9, "{ok}/10 (failed seeds {failed:?})");
+    let (ok, _) = successes(BOWL_CABINET, PolicyKind::Random, 0..3, 150);
+    assert_eq!(ok, 0);
+}
+
 /// Grasp the top drawer's handle (gripper turned 90° so the fingers close on the handle's
 /// ends) and pull: the drawer slides out past LIBERO's open threshold (q < −0.14), the other
 /// drawers stay closed, and the drawer region rides with it.

@@ -292,6 +292,8 @@ pub enum ExpertGoal {
     BowlOnPlate(usize, usize),
     /// `(On akita_black_bowl flat_stove_cook_region)`: the bowl's object index.
     BowlOnStove(usize),
+    /// `(On akita_black_bowl wooden_cabinet_top_side)`: the bowl's object index.
+    BowlOnCabinet(usize),
 }
 
 /// The bowl expert's grip: the height of the gripper's origin above the bowl's base (the
@@ -691,6 +693,10 @@ impl Tabletop {
             if self.spec.goal_on.iter().any(|(x, y)| x == a && *y == cook) {
                 return Some(ExpertGoal::BowlOnStove(bowl));
             }
+            let top = format!("{}_top_side", self.spec.cabinet.0);
+            if self.spec.goal_on.iter().any(|(x, y)| x == a && *y == top) {
+                return Some(ExpertGoal::BowlOnCabinet(bowl));
+            }
         }
         let b = self
             .spec
@@ -730,7 +736,8 @@ impl Tabletop {
             ),
             ExpertGoal::BottleOnCabinet(_)
             | ExpertGoal::BowlOnPlate(..)
-            | ExpertGoal::BowlOnStove(_) => (
+            | ExpertGoal::BowlOnStove(_)
+            | ExpertGoal::BowlOnCabinet(_) => (
                 s.iso(s.cabinet)
                     .mul(&fixture_site("wooden_cabinet", "top_side").0),
                 Iso::at([0.0, 0.0, 0.0015 + lift]),
@@ -750,9 +757,9 @@ impl Tabletop {
     fn bottle_expert(&self, s: &TabletopState, goal: ExpertGoal) -> Vec<f64> {
         let b = match goal {
             ExpertGoal::BottleOnRack(b) | ExpertGoal::BottleOnCabinet(b) => b,
-            ExpertGoal::BowlOnPlate(..) | ExpertGoal::BowlOnStove(_) => {
-                return self.bowl_expert(s, goal)
-            }
+            ExpertGoal::BowlOnPlate(..)
+            | ExpertGoal::BowlOnStove(_)
+            | ExpertGoal::BowlOnCabinet(_) => return self.bowl_expert(s, goal),
         };
         let eef = s.eef();
         let bottle = s.object(b);
@@ -816,7 +823,8 @@ impl Tabletop {
     }
 
     /// Where the bowl's base rests at the goal (`lift` metres above it: the expert releases
-    /// there): the plate's top centre, the centre of the stove's cook region on its top.
+    /// there): the plate's top centre, the centre of the stove's cook region on its top, the
+    /// centre of the cabinet's top side.
     fn bowl_target(&self, s: &TabletopState, goal: ExpertGoal, lift: f64) -> V3 {
         match goal {
             ExpertGoal::BowlOnPlate(_, plate) => {
@@ -834,16 +842,27 @@ impl Tabletop {
                     s.iso(s.stove).p[2] + 0.01 + 0.001 + lift,
                 ]
             }
+            ExpertGoal::BowlOnCabinet(_) => {
+                let site = s
+                    .iso(s.cabinet)
+                    .mul(&fixture_site("wooden_cabinet", "top_side").0);
+                [site.p[0], site.p[1], site.p[2] + 0.0015 + lift]
+            }
             _ => s.eef().p,
         }
     }
 
     /// The bowl experts: grasp the bowl's wall nearest world +x from above (the palm then lies
-    /// along x, clear of the drawer handles on the cabinet's front and of the cream cheese), fingers closing across it, lift to [`BOWL_CARRY_Z`], carry over
+    /// along x, clear of the drawer handles on the cabinet's front and of the cream cheese),
+    /// fingers closing across it, lift to [`BOWL_CARRY_Z`] (or 12 cm over where it lets go, if
+    /// that is higher: the cabinet's top), carry over
     /// the target, come straight down once within 2 cm of it sideways, release 12 mm
     /// short of it, open fully and back off upwards. Stateless, as the bottle experts.
     fn bowl_expert(&self, s: &TabletopState, goal: ExpertGoal) -> Vec<f64> {
-        let (ExpertGoal::BowlOnPlate(b, _) | ExpertGoal::BowlOnStove(b)) = goal else {
+        let (ExpertGoal::BowlOnPlate(b, _)
+        | ExpertGoal::BowlOnStove(b)
+        | ExpertGoal::BowlOnCabinet(b)) = goal
+        else {
             return vec![0.0; 7];
         };
         let eef = s.eef();
@@ -864,6 +883,7 @@ impl Tabletop {
             let want = sub(drop, qrot(q_star, rel.p));
             let rot_err = norm(qlog(qmul(q_star, qconj(eef.q))));
             let xy = ((want[0] - eef.p[0]).powi(2) + (want[1] - eef.p[1]).powi(2)).sqrt();
+            let carry = BOWL_CARRY_Z.max(want[2] + 0.12);
             if xy < 0.02 {
                 // Over the target: straight down, release there.
                 let there = norm(sub(want, eef.p)) < 0.01 && rot_err < 0.1;
@@ -872,10 +892,10 @@ impl Tabletop {
                 // Close: correct sideways without coming lower.
                 let z = eef.p[2].max(want[2] + 0.03);
                 ([want[0], want[1], z], q_star, true)
-            } else if eef.p[2] < BOWL_CARRY_Z - 0.03 {
-                ([eef.p[0], eef.p[1], BOWL_CARRY_Z], q_star, true)
+            } else if eef.p[2] < carry - 0.03 {
+                ([eef.p[0], eef.p[1], carry], q_star, true)
             } else {
-                ([want[0], want[1], BOWL_CARRY_Z], q_star, true)
+                ([want[0], want[1], carry], q_star, true)
             }
         } else if placed {
             // Open fully where it let go, then back off upwards.
@@ -1399,9 +1419,11 @@ impl Task for Tabletop {
     }
     fn expert(&self, s: &TabletopState) -> Vec<f64> {
         match self.expert_goal() {
-            Some(g @ (ExpertGoal::BowlOnPlate(..) | ExpertGoal::BowlOnStove(_))) => {
-                self.bowl_expert(s, g)
-            }
+            Some(
+                g @ (ExpertGoal::BowlOnPlate(..)
+                | ExpertGoal::BowlOnStove(_)
+                | ExpertGoal::BowlOnCabinet(_)),
+            ) => self.bowl_expert(s, g),
             Some(g) => self.bottle_expert(s, g),
             None => {
                 let g = if s.grasp.is_some() { 1.0 } else { -1.0 };
