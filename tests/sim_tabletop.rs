@@ -408,6 +408,18 @@ fn the_bowl_on_the_cabinet_expert_reaches_the_goal() {
     assert_eq!(ok, 0);
 }
 
+const CHEESE_BOWL: &str = "specs/libero_goal/put_the_cream_cheese_in_the_bowl.bddl";
+
+/// The same expert, grasping the cream cheese across its width and setting it in the bowl
+/// (LIBERO's goal is `(On cream_cheese_1 akita_black_bowl_1)`).
+#[test]
+fn the_cream_cheese_in_the_bowl_expert_reaches_the_goal() {
+    let (ok, failed) = successes(CHEESE_BOWL, PolicyKind::Expert { noise: 0.1 }, 0..10, 150);
+    assert!(ok >= 9, "{ok}/10 (failed seeds {failed:?})");
+    let (ok, _) = successes(CHEESE_BOWL, PolicyKind::Random, 0..3, 150);
+    assert_eq!(ok, 0);
+}
+
 /// Grasp the top drawer's handle (gripper turned 90° so the fingers close on the handle's
 /// ends) and pull: the drawer slides out past LIBERO's open threshold (q < −0.14), the other
 /// drawers stay closed, and the drawer region rides with it.

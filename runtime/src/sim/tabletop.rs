@@ -294,6 +294,8 @@ pub enum ExpertGoal {
     BowlOnStove(usize),
     /// `(On akita_black_bowl wooden_cabinet_top_side)`: the bowl's object index.
     BowlOnCabinet(usize),
+    /// `(On cream_cheese akita_black_bowl)`: the cream cheese's and the bowl's indices.
+    CheeseInBowl(usize, usize),
 }
 
 /// The bowl expert's grip: the height of the gripper's origin above the bowl's base (the
@@ -687,6 +689,12 @@ impl Tabletop {
                 return Some(ExpertGoal::BowlOnPlate(bowl, plate));
             }
         }
+        if let (Some(c), Some(bowl)) = (find("cream_cheese"), find("akita_black_bowl")) {
+            let (a, b) = (&self.spec.objects[c].name, &self.spec.objects[bowl].name);
+            if self.spec.goal_on.iter().any(|(x, y)| x == a && y == b) {
+                return Some(ExpertGoal::CheeseInBowl(c, bowl));
+            }
+        }
         if let Some(bowl) = find("akita_black_bowl") {
             let a = &self.spec.objects[bowl].name;
             let cook = format!("{}_cook_region", self.spec.stove.0);
@@ -737,7 +745,8 @@ impl Tabletop {
             ExpertGoal::BottleOnCabinet(_)
             | ExpertGoal::BowlOnPlate(..)
             | ExpertGoal::BowlOnStove(_)
-            | ExpertGoal::BowlOnCabinet(_) => (
+            | ExpertGoal::BowlOnCabinet(_)
+            | ExpertGoal::CheeseInBowl(..) => (
                 s.iso(s.cabinet)
                     .mul(&fixture_site("wooden_cabinet", "top_side").0),
                 Iso::at([0.0, 0.0, 0.0015 + lift]),
@@ -759,7 +768,8 @@ impl Tabletop {
             ExpertGoal::BottleOnRack(b) | ExpertGoal::BottleOnCabinet(b) => b,
             ExpertGoal::BowlOnPlate(..)
             | ExpertGoal::BowlOnStove(_)
-            | ExpertGoal::BowlOnCabinet(_) => return self.bowl_expert(s, goal),
+            | ExpertGoal::BowlOnCabinet(_)
+            | ExpertGoal::CheeseInBowl(..) => return self.bowl_expert(s, goal),
         };
         let eef = s.eef();
         let bottle = s.object(b);
@@ -848,6 +858,11 @@ impl Tabletop {
                     .mul(&fixture_site("wooden_cabinet", "top_side").0);
                 [site.p[0], site.p[1], site.p[2] + 0.0015 + lift]
             }
+            ExpertGoal::CheeseInBowl(_, bowl) => {
+                // The box's centre 12 mm (its half-height) over the bowl's base plate.
+                let p = s.object(bowl).p;
+                [p[0], p[1], p[2] + 0.008 + 0.012 + 0.001 + lift]
+            }
             _ => s.eef().p,
         }
     }
@@ -857,11 +872,13 @@ impl Tabletop {
     /// fingers closing across it, lift to [`BOWL_CARRY_Z`] (or 12 cm over where it lets go, if
     /// that is higher: the cabinet's top), carry over
     /// the target, come straight down once within 2 cm of it sideways, release 12 mm
-    /// short of it, open fully and back off upwards. Stateless, as the bottle experts.
+    /// short of it, open fully and back off upwards. Stateless, as the bottle experts. The
+    /// cream cheese goes the same way into the bowl, grasped across its 4 cm width.
     fn bowl_expert(&self, s: &TabletopState, goal: ExpertGoal) -> Vec<f64> {
         let (ExpertGoal::BowlOnPlate(b, _)
         | ExpertGoal::BowlOnStove(b)
-        | ExpertGoal::BowlOnCabinet(b)) = goal
+        | ExpertGoal::BowlOnCabinet(b)
+        | ExpertGoal::CheeseInBowl(b, _)) = goal
         else {
             return vec![0.0; 7];
         };
@@ -905,6 +922,19 @@ impl Tabletop {
                 [eef.p[0], eef.p[1], rest[2] + 0.3]
             };
             (t, level(eef.q), false)
+        } else if let ExpertGoal::CheeseInBowl(..) = goal {
+            // Across the box's 4 cm width (its local y), fingertips 2 mm under its centre.
+            let f = qrot(bowl.q, [1.0, 0.0, 0.0]);
+            let psi = f[1].atan2(f[0]);
+            let grip = yaw(psi - PI * (psi / PI).round());
+            let at = add(bowl.p, [0.0, 0.0, 0.008]);
+            let xy = ((at[0] - eef.p[0]).powi(2) + (at[1] - eef.p[1]).powi(2)).sqrt();
+            if xy > 0.01 {
+                ([at[0], at[1], eef.p[2].max(at[2] + 0.10)], grip, false)
+            } else {
+                let close = norm(sub(at, eef.p)) < 0.012;
+                (at, grip, close)
+            }
         } else {
             // The wall nearest world +x: walls stand every π/4 about the bowl's axis.
             let f = qrot(bowl.q, [1.0, 0.0, 0.0]);
@@ -1419,12 +1449,10 @@ impl Task for Tabletop {
     }
     fn expert(&self, s: &TabletopState) -> Vec<f64> {
         match self.expert_goal() {
-            Some(
-                g @ (ExpertGoal::BowlOnPlate(..)
-                | ExpertGoal::BowlOnStove(_)
-                | ExpertGoal::BowlOnCabinet(_)),
-            ) => self.bowl_expert(s, g),
-            Some(g) => self.bottle_expert(s, g),
+            Some(g @ (ExpertGoal::BottleOnRack(_) | ExpertGoal::BottleOnCabinet(_))) => {
+                self.bottle_expert(s, g)
+            }
+            Some(g) => self.bowl_expert(s, g),
             None => {
                 let g = if s.grasp.is_some() { 1.0 } else { -1.0 };
                 vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.0, g]
