@@ -79,3 +79,32 @@ pub fn render_all(origin: &str, text: &str, diags: &[evwm_compiler::Diagnostic])
         .map(|d| format!("{}\n", d.render(origin, text, false)))
         .collect()
 }
+
+/// A fresh scratch directory for one test (`<tmp>/evwm-test-<tag>-<pid>`).
+pub fn temp_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("evwm-test-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).expect("create a scratch directory");
+    d
+}
+
+/// Run one simulated episode with `policy` and return it as MCAP bytes, the spec attached as
+/// `spec_name`.
+pub fn record_mcap(
+    env: &mut dyn evwm_runtime::sim::Env,
+    policy: evwm_runtime::sim::policy::PolicyKind,
+    seed: u64,
+    steps: usize,
+    spec_name: &str,
+    text: &str,
+) -> Vec<u8> {
+    let mut p = policy.build();
+    let ep = evwm_runtime::sim::run_episode(env, p.as_mut(), seed, steps);
+    let info = evwm_runtime::record::LogInfo {
+        task: Some(env.name().into()),
+        source: Some("evwm sim test".into()),
+        spec: Some((spec_name.into(), text.into())),
+    };
+    ep.write_mcap(std::io::Cursor::new(Vec::new()), &info)
+        .expect("write to memory")
+        .into_inner()
+}

@@ -3,36 +3,17 @@
 //! sanity; the renderer.
 
 use evwm_runtime::check::{CheckOptions, Checker};
-use evwm_runtime::record::LogInfo;
 use evwm_runtime::sim::policy::PolicyKind;
 use evwm_runtime::sim::render::{palette, Image};
 use evwm_runtime::sim::{self, env_for_spec, Env, EnvOptions, GoalMode};
-use std::path::{Path, PathBuf};
+use evwm_tests::{record_mcap, temp_dir};
+use std::path::Path;
 
 fn spec(name: &str) -> (String, evwm_compiler::graph::Graph) {
     let path = evwm_tests::repo().join("specs/navigation").join(name);
     let text = std::fs::read_to_string(path).unwrap();
     let out = evwm_compiler::compile(&text, &evwm_tests::stdlib());
     (text, out.graph.expect("spec compiles"))
-}
-
-fn tmp(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("evwm-sim-{tag}-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn record(env: &mut dyn Env, policy: PolicyKind, seed: u64, steps: usize, text: &str) -> Vec<u8> {
-    let mut p = policy.build();
-    let ep = sim::run_episode(env, p.as_mut(), seed, steps);
-    let info = LogInfo {
-        task: Some(env.name().into()),
-        source: Some("evwm sim test".into()),
-        spec: Some(("spec.bddl".into(), text.into())),
-    };
-    ep.write_mcap(std::io::Cursor::new(Vec::new()), &info)
-        .unwrap()
-        .into_inner()
 }
 
 /// Record `seeds` episodes to disk and count those the verifier says satisfy the spec.
@@ -45,12 +26,13 @@ fn successes(
 ) -> (usize, usize) {
     let (text, graph) = spec(file);
     let mut env = env_for_spec(&graph, opts).unwrap();
-    let dir = tmp(&format!("{file}-{}-{policy:?}", seeds.start).replace([' ', '{', '}', ':'], ""));
+    let dir =
+        temp_dir(&format!("{file}-{}-{policy:?}", seeds.start).replace([' ', '{', '}', ':'], ""));
     let checker = Checker::new(&graph, &text, CheckOptions::default());
     let mut ok = 0;
     let n = seeds.clone().count();
     for seed in seeds {
-        let bytes = record(env.as_mut(), policy, seed, steps, &text);
+        let bytes = record_mcap(env.as_mut(), policy, seed, steps, "spec.bddl", &text);
         let path = dir.join(format!("{seed}.mcap"));
         std::fs::write(&path, &bytes).unwrap();
         let report = checker.check_path(Path::new(&path), "log", &mut |_| {});
@@ -122,12 +104,12 @@ fn same_seed_same_bytes() {
         for policy in [PolicyKind::Expert { noise: 0.2 }, PolicyKind::Random] {
             let mut a = env_for_spec(&graph, EnvOptions::default()).unwrap();
             let mut b = env_for_spec(&graph, EnvOptions::default()).unwrap();
-            let x = record(a.as_mut(), policy, 7, 40, &text);
+            let x = record_mcap(a.as_mut(), policy, 7, 40, "spec.bddl", &text);
             // A different episode in between must not leak into the next one.
-            let _ = record(b.as_mut(), policy, 8, 10, &text);
-            let y = record(b.as_mut(), policy, 7, 40, &text);
+            let _ = record_mcap(b.as_mut(), policy, 8, 10, "spec.bddl", &text);
+            let y = record_mcap(b.as_mut(), policy, 7, 40, "spec.bddl", &text);
             assert!(x == y, "{file} {policy:?}: logs differ");
-            let z = record(b.as_mut(), policy, 9, 40, &text);
+            let z = record_mcap(b.as_mut(), policy, 9, 40, "spec.bddl", &text);
             assert!(x != z, "{file}: another seed, the same log");
         }
     }
@@ -289,7 +271,7 @@ fn streamed_observations_equal_the_in_memory_ones() {
         jobs: 2,
     };
     let held = collect(&make, &c, false, &|_, _| {});
-    let dir = tmp("obs");
+    let dir = temp_dir("obs");
     let path = dir.join("obs.u8");
     let obs = ObsFile::create(&path, 5, 8).unwrap();
     c.keep_images = false;

@@ -5,15 +5,14 @@
 //! carry the parts the deformable kernel reads; the renderer.
 
 use evwm_runtime::check::{CheckOptions, Checker};
-use evwm_runtime::record::LogInfo;
 use evwm_runtime::sim::policy::PolicyKind;
 use evwm_runtime::sim::render::{palette, Image};
 use evwm_runtime::sim::rope::{self, Rope, RopeNames};
-use evwm_runtime::sim::{self, env_for_spec, Env, EnvOptions, Task, TaskSpec};
+use evwm_runtime::sim::{self, env_for_spec, EnvOptions, Task, TaskSpec};
 use evwm_stdlib::kernels::shape::chamfer;
 use evwm_stdlib::state::SceneKind;
+use evwm_tests::{record_mcap, temp_dir};
 use nalgebra::Vector3;
-use std::path::PathBuf;
 
 fn spec() -> (String, evwm_compiler::graph::Graph) {
     let path = evwm_tests::repo().join("specs/rope/push_rope.bddl");
@@ -27,25 +26,6 @@ fn task() -> Rope {
     Rope::new(RopeNames::from_graph(&g).unwrap())
 }
 
-fn tmp(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("evwm-sim-rope-{tag}-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn record(env: &mut dyn Env, policy: PolicyKind, seed: u64, steps: usize, text: &str) -> Vec<u8> {
-    let mut p = policy.build();
-    let ep = sim::run_episode(env, p.as_mut(), seed, steps);
-    let info = LogInfo {
-        task: Some(env.name().into()),
-        source: Some("evwm sim test".into()),
-        spec: Some(("push_rope.bddl".into(), text.into())),
-    };
-    ep.write_mcap(std::io::Cursor::new(Vec::new()), &info)
-        .unwrap()
-        .into_inner()
-}
-
 /// Record episodes to disk and count those the compiled verifier says satisfy the spec.
 fn successes(policy: PolicyKind, seeds: std::ops::Range<u64>, steps: usize) -> (usize, usize) {
     let (text, graph) = spec();
@@ -54,11 +34,11 @@ fn successes(policy: PolicyKind, seeds: std::ops::Range<u64>, steps: usize) -> (
         PolicyKind::Random => "random".to_string(),
         PolicyKind::Expert { .. } => format!("expert{}", seeds.start),
     };
-    let dir = tmp(&tag);
+    let dir = temp_dir(&format!("rope-{tag}"));
     let checker = Checker::new(&graph, &text, CheckOptions::default());
     let (mut ok, n) = (0, seeds.clone().count());
     for seed in seeds {
-        let bytes = record(env.as_mut(), policy, seed, steps, &text);
+        let bytes = record_mcap(env.as_mut(), policy, seed, steps, "push_rope.bddl", &text);
         let path = dir.join(format!("{seed}.mcap"));
         std::fs::write(&path, &bytes).unwrap();
         let report = checker.check_path(&path, "log", &mut |_| {});
@@ -142,12 +122,12 @@ fn same_seed_same_bytes() {
     for policy in [PolicyKind::Expert { noise: 0.05 }, PolicyKind::Random] {
         let mut a = env_for_spec(&graph, EnvOptions::default()).unwrap();
         let mut b = env_for_spec(&graph, EnvOptions::default()).unwrap();
-        let x = record(a.as_mut(), policy, 7, 12, &text);
+        let x = record_mcap(a.as_mut(), policy, 7, 12, "push_rope.bddl", &text);
         // A different episode in between must not leak into the next one.
-        let _ = record(b.as_mut(), policy, 8, 5, &text);
-        let y = record(b.as_mut(), policy, 7, 12, &text);
+        let _ = record_mcap(b.as_mut(), policy, 8, 5, "push_rope.bddl", &text);
+        let y = record_mcap(b.as_mut(), policy, 7, 12, "push_rope.bddl", &text);
         assert!(x == y, "{policy:?}: logs differ");
-        let z = record(b.as_mut(), policy, 9, 12, &text);
+        let z = record_mcap(b.as_mut(), policy, 9, 12, "push_rope.bddl", &text);
         assert!(x != z, "{policy:?}: another seed, the same log");
     }
 }
