@@ -17,29 +17,9 @@ use evwm_compiler::DomainSet;
 use evwm_runtime::eval::Interpreter;
 use evwm_runtime::state::Frame;
 use evwm_runtime::{Profile, Truth};
-use evwm_tests::shared;
+use evwm_tests::{shared, Rng};
 use std::collections::HashSet;
 use std::path::PathBuf;
-
-/// xorshift64*: a small seeded generator, so every run draws the same cases.
-struct Rng(u64);
-impl Rng {
-    fn new(seed: u64) -> Self {
-        Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
-    }
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
-    fn below(&mut self, n: u64) -> u64 {
-        self.next() % n.max(1)
-    }
-    fn unit(&mut self) -> f64 {
-        (self.next() >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
 
 // ---------------------------------------------------------------------------------------------
 // The independent evaluator (AST level).

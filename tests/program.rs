@@ -16,34 +16,9 @@ use evwm_runtime::verifier::Verifier;
 use evwm_runtime::world::{Layout, Role, WorldState};
 use evwm_runtime::{Profile, StateBatch, Truth};
 use evwm_stdlib::kernels::events::Thresholds;
+use evwm_tests::Rng;
 use nalgebra::{Matrix3, Rotation3, Vector3};
 use proptest::prelude::*;
-
-/// xorshift64*: a small seeded generator driving each case.
-struct Rng(u64);
-impl Rng {
-    fn new(seed: u64) -> Self {
-        Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
-    }
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
-    fn below(&mut self, n: u64) -> u64 {
-        self.next() % n.max(1)
-    }
-    fn unit(&mut self) -> f64 {
-        (self.next() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.unit()
-    }
-    fn pick<'a>(&mut self, xs: &[&'a str]) -> &'a str {
-        xs[self.below(xs.len() as u64) as usize]
-    }
-}
 
 const OBJECTS: &[&str] = &["akita_black_bowl_1", "plate_1", "wine_bottle_1"];
 const TARGETS: &[&str] = &[
