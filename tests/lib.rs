@@ -134,3 +134,19 @@ impl Rng {
         xs[self.below(xs.len() as u64) as usize]
     }
 }
+
+/// The episode logs (`.mcap` and `.jsonl`) of one fixture task directory, sorted.
+pub fn episode_logs(task_dir: &Path) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(task_dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", task_dir.display()))
+        .map(|e| e.expect("directory entry").path())
+        .filter(|f| {
+            matches!(
+                f.extension().and_then(|e| e.to_str()),
+                Some("mcap" | "jsonl")
+            )
+        })
+        .collect();
+    files.sort();
+    files
+}

@@ -95,17 +95,8 @@ fn episodes() -> Vec<(String, evwm_compiler::Graph, Vec<(String, Episode)>)> {
         let graph = compiled
             .graph
             .unwrap_or_else(|| panic!("{task_name} does not compile: {:?}", compiled.diagnostics));
-        let mut files: Vec<PathBuf> = std::fs::read_dir(task)
-            .unwrap()
-            .map(|e| e.unwrap().path())
-            .collect();
-        files.sort();
         let mut eps = Vec::new();
-        for f in files {
-            let ext = f.extension().and_then(|e| e.to_str()).unwrap_or("");
-            if ext != "mcap" && ext != "jsonl" {
-                continue;
-            }
+        for f in evwm_tests::episode_logs(task) {
             let ep = read_episode(&f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
             assert!(ep.scene.is_some(), "{} has no scene", f.display());
             assert!(!ep.frames.is_empty(), "{} has no frames", f.display());

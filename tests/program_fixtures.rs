@@ -43,17 +43,8 @@ fn episodes() -> Vec<Task> {
     for task in &tasks {
         let name = task.file_name().unwrap().to_string_lossy().to_string();
         let text = std::fs::read_to_string(specs.join(format!("{name}.bddl"))).unwrap();
-        let mut files: Vec<PathBuf> = std::fs::read_dir(task)
-            .unwrap()
-            .map(|e| e.unwrap().path())
-            .collect();
-        files.sort();
         let mut eps = Vec::new();
-        for f in files {
-            let ext = f.extension().and_then(|e| e.to_str()).unwrap_or("");
-            if ext != "mcap" && ext != "jsonl" {
-                continue;
-            }
+        for f in evwm_tests::episode_logs(task) {
             let ep = read_episode(&f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
             eps.push((
                 format!("{name}/{}", f.file_name().unwrap().to_string_lossy()),
