@@ -16,7 +16,8 @@ pub mod render;
 pub mod temporal;
 
 use crate::eval::Interpreter;
-use crate::log::{Format, LogError, LogReader, RawRecord};
+use crate::log::project::Projection;
+use crate::log::{indexed, Format, LogError, LogReader, ProjectedRecords, RawRecord, RecordKind};
 use evwm_compiler::ast::TemporalOp;
 use evwm_compiler::graph::{Graph, Node, NodeId};
 use evwm_compiler::span::LineIndex;
@@ -458,6 +459,7 @@ pub struct Checker<'g> {
     keys: Vec<String>,
     conjuncts: Vec<NodeId>,
     constraints: Vec<ConstraintPlan>,
+    full_decode: bool,
 }
 
 impl<'g> Checker<'g> {
@@ -502,7 +504,16 @@ impl<'g> Checker<'g> {
             keys,
             conjuncts,
             constraints,
+            full_decode: false,
         }
+    }
+
+    /// Decode every frame whole with `serde_json` (the reference decoder) instead of the
+    /// projection decoder ([`crate::log::project`]), and read MCAP linearly. Reports are the
+    /// same either way; this is the reference the fast path is tested against.
+    pub fn with_full_decode(mut self, full: bool) -> Self {
+        self.full_decode = full;
+        self
     }
 
     pub fn graph(&self) -> &'g Graph {
@@ -522,7 +533,9 @@ impl<'g> Checker<'g> {
         format!("{l}:{c}")
     }
 
-    /// Check one log file (MCAP or JSON Lines, detected from its first bytes).
+    /// Check one log file (MCAP or JSON Lines, detected from its first bytes). An MCAP file
+    /// with a usable summary is read through its chunk indexes (with `decode_threads` > 1,
+    /// chunks are decompressed and decoded on that many threads); otherwise linearly.
     pub fn check_path(
         &self,
         path: &Path,
@@ -532,16 +545,262 @@ impl<'g> Checker<'g> {
         if self.opts.decode_threads > 1 {
             return self.check_path_parallel(path, name, self.opts.decode_threads, on_frame);
         }
-        match LogReader::open(path) {
+        let opened = if self.full_decode {
+            LogReader::open_linear(path)
+        } else {
+            LogReader::open(path)
+        };
+        match opened {
             Ok(r) => self.check_reader(name, r, on_frame),
             Err(e) => self.check_records(name, None, std::iter::once(Err(e)), on_frame),
         }
     }
 
-    /// [`Checker::check_path`] with JSON decoding on `threads` threads: one thread reads raw
-    /// records in batches, the decoders turn batches into records, and this thread evaluates
-    /// them in file order. Channels are bounded, so memory stays bounded by a few batches.
+    /// A reader's records, frames decoded as this checker decodes them.
+    fn records(
+        &self,
+        reader: LogReader,
+    ) -> Box<dyn Iterator<Item = Result<Record, LogError>> + '_> {
+        if self.full_decode {
+            Box::new(reader)
+        } else {
+            Box::new(ProjectedRecords::new(
+                reader,
+                self.graph,
+                self.opts.compare_labels,
+            ))
+        }
+    }
+
+    /// [`Checker::check_path`] with decoding on `threads` threads. An indexed MCAP file goes
+    /// through [`Checker::check_chunks_parallel`]; anything else is read by one thread, raw
+    /// records are decoded in batches by the others, and this thread evaluates them in file
+    /// order. Channels are bounded, so memory stays bounded by a few batches.
     fn check_path_parallel(
+        &self,
+        path: &Path,
+        name: &str,
+        threads: usize,
+        on_frame: &mut dyn FnMut(&FrameView),
+    ) -> LogReport {
+        if !self.full_decode {
+            if let Ok(mut f) = std::fs::File::open(path) {
+                let mut head = [0u8; 8];
+                if std::io::Read::read_exact(&mut f, &mut head).is_ok()
+                    && head == crate::log::MCAP_MAGIC
+                {
+                    if let Some(plan) = indexed::plan(&f) {
+                        return self.check_chunks_parallel(path, name, f, plan, threads, on_frame);
+                    }
+                }
+            }
+        }
+        self.check_path_parallel_linear(path, name, threads, on_frame)
+    }
+
+    /// The projection for the records before the first frame of an indexed file: the last
+    /// scene before it (decoded here; the workers decode it again in order). `None` when the
+    /// first chunks do not read or a scene does not decode (the workers then meet the same
+    /// failure and the linear fallback decides).
+    fn first_projection(&self, f: &std::fs::File, plan: &indexed::ChunkPlan) -> Option<Projection> {
+        let mut scene: Option<Scene> = None;
+        for i in 0..plan.chunks.len() {
+            let chunk = indexed::read_chunk(f, plan, i)?;
+            let mut found = false;
+            let mut bad = false;
+            indexed::chunk_records(&chunk, plan, |kind, data| match kind {
+                RecordKind::Frame => {
+                    found = true;
+                    false
+                }
+                RecordKind::Scene => match serde_json::from_slice::<Scene>(data) {
+                    Ok(s) => {
+                        scene = Some(s);
+                        true
+                    }
+                    Err(_) => {
+                        bad = true;
+                        false
+                    }
+                },
+            })
+            .ok()?;
+            if bad {
+                return None;
+            }
+            if found {
+                break;
+            }
+        }
+        Some(Projection::new(
+            self.graph,
+            scene.as_ref(),
+            self.opts.compare_labels,
+        ))
+    }
+
+    /// An indexed MCAP file on `threads` threads: one reads chunk records (at most a window of
+    /// chunks is in flight), the workers decompress and decode whole chunks (frames with the
+    /// projection decoder), and this thread evaluates the chunks' records in file order. When a
+    /// chunk or a record fails, what was evaluated stands and the rest is read by a linear
+    /// pass that skips the records already evaluated, so errors and partial results are the
+    /// linear pass's.
+    fn check_chunks_parallel(
+        &self,
+        path: &Path,
+        name: &str,
+        file: std::fs::File,
+        plan: indexed::ChunkPlan,
+        threads: usize,
+        on_frame: &mut dyn FnMut(&FrameView),
+    ) -> LogReport {
+        use std::sync::mpsc::{sync_channel, Receiver};
+        use std::sync::{Arc, Mutex};
+        let Some(proj) = self.first_projection(&file, &plan) else {
+            return self.check_path_parallel_linear(path, name, threads, on_frame);
+        };
+        let window = threads * 4;
+        type Decoded = (usize, Option<Vec<Record>>);
+        let plan = &plan;
+        let file = &file;
+        let proj = &proj;
+        std::thread::scope(|s| {
+            let (tok_tx, tok_rx) = sync_channel::<()>(window);
+            for _ in 0..window {
+                let _ = tok_tx.send(());
+            }
+            let (raw_tx, raw_rx) = sync_channel::<(usize, Option<Vec<u8>>)>(window);
+            let (dec_tx, dec_rx) = sync_channel::<Decoded>(window);
+            s.spawn(move || {
+                for i in 0..plan.chunks.len() {
+                    if tok_rx.recv().is_err() {
+                        return;
+                    }
+                    let chunk = indexed::read_chunk(file, plan, i);
+                    let failed = chunk.is_none();
+                    if raw_tx.send((i, chunk)).is_err() || failed {
+                        return;
+                    }
+                }
+            });
+            let raw_rx: Arc<Mutex<Receiver<(usize, Option<Vec<u8>>)>>> =
+                Arc::new(Mutex::new(raw_rx));
+            for _ in 0..threads {
+                let rx = raw_rx.clone();
+                let tx = dec_tx.clone();
+                s.spawn(move || loop {
+                    let msg = match rx.lock() {
+                        Ok(g) => g.recv(),
+                        Err(_) => return,
+                    };
+                    let Ok((i, chunk)) = msg else { return };
+                    let out = chunk.and_then(|chunk| {
+                        let mut recs = Vec::new();
+                        let mut ok = true;
+                        let r = indexed::chunk_records(&chunk, plan, |kind, data| {
+                            let rec = match kind {
+                                RecordKind::Scene => {
+                                    serde_json::from_slice::<Scene>(data).map(Record::Scene)
+                                }
+                                RecordKind::Frame => {
+                                    crate::log::project::decode_frame_or_full(data, proj)
+                                        .map(Record::Frame)
+                                }
+                            };
+                            match rec {
+                                Ok(r) => {
+                                    recs.push(r);
+                                    true
+                                }
+                                Err(_) => {
+                                    ok = false;
+                                    false
+                                }
+                            }
+                        });
+                        (r.is_ok() && ok).then_some(recs)
+                    });
+                    if tx.send((i, out)).is_err() {
+                        return;
+                    }
+                });
+            }
+            drop(raw_rx);
+            drop(dec_tx);
+            let mut pending: BTreeMap<usize, Option<Vec<Record>>> = BTreeMap::new();
+            let mut current = std::collections::VecDeque::new();
+            let mut next = 0;
+            let mut delivered = 0usize;
+            let mut frames = 0usize;
+            let mut fallback: Option<Box<dyn Iterator<Item = Result<Record, LogError>>>> = None;
+            let mut dec_rx = Some(dec_rx);
+            let mut tok_tx = Some(tok_tx);
+            let graph = self.graph;
+            let labels = self.opts.compare_labels;
+            let records = std::iter::from_fn(move || loop {
+                if let Some(fb) = fallback.as_mut() {
+                    return fb.next().map(|r| match r {
+                        Ok(rec) => Ok(rec),
+                        Err(mut e) => {
+                            if e.frames_read < frames {
+                                e.frames_read = frames;
+                            }
+                            Err(e)
+                        }
+                    });
+                }
+                if let Some(rec) = current.pop_front() {
+                    delivered += 1;
+                    if matches!(rec, Record::Frame(_)) {
+                        frames += 1;
+                    }
+                    return Some(Ok(rec));
+                }
+                if next == plan.chunks.len() {
+                    return None;
+                }
+                if let Some(b) = pending.remove(&next) {
+                    match b {
+                        Some(recs) => {
+                            current.extend(recs);
+                            next += 1;
+                            if let Some(t) = &tok_tx {
+                                let _ = t.send(());
+                            }
+                            continue;
+                        }
+                        None => {
+                            // Stop the pipeline; a linear pass reads the rest.
+                            dec_rx = None;
+                            tok_tx = None;
+                            pending.clear();
+                            fallback = Some(match LogReader::open_linear(path) {
+                                Ok(r) => Box::new(
+                                    ProjectedRecords::new(r, graph, labels).skipping(delivered),
+                                ),
+                                Err(e) => Box::new(std::iter::once(Err(e))),
+                            });
+                            continue;
+                        }
+                    }
+                }
+                match dec_rx.as_ref().map(|rx| rx.recv()) {
+                    Some(Ok((i, b))) => {
+                        pending.insert(i, b);
+                    }
+                    // The workers stopped early (cannot happen unless a thread panicked):
+                    // treat the chunk as failed.
+                    _ => {
+                        pending.insert(next, None);
+                    }
+                }
+            });
+            self.check_records(name, Some(Format::Mcap), records, on_frame)
+        })
+    }
+
+    /// The linear form of [`Checker::check_path_parallel`].
+    fn check_path_parallel_linear(
         &self,
         path: &Path,
         name: &str,
@@ -552,45 +811,75 @@ impl<'g> Checker<'g> {
         use std::sync::mpsc::sync_channel;
         use std::sync::{Arc, Mutex};
         const BATCH: usize = 128;
-        type RawBatch = (usize, Vec<RawRecord>, Option<LogError>);
+        type RawBatch = (
+            usize,
+            Vec<RawRecord>,
+            Option<LogError>,
+            Option<Arc<Projection>>,
+        );
         type Decoded = (usize, Vec<Result<Record, LogError>>);
+        let graph = self.graph;
+        let labels = self.opts.compare_labels;
+        let full = self.full_decode;
         std::thread::scope(|s| {
             let (raw_tx, raw_rx) = sync_channel::<RawBatch>(threads * 2);
             let (dec_tx, dec_rx) = sync_channel::<Decoded>(threads * 2);
             let (fmt_tx, fmt_rx) = sync_channel::<Option<Format>>(1);
             s.spawn(move || {
-                let mut reader = match LogReader::open(path) {
+                let mut reader = match LogReader::open_linear(path) {
                     Ok(r) => {
                         let _ = fmt_tx.send(Some(r.format()));
                         r
                     }
                     Err(e) => {
                         let _ = fmt_tx.send(None);
-                        let _ = raw_tx.send((0, Vec::new(), Some(e)));
+                        let _ = raw_tx.send((0, Vec::new(), Some(e), None));
                         return;
                     }
                 };
                 let mut idx = 0;
                 let mut batch = Vec::with_capacity(BATCH);
+                // The projection: fixed by the last scene before the first frame (decoded
+                // here too, so a batch's frames can be decoded anywhere).
+                let mut scene: Option<Scene> = None;
+                let mut proj: Option<Arc<Projection>> = None;
                 loop {
                     match reader.next_raw() {
                         Some(Ok(r)) => {
+                            if !full && proj.is_none() {
+                                match r.kind {
+                                    RecordKind::Scene => {
+                                        if let Ok(Record::Scene(sc)) = r.decode(0) {
+                                            scene = Some(sc);
+                                        }
+                                    }
+                                    RecordKind::Frame => {
+                                        // Frames decoded before: none. The batch so far holds
+                                        // only scenes.
+                                        proj = Some(Arc::new(Projection::new(
+                                            graph,
+                                            scene.as_ref(),
+                                            labels,
+                                        )));
+                                    }
+                                }
+                            }
                             batch.push(r);
                             if batch.len() == BATCH {
                                 let b = std::mem::replace(&mut batch, Vec::with_capacity(BATCH));
-                                if raw_tx.send((idx, b, None)).is_err() {
+                                if raw_tx.send((idx, b, None, proj.clone())).is_err() {
                                     return;
                                 }
                                 idx += 1;
                             }
                         }
                         Some(Err(e)) => {
-                            let _ = raw_tx.send((idx, batch, Some(e)));
+                            let _ = raw_tx.send((idx, batch, Some(e), proj.clone()));
                             return;
                         }
                         None => {
                             if !batch.is_empty() {
-                                let _ = raw_tx.send((idx, batch, None));
+                                let _ = raw_tx.send((idx, batch, None, proj.clone()));
                             }
                             return;
                         }
@@ -606,11 +895,13 @@ impl<'g> Checker<'g> {
                         Ok(g) => g.recv(),
                         Err(_) => return,
                     };
-                    let Ok((idx, raws, err)) = msg else { return };
+                    let Ok((idx, raws, err, proj)) = msg else {
+                        return;
+                    };
                     let mut out = Vec::with_capacity(raws.len() + 1);
                     let mut failed = false;
                     for r in &raws {
-                        match r.decode(0) {
+                        match r.decode_with(0, proj.as_deref()) {
                             Ok(rec) => out.push(Ok(rec)),
                             Err(e) => {
                                 out.push(Err(e));
@@ -704,7 +995,7 @@ impl<'g> Checker<'g> {
         on_frame: &mut dyn FnMut(&FrameView),
     ) -> LogReport {
         let format = reader.format();
-        self.check_records(name, Some(format), reader, on_frame)
+        self.check_records(name, Some(format), self.records(reader), on_frame)
     }
 
     /// Check an episode already in memory.

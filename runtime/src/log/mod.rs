@@ -6,14 +6,32 @@
 //! gives the byte offset where reading failed and how many frames were read before it; nothing
 //! here panics on bad input. [`read_episode`] collects a whole episode and, on failure, keeps the
 //! frames read so far.
+//!
+//! [`LogReader::open`] reads an MCAP file with a usable summary through its chunk indexes
+//! ([`indexed`]), one chunk at a time; without one (a truncated file, a file written without a
+//! summary), or when a chunk or record fails, it reads linearly — in the second case from the
+//! start again, skipping the records already delivered — so the records, errors, offsets and
+//! partial results are those of the linear pass in every case.
+//!
+//! [`ProjectedRecords`] decodes frames with the projection decoder ([`project`]): only the
+//! values a compiled spec can read, with the full `serde_json` decoder as the fallback that
+//! gives every error.
 
+pub mod indexed;
+pub mod json;
+pub mod project;
+
+use evwm_compiler::graph::Graph;
 use evwm_stdlib::state::{Frame, Record, Scene};
+use project::Projection;
 use std::cell::Cell;
+use std::collections::VecDeque;
 use std::fmt;
 use std::fs::File;
 use std::io::{self, BufRead, BufReader, Read};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::rc::Rc;
+use std::sync::Arc;
 
 /// Largest record (an MCAP record or chunk, a JSON line) a reader accepts, in bytes.
 pub const MAX_RECORD: usize = 256 << 20;
@@ -76,6 +94,12 @@ enum Inner {
         offset: u64,
         buf: Vec<u8>,
     },
+    Indexed {
+        file: File,
+        plan: indexed::ChunkPlan,
+        next_chunk: usize,
+        pending: VecDeque<RawRecord>,
+    },
 }
 
 /// A streaming reader of one log's records, in file order.
@@ -84,6 +108,16 @@ pub struct LogReader {
     format: Format,
     frames_read: usize,
     done: bool,
+    /// The file, when opened by path (to re-read it linearly after an indexed read fails).
+    path: Option<PathBuf>,
+    /// Records (scene and frame) delivered by `next_raw`.
+    delivered: usize,
+    /// Whether the last delivered record was a frame.
+    last_frame: bool,
+    /// Linear pass after an indexed one: records to read and drop (already delivered).
+    skip: usize,
+    /// An error to give on the next call (re-opening the file failed).
+    pending_error: Option<LogError>,
 }
 
 #[derive(serde::Deserialize)]
@@ -112,6 +146,9 @@ pub struct RawRecord {
     /// JSON Lines: the type was read from the line's first bytes; a decode failure is
     /// reported as the full probe would have reported it.
     unprobed: bool,
+    /// Read through the chunk indexes: a decode failure is reported by re-reading the file
+    /// linearly ([`LogReader::relinearize_last`]), so that its offset is the linear pass's.
+    indexed: bool,
 }
 
 /// `{"type": "frame"` or `{"type":"scene"` (with or without the space) at the start of a line.
@@ -146,8 +183,28 @@ fn probe(line: &[u8]) -> Result<Option<String>, String> {
 }
 
 impl RawRecord {
+    /// Whether it was read through the chunk indexes (see [`LogReader::relinearize_last`]).
+    pub fn is_indexed(&self) -> bool {
+        self.indexed
+    }
+
     /// Decode the JSON; on failure the error says `frames_read` frames were read before it.
     pub fn decode(&self, frames_read: usize) -> Result<Record, LogError> {
+        self.decode_with(frames_read, None)
+    }
+
+    /// [`RawRecord::decode`], a frame with the projection decoder when `proj` is given (the
+    /// full decoder when the scanner declines, so errors are the same).
+    pub fn decode_with(
+        &self,
+        frames_read: usize,
+        proj: Option<&Projection>,
+    ) -> Result<Record, LogError> {
+        if let (RecordKind::Frame, Some(p)) = (self.kind, proj) {
+            if let Ok(f) = project::decode_frame(&self.data, p) {
+                return Ok(Record::Frame(f));
+            }
+        }
         let kind = match self.kind {
             RecordKind::Scene => "scene",
             RecordKind::Frame => "frame",
@@ -198,15 +255,88 @@ impl LogReader {
         Ok(Self::with_format(source, format))
     }
 
-    /// Open a file (format detected from its first bytes).
+    /// Open a file (format detected from its first bytes). An MCAP file with a usable summary
+    /// is read through its chunk indexes, any other linearly (see the module documentation).
     pub fn open(path: impl AsRef<Path>) -> Result<LogReader, LogError> {
         let path = path.as_ref();
-        let f = File::open(path).map_err(|e| LogError {
+        let mut f = Self::open_file(path)?;
+        let mut head = [0u8; 8];
+        let n = read_up_to(&mut f, &mut head);
+        if n == head.len() && head == MCAP_MAGIC {
+            if let Some(plan) = indexed::plan(&f) {
+                let mut r = Self::with_format(Box::new(io::empty()), Format::Mcap);
+                r.inner = Inner::Indexed {
+                    file: f,
+                    plan,
+                    next_chunk: 0,
+                    pending: VecDeque::new(),
+                };
+                r.path = Some(path.to_path_buf());
+                return Ok(r);
+            }
+        }
+        Self::open_linear(path)
+    }
+
+    /// Open a file and read it linearly, ignoring any summary.
+    pub fn open_linear(path: impl AsRef<Path>) -> Result<LogReader, LogError> {
+        let path = path.as_ref();
+        let mut r = LogReader::new(Self::open_file(path)?)?;
+        r.path = Some(path.to_path_buf());
+        Ok(r)
+    }
+
+    /// Whether records come through the chunk indexes (false once it fell back to a linear
+    /// pass).
+    pub fn is_indexed(&self) -> bool {
+        matches!(self.inner, Inner::Indexed { .. })
+    }
+
+    fn open_file(path: &Path) -> Result<File, LogError> {
+        File::open(path).map_err(|e| LogError {
             offset: 0,
             frames_read: 0,
             message: format!("cannot open {}: {e}", path.display()),
-        })?;
-        LogReader::new(f)
+        })
+    }
+
+    /// Stop reading through the chunk indexes: re-read the file linearly from the start,
+    /// dropping the records already delivered. With `redo_last`, the last delivered record is
+    /// delivered again (its decode failed; the linear pass reports the failure at its offset).
+    fn relinearize(&mut self, redo_last: bool) {
+        let Some(path) = self.path.clone() else {
+            return;
+        };
+        if redo_last && self.delivered > 0 {
+            self.delivered -= 1;
+            if self.last_frame {
+                self.frames_read -= 1;
+            }
+        }
+        match Self::open_file(&path) {
+            Ok(f) => {
+                let source: Box<dyn BufRead> = Box::new(BufReader::with_capacity(1 << 16, f));
+                let r = Self::with_format(source, Format::Mcap);
+                self.inner = r.inner;
+                self.skip = self.delivered;
+            }
+            Err(e) => {
+                self.inner = Inner::Lines {
+                    source: Box::new(io::empty()),
+                    offset: 0,
+                    buf: Vec::new(),
+                };
+                self.done = true;
+                self.pending_error = Some(e);
+            }
+        }
+    }
+
+    /// The last record from [`LogReader::next_raw`] was read through the chunk indexes and did
+    /// not decode: re-read the file linearly up to it, so that the next `next_raw` gives it
+    /// again as the linear pass reads it (decode it again for the linear pass's error).
+    pub fn relinearize_last(&mut self) {
+        self.relinearize(true);
     }
 
     fn with_format(source: Box<dyn BufRead>, format: Format) -> LogReader {
@@ -238,6 +368,11 @@ impl LogReader {
             format,
             frames_read: 0,
             done: false,
+            path: None,
+            delivered: 0,
+            last_frame: false,
+            skip: 0,
+            pending_error: None,
         }
     }
 
@@ -301,6 +436,7 @@ impl LogReader {
                 offset: consumed,
                 context: Some(format!("message {} on {}", msg.sequence, msg.channel.topic)),
                 unprobed: false,
+                indexed: false,
             }));
         }
     }
@@ -346,6 +482,7 @@ impl LogReader {
                     offset: start,
                     context: None,
                     unprobed: true,
+                    indexed: false,
                 }));
             }
             let kind = match probe(line) {
@@ -364,9 +501,24 @@ impl LogReader {
                 offset: start,
                 context: None,
                 unprobed: false,
+                indexed: false,
             }));
         }
     }
+}
+
+/// Read until `buf` is full or the end; the number of bytes read.
+fn read_up_to(r: &mut impl Read, buf: &mut [u8]) -> usize {
+    let mut n = 0;
+    while n < buf.len() {
+        match r.read(&mut buf[n..]) {
+            Ok(0) => break,
+            Ok(k) => n += k,
+            Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+            Err(_) => break,
+        }
+    }
+    n
 }
 
 fn trim_ascii(b: &[u8]) -> &[u8] {
@@ -386,19 +538,85 @@ impl LogReader {
     /// `type` only). Counts frame records as read; [`RawRecord::decode`] gives the same record
     /// or error as the iterator would.
     pub fn next_raw(&mut self) -> Option<Result<RawRecord, LogError>> {
+        if let Some(mut e) = self.pending_error.take() {
+            e.frames_read = self.frames_read;
+            return Some(Err(e));
+        }
         if self.done {
             return None;
         }
-        let r = match self.format {
-            Format::Mcap => self.next_mcap(),
-            Format::JsonLines => self.next_line(),
+        let r = loop {
+            let r = match (&self.inner, self.format) {
+                (Inner::Indexed { .. }, _) => self.next_indexed(),
+                (_, Format::Mcap) => self.next_mcap(),
+                (_, Format::JsonLines) => self.next_line(),
+            };
+            if self.skip > 0 {
+                if let Some(Ok(_)) = r {
+                    self.skip -= 1;
+                    continue;
+                }
+                self.skip = 0;
+            }
+            break r;
         };
         match &r {
-            Some(Ok(raw)) if raw.kind == RecordKind::Frame => self.frames_read += 1,
+            Some(Ok(raw)) => {
+                self.delivered += 1;
+                self.last_frame = raw.kind == RecordKind::Frame;
+                if self.last_frame {
+                    self.frames_read += 1;
+                }
+            }
             None => self.done = true,
             _ => {}
         }
         r
+    }
+
+    fn next_indexed(&mut self) -> Option<Result<RawRecord, LogError>> {
+        loop {
+            let Inner::Indexed {
+                file,
+                plan,
+                next_chunk,
+                pending,
+            } = &mut self.inner
+            else {
+                return self.next_mcap();
+            };
+            if let Some(r) = pending.pop_front() {
+                return Some(Ok(r));
+            }
+            if *next_chunk >= plan.chunks.len() {
+                return None;
+            }
+            let i = *next_chunk;
+            *next_chunk += 1;
+            let offset = plan.chunks[i].0;
+            let ok = indexed::read_chunk(file, plan, i).is_some_and(|chunk| {
+                indexed::chunk_records(&chunk, plan, |kind, data| {
+                    pending.push_back(RawRecord {
+                        kind,
+                        data: data.to_vec(),
+                        offset,
+                        context: None,
+                        unprobed: false,
+                        indexed: true,
+                    });
+                    true
+                })
+                .is_ok()
+            });
+            if !ok {
+                self.relinearize(false);
+                if let Some(mut e) = self.pending_error.take() {
+                    e.frames_read = self.frames_read;
+                    return Some(Err(e));
+                }
+                return self.next_mcap();
+            }
+        }
     }
 }
 
@@ -413,6 +631,10 @@ impl Iterator for LogReader {
         let before = self.frames_read - usize::from(is_frame);
         match raw.decode(before) {
             Ok(rec) => Some(Ok(rec)),
+            Err(_) if raw.indexed => {
+                self.relinearize_last();
+                self.next()
+            }
             Err(e) => {
                 self.frames_read = before;
                 self.done = true;
@@ -466,4 +688,105 @@ pub fn read_episode(path: impl AsRef<Path>) -> Result<Episode, Box<PartialRead>>
         })
     })?;
     collect(reader)
+}
+
+/// The records of a [`LogReader`], frames decoded with the projection decoder: the projection
+/// of `graph` and the last scene record before the first frame (the layout the checker's
+/// interpreter builds), everything when `labels` (a label may name any atom). Records, errors
+/// and partial results are the plain iterator's; frames hold only what the spec can read.
+pub struct ProjectedRecords<'g> {
+    reader: LogReader,
+    graph: &'g Graph,
+    labels: bool,
+    scene: Option<Scene>,
+    proj: Option<Arc<Projection>>,
+    /// Records to read (scenes still seen, for the projection) and not yield.
+    skip: usize,
+    done: bool,
+}
+
+impl<'g> ProjectedRecords<'g> {
+    pub fn new(reader: LogReader, graph: &'g Graph, labels: bool) -> Self {
+        ProjectedRecords {
+            reader,
+            graph,
+            labels,
+            scene: None,
+            proj: None,
+            skip: 0,
+            done: false,
+        }
+    }
+
+    /// Read and drop the first `n` records (they were delivered by someone else).
+    pub fn skipping(mut self, n: usize) -> Self {
+        self.skip = n;
+        self
+    }
+
+    pub fn format(&self) -> Format {
+        self.reader.format()
+    }
+
+    /// The projection, once the first frame fixed it.
+    pub fn projection(&self) -> Option<&Arc<Projection>> {
+        self.proj.as_ref()
+    }
+}
+
+impl Iterator for ProjectedRecords<'_> {
+    type Item = Result<Record, LogError>;
+    fn next(&mut self) -> Option<Self::Item> {
+        loop {
+            if self.done {
+                return None;
+            }
+            let raw = match self.reader.next_raw()? {
+                Ok(raw) => raw,
+                Err(e) => {
+                    self.done = true;
+                    return Some(Err(e));
+                }
+            };
+            let is_frame = raw.kind == RecordKind::Frame;
+            if is_frame && self.proj.is_none() {
+                self.proj = Some(Arc::new(Projection::new(
+                    self.graph,
+                    self.scene.as_ref(),
+                    self.labels,
+                )));
+            }
+            let skipping = self.skip > 0;
+            if skipping {
+                self.skip -= 1;
+                // A skipped frame needs no decoding; a skipped scene before the first frame
+                // still decides the projection.
+                if is_frame || self.proj.is_some() {
+                    continue;
+                }
+            }
+            let before = self.reader.frames_read() - usize::from(is_frame);
+            match raw.decode_with(before, self.proj.as_deref()) {
+                Ok(rec) => {
+                    if let (Record::Scene(s), None) = (&rec, &self.proj) {
+                        self.scene = Some(s.clone());
+                    }
+                    if skipping {
+                        continue;
+                    }
+                    return Some(Ok(rec));
+                }
+                Err(_) if raw.is_indexed() => {
+                    self.reader.relinearize_last();
+                    if skipping {
+                        self.skip += 1;
+                    }
+                }
+                Err(e) => {
+                    self.done = true;
+                    return Some(Err(e));
+                }
+            }
+        }
+    }
 }
