@@ -17,9 +17,10 @@
 use evwm_runtime::check::{CheckOptions, Checker, LogReport};
 use evwm_runtime::eval::Interpreter;
 use evwm_runtime::log::indexed;
-use evwm_runtime::log::project::{decode_frame, decode_frame_or_full, Projection};
-use evwm_runtime::log::{LogError, LogReader, RecordKind};
+use evwm_runtime::log::project::{decode_state, decode_state_or_full, Projection, StateFrame};
+use evwm_runtime::log::{Decoded, LogError, LogReader, RecordKind};
 use evwm_runtime::state::{Frame, Record, Scene};
+use evwm_runtime::world::WorldState;
 use evwm_runtime::Profile;
 use evwm_tests::{episode_logs, shared, temp_dir, Rng};
 use std::io::Cursor;
@@ -117,9 +118,11 @@ fn raw_frames(path: &Path) -> (Option<Scene>, Vec<Vec<u8>>) {
     (scene, frames)
 }
 
-/// Every atom of the graph on both frames: identical verdicts and margin bits.
-fn same_atoms(it: &Interpreter, g: &evwm_compiler::Graph, a: &Frame, b: &Frame) -> bool {
-    let (sa, sb) = (it.state(a), it.state(b));
+/// Every atom of the graph on the full frame and the decoded state: identical verdicts and
+/// margin bits.
+fn same_atoms(it: &Interpreter, g: &evwm_compiler::Graph, a: &Frame, sb: &WorldState) -> bool {
+    let sa = it.state(a);
+    let sb = sb.clone();
     [Profile::Libero, Profile::Strict].iter().all(|&p| {
         (0..g.atoms.len()).all(|i| {
             let id = evwm_compiler::graph::AtomId::from_index(i);
@@ -132,10 +135,12 @@ fn same_atoms(it: &Interpreter, g: &evwm_compiler::Graph, a: &Frame, b: &Frame) 
     })
 }
 
-/// The full frame as the everything-projection keeps it (all but `action`).
-fn without_action(mut f: Frame) -> Frame {
-    f.action = None;
-    f
+/// The everything-projection (`--compare-labels`) gives exactly `Layout::state` and the labels.
+fn same_everything(it: &Interpreter, full: &Frame, every: &StateFrame) -> bool {
+    format!("{:?}", it.state(full)) == format!("{:?}", every.state)
+        && every.labels == full.labels
+        && every.frame == full.frame
+        && every.t.to_bits() == full.t.to_bits()
 }
 
 #[test]
@@ -147,18 +152,18 @@ fn every_fixture_frame_projects_to_the_same_verdicts() {
             let (scene, raws) = raw_frames(&log);
             let it = Interpreter::new(&g, scene.as_ref());
             let proj = Projection::new(&g, scene.as_ref(), false);
-            let all = Projection::everything();
+            let all = Projection::new(&g, scene.as_ref(), true);
             for data in &raws {
                 let full: Frame = serde_json::from_slice(data).unwrap();
-                let fast = decode_frame(data, &proj).expect("the scanner reads real frames");
-                assert!(same_atoms(&it, &g, &full, &fast), "{}", log.display());
-                assert!(fast.labels.is_empty() && fast.action.is_none());
-                assert!(
-                    fast.poses.len() < full.poses.len(),
-                    "poses are projected away"
+                let fast = decode_state(data, &proj).expect("the scanner reads real frames");
+                assert!(same_atoms(&it, &g, &full, &fast.state), "{}", log.display());
+                assert!(fast.labels.is_empty());
+                assert_eq!(
+                    (fast.frame, fast.t.to_bits()),
+                    (full.frame, full.t.to_bits())
                 );
-                let every = decode_frame(data, &all).unwrap();
-                assert_eq!(every, without_action(full));
+                let every = decode_state(data, &all).unwrap();
+                assert!(same_everything(&it, &full, &every), "{}", log.display());
                 frames += 1;
             }
         }
@@ -334,35 +339,43 @@ fn random_frame(r: &mut Rng) -> String {
 }
 
 /// The scanner's answer agrees with the full decoder's: it never accepts what serde rejects,
-/// and what it accepts has the full decode's values (verdicts for the projection; the frame
-/// itself, less `action`, for the everything-projection).
+/// and what it accepts has the full decode's values (verdicts for the projection; the whole
+/// state and labels for the everything-projection).
 fn agree(
     it: &Interpreter,
     g: &evwm_compiler::Graph,
     proj: &Projection,
+    all: &Projection,
     data: &[u8],
 ) -> (bool, bool) {
     let full = serde_json::from_slice::<Frame>(data);
-    let fast = decode_frame(data, proj);
-    let every = decode_frame(data, &Projection::everything());
-    match (&full, &fast) {
-        (Err(e), Ok(_)) => panic!(
-            "scanner accepted what serde rejects ({e}): {}",
-            String::from_utf8_lossy(data)
-        ),
-        (Ok(f), Ok(p)) => {
-            assert!(same_atoms(it, g, f, p), "{}", String::from_utf8_lossy(data));
-            assert_eq!(
-                every.as_ref().ok(),
-                Some(&without_action(f.clone())),
-                "{}",
+    let fast = decode_state(data, proj);
+    let every = decode_state(data, all);
+    for r in [&fast, &every] {
+        if let (Err(e), Ok(_)) = (&full, r) {
+            panic!(
+                "scanner accepted what serde rejects ({e}): {}",
                 String::from_utf8_lossy(data)
             );
         }
-        _ => {}
+    }
+    if let (Ok(f), Ok(p)) = (&full, &fast) {
+        assert!(
+            same_atoms(it, g, f, &p.state),
+            "{}",
+            String::from_utf8_lossy(data)
+        );
+        assert_eq!((p.frame, p.t.to_bits()), (f.frame, f.t.to_bits()));
+    }
+    if let (Ok(f), Ok(e)) = (&full, &every) {
+        assert!(
+            same_everything(it, f, e),
+            "{}",
+            String::from_utf8_lossy(data)
+        );
     }
     // The fallback gives serde's answer exactly.
-    match (decode_frame_or_full(data, proj), full) {
+    match (decode_state_or_full(data, proj), full) {
         (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
         (Ok(_), Ok(_)) => {}
         (a, b) => panic!("{a:?} vs {b:?}"),
@@ -386,11 +399,12 @@ fn random_frames_agree_with_serde() {
     let (g, scene) = drawer_setup();
     let it = Interpreter::new(&g, Some(&scene));
     let proj = Projection::new(&g, Some(&scene), false);
+    let all = Projection::new(&g, Some(&scene), true);
     let mut r = Rng::new(7);
     let (mut accepted, mut n) = (0, 0);
     for _ in 0..20_000 {
         let s = random_frame(&mut r);
-        let (a, _) = agree(&it, &g, &proj, s.as_bytes());
+        let (a, _) = agree(&it, &g, &proj, &all, s.as_bytes());
         accepted += usize::from(a);
         n += 1;
     }
@@ -403,6 +417,7 @@ fn mutated_frames_agree_with_serde() {
     let (g, scene) = drawer_setup();
     let it = Interpreter::new(&g, Some(&scene));
     let proj = Projection::new(&g, Some(&scene), false);
+    let all = Projection::new(&g, Some(&scene), true);
     let task = "open_the_top_drawer_and_put_the_bowl_inside";
     let (_, raws) = raw_frames(
         &shared()
@@ -433,7 +448,7 @@ fn mutated_frames_agree_with_serde() {
                 _ => b.truncate(i),
             }
         }
-        let (a, _) = agree(&it, &g, &proj, &b);
+        let (a, _) = agree(&it, &g, &proj, &all, &b);
         rejected += usize::from(!a);
         n += 1;
     }
@@ -478,25 +493,30 @@ fn malformed_frames_report_the_byte_position() {
     ];
     let mut wrong = Vec::new();
     for &(text, pos) in cases {
-        let e = decode_frame(text.as_bytes(), &proj).expect_err(text);
+        let e = decode_state(text.as_bytes(), &proj).expect_err(text);
         if e.pos != pos {
             wrong.push(format!("{text}: {e} (want {pos})"));
         }
         let serde = serde_json::from_str::<Frame>(text).expect_err(text);
-        let ours = decode_frame_or_full(text.as_bytes(), &proj).expect_err(text);
+        let ours = decode_state_or_full(text.as_bytes(), &proj).expect_err(text);
         assert_eq!(ours.to_string(), serde.to_string());
     }
     assert!(wrong.is_empty(), "{}", wrong.join("\n"));
     let bad_utf8 = b"{\"type\":\"frame\",\"t\":1,\"poses\":{\"\xff\":{\"pos\":[1,2,3]}}}";
-    assert_eq!(decode_frame(bad_utf8, &proj).unwrap_err().pos, 32);
+    assert_eq!(decode_state(bad_utf8, &proj).unwrap_err().pos, 32);
     // Shapes serde reads and the scanner leaves to it: the fallback reads them (a lone
     // surrogate in an ignored string, which serde skips unchecked; a pose as an array).
     let lone = r#"{"type":"frame","t":1,"x":"\ud800"}"#;
-    assert_eq!(decode_frame(lone.as_bytes(), &proj).unwrap_err().pos, 33);
-    assert_eq!(decode_frame_or_full(lone.as_bytes(), &proj).unwrap().t, 1.0);
+    assert_eq!(decode_state(lone.as_bytes(), &proj).unwrap_err().pos, 33);
+    let Ok(Decoded::Record(Record::Frame(f))) = decode_state_or_full(lone.as_bytes(), &proj) else {
+        panic!("the fallback reads it")
+    };
+    assert_eq!(f.t, 1.0);
     let arr = r#"{"type":"frame","t":1,"poses":{"plate_1":[[1,2,3]]}}"#;
-    assert!(decode_frame(arr.as_bytes(), &proj).is_err());
-    let f = decode_frame_or_full(arr.as_bytes(), &proj).unwrap();
+    assert!(decode_state(arr.as_bytes(), &proj).is_err());
+    let Ok(Decoded::Record(Record::Frame(f))) = decode_state_or_full(arr.as_bytes(), &proj) else {
+        panic!("the fallback reads it")
+    };
     assert_eq!(f.poses["plate_1"].pos, [1.0, 2.0, 3.0]);
 }
 

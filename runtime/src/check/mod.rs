@@ -17,12 +17,16 @@ pub mod temporal;
 
 use crate::eval::Interpreter;
 use crate::log::project::Projection;
-use crate::log::{indexed, Format, LogError, LogReader, ProjectedRecords, RawRecord, RecordKind};
+use crate::log::project::StateFrame;
+use crate::log::{
+    indexed, Decoded, Format, LogError, LogReader, ProjectedRecords, RawRecord, RecordKind,
+};
 use evwm_compiler::ast::TemporalOp;
 use evwm_compiler::graph::{Graph, Node, NodeId};
 use evwm_compiler::span::LineIndex;
 use evwm_stdlib::kernels::{Eval, Profile, Truth};
 use evwm_stdlib::state::{Frame, Label, Record, Scene};
+use evwm_stdlib::world::WorldState;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -560,9 +564,9 @@ impl<'g> Checker<'g> {
     fn records(
         &self,
         reader: LogReader,
-    ) -> Box<dyn Iterator<Item = Result<Record, LogError>> + '_> {
+    ) -> Box<dyn Iterator<Item = Result<Decoded, LogError>> + '_> {
         if self.full_decode {
-            Box::new(reader)
+            Box::new(reader.map(|r| r.map(Decoded::Record)))
         } else {
             Box::new(ProjectedRecords::new(
                 reader,
@@ -660,7 +664,7 @@ impl<'g> Checker<'g> {
             return self.check_path_parallel_linear(path, name, threads, on_frame);
         };
         let window = threads * 4;
-        type Decoded = (usize, Option<Vec<Record>>);
+        type Chunk = (usize, Option<Vec<Decoded>>);
         let plan = &plan;
         let file = &file;
         let proj = &proj;
@@ -670,7 +674,7 @@ impl<'g> Checker<'g> {
                 let _ = tok_tx.send(());
             }
             let (raw_tx, raw_rx) = sync_channel::<(usize, Option<Vec<u8>>)>(window);
-            let (dec_tx, dec_rx) = sync_channel::<Decoded>(window);
+            let (dec_tx, dec_rx) = sync_channel::<Chunk>(window);
             s.spawn(move || {
                 for i in 0..plan.chunks.len() {
                     if tok_rx.recv().is_err() {
@@ -699,12 +703,10 @@ impl<'g> Checker<'g> {
                         let mut ok = true;
                         let r = indexed::chunk_records(&chunk, plan, |kind, data| {
                             let rec = match kind {
-                                RecordKind::Scene => {
-                                    serde_json::from_slice::<Scene>(data).map(Record::Scene)
-                                }
+                                RecordKind::Scene => serde_json::from_slice::<Scene>(data)
+                                    .map(|s| Decoded::Record(Record::Scene(s))),
                                 RecordKind::Frame => {
-                                    crate::log::project::decode_frame_or_full(data, proj)
-                                        .map(Record::Frame)
+                                    crate::log::project::decode_state_or_full(data, proj)
                                 }
                             };
                             match rec {
@@ -727,12 +729,12 @@ impl<'g> Checker<'g> {
             }
             drop(raw_rx);
             drop(dec_tx);
-            let mut pending: BTreeMap<usize, Option<Vec<Record>>> = BTreeMap::new();
+            let mut pending: BTreeMap<usize, Option<Vec<Decoded>>> = BTreeMap::new();
             let mut current = std::collections::VecDeque::new();
             let mut next = 0;
             let mut delivered = 0usize;
             let mut frames = 0usize;
-            let mut fallback: Option<Box<dyn Iterator<Item = Result<Record, LogError>>>> = None;
+            let mut fallback: Option<Box<dyn Iterator<Item = Result<Decoded, LogError>>>> = None;
             let mut dec_rx = Some(dec_rx);
             let mut tok_tx = Some(tok_tx);
             let graph = self.graph;
@@ -751,7 +753,7 @@ impl<'g> Checker<'g> {
                 }
                 if let Some(rec) = current.pop_front() {
                     delivered += 1;
-                    if matches!(rec, Record::Frame(_)) {
+                    if Decoded::is_frame(&rec) {
                         frames += 1;
                     }
                     return Some(Ok(rec));
@@ -795,7 +797,7 @@ impl<'g> Checker<'g> {
                     }
                 }
             });
-            self.check_records(name, Some(Format::Mcap), records, on_frame)
+            self.check_decoded(name, Some(Format::Mcap), records, on_frame)
         })
     }
 
@@ -817,13 +819,13 @@ impl<'g> Checker<'g> {
             Option<LogError>,
             Option<Arc<Projection>>,
         );
-        type Decoded = (usize, Vec<Result<Record, LogError>>);
+        type Batch = (usize, Vec<Result<Decoded, LogError>>);
         let graph = self.graph;
         let labels = self.opts.compare_labels;
         let full = self.full_decode;
         std::thread::scope(|s| {
             let (raw_tx, raw_rx) = sync_channel::<RawBatch>(threads * 2);
-            let (dec_tx, dec_rx) = sync_channel::<Decoded>(threads * 2);
+            let (dec_tx, dec_rx) = sync_channel::<Batch>(threads * 2);
             let (fmt_tx, fmt_rx) = sync_channel::<Option<Format>>(1);
             s.spawn(move || {
                 let mut reader = match LogReader::open_linear(path) {
@@ -921,15 +923,15 @@ impl<'g> Checker<'g> {
             drop(raw_rx);
             drop(dec_tx);
             let format = fmt_rx.recv().ok().flatten();
-            let mut pending: BTreeMap<usize, Vec<Result<Record, LogError>>> = BTreeMap::new();
-            let mut current: VecDeque<Result<Record, LogError>> = VecDeque::new();
+            let mut pending: BTreeMap<usize, Vec<Result<Decoded, LogError>>> = BTreeMap::new();
+            let mut current: VecDeque<Result<Decoded, LogError>> = VecDeque::new();
             let mut next = 0;
             let mut frames = 0usize;
             let records = std::iter::from_fn(move || loop {
                 if let Some(r) = current.pop_front() {
                     return Some(match r {
                         Ok(rec) => {
-                            if matches!(rec, Record::Frame(_)) {
+                            if rec.is_frame() {
                                 frames += 1;
                             }
                             Ok(rec)
@@ -952,7 +954,7 @@ impl<'g> Checker<'g> {
                     Err(_) => return None,
                 }
             });
-            self.check_records(name, format, records, on_frame)
+            self.check_decoded(name, format, records, on_frame)
         })
     }
 
@@ -995,7 +997,7 @@ impl<'g> Checker<'g> {
         on_frame: &mut dyn FnMut(&FrameView),
     ) -> LogReport {
         let format = reader.format();
-        self.check_records(name, Some(format), self.records(reader), on_frame)
+        self.check_decoded(name, Some(format), self.records(reader), on_frame)
     }
 
     /// Check an episode already in memory.
@@ -1023,37 +1025,62 @@ impl<'g> Checker<'g> {
         records: impl IntoIterator<Item = Result<Record, LogError>>,
         on_frame: &mut dyn FnMut(&FrameView),
     ) -> LogReport {
+        let items = records.into_iter().map(|r| r.map(Decoded::Record));
+        self.check_decoded(name, format, items, on_frame)
+    }
+
+    /// [`Checker::check_records`] over records some of whose frames are already states (of the
+    /// layout the interpreter builds for the same scene: see [`crate::log::project`]).
+    fn check_decoded(
+        &self,
+        name: &str,
+        format: Option<Format>,
+        records: impl IntoIterator<Item = Result<Decoded, LogError>>,
+        on_frame: &mut dyn FnMut(&FrameView),
+    ) -> LogReport {
         let mut run = Run::new(self, name);
         let mut scene: Option<Scene> = None;
         let mut interp: Option<Interpreter> = None;
         let mut error = None;
         for rec in records {
-            match rec {
-                Ok(Record::Scene(s)) => {
-                    if interp.is_some() {
-                        run.note(format!(
-                            "a scene record after frame {} was ignored (the first frame fixes the scene)",
-                            run.frames
-                        ));
-                    } else {
-                        scene = Some(s);
-                    }
-                }
-                Ok(Record::Frame(f)) => {
-                    let it = interp.get_or_insert_with(|| {
-                        if scene.is_none() {
-                            run.note(
-                                "no scene record before the first frame: site sizes and joints come from the spec and the stdlib defaults".into(),
-                            );
-                        }
-                        Interpreter::new(self.graph, scene.as_ref())
-                    });
-                    run.frame(it, &f, on_frame);
-                }
+            let rec = match rec {
+                Ok(r) => r,
                 Err(e) => {
                     error = Some(e);
                     break;
                 }
+            };
+            if let Decoded::Record(Record::Scene(s)) = rec {
+                if interp.is_some() {
+                    run.note(format!(
+                        "a scene record after frame {} was ignored (the first frame fixes the scene)",
+                        run.frames
+                    ));
+                } else {
+                    scene = Some(s);
+                }
+                continue;
+            }
+            let it = interp.get_or_insert_with(|| {
+                if scene.is_none() {
+                    run.note(
+                        "no scene record before the first frame: site sizes and joints come from the spec and the stdlib defaults".into(),
+                    );
+                }
+                Interpreter::new(self.graph, scene.as_ref())
+            });
+            match rec {
+                Decoded::Record(Record::Frame(f)) => {
+                    let st = it.state(&f);
+                    run.frame(it, f.frame, f.t, &st, &f.labels, on_frame);
+                }
+                Decoded::State(StateFrame {
+                    frame,
+                    t,
+                    state,
+                    labels,
+                }) => run.frame(it, frame, t, &state, &labels, on_frame),
+                Decoded::Record(Record::Scene(_)) => {}
             }
         }
         run.finish(format, error.map(ReadError::from))
@@ -1111,33 +1138,37 @@ impl<'c, 'g> Run<'c, 'g> {
         }
     }
 
-    fn frame(&mut self, it: &Interpreter, f: &Frame, on_frame: &mut dyn FnMut(&FrameView)) {
+    /// One frame: its `frame` field, time, state (in the interpreter's layout) and labels.
+    fn frame(
+        &mut self,
+        it: &Interpreter,
+        frame: Option<u64>,
+        t: f64,
+        st: &WorldState,
+        labels: &BTreeMap<String, Label>,
+        on_frame: &mut dyn FnMut(&FrameView),
+    ) {
         let c = self.c;
         let profile = c.opts.profile;
-        let number = f.frame.unwrap_or(self.frames);
-        let at = At {
-            frame: number,
-            t: f.t,
-        };
+        let number = frame.unwrap_or(self.frames);
+        let at = At { frame: number, t };
         if let Some(prev) = self.t_last {
-            if f.t < prev {
+            if t < prev {
                 self.note(format!(
-                    "log time goes backwards at frame {number} (t={} after t={prev}); windows use the larger time",
-                    f.t
+                    "log time goes backwards at frame {number} (t={t} after t={prev}); windows use the larger time",
                 ));
             }
         }
         self.frames += 1;
-        self.t_first.get_or_insert(f.t);
-        self.t_last = Some(f.t);
-        let st = it.state(f);
+        self.t_first.get_or_insert(t);
+        self.t_last = Some(t);
         for (i, v) in self.atom_vals.iter_mut().enumerate() {
-            *v = it.atom(&st, profile, evwm_compiler::graph::AtomId::from_index(i));
+            *v = it.atom(st, profile, evwm_compiler::graph::AtomId::from_index(i));
         }
         for (track, &v) in self.atoms.iter_mut().zip(&self.atom_vals) {
             track.push(at, v);
         }
-        let memo = it.eval_all(&st, profile, c.graph.goal);
+        let memo = it.eval_all(st, profile, c.graph.goal);
         let get = |memo: &[Option<Eval>], n: NodeId| memo[n.index()].unwrap_or(Eval::UNKNOWN);
         let goal = get(&memo, c.graph.goal);
         self.goal.push(at, goal);
@@ -1145,15 +1176,15 @@ impl<'c, 'g> Run<'c, 'g> {
             track.push(at, get(&memo, k));
         }
         if !c.constraints.is_empty() {
-            self.times.push(f.t);
+            self.times.push(t);
             for (plan, sig) in c.constraints.iter().zip(self.signals.iter_mut()) {
                 for (&a, s) in plan.args.iter().zip(sig.iter_mut()) {
-                    s.push(it.eval(&st, profile, a));
+                    s.push(it.eval(st, profile, a));
                 }
             }
         }
         if let Some(lr) = self.labels.as_mut() {
-            for (key, label) in &f.labels {
+            for (key, label) in labels {
                 let want = match label {
                     Label::Bool(b) => Truth::from_bool(*b),
                     Label::Null => Truth::Unknown,
@@ -1165,7 +1196,7 @@ impl<'c, 'g> Run<'c, 'g> {
                 let got = if key == "check_success" {
                     goal
                 } else {
-                    match it.atom_text(&st, profile, key) {
+                    match it.atom_text(st, profile, key) {
                         Ok(e) => e,
                         Err(e) => {
                             if !lr.unevaluable.contains_key(key) {
@@ -1183,7 +1214,7 @@ impl<'c, 'g> Run<'c, 'g> {
                     if lr.disagreements.len() < MAX_DISAGREEMENTS {
                         lr.disagreements.push(Disagreement {
                             frame: number,
-                            t: f.t,
+                            t,
                             label: key.clone(),
                             expected: want.known(),
                             got: got.truth.known(),
@@ -1199,7 +1230,7 @@ impl<'c, 'g> Run<'c, 'g> {
         on_frame(&FrameView {
             log: &self.name,
             frame: number,
-            t: f.t,
+            t,
             goal,
             keys: &c.keys,
             atoms: &self.atom_vals,

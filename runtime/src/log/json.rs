@@ -283,8 +283,11 @@ impl<'a> Cursor<'a> {
     /// The raw span of a string without escapes (validated UTF-8), or `None` if it has
     /// escapes (the cursor is then back at the opening quote). Fails on control characters
     /// and an unterminated string.
+    /// The bytes of a string without escapes (valid UTF-8: checked when a byte is not ASCII),
+    /// or `None` if it has escapes (the cursor is then still at the opening quote). Fails on
+    /// control characters and an unterminated string.
     #[inline]
-    fn plain_str(&mut self) -> Scan<Option<&'a str>> {
+    fn plain_bytes(&mut self) -> Scan<Option<&'a [u8]>> {
         self.ws();
         if self.peek() != Some(b'"') {
             return self.err("expected a string");
@@ -292,11 +295,11 @@ impl<'a> Cursor<'a> {
         let start = self.i + 1;
         let mut j = start;
         let b = self.b;
+        let mut ascii = true;
         loop {
             // Eight bytes at a time to the next quote, backslash, control or non-ASCII byte.
             while j + 8 <= b.len() {
-                let x = load8(b, j);
-                let m = special_bytes(x);
+                let m = special_bytes(load8(b, j));
                 if m != 0 {
                     j += (m.trailing_zeros() / 8) as usize;
                     break;
@@ -309,10 +312,13 @@ impl<'a> Cursor<'a> {
             };
             match c {
                 b'"' => {
-                    let s = std::str::from_utf8(&b[start..j]).map_err(|e| ScanError {
-                        pos: start + e.valid_up_to(),
-                        msg: "invalid UTF-8 in a string",
-                    })?;
+                    let s = &b[start..j];
+                    if !ascii {
+                        std::str::from_utf8(s).map_err(|e| ScanError {
+                            pos: start + e.valid_up_to(),
+                            msg: "invalid UTF-8 in a string",
+                        })?;
+                    }
                     self.i = j + 1;
                     return Ok(Some(s));
                 }
@@ -321,15 +327,35 @@ impl<'a> Cursor<'a> {
                     self.i = j;
                     return self.err("control character in a string");
                 }
-                _ => j += 1,
+                _ => {
+                    ascii = false;
+                    j += 1;
+                }
             }
         }
     }
 
+    /// A string's bytes, unescaped (valid UTF-8), for comparing with names.
+    #[inline]
+    pub fn key(&mut self) -> Scan<Cow<'a, [u8]>> {
+        if let Some(s) = self.plain_bytes()? {
+            return Ok(Cow::Borrowed(s));
+        }
+        let mut out = std::mem::take(&mut self.scratch);
+        out.clear();
+        let r = self.escaped_str(&mut out);
+        let s = Cow::Owned(out.as_bytes().to_vec());
+        self.scratch = out;
+        r.map(|_| s)
+    }
+
     /// A string, unescaped.
     pub fn str(&mut self) -> Scan<Cow<'a, str>> {
-        if let Some(s) = self.plain_str()? {
-            return Ok(Cow::Borrowed(s));
+        if let Some(s) = self.plain_bytes()? {
+            // Checked above unless ASCII; either way valid.
+            return std::str::from_utf8(s)
+                .map(Cow::Borrowed)
+                .or_else(|_| self.err("invalid UTF-8 in a string"));
         }
         let mut out = std::mem::take(&mut self.scratch);
         out.clear();
@@ -428,7 +454,7 @@ impl<'a> Cursor<'a> {
 
     /// Skip a string (validated as [`Cursor::str`] would).
     pub fn skip_str(&mut self) -> Scan<()> {
-        if self.plain_str()?.is_some() {
+        if self.plain_bytes()?.is_some() {
             return Ok(());
         }
         let mut out = std::mem::take(&mut self.scratch);
@@ -536,6 +562,11 @@ impl<'a> Cursor<'a> {
                     return self.number_slow(start);
                 }
                 self.i = i;
+                if frac == 0 {
+                    // serde's (int * 10^nf) / 10^nf: an exact quotient, so `int` itself.
+                    let f = int as f64;
+                    return Ok(Num::F64(if neg { -f } else { f }));
+                }
                 let sig = int * POW10_U64[nf] + frac;
                 self.from_parts(!neg, sig, -(nf as i32)).map(Num::F64)
             }

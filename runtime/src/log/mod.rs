@@ -23,6 +23,7 @@ pub mod project;
 
 use evwm_compiler::graph::Graph;
 use evwm_stdlib::state::{Frame, Record, Scene};
+pub use project::Decoded;
 use project::Projection;
 use std::cell::Cell;
 use std::collections::VecDeque;
@@ -190,21 +191,26 @@ impl RawRecord {
 
     /// Decode the JSON; on failure the error says `frames_read` frames were read before it.
     pub fn decode(&self, frames_read: usize) -> Result<Record, LogError> {
-        self.decode_with(frames_read, None)
+        self.decode_full(frames_read)
     }
 
-    /// [`RawRecord::decode`], a frame with the projection decoder when `proj` is given (the
-    /// full decoder when the scanner declines, so errors are the same).
+    /// [`RawRecord::decode`], a frame with the projection decoder into a state of `proj`'s
+    /// layout when `proj` is given (the full decoder when the scanner declines, so errors are
+    /// the same).
     pub fn decode_with(
         &self,
         frames_read: usize,
         proj: Option<&Projection>,
-    ) -> Result<Record, LogError> {
+    ) -> Result<Decoded, LogError> {
         if let (RecordKind::Frame, Some(p)) = (self.kind, proj) {
-            if let Ok(f) = project::decode_frame(&self.data, p) {
-                return Ok(Record::Frame(f));
+            if let Ok(f) = project::decode_state(&self.data, p) {
+                return Ok(Decoded::State(f));
             }
         }
+        self.decode_full(frames_read).map(Decoded::Record)
+    }
+
+    fn decode_full(&self, frames_read: usize) -> Result<Record, LogError> {
         let kind = match self.kind {
             RecordKind::Scene => "scene",
             RecordKind::Frame => "frame",
@@ -690,10 +696,10 @@ pub fn read_episode(path: impl AsRef<Path>) -> Result<Episode, Box<PartialRead>>
     collect(reader)
 }
 
-/// The records of a [`LogReader`], frames decoded with the projection decoder: the projection
-/// of `graph` and the last scene record before the first frame (the layout the checker's
-/// interpreter builds), everything when `labels` (a label may name any atom). Records, errors
-/// and partial results are the plain iterator's; frames hold only what the spec can read.
+/// The records of a [`LogReader`], frames decoded with the projection decoder into states of
+/// the layout of `graph` and the last scene record before the first frame (the layout the
+/// checker's interpreter builds), keeping everything when `labels` (a label may name any atom).
+/// Records, errors and partial results are the plain iterator's.
 pub struct ProjectedRecords<'g> {
     reader: LogReader,
     graph: &'g Graph,
@@ -735,7 +741,7 @@ impl<'g> ProjectedRecords<'g> {
 }
 
 impl Iterator for ProjectedRecords<'_> {
-    type Item = Result<Record, LogError>;
+    type Item = Result<Decoded, LogError>;
     fn next(&mut self) -> Option<Self::Item> {
         loop {
             if self.done {
@@ -768,7 +774,7 @@ impl Iterator for ProjectedRecords<'_> {
             let before = self.reader.frames_read() - usize::from(is_frame);
             match raw.decode_with(before, self.proj.as_deref()) {
                 Ok(rec) => {
-                    if let (Record::Scene(s), None) = (&rec, &self.proj) {
+                    if let (Decoded::Record(Record::Scene(s)), None) = (&rec, &self.proj) {
                         self.scene = Some(s.clone());
                     }
                     if skipping {

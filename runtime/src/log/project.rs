@@ -1,29 +1,31 @@
 //! Projection decoding of `evwm.frame/1`: decode only what a compiled spec can read.
 //!
-//! A [`Projection`] names the poses, joints and contacts that the spec's atoms can read (see
-//! [`Projection::new`]); [`decode_frame`] reads a frame record with the validating scanner of
-//! [`super::json`], converts the values it needs and skips the rest by grammar. The result is a
-//! [`Frame`] holding only those entries: `Layout::state` of it equals `Layout::state` of the
-//! fully decoded frame at every slot an atom reads, so verdicts and margins are bit-identical
-//! (numbers are converted with `serde_json`'s own algorithm).
+//! A [`Projection`] is the layout the checker's interpreter builds for a log (the spec's graph
+//! and the log's scene) and the poses, joints and contacts that the spec's atoms can read (see
+//! [`Projection::new`]); [`decode_state`] reads a frame record with the validating scanner of
+//! [`super::json`], converts the values it needs, skips the rest by grammar, and writes them
+//! straight into a [`WorldState`] of that layout, as `Layout::state` would from the fully
+//! decoded frame — no strings or maps are built. At every slot an atom reads the state is the
+//! one `Layout::state` gives, so verdicts and margins are bit-identical (numbers are converted
+//! with `serde_json`'s own algorithm).
 //!
 //! The scanner accepts only what `serde_json` accepts for [`Frame`]; a record it rejects is
-//! decoded again by `serde_json` ([`decode_frame_or_full`]), which gives either the value (for
+//! decoded again by `serde_json` ([`decode_state_or_full`]), which gives either the value (for
 //! the rare shapes the scanner leaves to it: a pose written as an array, nesting deeper than
 //! 100, ...) or the error that the full decoder reports. So errors and partial results are those
 //! of the full decoder, always.
 
 use super::json::{Cursor, Scan};
 use evwm_compiler::graph::Graph;
-use evwm_stdlib::state::{Frame, Label, Pose, Scene};
-use evwm_stdlib::world::Layout;
+use evwm_stdlib::state::{Frame, Label, Pose, Record, Scene};
+use evwm_stdlib::world::{ContactSet, FactSet, Layout, Slot, WorldState};
 use std::collections::BTreeMap;
 
-/// A small set of names (open addressing, FNV-1a).
+/// A small map from names to slots (open addressing, FNV-1a).
 #[derive(Clone, Debug, Default)]
 struct NameSet {
     slots: Vec<u32>,
-    names: Vec<Box<str>>,
+    names: Vec<(Box<str>, u32)>,
 }
 
 fn fnv(b: &[u8]) -> u64 {
@@ -36,13 +38,14 @@ fn fnv(b: &[u8]) -> u64 {
 }
 
 impl NameSet {
-    fn new<'a>(names: impl IntoIterator<Item = &'a str>) -> Self {
-        let mut names: Vec<Box<str>> = names.into_iter().map(Into::into).collect();
+    fn new<'a>(names: impl IntoIterator<Item = (&'a str, u32)>) -> Self {
+        let mut names: Vec<(Box<str>, u32)> =
+            names.into_iter().map(|(n, v)| (n.into(), v)).collect();
         names.sort();
-        names.dedup();
+        names.dedup_by(|a, b| a.0 == b.0);
         let cap = (names.len() * 2).next_power_of_two().max(8);
         let mut slots = vec![0u32; cap];
-        for (k, n) in names.iter().enumerate() {
+        for (k, (n, _)) in names.iter().enumerate() {
             let mut i = fnv(n.as_bytes()) as usize & (cap - 1);
             while slots[i] != 0 {
                 i = (i + 1) & (cap - 1);
@@ -53,18 +56,19 @@ impl NameSet {
     }
 
     #[inline]
-    fn contains(&self, s: &str) -> bool {
+    fn get(&self, s: &[u8]) -> Option<u32> {
         let cap = self.slots.len();
         if cap == 0 {
-            return false;
+            return None;
         }
-        let mut i = fnv(s.as_bytes()) as usize & (cap - 1);
+        let mut i = fnv(s) as usize & (cap - 1);
         loop {
             match self.slots[i] {
-                0 => return false,
+                0 => return None,
                 k => {
-                    if &*self.names[k as usize - 1] == s {
-                        return true;
+                    let (n, v) = &self.names[k as usize - 1];
+                    if n.as_bytes() == s {
+                        return Some(*v);
                     }
                 }
             }
@@ -73,86 +77,129 @@ impl NameSet {
     }
 }
 
-/// What a frame decoder must keep for one compiled spec and scene.
+/// Set in a [`Projection`]'s entity value when the entity's orientation is read.
+const ROT: u32 = 1 << 31;
+
+/// What a frame decoder must keep for one compiled spec and scene, and the layout it writes.
 #[derive(Clone, Debug)]
 pub struct Projection {
-    /// Keep everything `Layout::state` and label comparison read (poses, joints, contacts,
-    /// facts, labels); drop only `action`.
-    all: bool,
-    /// Entities whose pose and contacts are kept.
+    layout: Layout,
+    /// Entities whose pose and contacts are kept, by name, with their slots.
     entities: NameSet,
+    /// Joints kept, with their slots.
     joints: NameSet,
     labels: bool,
 }
 
 impl Projection {
-    /// Everything the checker can read (what `--compare-labels` needs: a label may name any
-    /// atom of the scene's entities).
-    pub fn everything() -> Self {
-        Projection {
-            all: true,
-            entities: NameSet::default(),
-            joints: NameSet::default(),
-            labels: true,
-        }
-    }
-
     /// What the atoms of `graph` read when evaluated over the layout of `graph` and `scene`
-    /// (the layout the interpreter builds for the same log); with `labels`, everything.
+    /// (the layout the interpreter builds for the same log); with `labels` (`--compare-labels`:
+    /// a label may name any atom of the layout's entities), everything `Layout::state` reads,
+    /// and the labels.
     ///
-    /// The kernels (`evwm_stdlib::kernels`) read, for an atom over slots `args`: the pose of
-    /// each argument (`On`, `In`, `Up`, `At`); contacts between an argument and another
-    /// argument, an argument's parent or an argument's target (`On`, `In`, `InContact`); the
-    /// positions of an argument's parts (`ShapeMatches`); the joints of an argument
-    /// (`Open`, `Close`, `TurnOn`, `TurnOff`); and facts (symbolic domains). So the projection
-    /// keeps the poses of every argument, its parent, target and parts, contact pairs between
-    /// any two of those, the joints of every argument, and all facts. `tests/log_fast_decode.rs`
-    /// checks the result against the full decoder on every fixture frame and on random frames.
+    /// The kernels (`evwm_stdlib::kernels`) read, for an atom over slots `args`: the position
+    /// of each argument (`On`, `In`, `Up`, `At`) and the orientation of the second argument of
+    /// `On` and `In` only (a site's frame, or an object's box under `strict`); contacts between
+    /// an argument and another argument, an argument's parent or an argument's target (`On`,
+    /// `In`, `InContact`); the positions of an argument's parts (`ShapeMatches`); the joints of
+    /// an argument (`Open`, `Close`, `TurnOn`, `TurnOff`); and facts (symbolic domains). So the
+    /// projection keeps the positions of every argument, its parent, target and parts, the
+    /// orientation of every argument of a predicate other than the position-only ones (`up`,
+    /// `at`, `incontact`, the joint predicates, `shape_matches`, the event predicates) except
+    /// the first argument of `on` and `in`, contact pairs between any two kept entities, the
+    /// joints of every argument, and all facts. `tests/log_fast_decode.rs` checks the result
+    /// against the full decoder on every fixture frame and on random frames.
     pub fn new(graph: &Graph, scene: Option<&Scene>, labels: bool) -> Self {
-        if labels {
-            return Projection::everything();
-        }
         let layout = Layout::new(Some(graph), scene);
-        let mut ents: Vec<u32> = Vec::new();
-        let mut joints: Vec<&str> = Vec::new();
-        for a in graph.atoms.values() {
-            for &e in &a.args {
-                let s = layout.graph_slot(e);
-                if s as usize >= layout.len() {
-                    continue;
-                }
-                let info = layout.entity(s);
-                ents.push(s);
-                ents.extend(info.parent);
-                ents.extend(info.target);
-                ents.extend_from_slice(layout.parts(s));
-                for &j in info.joints.iter().flatten() {
-                    if let Some(n) = layout.joint_names().get(j as usize) {
-                        joints.push(n);
+        let n = layout.len();
+        // Per slot: kept, orientation read.
+        let mut keep = vec![(false, false); n];
+        let mut joints: Vec<u32> = Vec::new();
+        if labels {
+            keep = vec![(true, true); n];
+            joints.extend(0..layout.joint_names().len() as u32);
+        } else {
+            for a in graph.atoms.values() {
+                let position_only = matches!(
+                    a.predicate.as_str(),
+                    "up" | "at"
+                        | "incontact"
+                        | "open"
+                        | "close"
+                        | "turnon"
+                        | "turnoff"
+                        | "shape_matches"
+                        | "moved"
+                        | "lifted"
+                        | "near"
+                );
+                let first_of_on_in = matches!(a.predicate.as_str(), "on" | "in");
+                for (k, &e) in a.args.iter().enumerate() {
+                    let s = layout.graph_slot(e) as usize;
+                    if s >= n {
+                        continue;
                     }
+                    let info = layout.entity(s as Slot);
+                    let rot = !position_only && !(first_of_on_in && k == 0);
+                    keep[s].0 = true;
+                    keep[s].1 |= rot;
+                    for &o in info
+                        .parent
+                        .iter()
+                        .chain(&info.target)
+                        .chain(layout.parts(s as Slot))
+                    {
+                        if let Some(x) = keep.get_mut(o as usize) {
+                            x.0 = true;
+                        }
+                    }
+                    joints.extend(info.joints.iter().flatten());
                 }
             }
         }
-        let names = ents
-            .iter()
-            .filter(|&&s| (s as usize) < layout.len())
-            .map(|&s| layout.entity(s).name.as_str());
+        let entities = NameSet::new(keep.iter().enumerate().filter(|(_, k)| k.0).map(|(s, k)| {
+            let v = s as u32 | if k.1 { ROT } else { 0 };
+            (layout.entity(s as Slot).name.as_str(), v)
+        }));
+        let joints = NameSet::new(joints.iter().filter_map(|&j| {
+            layout
+                .joint_names()
+                .get(j as usize)
+                .map(|n| (n.as_str(), j))
+        }));
         Projection {
-            all: false,
-            entities: NameSet::new(names),
-            joints: NameSet::new(joints),
-            labels: false,
+            layout,
+            entities,
+            joints,
+            labels,
         }
     }
 
+    /// The layout the decoded states are in.
+    pub fn layout(&self) -> &Layout {
+        &self.layout
+    }
+
+    /// The slot of a kept entity, with [`ROT`] set when its orientation is read.
     #[inline]
-    fn entity(&self, name: &str) -> bool {
-        self.all || self.entities.contains(name)
+    fn entity(&self, name: &[u8]) -> Option<u32> {
+        self.entities.get(name)
     }
     #[inline]
-    fn joint(&self, name: &str) -> bool {
-        self.all || self.joints.contains(name)
+    fn joint(&self, name: &[u8]) -> Option<u32> {
+        self.joints.get(name)
     }
+}
+
+/// A frame decoded into a [`WorldState`] of a [`Projection`]'s layout.
+#[derive(Clone, Debug)]
+pub struct StateFrame {
+    /// The `frame` field.
+    pub frame: Option<u64>,
+    pub t: f64,
+    pub state: WorldState,
+    /// The labels (only when the projection keeps them).
+    pub labels: BTreeMap<String, Label>,
 }
 
 const F_TYPE: u16 = 1;
@@ -165,27 +212,32 @@ const F_FACTS: u16 = 64;
 const F_ACTION: u16 = 128;
 const F_LABELS: u16 = 256;
 
-/// Decode a frame record keeping what `proj` names. Fails (never panics) on anything the full
-/// decoder might reject; see [`decode_frame_or_full`].
-pub fn decode_frame(data: &[u8], proj: &Projection) -> Scan<Frame> {
+/// Decode a frame record into a state of `proj`'s layout, keeping what `proj` names. Fails
+/// (never panics) on anything the full decoder might reject; see [`decode_state_or_full`].
+pub fn decode_state(data: &[u8], proj: &Projection) -> Scan<StateFrame> {
     let mut c = Cursor::new(data);
-    let mut f = Frame::default();
+    let mut f = StateFrame {
+        frame: None,
+        t: 0.0,
+        state: WorldState::new(&proj.layout),
+        labels: BTreeMap::new(),
+    };
     let mut seen = 0u16;
     c.eat(b'{', "expected an object")?;
     if !c.empty(b'}') {
         loop {
-            let key = c.str()?;
+            let key = c.key()?;
             c.eat(b':', "expected `:`")?;
             let bit = match &*key {
-                "type" => F_TYPE,
-                "t" => F_T,
-                "frame" => F_FRAME,
-                "poses" => F_POSES,
-                "joints" => F_JOINTS,
-                "contacts" => F_CONTACTS,
-                "facts" => F_FACTS,
-                "action" => F_ACTION,
-                "labels" => F_LABELS,
+                b"type" => F_TYPE,
+                b"t" => F_T,
+                b"frame" => F_FRAME,
+                b"poses" => F_POSES,
+                b"joints" => F_JOINTS,
+                b"contacts" => F_CONTACTS,
+                b"facts" => F_FACTS,
+                b"action" => F_ACTION,
+                b"labels" => F_LABELS,
                 _ => 0,
             };
             if bit != 0 {
@@ -196,7 +248,7 @@ pub fn decode_frame(data: &[u8], proj: &Projection) -> Scan<Frame> {
             }
             match bit {
                 F_TYPE => {
-                    if c.str()? != "frame" {
+                    if &*c.key()? != b"frame" {
                         return c.err("not a frame record");
                     }
                 }
@@ -204,20 +256,20 @@ pub fn decode_frame(data: &[u8], proj: &Projection) -> Scan<Frame> {
                 F_FRAME => {
                     f.frame = if c.null()? { None } else { Some(c.u64()?) };
                 }
-                F_POSES => poses(&mut c, proj, &mut f.poses)?,
-                F_JOINTS => joints(&mut c, proj, &mut f.joints)?,
+                F_POSES => poses(&mut c, proj, &mut f.state)?,
+                F_JOINTS => joints(&mut c, proj, &mut f.state)?,
                 F_CONTACTS => {
-                    f.contacts = if c.null()? {
+                    f.state.contacts = if c.null()? {
                         None
                     } else {
                         Some(contacts(&mut c, proj)?)
                     }
                 }
                 F_FACTS => {
-                    f.facts = if c.null()? {
+                    f.state.facts = if c.null()? {
                         None
                     } else {
-                        Some(facts(&mut c)?)
+                        Some(facts(&mut c, &proj.layout)?)
                     }
                 }
                 F_ACTION => {
@@ -245,23 +297,29 @@ pub fn decode_frame(data: &[u8], proj: &Projection) -> Scan<Frame> {
     if seen & F_TYPE == 0 || seen & F_T == 0 {
         return c.err("missing field");
     }
+    f.state.t = f.t;
     Ok(f)
 }
 
-fn poses(c: &mut Cursor, proj: &Projection, out: &mut BTreeMap<String, Pose>) -> Scan<()> {
+fn poses(c: &mut Cursor, proj: &Projection, st: &mut WorldState) -> Scan<()> {
     c.eat(b'{', "expected an object")?;
     if c.empty(b'}') {
         return Ok(());
     }
     loop {
-        let name = c.str()?;
+        let name = c.key()?;
         c.eat(b':', "expected `:`")?;
-        if proj.entity(&name) {
-            let name = name.into_owned();
-            let p = pose(c, true)?;
-            out.insert(name, p);
-        } else {
-            pose(c, false)?;
+        match proj.entity(&name) {
+            Some(v) => {
+                let (s, rot) = (v & !ROT, v & ROT != 0);
+                let p = pose(c, true, rot)?;
+                // As `Layout::state`: a later entry for the same name replaces an earlier one.
+                // An orientation no atom reads is left unknown.
+                st.set_pose(s, p.position(), if rot { p.rotation() } else { None });
+            }
+            None => {
+                pose(c, false, false)?;
+            }
         }
         if !c.more(b'}')? {
             return Ok(());
@@ -288,18 +346,19 @@ fn floats<const N: usize>(c: &mut Cursor, keep: bool) -> Scan<[f64; N]> {
     Ok(v)
 }
 
-fn pose(c: &mut Cursor, keep: bool) -> Scan<Pose> {
+/// A pose; its position converted when `keep`, its orientation when `keep_rot`.
+fn pose(c: &mut Cursor, keep: bool, keep_rot: bool) -> Scan<Pose> {
     let mut p = Pose::default();
     let mut seen = 0u8;
     c.eat(b'{', "expected an object")?;
     if !c.empty(b'}') {
         loop {
-            let key = c.str()?;
+            let key = c.key()?;
             c.eat(b':', "expected `:`")?;
             let bit = match &*key {
-                "pos" => 1,
-                "quat_wxyz" => 2,
-                "rot" => 4,
+                b"pos" => 1,
+                b"quat_wxyz" => 2,
+                b"rot" => 4,
                 _ => 0,
             };
             if bit & seen != 0 {
@@ -312,14 +371,14 @@ fn pose(c: &mut Cursor, keep: bool) -> Scan<Pose> {
                     p.quat_wxyz = if c.null()? {
                         None
                     } else {
-                        Some(floats::<4>(c, keep)?)
+                        Some(floats::<4>(c, keep_rot)?)
                     }
                 }
                 4 => {
                     p.rot = if c.null()? {
                         None
                     } else {
-                        Some(floats::<9>(c, keep)?)
+                        Some(floats::<9>(c, keep_rot)?)
                     }
                 }
                 _ => c.skip_value()?,
@@ -335,20 +394,20 @@ fn pose(c: &mut Cursor, keep: bool) -> Scan<Pose> {
     Ok(p)
 }
 
-fn joints(c: &mut Cursor, proj: &Projection, out: &mut BTreeMap<String, f64>) -> Scan<()> {
+fn joints(c: &mut Cursor, proj: &Projection, st: &mut WorldState) -> Scan<()> {
     c.eat(b'{', "expected an object")?;
     if c.empty(b'}') {
         return Ok(());
     }
     loop {
-        let name = c.str()?;
+        let name = c.key()?;
         c.eat(b':', "expected `:`")?;
-        if proj.joint(&name) {
-            let name = name.into_owned();
-            let q = c.f64()?;
-            out.insert(name, q);
-        } else {
-            c.skip_f64()?;
+        match proj.joint(&name) {
+            Some(j) => {
+                let q = c.f64()?;
+                st.joints[j as usize] = Some(q);
+            }
+            None => c.skip_f64()?,
         }
         if !c.more(b'}')? {
             return Ok(());
@@ -356,21 +415,21 @@ fn joints(c: &mut Cursor, proj: &Projection, out: &mut BTreeMap<String, f64>) ->
     }
 }
 
-fn contacts(c: &mut Cursor, proj: &Projection) -> Scan<Vec<[String; 2]>> {
-    let mut out = Vec::new();
+/// As `Layout::state`: pairs naming an entity the projection does not keep are dropped.
+fn contacts(c: &mut Cursor, proj: &Projection) -> Scan<ContactSet> {
+    let mut out = ContactSet::new(proj.layout.len());
     c.eat(b'[', "expected an array")?;
     if c.empty(b']') {
         return Ok(out);
     }
     loop {
         c.eat(b'[', "expected an array")?;
-        let a = c.str()?;
-        let keep_a = proj.entity(&a);
-        let a = keep_a.then(|| a.into_owned());
+        let a = c.key()?;
+        let a = proj.entity(&a);
         c.eat(b',', "expected a pair")?;
-        let b = c.str()?;
-        if let (Some(a), true) = (a, proj.entity(&b)) {
-            out.push([a, b.into_owned()]);
+        let b = c.key()?;
+        if let (Some(a), Some(b)) = (a, proj.entity(&b)) {
+            out.insert(a & !ROT, b & !ROT);
         }
         c.eat(b']', "expected a pair")?;
         if !c.more(b']')? {
@@ -379,14 +438,15 @@ fn contacts(c: &mut Cursor, proj: &Projection) -> Scan<Vec<[String; 2]>> {
     }
 }
 
-fn facts(c: &mut Cursor) -> Scan<Vec<Vec<String>>> {
-    let mut out = Vec::new();
+/// As `Layout::state`: every fact whose predicate and arguments the layout knows.
+fn facts(c: &mut Cursor, layout: &Layout) -> Scan<FactSet> {
+    let mut set = FactSet::default();
     c.eat(b'[', "expected an array")?;
     if c.empty(b']') {
-        return Ok(out);
+        return Ok(set);
     }
     loop {
-        let mut fact = Vec::new();
+        let mut fact: Vec<String> = Vec::new();
         c.eat(b'[', "expected an array")?;
         if !c.empty(b']') {
             loop {
@@ -396,9 +456,19 @@ fn facts(c: &mut Cursor) -> Scan<Vec<Vec<String>>> {
                 }
             }
         }
-        out.push(fact);
+        if let Some((p, args)) = fact.split_first() {
+            if let Some(p) = layout.predicate_slot(p) {
+                let args: Option<Vec<Slot>> = args
+                    .iter()
+                    .map(|a| layout.slot(a.trim_start_matches('?')))
+                    .collect();
+                if let Some(args) = args {
+                    set.insert(p, &args);
+                }
+            }
+        }
         if !c.more(b']')? {
-            return Ok(out);
+            return Ok(set);
         }
     }
 }
@@ -434,11 +504,25 @@ fn labels(c: &mut Cursor, keep: bool, out: &mut BTreeMap<String, Label>) -> Scan
     }
 }
 
-/// [`decode_frame`], or the full `serde_json` decode when the scanner declines: the value the
-/// full decoder gives, or its error message.
-pub fn decode_frame_or_full(data: &[u8], proj: &Projection) -> Result<Frame, serde_json::Error> {
-    match decode_frame(data, proj) {
-        Ok(f) => Ok(f),
-        Err(_) => serde_json::from_slice::<Frame>(data),
+/// A record as the checker consumes it: a record, or a frame already decoded into a state of a
+/// [`Projection`]'s layout.
+#[derive(Clone, Debug)]
+pub enum Decoded {
+    Record(Record),
+    State(StateFrame),
+}
+
+impl Decoded {
+    pub fn is_frame(&self) -> bool {
+        matches!(self, Decoded::State(_) | Decoded::Record(Record::Frame(_)))
+    }
+}
+
+/// [`decode_state`], or the full `serde_json` decode when the scanner declines (for the rare
+/// shapes it leaves to it): the value the full decoder gives, or its error.
+pub fn decode_state_or_full(data: &[u8], proj: &Projection) -> Result<Decoded, serde_json::Error> {
+    match decode_state(data, proj) {
+        Ok(f) => Ok(Decoded::State(f)),
+        Err(_) => serde_json::from_slice::<Frame>(data).map(|f| Decoded::Record(Record::Frame(f))),
     }
 }
