@@ -160,7 +160,7 @@ fn pointmaze_force_accelerates_the_ball() {
     let (_, graph) = spec("pointmaze_umaze.bddl");
     let names = sim::NavNames::from_graph(&graph, "maze").unwrap();
     let task = PointMaze::new(names, GoalMode::RandomState);
-    let mut s = task.reset(3);
+    let mut s = task.reset(0);
     // Stop it first (max force against the velocity), then push +y from rest.
     for _ in 0..20 {
         let v = task.proprio(&s);
@@ -172,9 +172,10 @@ fn pointmaze_force_accelerates_the_ball() {
     let v0 = task.proprio(&s);
     task.step(&mut s, &[0.0, 1.0]);
     let v1 = task.proprio(&s);
-    // a = F/m = 100 / 4.19 ≈ 23.9 m/s² for 0.05 s: Δv ≈ 1.19 (less damping), unless a wall.
+    // a = F/m = 100 / 4.19 ≈ 23.9 m/s² for 0.05 s: Δv ≈ 1.19 (less damping); seed 0 starts
+    // clear of the walls (seed 3 sits against one, where Δv is 0).
     let dv = v1[3] - v0[3];
-    assert!((0.0..1.3).contains(&dv), "{v0:?} -> {v1:?}");
+    assert!((1.0..1.3).contains(&dv), "{v0:?} -> {v1:?}");
 }
 
 #[test]

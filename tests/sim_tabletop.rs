@@ -7,7 +7,7 @@ use evwm_runtime::check::{CheckOptions, Checker};
 use evwm_runtime::eval::Interpreter;
 use evwm_runtime::record::LogInfo;
 use evwm_runtime::sim::policy::PolicyKind;
-use evwm_runtime::sim::tabletop::{Tabletop, TabletopSpec, TabletopState, EEF, POS_SCALE};
+use evwm_runtime::sim::tabletop::{Held, Tabletop, TabletopSpec, TabletopState, EEF, POS_SCALE};
 use evwm_runtime::sim::{self, Env, Sim, Task};
 use evwm_stdlib::{Profile, Truth};
 
@@ -421,7 +421,7 @@ fn the_cream_cheese_in_the_bowl_expert_reaches_the_goal() {
 }
 
 /// Grasp the top drawer's handle (gripper turned 90° so the fingers close on the handle's
-/// ends) and pull: the drawer slides out past LIBERO's open threshold (q < −0.14), the other
+/// ends; the grasp constraint then holds the drawer) and pull: the drawer slides out past LIBERO's open threshold (q < −0.14), the other
 /// drawers stay closed, and the drawer region rides with it.
 #[test]
 fn the_gripper_pulls_a_drawer_open() {
@@ -460,6 +460,11 @@ fn the_gripper_pulls_a_drawer_open() {
         t.step(&mut s, &a);
     }
     assert!(s.grasped().is_none(), "the handle is not an object");
+    assert_eq!(
+        s.held(),
+        Some(Held::Drawer(2)),
+        "the grasp holds the top drawer"
+    );
     assert!(s.finger_gap() < 0.045, "fingers did not close");
     let out = [handle[0], handle[1] + 0.17, handle[2]];
     for _ in 0..60 {
@@ -496,4 +501,67 @@ fn same_seed_same_log_bytes() {
     };
     assert_eq!(record(5), record(5));
     assert_ne!(record(5), record(6));
+}
+
+const MIDDLE_DRAWER: &str = "specs/libero_goal/open_the_middle_drawer_of_the_cabinet.bddl";
+const TOP_DRAWER_BOWL: &str = "specs/libero_goal/open_the_top_drawer_and_put_the_bowl_inside.bddl";
+const STOVE_ON: &str = "specs/libero_goal/turn_on_the_stove.bddl";
+const PLATE_PUSH: &str = "specs/libero_goal/push_the_plate_to_the_front_of_the_stove.bddl";
+
+/// The drawer expert grasps the middle drawer's handle (the grasp constraint holds the drawer,
+/// not an object) and pulls it past LIBERO's open threshold; random actions do not open it.
+#[test]
+fn the_middle_drawer_expert_opens_it() {
+    let (ok, failed) = successes(MIDDLE_DRAWER, PolicyKind::Expert { noise: 0.1 }, 0..10, 150);
+    assert!(ok >= 9, "{ok}/10 (failed seeds {failed:?})");
+    let (ok, _) = successes(MIDDLE_DRAWER, PolicyKind::Random, 0..3, 150);
+    assert_eq!(ok, 0);
+}
+
+/// Open the top drawer, then take the bowl from under it (the open drawer covers where the
+/// bowl stands) and set it inside: LIBERO's `(In bowl top_region)` on the recorded log.
+#[test]
+fn the_top_drawer_expert_puts_the_bowl_inside() {
+    let (ok, failed) = successes(
+        TOP_DRAWER_BOWL,
+        PolicyKind::Expert { noise: 0.1 },
+        0..10,
+        150,
+    );
+    assert!(ok >= 9, "{ok}/10 (failed seeds {failed:?})");
+    let (ok, _) = successes(TOP_DRAWER_BOWL, PolicyKind::Random, 0..3, 150);
+    assert_eq!(ok, 0);
+}
+
+/// The stove expert closes on the knob and turns it past LIBERO's turn-on test (q ≥ 0.5).
+#[test]
+fn the_stove_expert_turns_the_knob_on() {
+    let (ok, failed) = successes(STOVE_ON, PolicyKind::Expert { noise: 0.1 }, 0..10, 150);
+    assert!(ok >= 9, "{ok}/10 (failed seeds {failed:?})");
+    let (ok, _) = successes(STOVE_ON, PolicyKind::Random, 0..3, 150);
+    assert_eq!(ok, 0);
+}
+
+/// The pushing expert moves the plate into the zone in front of the stove without lifting it:
+/// the plate's height stays on the table all episode.
+#[test]
+fn the_push_expert_pushes_the_plate_to_the_stove_front() {
+    let (ok, failed) = successes(PLATE_PUSH, PolicyKind::Expert { noise: 0.1 }, 0..10, 150);
+    assert!(ok >= 9, "{ok}/10 (failed seeds {failed:?})");
+    let (ok, _) = successes(PLATE_PUSH, PolicyKind::Random, 0..3, 150);
+    assert_eq!(ok, 0);
+    let (_, g) = spec(PLATE_PUSH);
+    let t = Tabletop::new(TabletopSpec::from_graph(&g).unwrap());
+    let plate = index(&t, "plate_1");
+    let mut s = t.reset(4);
+    let z0 = s.object(plate).p[2];
+    for _ in 0..150 {
+        let a = t.expert(&s);
+        t.step(&mut s, &a);
+        assert!(
+            (s.object(plate).p[2] - z0).abs() < 0.005,
+            "the plate left the table"
+        );
+        assert_eq!(s.grasped(), None, "pushing never grasps");
+    }
 }

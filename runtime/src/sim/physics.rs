@@ -19,6 +19,13 @@ impl Physics {
         let mut world = PhysicsWorld::new();
         world.gravity = Vector::new(gravity[0] as f32, gravity[1] as f32, gravity[2] as f32);
         world.integration_parameters.dt = dt as f32;
+        // Rapier 0.36 recycles a pair's contact points while the bodies' relative pose has
+        // drifted less than 5 cm (an optimisation): the recycled points are stale, so a gripper
+        // 1 cm from a drawer front was pushed back by contacts from where it had been, and the
+        // frames reported contacts that were not there. Every pair is recomputed each step.
+        world
+            .integration_parameters
+            .normalized_contact_recycle_distance = 0.001;
         Physics {
             world,
             names: Vec::new(),
@@ -81,12 +88,12 @@ impl Physics {
             .map(String::as_str)
     }
 
-    /// Pairs of distinct entities with an active contact in the narrow phase, each pair sorted
+    /// Pairs of distinct entities in contact (within [`CONTACT_SLOP`]), each pair sorted
     /// by name, the list sorted and without duplicates.
     pub fn contacts(&self) -> Vec<[String; 2]> {
         let mut out: Vec<[String; 2]> = Vec::new();
         for pair in self.world.contact_pairs() {
-            if !pair.has_any_active_contact() {
+            if !touches(pair) {
                 continue;
             }
             let (Some(a), Some(b)) = (
@@ -111,11 +118,9 @@ impl Physics {
         let Some(b) = self.world.bodies.get(body) else {
             return false;
         };
-        b.colliders().iter().any(|&c| {
-            self.world
-                .contact_pairs_with(c)
-                .any(|p| p.has_any_active_contact())
-        })
+        b.colliders()
+            .iter()
+            .any(|&c| self.world.contact_pairs_with(c).any(touches))
     }
 
     /// A body's world pose (position and unit quaternion w, x, y, z).
@@ -174,11 +179,11 @@ impl Physics {
         }
     }
 
-    /// The bodies a collider has an active contact with in the narrow phase, in pair order.
+    /// The bodies a collider touches (a contact point within [`CONTACT_SLOP`]), in pair order.
     pub fn touching_bodies(&self, c: ColliderHandle) -> Vec<RigidBodyHandle> {
         self.world
             .contact_pairs_with(c)
-            .filter(|p| p.has_any_active_contact())
+            .filter(|p| touches(p))
             .filter_map(|p| {
                 let other = if p.collider1 == c {
                     p.collider2
@@ -189,6 +194,21 @@ impl Physics {
             })
             .collect()
     }
+}
+
+/// Colliders at most this far apart count as touching (metres): resting bodies settle about
+/// 1 mm apart in rapier, plus a margin.
+pub const CONTACT_SLOP: f32 = 0.0025;
+
+/// Whether a narrow-phase pair is a contact: an active contact with a point at most
+/// [`CONTACT_SLOP`] apart. Rapier's active manifolds also hold speculative points up to its
+/// prediction distance (2 cm by default): a finger 1.3 cm from a drawer front is not touching
+/// it, and LIBERO's contact means touching.
+fn touches(p: &ContactPair) -> bool {
+    p.has_any_active_contact()
+        && p.manifolds()
+            .iter()
+            .any(|m| m.points.iter().any(|q| q.dist <= CONTACT_SLOP))
 }
 
 #[cfg(test)]
