@@ -7,12 +7,17 @@
 //! numbers. For each file it runs, each in a fresh child process so that peak memory (VmHWM)
 //! is that run's alone:
 //!
-//! - `floor`: read and decode every record (`LogReader`, typed `Frame`s) — the least any check
-//!   must do;
+//! - `floor`: read and decode every record whole with `serde_json` (`LogReader`, typed
+//!   `Frame`s) — the least a check that decodes every value must do;
+//! - `check-serde`: `Checker::check_path` with the task's LIBERO spec decoding every frame
+//!   whole with `serde_json` and reading MCAP linearly (`with_full_decode`, the reference the
+//!   fast path is tested against; what `check` did before the projection decoder);
 //! - `check`: `Checker::check_path` with the task's LIBERO spec (goal, init and their atoms,
-//!   summaries, timelines), the library path `evwm check` runs;
-//! - `check-par`: `check` with JSON decoding on two threads (`decode_threads: 2`), what
-//!   `evwm check` does for one log on two CPUs;
+//!   summaries, timelines), the library path `evwm check` runs: MCAP through the chunk indexes,
+//!   frames with the projection decoder (`log::project`), decoding on the checking thread;
+//! - `check-par`: `check` with decoding on two threads (`decode_threads: 2`; for MCAP, whole
+//!   chunks decompressed and decoded in parallel), what `evwm check` does for one log on two
+//!   CPUs;
 //! - `check+constraints`: `check` with `tests/data/check/drawer_constraints.bddl`, whose five
 //!   trajectory constraints keep their operand signals (O(frames) memory by design).
 //!
@@ -108,7 +113,8 @@ fn child(mode: &str, file: &Path) {
                 decode_threads: if mode == "check-par" { 2 } else { 0 },
                 ..Default::default()
             },
-        );
+        )
+        .with_full_decode(mode == "check-serde");
         let r = c.check_path(file, "bench", &mut |_| {});
         assert!(r.error.is_none());
         r.frames
@@ -145,7 +151,13 @@ fn main() {
         }
         for file in [&mcap, &jsonl] {
             let size = std::fs::metadata(file).map(|m| m.len()).unwrap_or(0) as f64 / 1e6;
-            for mode in ["floor", "check", "check-par", "check+constraints"] {
+            for mode in [
+                "floor",
+                "check-serde",
+                "check",
+                "check-par",
+                "check+constraints",
+            ] {
                 let out = Command::new(&exe)
                     .args(["--child", mode])
                     .arg(file)

@@ -536,6 +536,23 @@ impl<'a> Cursor<'a> {
         (n, digits_value(v, n))
     }
 
+    /// At `at` (an `e` or `E`): an exponent of 1 to 4 digits, its length (with the `e` and the
+    /// sign) and signed value; `None` for anything else (the slow path decides).
+    #[inline]
+    fn small_exponent(&self, at: usize) -> Option<(usize, i32)> {
+        let (neg, d0) = match self.b.get(at + 1) {
+            Some(b'-') => (true, at + 2),
+            Some(b'+') => (false, at + 2),
+            _ => (false, at + 1),
+        };
+        let (n, v) = self.run8(d0);
+        if n == 0 || n > 4 {
+            return None;
+        }
+        let v = v as i32;
+        Some((d0 + n - at, if neg { -v } else { v }))
+    }
+
     /// A number, converted exactly as `serde_json` converts it.
     #[inline]
     pub fn number(&mut self) -> Scan<Num> {
@@ -558,8 +575,14 @@ impl<'a> Cursor<'a> {
                     return self.number_slow(start);
                 }
                 i += 1 + nf;
+                let sig = int * POW10_U64[nf] + frac;
                 if matches!(self.b.get(i), Some(b'e' | b'E')) {
-                    return self.number_slow(start);
+                    let Some((len, e)) = self.small_exponent(i) else {
+                        return self.number_slow(start);
+                    };
+                    self.i = i + len;
+                    // serde's exponent: the fraction's, then the written one.
+                    return self.from_parts(!neg, sig, e - nf as i32).map(Num::F64);
                 }
                 self.i = i;
                 if frac == 0 {
@@ -567,10 +590,15 @@ impl<'a> Cursor<'a> {
                     let f = int as f64;
                     return Ok(Num::F64(if neg { -f } else { f }));
                 }
-                let sig = int * POW10_U64[nf] + frac;
                 self.from_parts(!neg, sig, -(nf as i32)).map(Num::F64)
             }
-            Some(b'e' | b'E') => self.number_slow(start),
+            Some(b'e' | b'E') => {
+                let Some((len, e)) = self.small_exponent(i) else {
+                    return self.number_slow(start);
+                };
+                self.i = i + len;
+                self.from_parts(!neg, int, e).map(Num::F64)
+            }
             _ => {
                 self.i = i;
                 Ok(if !neg {
@@ -631,16 +659,20 @@ impl<'a> Cursor<'a> {
             let ni = leading_digits(load8(self.b, i0));
             if ni > 0 && ni < 8 && !(ni > 1 && self.b[i0] == b'0') {
                 let mut i = i0 + ni;
+                let mut ok = true;
                 if self.b.get(i) == Some(&b'.') {
                     let nf = leading_digits(load8(self.b, i + 1));
-                    if nf > 0 && nf < 8 {
-                        i += 1 + nf;
-                        if !matches!(self.b.get(i), Some(b'e' | b'E')) {
-                            self.i = i;
-                            return Ok(());
-                        }
+                    ok = nf > 0 && nf < 8;
+                    i += 1 + nf;
+                }
+                if ok && matches!(self.b.get(i), Some(b'e' | b'E')) {
+                    // At most 7 integer digits: only an exponent above 300 can overflow.
+                    match self.small_exponent(i) {
+                        Some((len, e)) if e <= 300 => i += len,
+                        _ => ok = false,
                     }
-                } else if !matches!(self.b.get(i), Some(b'e' | b'E')) {
+                }
+                if ok {
                     self.i = i;
                     return Ok(());
                 }

@@ -21,20 +21,31 @@ use evwm_stdlib::state::{Frame, Label, Pose, Record, Scene};
 use evwm_stdlib::world::{ContactSet, FactSet, Layout, Slot, WorldState};
 use std::collections::BTreeMap;
 
-/// A small map from names to slots (open addressing, FNV-1a).
+/// A small map from names to slots (open addressing).
 #[derive(Clone, Debug, Default)]
 struct NameSet {
     slots: Vec<u32>,
     names: Vec<(Box<str>, u32)>,
 }
 
-fn fnv(b: &[u8]) -> u64 {
-    let mut h = 0xcbf2_9ce4_8422_2325u64;
-    for &c in b {
-        h ^= c as u64;
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    h
+/// A quick hash of a name: its length and its first and last eight bytes (names differ there;
+/// equal hashes are told apart by comparing).
+#[inline]
+fn hash(b: &[u8]) -> u64 {
+    let word = |s: &[u8]| {
+        let mut w = [0u8; 8];
+        w[..s.len()].copy_from_slice(s);
+        u64::from_le_bytes(w)
+    };
+    let n = b.len();
+    let (head, tail) = if n >= 8 {
+        (word(&b[..8]), word(&b[n - 8..]))
+    } else {
+        (word(b), 0)
+    };
+    let h = (head ^ (n as u64).rotate_left(32)).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ tail.wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
+    h ^ (h >> 29)
 }
 
 impl NameSet {
@@ -46,7 +57,7 @@ impl NameSet {
         let cap = (names.len() * 2).next_power_of_two().max(8);
         let mut slots = vec![0u32; cap];
         for (k, (n, _)) in names.iter().enumerate() {
-            let mut i = fnv(n.as_bytes()) as usize & (cap - 1);
+            let mut i = hash(n.as_bytes()) as usize & (cap - 1);
             while slots[i] != 0 {
                 i = (i + 1) & (cap - 1);
             }
@@ -61,7 +72,7 @@ impl NameSet {
         if cap == 0 {
             return None;
         }
-        let mut i = fnv(s) as usize & (cap - 1);
+        let mut i = hash(s) as usize & (cap - 1);
         loop {
             match self.slots[i] {
                 0 => return None,
