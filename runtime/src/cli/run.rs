@@ -416,9 +416,19 @@ pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
         spec: Some(("spec.bddl".into(), src.text.clone())),
     };
     let write_error = std::sync::Mutex::new(None::<String>);
+    // Each episode judged as `evwm run` judges one: the compiled goal at its last frame.
+    let profile = CheckOptions::default().profile;
+    let scene = probe.scene();
+    let judge = evwm_runtime::eval::Interpreter::new(&graph, Some(&scene));
+    let verdicts = std::sync::Mutex::new(vec![false; args.episodes]);
     let started = std::time::Instant::now();
     let make = || task.build();
-    let d = collect(&make, &c, args.mcap, &|i, r| {
+    let mut d = collect(&make, &c, args.mcap, &|i, r| {
+        let st = judge.state(&r.last);
+        let ok = judge.goal(&st, profile).truth == evwm_stdlib::Truth::True;
+        if let Ok(mut v) = verdicts.lock() {
+            v[i] = ok;
+        }
         if let Some(f) = &obs {
             if let Err(e) = f.write(i, &r.images) {
                 if let Ok(mut w) = write_error.lock() {
@@ -452,6 +462,18 @@ pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
         eprintln!("{e}");
         return EXIT_USAGE;
     }
+    let verdicts = verdicts.into_inner().unwrap_or_default();
+    let reached = verdicts.iter().filter(|&&x| x).count();
+    let failed: Vec<String> = verdicts
+        .iter()
+        .enumerate()
+        .filter(|(_, &ok)| !ok)
+        .map(|(i, _)| args.seed.wrapping_add(i as u64).to_string())
+        .collect();
+    d.success = Some((
+        format!("the goal at the last frame, profile {}", profile.name()),
+        verdicts,
+    ));
     if let Err(e) = d.write(&args.out, &policy_name, args.images) {
         eprintln!("error: cannot write into `{}`: {e}", args.out.display());
         return EXIT_USAGE;
@@ -470,6 +492,26 @@ pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
         } else {
             String::new()
         }
+    );
+    // Name the exceptions: the seeds that failed, or (when most failed) those that reached it.
+    let seeds = |ok: bool| -> Vec<String> {
+        (0..args.episodes)
+            .filter(|&i| d.success.as_ref().is_some_and(|(_, v)| v[i] == ok))
+            .map(|i| args.seed.wrapping_add(i as u64).to_string())
+            .collect()
+    };
+    let note = if failed.is_empty() || reached == 0 {
+        String::new()
+    } else if failed.len() <= 10 {
+        format!(" (failed seeds: {})", failed.join(", "))
+    } else if reached <= 10 {
+        format!(" (reached in seeds: {})", seeds(true).join(", "))
+    } else {
+        String::new()
+    };
+    println!(
+        "goal reached at the last frame in {reached}/{} episodes{note}",
+        args.episodes
     );
     // Timing only on a terminal, so the output is the same on every run otherwise.
     if bar.is_some() {

@@ -7,7 +7,9 @@
 //! On disk (`Dataset::write`): `DIR/dataset.json` (format `evwm.dataset/1`: task, episodes,
 //! steps, dims, seeds, policy), `DIR/proprio.f32` (episodes × (steps+1) × proprio_dim),
 //! `DIR/actions.f32` (episodes × steps × action_dim), `DIR/obs.u8` (episodes × (steps+1) × 64 ×
-//! 64 × 3, when images were asked for), all row-major little-endian.
+//! 64 × 3, when images were asked for), all row-major little-endian. When the caller judged the
+//! episodes ([`Dataset::success`], the `evwm dataset` command does, with the compiled goal on
+//! each episode's last frame), `dataset.json` lists the verdicts too.
 //!
 //! Images need not be held in memory (2000 × 101 frames are 2.5 GB): with `keep_images` off,
 //! each episode's images go to the callback only, and [`ObsFile`] writes them at their offset.
@@ -42,6 +44,9 @@ pub struct Dataset {
     pub proprio: Vec<f32>,
     pub actions: Vec<f32>,
     pub images: Option<Vec<u8>>,
+    /// Per episode, in episode order: whether the spec's goal held at its last frame, and how
+    /// that was judged (e.g. "goal at the last frame, profile libero"); set by the caller.
+    pub success: Option<(String, Vec<bool>)>,
 }
 
 /// One collected episode: its arrays, and the episode itself when `keep` asked for it.
@@ -50,6 +55,8 @@ pub struct Collected {
     pub actions: Vec<f32>,
     pub images: Vec<u8>,
     pub episode: Option<Episode>,
+    /// The episode's last frame (what a verdict on the episode's end reads).
+    pub last: evwm_stdlib::state::Frame,
 }
 
 /// Run one episode of a collection on `env`.
@@ -86,6 +93,7 @@ pub fn collect_one(env: &mut dyn Env, c: &Collect, i: usize, keep: bool) -> Coll
         proprio: ep.proprio.iter().flatten().map(|&x| x as f32).collect(),
         actions: ep.actions.iter().flatten().map(|&x| x as f32).collect(),
         images,
+        last: ep.frames.last().cloned().unwrap_or_default(),
         episode: keep.then_some(ep),
     }
 }
@@ -164,6 +172,11 @@ impl Dataset {
             "proprio": {"file": "proprio.f32", "shape": [self.episodes, self.steps + 1, self.proprio_dim], "dtype": "f32le"},
             "actions": {"file": "actions.f32", "shape": [self.episodes, self.steps, self.action_dim], "dtype": "f32le"},
             "obs": images.then(|| serde_json::json!({"file": "obs.u8", "shape": [self.episodes, self.steps + 1, 64, 64, 3], "dtype": "u8"})),
+            "success": self.success.as_ref().map(|(how, v)| serde_json::json!({
+                "judged_by": how,
+                "count": v.iter().filter(|&&x| x).count(),
+                "episodes": v,
+            })),
         })
     }
 
