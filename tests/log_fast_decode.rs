@@ -641,6 +641,15 @@ fn indexed_and_linear_reads_agree() {
     assert!(LogReader::open(&ours).unwrap().is_indexed());
     assert_eq!(read_all(LogReader::open(&ours).unwrap()).0, a);
 
+    // Without its footer the file is read linearly, up to the break.
+    let cut = file(&dir, "cut.mcap", &with[..with.len() - 1]);
+    let r = LogReader::open(&cut).unwrap();
+    assert!(!r.is_indexed());
+    let (rc, ec, nc) = read_all(r);
+    assert_eq!((rc.len(), nc), (1201, 1200), "every chunk is whole");
+    assert!(ec.unwrap().message.contains("MCAP"));
+    assert_eq!(rc, a);
+
     // Cut anywhere (the summary is gone or broken), flip bytes anywhere (in a chunk, between
     // chunks, in the summary), or break one frame's JSON: the indexed reader gives exactly the
     // linear pass's records, error, offset and frame count.

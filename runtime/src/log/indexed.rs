@@ -204,12 +204,10 @@ pub fn chunk_records(
                 rest = &rest[k..];
             }
             LinearReadEvent::Record { data, opcode } => {
-                if opcode != op::MESSAGE {
-                    continue;
-                }
+                // Every record parses, as the linear pass requires.
                 let rec = mcap::parse_record(opcode, data).map_err(|_| ())?;
                 let mcap::records::Record::Message { header, data } = rec else {
-                    return Err(());
+                    continue;
                 };
                 match plan.channels.get(&header.channel_id) {
                     Some(Chan::Evwm(kind)) => {
