@@ -565,3 +565,99 @@ fn the_push_expert_pushes_the_plate_to_the_stove_front() {
         assert_eq!(s.grasped(), None, "pushing never grasps");
     }
 }
+
+/// The tabletop renders two views; the front one (robot side, −y to the right, z up) is
+/// deterministic, differs from the top-down one, and shows what moves: the gripper rising moves
+/// its pixels up, a drawer pulled out changes the pixels in front of the cabinet.
+#[test]
+fn the_front_view_shows_the_gripper_and_the_drawers() {
+    use evwm_runtime::sim::render::{palette, Image};
+    let (_, t) = task();
+    assert_eq!(t.views(), &["top", "front"]);
+    let mut s = t.reset(2);
+    let draw = |s: &TabletopState, view: usize| {
+        let mut img = Image::observation();
+        t.render_view(s, view, &mut img);
+        img
+    };
+    let front = draw(&s, 1);
+    assert_eq!(front, draw(&s, 1), "deterministic");
+    assert_ne!(front, draw(&s, 0), "not the top view");
+    let agent_row = |img: &Image| -> f64 {
+        let mut rows = Vec::new();
+        for r in 0..img.height {
+            for c in 0..img.width {
+                if img.pixel(c, r) == palette::AGENT {
+                    rows.push(r as f64);
+                }
+            }
+        }
+        assert!(!rows.is_empty(), "the gripper is in view");
+        rows.iter().sum::<f64>() / rows.len() as f64
+    };
+    let before = agent_row(&front);
+    let up = [s.eef().p[0], s.eef().p[1], s.eef().p[2] + 0.15];
+    for _ in 0..15 {
+        let a = towards(&s, up, false);
+        t.step(&mut s, &a);
+    }
+    let after = agent_row(&draw(&s, 1));
+    assert!(after < before - 5.0, "gripper row {before} -> {after}");
+
+    // The middle drawer, pulled out by its expert: the front view changes.
+    let (_, g) = spec(MIDDLE_DRAWER);
+    let t = Tabletop::new(TabletopSpec::from_graph(&g).unwrap());
+    let mut s = t.reset(0);
+    let mut img0 = Image::observation();
+    t.render_view(&s, 1, &mut img0);
+    for _ in 0..60 {
+        let a = t.expert(&s);
+        t.step(&mut s, &a);
+    }
+    assert!(s.drawer_q()[1] < -0.14);
+    let mut img1 = Image::observation();
+    t.render_view(&s, 1, &mut img1);
+    let changed = img0
+        .rgb
+        .chunks(3)
+        .zip(img1.rgb.chunks(3))
+        .filter(|(a, b)| a != b)
+        .count();
+    assert!(changed > 40, "{changed} pixels changed");
+}
+
+/// `--images` datasets of the tabletop hold both views, the front one in `obs_front.u8`,
+/// the same whether held in memory or streamed by episode.
+#[test]
+fn tabletop_datasets_hold_both_views() {
+    use evwm_runtime::sim::dataset::{collect, Collect, ObsFile};
+    let (_, g) = spec(STOVE_ON);
+    let spec = TabletopSpec::from_graph(&g).unwrap();
+    let make = || -> Box<dyn Env> { Box::new(Sim::new(Tabletop::new(spec.clone()))) };
+    let mut c = Collect {
+        episodes: 2,
+        steps: 6,
+        seed: 1,
+        policy: PolicyKind::Expert { noise: 0.1 },
+        images: true,
+        keep_images: true,
+        jobs: 2,
+    };
+    let held = collect(&make, &c, false, &|_, _| {});
+    assert_eq!(held.views, ["top", "front"]);
+    let per = 2 * 7 * 64 * 64 * 3;
+    assert_eq!(held.images.as_ref().unwrap().len(), per);
+    assert_eq!(held.view_images.len(), 1);
+    assert_eq!(held.view_images[0].len(), per);
+    assert_ne!(held.images.as_ref().unwrap(), &held.view_images[0]);
+    let dir = evwm_tests::temp_dir("tabletop-views");
+    let obs = ObsFile::create(&dir.join("obs_front.u8"), 2, 6).unwrap();
+    c.keep_images = false;
+    collect(&make, &c, false, &|i, r| obs.write(i, &r.views[0]).unwrap());
+    drop(obs);
+    assert!(std::fs::read(dir.join("obs_front.u8")).unwrap() == held.view_images[0]);
+    held.write(&dir, "expert", true).unwrap();
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("dataset.json")).unwrap()).unwrap();
+    assert_eq!(doc["views"][1]["file"], "obs_front.u8");
+}

@@ -390,17 +390,21 @@ pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
         keep_images: false,
         jobs,
     };
-    let obs = if args.images {
-        match ObsFile::create(&args.out.join("obs.u8"), args.episodes, steps) {
-            Ok(f) => Some(f),
-            Err(e) => {
-                eprintln!("error: cannot write into `{}`: {e}", args.out.display());
-                return EXIT_USAGE;
+    // One observation file per camera view (obs.u8, then obs_<view>.u8).
+    let view_names: Vec<&'static str> = probe.views().to_vec();
+    let mut obs = Vec::new();
+    if args.images {
+        for (k, v) in view_names.iter().enumerate() {
+            let path = args.out.join(evwm_runtime::sim::dataset::view_file(k, v));
+            match ObsFile::create(&path, args.episodes, steps) {
+                Ok(f) => obs.push(f),
+                Err(e) => {
+                    eprintln!("error: cannot write `{}`: {e}", path.display());
+                    return EXIT_USAGE;
+                }
             }
         }
-    } else {
-        None
-    };
+    }
     let bar = std::io::stderr().is_terminal().then(|| {
         let b = indicatif::ProgressBar::new(args.episodes as u64);
         if let Ok(style) = indicatif::ProgressStyle::with_template(
@@ -429,10 +433,13 @@ pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
         if let Ok(mut v) = verdicts.lock() {
             v[i] = ok;
         }
-        if let Some(f) = &obs {
-            if let Err(e) = f.write(i, &r.images) {
+        let views = std::iter::once(&r.images).chain(&r.views);
+        for (k, (f, images)) in obs.iter().zip(views).enumerate() {
+            if let Err(e) = f.write(i, images) {
                 if let Ok(mut w) = write_error.lock() {
-                    w.get_or_insert(format!("error: cannot write obs.u8: {e}"));
+                    let v = view_names.get(k).copied().unwrap_or("top");
+                    let name = evwm_runtime::sim::dataset::view_file(k, v);
+                    w.get_or_insert(format!("error: cannot write {name}: {e}"));
                 }
             }
         }

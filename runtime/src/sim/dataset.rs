@@ -7,7 +7,8 @@
 //! On disk (`Dataset::write`): `DIR/dataset.json` (format `evwm.dataset/1`: task, episodes,
 //! steps, dims, seeds, policy), `DIR/proprio.f32` (episodes × (steps+1) × proprio_dim),
 //! `DIR/actions.f32` (episodes × steps × action_dim), `DIR/obs.u8` (episodes × (steps+1) × 64 ×
-//! 64 × 3, when images were asked for), all row-major little-endian. When the caller judged the
+//! 64 × 3, when images were asked for; the task's first view, top-down) and `DIR/obs_<view>.u8`
+//! for each further view (the tabletop's `front`), all row-major little-endian. When the caller judged the
 //! episodes ([`Dataset::success`], the `evwm dataset` command does, with the compiled goal on
 //! each episode's last frame), `dataset.json` lists the verdicts too.
 //!
@@ -44,6 +45,9 @@ pub struct Dataset {
     pub proprio: Vec<f32>,
     pub actions: Vec<f32>,
     pub images: Option<Vec<u8>>,
+    /// The task's camera views; `images` holds the first, `view_images` (when held) the others.
+    pub views: Vec<String>,
+    pub view_images: Vec<Vec<u8>>,
     /// Per episode, in episode order: whether the spec's goal held at its last frame, and how
     /// that was judged (e.g. "goal at the last frame, profile libero"); set by the caller.
     pub success: Option<(String, Vec<bool>)>,
@@ -54,6 +58,8 @@ pub struct Collected {
     pub proprio: Vec<f32>,
     pub actions: Vec<f32>,
     pub images: Vec<u8>,
+    /// The other views' images ([`Env::views`] after the first), each laid out as `images`.
+    pub views: Vec<Vec<u8>>,
     pub episode: Option<Episode>,
     /// The episode's last frame (what a verdict on the episode's end reads).
     pub last: evwm_stdlib::state::Frame,
@@ -64,17 +70,25 @@ pub fn collect_one(env: &mut dyn Env, c: &Collect, i: usize, keep: bool) -> Coll
     let mut policy = c.policy.build();
     let seed = c.seed.wrapping_add(i as u64);
     let mut images = Vec::new();
+    let mut views = vec![Vec::new(); env.views().len().saturating_sub(1)];
     let ep = if c.images {
         // Images are drawn as the episode runs (the env holds one state at a time).
         let mut img = Image::observation();
+        let mut draw = |env: &dyn Env, images: &mut Vec<u8>, views: &mut Vec<Vec<u8>>| {
+            env.render(&mut img);
+            images.extend_from_slice(&img.rgb);
+            for (k, v) in views.iter_mut().enumerate() {
+                env.render_view(k + 1, &mut img);
+                v.extend_from_slice(&img.rgb);
+            }
+        };
         let mut ep = Episode {
             scene: env.scene(),
             ..Episode::default()
         };
         ep.frames.push(env.reset(seed));
         ep.proprio.push(env.proprio());
-        env.render(&mut img);
-        images.extend_from_slice(&img.rgb);
+        draw(env, &mut images, &mut views);
         policy.reset(super::policy::policy_seed(seed));
         for _ in 0..c.steps {
             let a = policy.act(env);
@@ -82,8 +96,7 @@ pub fn collect_one(env: &mut dyn Env, c: &Collect, i: usize, keep: bool) -> Coll
             ep.actions.push(f.action.clone().unwrap_or_default());
             ep.frames.push(f);
             ep.proprio.push(env.proprio());
-            env.render(&mut img);
-            images.extend_from_slice(&img.rgb);
+            draw(env, &mut images, &mut views);
         }
         ep
     } else {
@@ -93,6 +106,7 @@ pub fn collect_one(env: &mut dyn Env, c: &Collect, i: usize, keep: bool) -> Coll
         proprio: ep.proprio.iter().flatten().map(|&x| x as f32).collect(),
         actions: ep.actions.iter().flatten().map(|&x| x as f32).collect(),
         images,
+        views: if c.images { views } else { Vec::new() },
         last: ep.frames.last().cloned().unwrap_or_default(),
         episode: keep.then_some(ep),
     }
@@ -127,6 +141,7 @@ pub fn collect(
                     r.episode = None;
                     if !c.keep_images {
                         r.images = Vec::new();
+                        r.views = Vec::new();
                     }
                     if let Ok(mut p) = parts.lock() {
                         p[i] = Some(r);
@@ -143,16 +158,32 @@ pub fn collect(
         proprio_dim: probe.proprio_dim(),
         action_dim: probe.action_dim(),
         images: (c.images && c.keep_images).then(Vec::new),
+        views: probe.views().iter().map(|v| v.to_string()).collect(),
         ..Dataset::default()
     };
+    if c.images && c.keep_images {
+        d.view_images = vec![Vec::new(); d.views.len().saturating_sub(1)];
+    }
     for r in parts.into_inner().unwrap_or_default().into_iter().flatten() {
         d.proprio.extend_from_slice(&r.proprio);
         d.actions.extend_from_slice(&r.actions);
         if let Some(im) = d.images.as_mut() {
             im.extend_from_slice(&r.images);
         }
+        for (all, v) in d.view_images.iter_mut().zip(&r.views) {
+            all.extend_from_slice(v);
+        }
     }
     d
+}
+
+/// The file of view `k` (named `name`): `obs.u8` for the first, `obs_<name>.u8` for the others.
+pub fn view_file(k: usize, name: &str) -> String {
+    if k == 0 {
+        "obs.u8".to_string()
+    } else {
+        format!("obs_{name}.u8")
+    }
 }
 
 fn f32_bytes(v: &[f32]) -> Vec<u8> {
@@ -172,6 +203,12 @@ impl Dataset {
             "proprio": {"file": "proprio.f32", "shape": [self.episodes, self.steps + 1, self.proprio_dim], "dtype": "f32le"},
             "actions": {"file": "actions.f32", "shape": [self.episodes, self.steps, self.action_dim], "dtype": "f32le"},
             "obs": images.then(|| serde_json::json!({"file": "obs.u8", "shape": [self.episodes, self.steps + 1, 64, 64, 3], "dtype": "u8"})),
+            "views": images.then(|| self.views.iter().enumerate().map(|(k, v)| serde_json::json!({
+                "name": v,
+                "file": view_file(k, v),
+                "shape": [self.episodes, self.steps + 1, 64, 64, 3],
+                "dtype": "u8",
+            })).collect::<Vec<_>>()),
             "success": self.success.as_ref().map(|(how, v)| serde_json::json!({
                 "judged_by": how,
                 "count": v.iter().filter(|&&x| x).count(),
@@ -193,6 +230,9 @@ impl Dataset {
         std::fs::write(dir.join("actions.f32"), f32_bytes(&self.actions))?;
         if let Some(im) = &self.images {
             std::fs::write(dir.join("obs.u8"), im)?;
+            for (k, v) in self.view_images.iter().enumerate() {
+                std::fs::write(dir.join(view_file(k + 1, &self.views[k + 1])), v)?;
+            }
         }
         let images = images_written || self.images.is_some();
         let doc = serde_json::to_string_pretty(&self.describe(policy, images)).unwrap_or_default();

@@ -59,6 +59,16 @@ pub trait Task: Send + Sync {
     fn expert(&self, state: &Self::State) -> Vec<f64>;
     /// Draw the observation image (top-down) into `img`.
     fn render(&self, state: &Self::State, img: &mut Image);
+    /// The camera views this task renders ([`Task::render_view`]); the first is
+    /// [`Task::render`]'s top-down view.
+    fn views(&self) -> &'static [&'static str] {
+        &["top"]
+    }
+    /// Draw view `view` (an index into [`Task::views`]) into `img`.
+    fn render_view(&self, state: &Self::State, view: usize, img: &mut Image) {
+        let _ = view;
+        self.render(state, img);
+    }
 }
 
 /// A running environment, object-safe: what the CLI and the collectors drive.
@@ -74,6 +84,8 @@ pub trait Env: Send {
     fn proprio(&self) -> Vec<f64>;
     fn expert(&self) -> Vec<f64>;
     fn render(&self, img: &mut Image);
+    fn views(&self) -> &'static [&'static str];
+    fn render_view(&self, view: usize, img: &mut Image);
 }
 
 /// A task with its current episode.
@@ -157,6 +169,14 @@ impl<T: Task> Env for Sim<T> {
     fn render(&self, img: &mut Image) {
         if let Some(s) = &self.state {
             self.task.render(s, img);
+        }
+    }
+    fn views(&self) -> &'static [&'static str] {
+        self.task.views()
+    }
+    fn render_view(&self, view: usize, img: &mut Image) {
+        if let Some(s) = &self.state {
+            self.task.render_view(s, view, img);
         }
     }
 }

@@ -123,6 +123,20 @@ impl Physics {
             .any(|&c| self.world.contact_pairs_with(c).any(touches))
     }
 
+    /// Every collider's entity and world axis-aligned bounding box (mins, maxs), in insertion
+    /// order: what a renderer draws.
+    pub fn boxes(&self) -> Vec<(&str, [f64; 3], [f64; 3])> {
+        self.world
+            .colliders
+            .iter()
+            .filter_map(|(h, c)| {
+                let b = c.compute_aabb();
+                let v = |p: Vector| [p.x as f64, p.y as f64, p.z as f64];
+                Some((self.entity_of(h)?, v(b.mins), v(b.maxs)))
+            })
+            .collect()
+    }
+
     /// A body's world pose (position and unit quaternion w, x, y, z).
     pub fn pose(&self, body: RigidBodyHandle) -> Option<Pose> {
         let b = self.world.bodies.get(body)?;

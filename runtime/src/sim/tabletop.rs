@@ -353,6 +353,14 @@ pub const BOWL_CARRY_Z: f64 = 1.1;
 pub const OBJECT_CATEGORIES: &[&str] =
     &["plate", "akita_black_bowl", "cream_cheese", "wine_bottle"];
 
+/// The objects' colours in the observation images, in [`OBJECT_CATEGORIES`] order.
+const OBJECT_COLOURS: [[u8; 3]; 4] = [
+    [230, 230, 230],
+    [20, 20, 20],
+    [250, 240, 200],
+    [30, 110, 50],
+];
+
 /// A site the spec's regions name.
 #[derive(Clone, Debug, PartialEq)]
 pub enum SiteKind {
@@ -1254,6 +1262,54 @@ impl Tabletop {
         servo_action(s, target, grip, false)
     }
 
+    /// An entity's colour in the observation images (objects by category, as the top view).
+    fn colour(&self, entity: &str) -> [u8; 3] {
+        let sp = &self.spec;
+        if entity == sp.table {
+            [165, 125, 85]
+        } else if entity == sp.cabinet.0 {
+            palette::WALL
+        } else if entity == sp.stove.0 {
+            [60, 60, 60]
+        } else if entity == sp.rack.0 {
+            [140, 90, 40]
+        } else if entity == EEF {
+            palette::AGENT
+        } else {
+            let k = sp
+                .objects
+                .iter()
+                .find(|o| o.name == entity)
+                .and_then(|o| OBJECT_CATEGORIES.iter().position(|c| *c == o.category))
+                .unwrap_or(0);
+            OBJECT_COLOURS[k]
+        }
+    }
+
+    /// The front view: an orthographic camera on the robot's side (−x) looking along +x, world
+    /// −y to the right and z up, over y ∈ [−0.5, 0.4], z ∈ [0.8, 1.7]. Every collider is drawn
+    /// as its world bounding box, far to near (painter's order by the box's centre x, ties in
+    /// insertion order), so drawers sliding out, a turned knob, lifted objects and the gripper
+    /// all show. Deterministic: the same state gives the same bytes.
+    pub fn render_front(&self, s: &TabletopState, img: &mut Image) {
+        let view = View {
+            x0: -0.4,
+            y0: 0.8,
+            x1: 0.5,
+            y1: 1.7,
+        };
+        img.fill(palette::FLOOR);
+        let mut boxes = s.physics.boxes();
+        boxes.sort_by(|a, b| {
+            let (ka, kb) = (a.1[0] + a.2[0], b.1[0] + b.2[0]);
+            kb.partial_cmp(&ka).unwrap_or(std::cmp::Ordering::Equal)
+        });
+        for (entity, lo, hi) in boxes {
+            let c = self.colour(entity);
+            img.fill_rect(&view, [-hi[1], lo[2], -lo[1], hi[2]], c);
+        }
+    }
+
     fn build(&self, seed: u64) -> TabletopState {
         let mut rng = Rng::new(derive(seed, 0));
         let s = &self.spec;
@@ -1822,6 +1878,16 @@ impl Task for Tabletop {
             }
         }
     }
+    fn views(&self) -> &'static [&'static str] {
+        &["top", "front"]
+    }
+    fn render_view(&self, s: &TabletopState, view: usize, img: &mut Image) {
+        if view == 1 {
+            self.render_front(s, img);
+        } else {
+            self.render(s, img);
+        }
+    }
     fn render(&self, s: &TabletopState, img: &mut Image) {
         let view = View {
             x0: -0.5,
@@ -1852,12 +1918,6 @@ impl Task for Tabletop {
             [60, 60, 60],
         );
         rect(img, &s.iso(s.rack), [0.12, 0.12], [0.0, 0.0], [140, 90, 40]);
-        let colours: [[u8; 3]; 4] = [
-            [230, 230, 230],
-            [20, 20, 20],
-            [250, 240, 200],
-            [30, 110, 50],
-        ];
         for (o, &b) in self.spec.objects.iter().zip(&s.objects) {
             let at = s.iso(b);
             let k = OBJECT_CATEGORIES
@@ -1870,7 +1930,7 @@ impl Task for Tabletop {
                 "wine_bottle" => BOTTLE[0],
                 _ => 0.025,
             };
-            img.fill_disc(&view, at.p[0], at.p[1], r, 1.5, colours[k]);
+            img.fill_disc(&view, at.p[0], at.p[1], r, 1.5, OBJECT_COLOURS[k]);
         }
         let e = s.eef();
         img.fill_disc(&view, e.p[0], e.p[1], 0.02, 1.5, palette::AGENT);
