@@ -99,6 +99,49 @@ fn steps(c: &mut Criterion) {
         env.reset(0);
         let mut img = Image::observation();
         g.bench_function(name, |b| b.iter(|| env.render(&mut img)));
+        for (k, view) in env.views().iter().enumerate().skip(1) {
+            g.bench_function(format!("{name}_{view}"), |b| {
+                b.iter(|| env.render_view(k, &mut img))
+            });
+        }
+    }
+    g.finish();
+}
+
+/// Whole expert episodes (reset, the expert's actions with noise, every frame), collected on
+/// one thread and on all CPUs: episodes per second when collecting in parallel.
+fn episodes(c: &mut Criterion) {
+    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut g = c.benchmark_group("episodes");
+    g.sample_size(10)
+        .measurement_time(Duration::from_secs(10))
+        .warm_up_time(Duration::from_secs(1));
+    for (name, file, len) in TASKS {
+        let t = task(file);
+        let n: usize = if name == "tabletop" || name == "rope" {
+            8
+        } else {
+            200
+        };
+        g.throughput(Throughput::Elements(n as u64));
+        let mut jobs = vec![1];
+        if cpus > 1 {
+            jobs.push(cpus);
+        }
+        for j in jobs {
+            let spec = Collect {
+                episodes: n,
+                steps: len as usize,
+                seed: 0,
+                policy: PolicyKind::Expert { noise: 0.1 },
+                images: false,
+                keep_images: false,
+                jobs: j,
+            };
+            g.bench_function(format!("{name}_{n}x{len}/{j}"), |b| {
+                b.iter(|| collect(&|| t.build(), &spec, false, &|_, _| {}))
+            });
+        }
     }
     g.finish();
 }
@@ -132,5 +175,5 @@ fn dataset(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, steps, dataset);
+criterion_group!(benches, steps, episodes, dataset);
 criterion_main!(benches);
