@@ -78,9 +78,12 @@ pub struct RunArgs {
     /// Where to write the episode's MCAP log.
     #[arg(long, short, default_value = "evwm-run.mcap", value_name = "FILE.mcap")]
     out: PathBuf,
-    /// Also write the last observation (64x64 RGB, top-down) as a PPM image.
+    /// Also write the last observation (64x64 RGB) as a PPM image.
     #[arg(long, value_name = "FILE.ppm")]
     image: Option<PathBuf>,
+    /// The camera view `--image` draws: `top` (every task), `front` (the tabletop).
+    #[arg(long, default_value = "top", value_name = "VIEW")]
+    view: String,
     /// Print only the verdict line and the totals.
     #[arg(long, short)]
     quiet: bool,
@@ -233,6 +236,15 @@ pub fn run(args: RunArgs, color: bool) -> u8 {
             return EXIT_USAGE;
         }
     };
+    let Some(view) = env.views().iter().position(|v| *v == args.view) else {
+        eprintln!(
+            "error: --view {}: {} renders {}",
+            args.view,
+            env.name(),
+            env.views().join(", ")
+        );
+        return EXIT_USAGE;
+    };
     let mut p = policy.build();
     let ep = sim::run_episode(env.as_mut(), p.as_mut(), args.seed, steps);
     let info = LogInfo {
@@ -263,7 +275,7 @@ pub fn run(args: RunArgs, color: bool) -> u8 {
     }
     if let Some(path) = &args.image {
         let mut img = Image::observation();
-        env.render(&mut img);
+        env.render_view(view, &mut img);
         if let Err(e) = std::fs::write(path, img.to_ppm()) {
             eprintln!("error: cannot write `{}`: {e}", path.display());
             return EXIT_USAGE;
