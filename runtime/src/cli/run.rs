@@ -92,7 +92,7 @@ pub struct RunArgs {
     format: OutFormat,
     /// Task spec: a navigation spec with a `maze` fixture (PointMaze) or a `wall` fixture
     /// (Wall-Single), a deformable spec (the rope, specs/rope/push_rope.bddl), or a robosuite
-    /// spec (the LIBERO-goal tabletop; scripted experts for the wine-bottle goals in
+    /// spec (the LIBERO-goal tabletop; scripted experts for the ten goals in
     /// specs/libero_goal/). Default: the built-in wine-rack spec
     /// (specs/libero_goal/put_the_wine_bottle_on_the_rack.bddl).
     #[arg(value_name = "SPEC")]
