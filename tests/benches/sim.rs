@@ -133,7 +133,10 @@ fn episodes(c: &mut Criterion) {
                 episodes: n,
                 steps: len as usize,
                 seed: 0,
-                policy: PolicyKind::Expert { noise: 0.1 },
+                // The tasks' default expert noise (`evwm run`): 0.02 for the rope.
+                policy: PolicyKind::Expert {
+                    noise: if name == "rope" { 0.02 } else { 0.1 },
+                },
                 images: false,
                 keep_images: false,
                 jobs: j,
