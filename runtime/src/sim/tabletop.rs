@@ -320,8 +320,9 @@ pub enum Held {
 /// gripper's origin `HANDLE_OUT` in front of the cabinet's centre line (the fingers then
 /// overlap the handle's end faces by 11 mm and the palm stays 16 mm clear of the drawer
 /// fronts) and `HANDLE_DZ` below the handle (so the palm passes under the handle of the drawer
-/// above; level with it for the top drawer, whose palm passes over the cabinet's top panel). It pulls to [`DRAWER_PULL`], lets go past [`DRAWER_DONE`] and counts the drawer as
-/// open past [`DRAWER_OK`] (LIBERO's open test is q < −0.14).
+/// above; level with it for the top drawer, whose palm passes over the cabinet's top panel).
+/// It pulls to [`DRAWER_PULL`], lets go past [`DRAWER_DONE`] and counts the drawer as open
+/// past [`DRAWER_OK`] (LIBERO's open test is q < −0.14).
 pub const HANDLE_OUT: f64 = -0.117;
 pub const HANDLE_DZ: f64 = -0.02;
 pub const DRAWER_PULL: f64 = -0.158;
@@ -1233,7 +1234,7 @@ impl Tabletop {
         let dist = (dx * dx + dy * dy).sqrt().max(1e-9);
         let d = [dx / dist, dy / dist, 0.0];
         let n = [-d[1], d[0], 0.0];
-        let grip = yaw(yaw_of(yaw(d[1].atan2(d[0]))));
+        let grip = yaw(d[1].atan2(d[0]));
         let rel = sub(eef.p, [p[0], p[1], eef.p[2]]);
         let (along, lat) = (dot(rel, d), dot(rel, n));
         // Where the fingertips touch the rim: 6.4 cm behind the plate's centre.
