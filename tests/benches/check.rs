@@ -21,7 +21,8 @@
 //! - `check+constraints`: `check` with `tests/data/check/drawer_constraints.bddl`, whose five
 //!   trajectory constraints keep their operand signals (O(frames) memory by design).
 //!
-//! Output: one line per run with frames/s and peak RSS. Deterministic input; wall-clock numbers
+//! Output: one line per run with frames/s and peak RSS (`EVWM_BENCH_REPEAT=N`: the fastest of N
+//! runs of each, the one least disturbed by other work on the machine). Deterministic input; wall-clock numbers
 //! are what this machine gave (see docs/PERFORMANCE.md, `## Check`).
 
 use evwm_runtime::check::{CheckOptions, Checker};
@@ -134,6 +135,11 @@ fn main() {
         .split(',')
         .filter_map(|s| s.trim().parse().ok())
         .collect();
+    let repeat: usize = std::env::var("EVWM_BENCH_REPEAT")
+        .ok()
+        .and_then(|s| s.trim().parse().ok())
+        .unwrap_or(1)
+        .max(1);
     let dir = repo().join("target/tmp");
     std::fs::create_dir_all(&dir).unwrap();
     let exe = std::env::current_exe().unwrap();
@@ -158,20 +164,29 @@ fn main() {
                 "check-par",
                 "check+constraints",
             ] {
-                let out = Command::new(&exe)
-                    .args(["--child", mode])
-                    .arg(file)
-                    .output()
-                    .unwrap();
-                let text = String::from_utf8_lossy(&out.stdout);
-                let v: Vec<f64> = text
-                    .split_whitespace()
-                    .filter_map(|x| x.parse().ok())
-                    .collect();
-                if v.len() != 3 {
-                    eprintln!("{mode} failed: {}", String::from_utf8_lossy(&out.stderr));
-                    continue;
+                // Best of `repeat` runs (the fastest is the least disturbed by other work on
+                // the machine); its peak memory.
+                let mut best: Option<Vec<f64>> = None;
+                for _ in 0..repeat {
+                    let out = Command::new(&exe)
+                        .args(["--child", mode])
+                        .arg(file)
+                        .output()
+                        .unwrap();
+                    let text = String::from_utf8_lossy(&out.stdout);
+                    let v: Vec<f64> = text
+                        .split_whitespace()
+                        .filter_map(|x| x.parse().ok())
+                        .collect();
+                    if v.len() != 3 {
+                        eprintln!("{mode} failed: {}", String::from_utf8_lossy(&out.stderr));
+                        continue;
+                    }
+                    if best.as_ref().is_none_or(|b| v[1] < b[1]) {
+                        best = Some(v);
+                    }
                 }
+                let Some(v) = best else { continue };
                 println!(
                     "{:<34} {:>9.1} {:>10} {:>8.2} {:>12.0} {:>10.1}",
                     file.file_name().unwrap().to_string_lossy(),

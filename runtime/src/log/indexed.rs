@@ -2,8 +2,9 @@
 //! be read one at a time (or handed to other threads) without a pass over the data section's
 //! bytes, and memory stays bounded by the chunks in flight.
 //!
-//! [`plan`] reads the footer and the summary section (mcap's `SummaryReader`) and checks the
-//! chunk indexes against the file: the data section must be exactly the indexed chunks and
+//! [`plan`] reads the footer and the summary section record by record (keeping 16 bytes per
+//! chunk, so a log of any length is planned in little memory) and checks the chunk indexes
+//! against the file: the data section must be exactly the indexed chunks and
 //! records between them that are not messages or chunks, each of which parses (the same checks
 //! a linear pass makes on them). Anything else — no summary (a truncated file), a corrupt one,
 //! an index that does not match the file, loose messages outside chunks, a chunk longer than
@@ -18,9 +19,8 @@
 //! results are exactly those of the linear pass.
 
 use super::{RecordKind, FRAME_TOPIC, MAX_RECORD, MCAP_MAGIC, SCENE_TOPIC};
-use mcap::records::op;
+use mcap::records::{op, Record};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
-use mcap::sans_io::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
 use std::collections::HashMap;
 use std::fs::File;
 use std::io::{BufReader, Read, Seek, SeekFrom};
@@ -70,62 +70,58 @@ pub fn plan(file: &File) -> Option<ChunkPlan> {
     let mut footer = [0u8; FOOTER_AND_MAGIC as usize];
     f.seek(SeekFrom::Start(size - FOOTER_AND_MAGIC)).ok()?;
     f.read_exact(&mut footer).ok()?;
-    if footer[0] != op::FOOTER || &footer[29..] != MCAP_MAGIC {
+    if footer[0] != op::FOOTER || footer[1..9] != 20u64.to_le_bytes() || &footer[29..] != MCAP_MAGIC
+    {
         return None;
     }
     let summary_start = u64::from_le_bytes(footer[9..17].try_into().ok()?);
     if summary_start == 0 || summary_start > size - FOOTER_AND_MAGIC {
         return None;
     }
-    // The summary.
-    let mut sr = SummaryReader::new_with_options(
-        SummaryReaderOptions::default()
-            .with_file_size(size)
-            .with_record_length_limit(MAX_RECORD),
-    );
-    while let Some(ev) = sr.next_event() {
-        match ev.ok()? {
-            SummaryReadEvent::ReadRequest(n) => {
-                let n = f.read(sr.insert(n)).ok()?;
-                sr.notify_read(n);
-            }
-            SummaryReadEvent::SeekRequest(to) => {
-                let p = f.seek(to).ok()?;
-                sr.notify_seeked(p);
-            }
+    // The summary section, record by record (each must parse, as on a linear pass), keeping
+    // only where each chunk lies (16 bytes a chunk) and what each channel carries.
+    let footer_start = size - FOOTER_AND_MAGIC;
+    let mut r = BufReader::with_capacity(1 << 16, file);
+    let mut pos = r.seek(SeekFrom::Start(summary_start)).ok()?;
+    let mut at = summary_start;
+    let mut chunks: Vec<(u64, u64)> = Vec::new();
+    let mut channels: HashMap<u16, Chan> = HashMap::new();
+    let mut body = Vec::new();
+    while at < footer_start {
+        let mut head = [0u8; 9];
+        read_at(&mut r, &mut pos, at, &mut head)?;
+        let len = u64::from_le_bytes(head[1..9].try_into().ok()?);
+        let end = at.checked_add(9)?.checked_add(len)?;
+        if end > footer_start || len > MAX_RECORD as u64 {
+            return None;
         }
+        body.resize(len as usize, 0);
+        read_at(&mut r, &mut pos, at + 9, &mut body)?;
+        match mcap::parse_record(head[0], &body).ok()? {
+            Record::ChunkIndex(c) => chunks.push((c.chunk_start_offset, c.chunk_length)),
+            Record::Channel(ch) => {
+                let kind = match ch.topic.as_str() {
+                    SCENE_TOPIC => Chan::Evwm(RecordKind::Scene),
+                    FRAME_TOPIC => Chan::Evwm(RecordKind::Frame),
+                    _ => Chan::Other,
+                };
+                // A non-JSON evwm channel is an error the linear pass reports.
+                if kind != Chan::Other && ch.message_encoding != "json" {
+                    return None;
+                }
+                channels.insert(ch.id, kind);
+            }
+            Record::Message { .. } | Record::Chunk { .. } => return None,
+            _ => {}
+        }
+        at = end;
     }
-    let summary = sr.finish()?;
-    let mut chunks: Vec<(u64, u64)> = summary
-        .chunk_indexes
-        .iter()
-        .map(|c| (c.chunk_start_offset, c.chunk_length))
-        .collect();
-    if chunks.is_empty() {
+    if at != footer_start || chunks.is_empty() {
         return None;
     }
     chunks.sort_unstable();
-    let channels = summary
-        .channels
-        .iter()
-        .map(|(&id, ch)| {
-            let kind = match ch.topic.as_str() {
-                SCENE_TOPIC => Some(RecordKind::Scene),
-                FRAME_TOPIC => Some(RecordKind::Frame),
-                _ => None,
-            };
-            match kind {
-                // A non-JSON evwm channel is an error the linear pass reports.
-                Some(_) if ch.message_encoding != "json" => None,
-                Some(k) => Some((id, Chan::Evwm(k))),
-                None => Some((id, Chan::Other)),
-            }
-        })
-        .collect::<Option<HashMap<u16, Chan>>>()?;
     // The data section: the indexed chunks, and between them only records that are neither
     // messages nor chunks and that parse.
-    let mut r = BufReader::with_capacity(1 << 16, file);
-    let mut pos = r.seek(SeekFrom::Start(0)).ok()?;
     let mut magic = [0u8; 8];
     read_at(&mut r, &mut pos, 0, &mut magic)?;
     if magic != MCAP_MAGIC {
@@ -133,7 +129,6 @@ pub fn plan(file: &File) -> Option<ChunkPlan> {
     }
     let mut at = MCAP_MAGIC.len() as u64;
     let mut next = 0;
-    let mut body = Vec::new();
     while at < summary_start {
         let mut head = [0u8; 9];
         read_at(&mut r, &mut pos, at, &mut head)?;
