@@ -1,0 +1,659 @@
+//! The scripted experts of the LIBERO-goal tabletop: one stateless controller per goal, each
+//! deciding its phase from the current state (docs/SIM.md lists what each does).
+
+use super::*;
+
+/// The experts' grip height on the bottle (along its axis, from the base) and the height the
+/// gripper carries it at.
+pub const NECK_GRASP: f64 = 0.24;
+pub const SAFE_Z: f64 = 1.62;
+
+/// The goals that have a scripted expert.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ExpertGoal {
+    /// `(On wine_bottle rack_top_region)`: the object index of the bottle.
+    BottleOnRack(usize),
+    /// `(On wine_bottle cabinet_top_side)`.
+    BottleOnCabinet(usize),
+    /// `(On akita_black_bowl plate)`: the bowl's and the plate's object indices.
+    BowlOnPlate(usize, usize),
+    /// `(On akita_black_bowl flat_stove_cook_region)`: the bowl's object index.
+    BowlOnStove(usize),
+    /// `(On akita_black_bowl wooden_cabinet_top_side)`: the bowl's object index.
+    BowlOnCabinet(usize),
+    /// `(On cream_cheese akita_black_bowl)`: the cream cheese's and the bowl's indices.
+    CheeseInBowl(usize, usize),
+    /// `(Open wooden_cabinet_<level>_region)`: the drawer (0 bottom, 1 middle, 2 top).
+    OpenDrawer(usize),
+    /// `(In akita_black_bowl wooden_cabinet_<level>_region)`: open that drawer, then put the
+    /// bowl (object index) in it.
+    BowlInDrawer(usize, usize),
+    /// `(Turnon flat_stove)`: turn the knob.
+    TurnOnStove,
+    /// `(On plate <table zone>)`: push the plate (object index) into the zone's rectangle.
+    PlateToZone(usize, [f64; 4]),
+}
+
+/// The drawer expert's grip, in the cabinet's frame relative to the drawer's level: the
+/// gripper's origin `HANDLE_OUT` in front of the cabinet's centre line (the fingers then
+/// overlap the handle's end faces by 11 mm and the palm stays 16 mm clear of the drawer
+/// fronts) and `HANDLE_DZ` below the handle (so the palm passes under the handle of the drawer
+/// above; level with it for the top drawer, whose palm passes over the cabinet's top panel).
+/// It pulls to [`DRAWER_PULL`], lets go past [`DRAWER_DONE`] and counts the drawer as open
+/// past [`DRAWER_OK`] (LIBERO's open test is q < −0.14).
+pub const HANDLE_OUT: f64 = -0.117;
+pub const HANDLE_DZ: f64 = -0.02;
+pub const DRAWER_PULL: f64 = -0.158;
+pub const DRAWER_DONE: f64 = -0.15;
+pub const DRAWER_OK: f64 = -0.143;
+/// The knob expert turns the knob to [`KNOB_TURN`] rad and lets go past [`KNOB_DONE`]
+/// (LIBERO's turn-on test is q ≥ 0.5).
+pub const KNOB_TURN: f64 = 1.2;
+pub const KNOB_DONE: f64 = 1.0;
+/// The knob on the stove (stove frame), its cylinder's height; the gripper's origin holds it
+/// this high over the knob's base.
+const KNOB_LOCAL: [f64; 3] = [-0.03, 0.07, 0.01];
+const KNOB_GRIP_Z: f64 = 0.015;
+/// The pushing expert: the gripper's origin over the table while pushing (fingertips 4 mm
+/// above it, the open fingers' fronts on the plate's rim) and the plate's radius.
+const PUSH_Z: f64 = TABLE_TOP + 0.014;
+const PLATE_R: f64 = 0.07;
+
+/// The bowl expert's grip: the height of the gripper's origin above the bowl's base (the
+/// fingers then overlap the wall's upper 19 mm), the wall's radius, and the height it carries
+/// the bowl at (gripper z).
+pub const BOWL_GRIP: f64 = 0.04;
+pub const BOWL_WALL_R: f64 = 0.051;
+pub const BOWL_CARRY_Z: f64 = 1.1;
+
+impl Tabletop {
+    /// The scripted expert's action for the spec's goal (holds still, gripper as it is, for a
+    /// goal with no expert).
+    pub(super) fn expert_action(&self, s: &TabletopState) -> Vec<f64> {
+        match self.expert_goal() {
+            Some(g @ (ExpertGoal::BottleOnRack(_) | ExpertGoal::BottleOnCabinet(_))) => {
+                self.bottle_expert(s, g)
+            }
+            Some(ExpertGoal::OpenDrawer(k)) => self.drawer_expert(s, k),
+            Some(ExpertGoal::TurnOnStove) => self.knob_expert(s),
+            Some(ExpertGoal::PlateToZone(p, rect)) => self.push_expert(s, p, rect),
+            Some(g @ ExpertGoal::BowlInDrawer(b, k)) => {
+                // The drawer first (pulling it, and backing off from its handle after letting
+                // go); the bowl once the drawer is open and the gripper is clear of the handle.
+                let q = s.drawer_q()[k];
+                let at_handle = norm(sub(s.eef().p, self.handle_grip(s, k, q))) < 0.05;
+                let drawer = match s.held() {
+                    Some(Held::Drawer(_)) => true,
+                    Some(Held::Object(i)) if i == b => false,
+                    _ => q >= DRAWER_OK || at_handle,
+                };
+                if drawer {
+                    self.drawer_expert(s, k)
+                } else {
+                    self.bowl_expert(s, g)
+                }
+            }
+            Some(g) => self.bowl_expert(s, g),
+            None => {
+                let g = if s.grasp.is_some() { 1.0 } else { -1.0 };
+                vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.0, g]
+            }
+        }
+    }
+
+    /// Which scripted expert the spec's goal calls for (None: the goal has none, and the
+    /// expert holds still). The first goal atom under the top-level `And` that one of the
+    /// experts knows decides.
+    pub fn expert_goal(&self) -> Option<ExpertGoal> {
+        let sp = &self.spec;
+        let obj = |name: &str| sp.objects.iter().position(|o| o.name == name);
+        let cat = |i: usize| sp.objects[i].category.as_str();
+        let site = |name: &str| sp.sites.iter().find(|s| s.name == name);
+        let drawer = |name: &str| match site(name).map(|s| &s.kind) {
+            Some(SiteKind::Fixture {
+                parent,
+                drawer: Some(k),
+                ..
+            }) if *parent == sp.cabinet.0 => Some(*k),
+            _ => None,
+        };
+        for (pred, args) in &sp.goal_atoms {
+            let [a, rest @ ..] = args.as_slice() else {
+                continue;
+            };
+            let b = rest.first().map(String::as_str).unwrap_or("");
+            let found = match (pred.as_str(), obj(a), rest.len()) {
+                ("open", None, 0) => drawer(a).map(ExpertGoal::OpenDrawer),
+                ("turnon", None, 0) if *a == sp.stove.0 => Some(ExpertGoal::TurnOnStove),
+                ("in", Some(i), 1) if cat(i) == "akita_black_bowl" => {
+                    drawer(b).map(|k| ExpertGoal::BowlInDrawer(i, k))
+                }
+                ("on", Some(i), 1) => match (cat(i), obj(b)) {
+                    ("akita_black_bowl", Some(j)) if cat(j) == "plate" => {
+                        Some(ExpertGoal::BowlOnPlate(i, j))
+                    }
+                    ("cream_cheese", Some(j)) if cat(j) == "akita_black_bowl" => {
+                        Some(ExpertGoal::CheeseInBowl(i, j))
+                    }
+                    ("akita_black_bowl", None) if b == format!("{}_cook_region", sp.stove.0) => {
+                        Some(ExpertGoal::BowlOnStove(i))
+                    }
+                    ("akita_black_bowl", None) if b == format!("{}_top_side", sp.cabinet.0) => {
+                        Some(ExpertGoal::BowlOnCabinet(i))
+                    }
+                    ("wine_bottle", None) if b == format!("{}_top_region", sp.rack.0) => {
+                        Some(ExpertGoal::BottleOnRack(i))
+                    }
+                    ("wine_bottle", None) if b == format!("{}_top_side", sp.cabinet.0) => {
+                        Some(ExpertGoal::BottleOnCabinet(i))
+                    }
+                    ("plate", None) => match site(b).map(|s| &s.kind) {
+                        Some(SiteKind::Zone(rect)) => Some(ExpertGoal::PlateToZone(i, *rect)),
+                        _ => None,
+                    },
+                    _ => None,
+                },
+                _ => None,
+            };
+            if found.is_some() {
+                return found;
+            }
+        }
+        None
+    }
+
+    /// Where the bottle's base goes (`lift` metres back from its resting place: the expert
+    /// releases there), the gripper's goal orientation, and the direction it comes in from.
+    /// The rack: in the tilted site's frame, against the stop, its side on the back plate,
+    /// coming in along the region's normal. The cabinet: upright on the top side's centre,
+    /// coming down from above.
+    fn place_target(&self, s: &TabletopState, goal: ExpertGoal, lift: f64) -> (Iso, Q, V3) {
+        let (site, local) = match goal {
+            ExpertGoal::BottleOnRack(_) => (
+                s.iso(s.rack)
+                    .mul(&fixture_site("wine_rack", "top_region").0),
+                Iso::new(
+                    [0.0, 0.005 - 2.0 * lift, BOTTLE[0] + 0.003 + 0.5 * lift],
+                    qexp([PI / 2.0, 0.0, 0.0]),
+                ),
+            ),
+            _ => (
+                s.iso(s.cabinet)
+                    .mul(&fixture_site("wooden_cabinet", "top_side").0),
+                Iso::at([0.0, 0.0, 0.0015 + lift]),
+            ),
+        };
+        let base = site.mul(&local);
+        let axis = qrot(base.q, [0.0, 0.0, 1.0]);
+        let normal = qrot(site.q, [0.0, 0.0, 1.0]);
+        (base, rotation_between([0.0, 0.0, 1.0], axis), normal)
+    }
+
+    /// The bottle experts (rack, cabinet top): grasp the bottle by the neck from above, lift it
+    /// to a safe height, carry it over the target while turning it to the target's
+    /// orientation, lower it to 10 cm out along the target's normal, come in along the normal,
+    /// release just short of the resting place, and back off along the bottle's axis.
+    /// Stateless: every phase is decided from the current state.
+    fn bottle_expert(&self, s: &TabletopState, goal: ExpertGoal) -> Vec<f64> {
+        let b = match goal {
+            ExpertGoal::BottleOnRack(b) | ExpertGoal::BottleOnCabinet(b) => b,
+            _ => return self.bowl_expert(s, goal),
+        };
+        let eef = s.eef();
+        let bottle = s.object(b);
+        let (rest, _, _) = self.place_target(s, goal, 0.0);
+        let axis = qrot(bottle.q, [0.0, 0.0, 1.0]);
+        let rest_axis = qrot(rest.q, [0.0, 0.0, 1.0]);
+        let aligned = axis[0] * rest_axis[0] + axis[1] * rest_axis[1] + axis[2] * rest_axis[2];
+        let placed = norm(sub(bottle.p, rest.p)) < 0.03 && aligned > 0.98;
+        // Fingers closing along world x, so they stay clear of the rack beside the bottle.
+        let grip = yaw(PI / 2.0);
+        let (target, rot, close) = if s.held() == Some(Held::Object(b)) {
+            let (drop, q_star, normal) = self.place_target(s, goal, 0.012);
+            let q_star = qmul(q_star, grip);
+            // The grasp holds the bottle as it closed on it, a few degrees off the gripper's
+            // axis: turn the gripper so that the bottle itself ends up along the rest axis.
+            let held_axis = qrot(qconj(eef.q), axis);
+            let q_star = qmul(rotation_between(qrot(q_star, held_axis), rest_axis), q_star);
+            // The grasp is rigid: put the gripper where it holds the bottle at `drop`, coming
+            // in along the normal from `pre`.
+            let rel = eef.inverse().mul(&bottle);
+            let want = sub(drop.p, qrot(q_star, rel.p));
+            let pre = add(want, scale(normal, 0.10));
+            let rot_err = norm(qlog(qmul(q_star, qconj(eef.q))));
+            let xy_pre = ((pre[0] - eef.p[0]).powi(2) + (pre[1] - eef.p[1]).powi(2)).sqrt();
+            if segment_distance(eef.p, pre, want) < 0.015 {
+                let there = norm(sub(want, eef.p)) < 0.01 && rot_err < 0.05;
+                (want, q_star, !there)
+            } else if xy_pre < 0.02 && eef.p[2] > pre[2] - 0.01 {
+                (pre, q_star, true)
+            } else if eef.p[2] < SAFE_Z - 0.03 {
+                ([eef.p[0], eef.p[1], SAFE_Z], grip, true)
+            } else {
+                ([pre[0], pre[1], SAFE_Z], q_star, true)
+            }
+        } else if placed {
+            // Open fully where it let go, then back off along the bottle's axis.
+            if s.finger < FINGER_OPEN - 0.002 {
+                (eef.p, eef.q, false)
+            } else {
+                (bottle.apply([0.0, 0.0, 0.42]), eef.q, false)
+            }
+        } else {
+            let neck = bottle.apply([0.0, 0.0, NECK_GRASP]);
+            let above = [neck[0], neck[1], neck[2] + 0.12];
+            let xy = ((neck[0] - eef.p[0]).powi(2) + (neck[1] - eef.p[1]).powi(2)).sqrt();
+            if xy > 0.01 {
+                ([above[0], above[1], eef.p[2].max(above[2])], grip, false)
+            } else {
+                // Close once centred on the neck (a finger landing first pushes the bottle
+                // and tilts it); keep closing once started.
+                let started = s.finger < FINGER_OPEN - 0.001;
+                let close = (xy < 0.004 && (neck[2] - eef.p[2]).abs() < 0.012)
+                    || (started && norm(sub(neck, eef.p)) < 0.012);
+                (neck, grip, close)
+            }
+        };
+        servo_action(s, target, rot, close)
+    }
+
+    /// Where the bowl's base rests at the goal (`lift` metres above it: the expert releases
+    /// there): the plate's top centre, the centre of the stove's cook region on its top, the
+    /// centre of the cabinet's top side.
+    fn bowl_target(&self, s: &TabletopState, goal: ExpertGoal, lift: f64) -> V3 {
+        match goal {
+            ExpertGoal::BowlOnPlate(_, plate) => {
+                let p = s.object(plate).p;
+                [p[0], p[1], p[2] + 0.008 + 0.001 + lift]
+            }
+            ExpertGoal::BowlOnStove(_) => {
+                // The cook region's centre on the stove's top (10 mm over its origin).
+                let site = s
+                    .iso(s.stove)
+                    .mul(&fixture_site("flat_stove", "cook_region").0);
+                [
+                    site.p[0],
+                    site.p[1],
+                    s.iso(s.stove).p[2] + 0.01 + 0.001 + lift,
+                ]
+            }
+            ExpertGoal::BowlOnCabinet(_) => {
+                let site = s
+                    .iso(s.cabinet)
+                    .mul(&fixture_site("wooden_cabinet", "top_side").0);
+                [site.p[0], site.p[1], site.p[2] + 0.0015 + lift]
+            }
+            ExpertGoal::BowlInDrawer(_, k) => {
+                // On the open drawer's bottom, 1 cm in front of its centre (the part of the
+                // tray out of the cabinet is 14 cm deep, the bowl 11 cm wide).
+                let q = s.drawer_q()[k];
+                s.cabinet_pose.apply([
+                    CAB_C[0],
+                    CAB_C[1] + q - 0.01,
+                    LEVELS[k].1 - 0.027 + 0.001 + lift,
+                ])
+            }
+            ExpertGoal::CheeseInBowl(_, bowl) => {
+                // The box's centre 12 mm (its half-height) over the bowl's base plate.
+                let p = s.object(bowl).p;
+                [p[0], p[1], p[2] + 0.008 + 0.012 + 0.001 + lift]
+            }
+            _ => s.eef().p,
+        }
+    }
+
+    /// The bowl experts: grasp the bowl's wall nearest world +x from above (the palm then lies
+    /// along x, clear of the drawer handles on the cabinet's front and of the cream cheese),
+    /// fingers closing across it, lift to [`BOWL_CARRY_Z`] (or 12 cm over where it lets go, if
+    /// that is higher: the cabinet's top), carry over
+    /// the target, come straight down once within 2 cm of it sideways, release 12 mm
+    /// short of it, open fully and back off upwards. Stateless, as the bottle experts. The
+    /// cream cheese goes the same way into the bowl, grasped across its 4 cm width.
+    fn bowl_expert(&self, s: &TabletopState, goal: ExpertGoal) -> Vec<f64> {
+        let (ExpertGoal::BowlOnPlate(b, _)
+        | ExpertGoal::BowlOnStove(b)
+        | ExpertGoal::BowlOnCabinet(b)
+        | ExpertGoal::BowlInDrawer(b, _)
+        | ExpertGoal::CheeseInBowl(b, _)) = goal
+        else {
+            return vec![0.0; 7];
+        };
+        if let ExpertGoal::BowlInDrawer(_, k) = goal {
+            if let Some(a) = self.bowl_under_drawer(s, b, k) {
+                return a;
+            }
+        }
+        let eef = s.eef();
+        let bowl = s.object(b);
+        let rest = self.bowl_target(s, goal, 0.0);
+        let up = qrot(bowl.q, [0.0, 0.0, 1.0]);
+        let xy_rest = ((bowl.p[0] - rest[0]).powi(2) + (bowl.p[1] - rest[1]).powi(2)).sqrt();
+        let dz = bowl.p[2] - rest[2];
+        let placed = xy_rest < 0.02 && dz > -0.01 && dz < 0.03 && up[2] > 0.98;
+        let level = |q: Q| {
+            let f = qrot(q, [1.0, 0.0, 0.0]);
+            yaw(f[1].atan2(f[0]))
+        };
+        let (target, rot, close) = if s.held() == Some(Held::Object(b)) {
+            let q_star = level(eef.q);
+            let rel = eef.inverse().mul(&bowl);
+            let drop = self.bowl_target(s, goal, 0.012);
+            let want = sub(drop, qrot(q_star, rel.p));
+            let rot_err = norm(qlog(qmul(q_star, qconj(eef.q))));
+            let xy = ((want[0] - eef.p[0]).powi(2) + (want[1] - eef.p[1]).powi(2)).sqrt();
+            let carry = BOWL_CARRY_Z.max(want[2] + 0.12);
+            if xy < 0.02 {
+                // Over the target: straight down, release there.
+                let there = norm(sub(want, eef.p)) < 0.01 && rot_err < 0.1;
+                (want, q_star, !there)
+            } else if xy < 0.06 {
+                // Close: correct sideways without coming lower.
+                let z = eef.p[2].max(want[2] + 0.03);
+                ([want[0], want[1], z], q_star, true)
+            } else if eef.p[2] < carry - 0.03 {
+                ([eef.p[0], eef.p[1], carry], q_star, true)
+            } else {
+                ([want[0], want[1], carry], q_star, true)
+            }
+        } else if placed {
+            // Open fully where it let go, then back off upwards.
+            let t = if s.finger < FINGER_OPEN - 0.002 && eef.p[2] < rest[2] + 0.1 {
+                eef.p
+            } else {
+                [eef.p[0], eef.p[1], rest[2] + 0.3]
+            };
+            (t, level(eef.q), false)
+        } else if let ExpertGoal::CheeseInBowl(..) = goal {
+            // Across the box's 4 cm width (its local y), fingertips 2 mm under its centre.
+            let f = qrot(bowl.q, [1.0, 0.0, 0.0]);
+            let psi = f[1].atan2(f[0]);
+            let grip = yaw(psi - PI * (psi / PI).round());
+            let at = add(bowl.p, [0.0, 0.0, 0.008]);
+            let xy = ((at[0] - eef.p[0]).powi(2) + (at[1] - eef.p[1]).powi(2)).sqrt();
+            if xy > 0.01 {
+                ([at[0], at[1], eef.p[2].max(at[2] + 0.10)], grip, false)
+            } else {
+                let close = norm(sub(at, eef.p)) < 0.012;
+                (at, grip, close)
+            }
+        } else {
+            // The wall nearest world +x: walls stand every π/4 about the bowl's axis.
+            let f = qrot(bowl.q, [1.0, 0.0, 0.0]);
+            let psi = f[1].atan2(f[0]);
+            let k = (-psi / (PI / 4.0)).round();
+            let a = psi + k * PI / 4.0;
+            let wall = add(
+                bowl.p,
+                [BOWL_WALL_R * a.cos(), BOWL_WALL_R * a.sin(), BOWL_GRIP],
+            );
+            // Fingers close along the gripper's y: turn it so its y is radial.
+            let grip = yaw(a + PI / 2.0);
+            let above = [wall[0], wall[1], wall[2] + 0.10];
+            let xy = ((wall[0] - eef.p[0]).powi(2) + (wall[1] - eef.p[1]).powi(2)).sqrt();
+            if xy > 0.01 {
+                ([above[0], above[1], eef.p[2].max(above[2])], grip, false)
+            } else {
+                let close = norm(sub(wall, eef.p)) < 0.012;
+                (wall, grip, close)
+            }
+        };
+        servo_action(s, target, rot, close)
+    }
+
+    /// Drawer `k`'s footprint on the table (world x0, y0, x1, y1), handle to back wall, and
+    /// the height of its tray's underside.
+    fn drawer_box(&self, s: &TabletopState, k: usize) -> ([f64; 4], f64) {
+        let q = s.drawer_q()[k];
+        let cab = s.cabinet_pose;
+        let (cx, cy) = (CAB_C[0], CAB_C[1]);
+        let mut b = [
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        for x in [cx - 0.115, cx + 0.115] {
+            for y in [cy - 0.118 + q, cy + 0.084 + q] {
+                let p = cab.apply([x, y, 0.0]);
+                b = [
+                    b[0].min(p[0]),
+                    b[1].min(p[1]),
+                    b[2].max(p[0]),
+                    b[3].max(p[1]),
+                ];
+            }
+        }
+        (b, cab.p[2] + LEVELS[k].1 - 0.033)
+    }
+
+    /// The bowl while an open drawer hangs over it (the top drawer, pulled out, covers where
+    /// LIBERO puts the bowl): grasp the wall facing away from the drawer, coming down 8 cm
+    /// further out and sliding in under the drawer at grip height, then slide the bowl out
+    /// from under it before lifting. None once the bowl is clear (or in the drawer): the
+    /// bowl expert's usual phases take over.
+    fn bowl_under_drawer(&self, s: &TabletopState, b: usize, k: usize) -> Option<Vec<f64>> {
+        let bowl = s.object(b);
+        let (bx, under_z) = self.drawer_box(s, k);
+        let r = 0.056 + 0.01;
+        let near_x = bowl.p[0].clamp(bx[0], bx[2]);
+        let near_y = bowl.p[1].clamp(bx[1], bx[3]);
+        let covered = (bowl.p[0] - near_x).powi(2) + (bowl.p[1] - near_y).powi(2) < r * r;
+        if !covered || bowl.p[2] > under_z - 0.01 {
+            return None;
+        }
+        let centre = [(bx[0] + bx[2]) / 2.0, (bx[1] + bx[3]) / 2.0];
+        let away = (bowl.p[1] - centre[1]).atan2(bowl.p[0] - centre[0]);
+        let eef = s.eef();
+        if s.held() == Some(Held::Object(b)) {
+            // Slide it out, level, along `away`.
+            let t = add(eef.p, [0.05 * away.cos(), 0.05 * away.sin(), 0.0]);
+            return Some(servo_action(s, t, yaw(yaw_of(eef.q)), true));
+        }
+        // The wall nearest `away`: walls stand every π/4 about the bowl's axis.
+        let psi = yaw_of(bowl.q);
+        let a = psi + ((away - psi) / (PI / 4.0)).round() * PI / 4.0;
+        let radial = [a.cos(), a.sin(), 0.0];
+        let wall = add(
+            add(bowl.p, scale(radial, BOWL_WALL_R)),
+            [0.0, 0.0, BOWL_GRIP],
+        );
+        let grip = yaw(half_turn(a + PI / 2.0));
+        let slide_z = wall[2] + 0.025;
+        let pre = add([wall[0], wall[1], slide_z], scale(radial, 0.08));
+        let over = [wall[0], wall[1], slide_z];
+        let xy = |p: V3| ((p[0] - eef.p[0]).powi(2) + (p[1] - eef.p[1]).powi(2)).sqrt();
+        // Turned to the grip before coming down or sliding in (the palm is 12 cm long).
+        let turned = half_turn(yaw_of(eef.q) - yaw_of(grip)).abs() < 0.1;
+        let (target, close) = if xy(wall) < 0.008 && eef.p[2] < slide_z + 0.01 {
+            (wall, norm(sub(wall, eef.p)) < 0.012)
+        } else if turned && segment_distance(eef.p, pre, over) < 0.012 {
+            (over, false)
+        } else if xy(pre) < 0.01 {
+            let z = if turned { pre[2] } else { eef.p[2] };
+            ([pre[0], pre[1], z], false)
+        } else {
+            ([pre[0], pre[1], eef.p[2].max(slide_z + 0.05)], false)
+        };
+        Some(servo_action(s, target, grip, close))
+    }
+
+    /// Where the gripper's origin holds drawer `k`'s handle when the drawer is at `q`.
+    fn handle_grip(&self, s: &TabletopState, k: usize, q: f64) -> V3 {
+        // The top drawer has no handle above it but the cabinet's top panel: the palm passes
+        // over that, level with the handle.
+        let dz = if k + 1 == LEVELS.len() {
+            0.0
+        } else {
+            HANDLE_DZ
+        };
+        s.cabinet_pose
+            .apply([CAB_C[0], CAB_C[1] + HANDLE_OUT + q, LEVELS[k].1 + dz])
+    }
+
+    /// The drawer expert: turn the gripper so its fingers close along the handle, go to a
+    /// point 8 cm in front of the grip, come in along the drawer's axis, close on the handle's
+    /// ends (the grasp constraint holds the drawer), pull it out 2 cm per step to
+    /// [`DRAWER_PULL`], let go past [`DRAWER_DONE`], and back off: out along the axis, then
+    /// up. Stateless, as the others; a drawer left short of [`DRAWER_OK`] is grasped again.
+    fn drawer_expert(&self, s: &TabletopState, k: usize) -> Vec<f64> {
+        let cab = s.cabinet_pose;
+        let q = s.drawer_q()[k];
+        let out = qrot(cab.q, [0.0, -1.0, 0.0]);
+        let across = qrot(cab.q, [1.0, 0.0, 0.0]);
+        let grip = yaw(half_turn(yaw_of(cab.q) + PI / 2.0));
+        let eef = s.eef();
+        let at = self.handle_grip(s, k, q);
+        let rel = sub(eef.p, at);
+        let along = dot(rel, out);
+        let (lat, up) = (dot(rel, across).abs(), rel[2].abs());
+        let closing = s.finger < FINGER_OPEN - 0.0005;
+        let (target, close) = if s.held() == Some(Held::Drawer(k)) {
+            if q < DRAWER_DONE {
+                (eef.p, false)
+            } else {
+                (self.handle_grip(s, k, (q - 0.02).max(DRAWER_PULL)), true)
+            }
+        } else if q < DRAWER_OK {
+            if closing && along < 0.03 {
+                (eef.p, false)
+            } else if along < 0.07 {
+                (add(at, scale(out, 0.08)), false)
+            } else {
+                (add(add(at, scale(out, 0.08)), [0.0, 0.0, 0.10]), false)
+            }
+        } else if closing && s.finger < FINGER_OPEN - 0.012 {
+            // Closed past the handle's ends without holding it: open and try again.
+            (eef.p, false)
+        } else if (along > -0.01 && along < 0.10 && lat < 0.004 && up < 0.008)
+            || (along > -0.01 && along < 0.065 && lat < 0.012 && up < 0.012)
+            || (closing && along < 0.012 && lat < 0.012)
+        {
+            // In line with the handle (entering the lane takes 4 mm, staying in it 12 mm):
+            // in along the axis, 1.5 cm per step; close once there.
+            let there = along.abs() < 0.008 && lat < 0.008;
+            (
+                add(at, scale(out, (along - 0.015).max(0.0))),
+                there || closing,
+            )
+        } else if along > 0.06 {
+            // In front: line up first.
+            (add(at, scale(out, along.min(0.08))), false)
+        } else {
+            (add(at, scale(out, 0.08)), false)
+        };
+        servo_action(s, target, grip, close)
+    }
+
+    /// The stove expert: over the knob's axis, down until the fingers are level with the
+    /// knob, close on it (the grasp constraint holds it), turn the gripper about the axis to
+    /// [`KNOB_TURN`], let go past [`KNOB_DONE`] and lift away.
+    fn knob_expert(&self, s: &TabletopState) -> Vec<f64> {
+        let stove = s.stove_pose;
+        let axis = stove.apply(KNOB_LOCAL);
+        let at = add(axis, [0.0, 0.0, KNOB_GRIP_Z]);
+        let eef = s.eef();
+        let q = s.knob_q();
+        let level = yaw(yaw_of(eef.q));
+        let xy = ((at[0] - eef.p[0]).powi(2) + (at[1] - eef.p[1]).powi(2)).sqrt();
+        let (target, rot, close) = if s.held() == Some(Held::Knob) {
+            if q > KNOB_DONE {
+                (eef.p, level, false)
+            } else {
+                // Turn about the axis by what is left (the action scales it to a step).
+                (at, yaw(yaw_of(eef.q) + (KNOB_TURN - q)), true)
+            }
+        } else if q > KNOB_DONE {
+            if s.finger < FINGER_OPEN - 0.002 && eef.p[2] < at[2] + 0.03 {
+                (eef.p, level, false)
+            } else {
+                ([eef.p[0], eef.p[1], at[2] + 0.15], level, false)
+            }
+        } else if xy > 0.012 || (xy > 0.006 && eef.p[2] > at[2] + 0.05) {
+            // Over the axis first (the open fingers straddle the knob's 36 mm with 2.7 cm to
+            // spare on each side); once low, stay low while correcting.
+            ([at[0], at[1], eef.p[2].max(at[2] + 0.06)], level, false)
+        } else {
+            (at, level, xy < 0.008 && (eef.p[2] - at[2]).abs() < 0.006)
+        };
+        servo_action(s, target, rot, close)
+    }
+
+    /// The pushing expert: the plate is pushed in two straight legs — from where it starts
+    /// along y to the zone's centre line at 12 cm past the zone on +x (away from the stove and
+    /// the cream cheese, which sits right beside the zone), then along x to the zone's centre.
+    /// The gripper, fingers open and turned so they lie across the push, stands behind the
+    /// plate with both fingertips on its rim (the plate nests between them) and moves on along
+    /// the line to the waypoint; off the line it lifts, goes round and comes down behind it
+    /// again. Done inside the zone with a centimetre to spare: it lifts away.
+    fn push_expert(&self, s: &TabletopState, plate: usize, rect: [f64; 4]) -> Vec<f64> {
+        let eef = s.eef();
+        let p = s.object(plate).p;
+        let centre = [(rect[0] + rect[2]) / 2.0, (rect[1] + rect[3]) / 2.0];
+        let inside = p[0] > rect[0] + 0.01
+            && p[0] < rect[2] - 0.01
+            && p[1] > rect[1] + 0.01
+            && p[1] < rect[3] - 0.01;
+        let high = PUSH_Z + 0.08;
+        let level = yaw(yaw_of(eef.q));
+        if inside {
+            return servo_action(s, [eef.p[0], eef.p[1], high + 0.1], level, false);
+        }
+        let first = [centre[0] + 0.12, centre[1]];
+        let way = if (p[1] - first[1]).abs() > 0.015 && p[0] > centre[0] + 0.06 {
+            first
+        } else {
+            centre
+        };
+        let (dx, dy) = (way[0] - p[0], way[1] - p[1]);
+        let dist = (dx * dx + dy * dy).sqrt().max(1e-9);
+        let d = [dx / dist, dy / dist, 0.0];
+        let n = [-d[1], d[0], 0.0];
+        let grip = yaw(d[1].atan2(d[0]));
+        let rel = sub(eef.p, [p[0], p[1], eef.p[2]]);
+        let (along, lat) = (dot(rel, d), dot(rel, n));
+        // Where the fingertips touch the rim: 6.4 cm behind the plate's centre.
+        let contact = -(PLATE_R.powi(2) - 0.045f64.powi(2)).sqrt() - 0.01;
+        let low = eef.p[2] < PUSH_Z + 0.02;
+        let rot_err = half_turn(yaw_of(eef.q) - d[1].atan2(d[0])).abs();
+        // Where it comes down: 4 mm further back (between the plate and the cabinet's
+        // handles there are 3 to 4 cm, and the palm is 4 cm deep).
+        let behind = add([p[0], p[1], PUSH_Z], scale(d, contact - 0.004));
+        let target = if low && along < contact + 0.01 && along > contact - 0.03 && lat.abs() < 0.012
+        {
+            // On the line behind the plate: push on, no further than the waypoint.
+            let step = dist.min(0.04);
+            let t = add([p[0], p[1], PUSH_Z], scale(d, contact + step));
+            add(t, scale(n, -lat * 0.5))
+        } else if low && norm(sub(eef.p, behind)) > 0.015 {
+            [eef.p[0], eef.p[1], high]
+        } else if !low
+            && (((eef.p[0] - behind[0]).powi(2) + (eef.p[1] - behind[1]).powi(2)).sqrt() > 0.01
+                || rot_err > 0.1)
+        {
+            [behind[0], behind[1], high]
+        } else {
+            behind
+        };
+        servo_action(s, target, grip, false)
+    }
+}
+
+/// The action that moves the gripper's goal pose to (`target`, `rot`), with the fingers
+/// closing or opening. Scaled as a whole (not clipped per component), so the gripper moves
+/// straight at its target: backing off along a tilted bottle must not drag a finger across it.
+fn servo_action(s: &TabletopState, target: V3, rot: Q, close: bool) -> Vec<f64> {
+    let unit = |v: V3, per: f64| {
+        let v = scale(v, 1.0 / per);
+        let m = v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        if m > 1.0 {
+            scale(v, 1.0 / m)
+        } else {
+            v
+        }
+    };
+    let g = s.goal;
+    let mut a: Vec<f64> = unit(sub(target, g.p), POS_SCALE).to_vec();
+    a.extend(unit(qlog(qmul(rot, qconj(g.q))), ROT_SCALE));
+    a.push(if close { 1.0 } else { -1.0 });
+    a
+}
