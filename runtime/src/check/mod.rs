@@ -665,6 +665,7 @@ impl<'g> Checker<'g> {
         };
         let window = threads * 4;
         type Chunk = (usize, Option<Vec<Decoded>>);
+        type RawChunk = (usize, Option<Vec<u8>>);
         let plan = &plan;
         let file = &file;
         let proj = &proj;
@@ -673,7 +674,7 @@ impl<'g> Checker<'g> {
             for _ in 0..window {
                 let _ = tok_tx.send(());
             }
-            let (raw_tx, raw_rx) = sync_channel::<(usize, Option<Vec<u8>>)>(window);
+            let (raw_tx, raw_rx) = sync_channel::<RawChunk>(window);
             let (dec_tx, dec_rx) = sync_channel::<Chunk>(window);
             s.spawn(move || {
                 for i in 0..plan.chunks.len() {
@@ -687,8 +688,7 @@ impl<'g> Checker<'g> {
                     }
                 }
             });
-            let raw_rx: Arc<Mutex<Receiver<(usize, Option<Vec<u8>>)>>> =
-                Arc::new(Mutex::new(raw_rx));
+            let raw_rx: Arc<Mutex<Receiver<RawChunk>>> = Arc::new(Mutex::new(raw_rx));
             for _ in 0..threads {
                 let rx = raw_rx.clone();
                 let tx = dec_tx.clone();

@@ -175,14 +175,18 @@ pub fn read_chunk(file: &File, plan: &ChunkPlan, i: usize) -> Option<Vec<u8>> {
     Some(buf)
 }
 
+/// A chunk that does not decompress or parse, or names a channel the summary lacks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BadChunk;
+
 /// The evwm messages of one chunk record, in stored order, handed to `each` (which returns
-/// false to stop). `Err(())` when the chunk does not decompress or parse, or a message names a
-/// channel the summary lacks: the caller then falls back to the linear pass.
+/// false to stop). [`BadChunk`] when the chunk does not decompress or parse, or a message names
+/// a channel the summary lacks: the caller then falls back to the linear pass.
 pub fn chunk_records(
     chunk: &[u8],
     plan: &ChunkPlan,
     mut each: impl FnMut(RecordKind, &[u8]) -> bool,
-) -> Result<(), ()> {
+) -> Result<(), BadChunk> {
     let mut lr = LinearReader::new_with_options(
         LinearReaderOptions::default()
             .with_skip_start_magic(true)
@@ -191,7 +195,7 @@ pub fn chunk_records(
     );
     let mut rest = chunk;
     while let Some(ev) = lr.next_event() {
-        match ev.map_err(|_| ())? {
+        match ev.map_err(|_| BadChunk)? {
             LinearReadEvent::ReadRequest(n) => {
                 let k = n.min(rest.len());
                 lr.insert(k).copy_from_slice(&rest[..k]);
@@ -200,7 +204,7 @@ pub fn chunk_records(
             }
             LinearReadEvent::Record { data, opcode } => {
                 // Every record parses, as the linear pass requires.
-                let rec = mcap::parse_record(opcode, data).map_err(|_| ())?;
+                let rec = mcap::parse_record(opcode, data).map_err(|_| BadChunk)?;
                 let mcap::records::Record::Message { header, data } = rec else {
                     continue;
                 };
@@ -211,7 +215,7 @@ pub fn chunk_records(
                         }
                     }
                     Some(Chan::Other) => {}
-                    None => return Err(()),
+                    None => return Err(BadChunk),
                 }
             }
         }

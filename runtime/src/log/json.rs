@@ -153,6 +153,10 @@ fn special_bytes(x: u64) -> u64 {
         | (x & HIGH)
 }
 
+/// A number's grammar: negative, the integer digits' span, the fraction digits' span (if a
+/// point), whether it has an exponent.
+type Shape = (bool, (usize, usize), Option<(usize, usize)>, bool);
+
 pub struct Cursor<'a> {
     pub b: &'a [u8],
     pub i: usize,
@@ -482,7 +486,7 @@ impl<'a> Cursor<'a> {
     /// Scan a number's grammar from the cursor: `(negative, int digits, frac digits (None:
     /// no point), has exponent)`, leaving the cursor after it.
     #[inline]
-    fn number_shape(&mut self) -> Scan<(bool, (usize, usize), Option<(usize, usize)>, bool)> {
+    fn number_shape(&mut self) -> Scan<Shape> {
         self.ws();
         let neg = self.peek() == Some(b'-');
         if neg {
@@ -582,7 +586,7 @@ impl<'a> Cursor<'a> {
                     };
                     self.i = i + len;
                     // serde's exponent: the fraction's, then the written one.
-                    return self.from_parts(!neg, sig, e - nf as i32).map(Num::F64);
+                    return self.f64_from_parts(!neg, sig, e - nf as i32).map(Num::F64);
                 }
                 self.i = i;
                 if frac == 0 {
@@ -590,14 +594,14 @@ impl<'a> Cursor<'a> {
                     let f = int as f64;
                     return Ok(Num::F64(if neg { -f } else { f }));
                 }
-                self.from_parts(!neg, sig, -(nf as i32)).map(Num::F64)
+                self.f64_from_parts(!neg, sig, -(nf as i32)).map(Num::F64)
             }
             Some(b'e' | b'E') => {
                 let Some((len, e)) = self.small_exponent(i) else {
                     return self.number_slow(start);
                 };
                 self.i = i + len;
-                self.from_parts(!neg, int, e).map(Num::F64)
+                self.f64_from_parts(!neg, int, e).map(Num::F64)
             }
             _ => {
                 self.i = i;
@@ -636,7 +640,7 @@ impl<'a> Cursor<'a> {
             }),
             Some((f0, f1)) => {
                 let sig = accumulate(sig, &self.b[f0..f1]);
-                self.from_parts(!neg, sig, -(nf as i32)).map(Num::F64)
+                self.f64_from_parts(!neg, sig, -(nf as i32)).map(Num::F64)
             }
         }
     }
@@ -774,7 +778,7 @@ impl<'a> Cursor<'a> {
         let exponent = exp_before + exp_after;
         match self.peek() {
             Some(b'e' | b'E') => self.parse_exponent(positive, sig, exponent),
-            _ => self.from_parts(positive, sig, exponent),
+            _ => self.f64_from_parts(positive, sig, exponent),
         }
     }
 
@@ -811,7 +815,7 @@ impl<'a> Cursor<'a> {
         } else {
             starting_exp.saturating_sub(exp)
         };
-        self.from_parts(positive, sig, final_exp)
+        self.f64_from_parts(positive, sig, final_exp)
     }
 
     fn parse_exponent_overflow(
@@ -831,7 +835,7 @@ impl<'a> Cursor<'a> {
         self.digit_run();
         match self.peek() {
             Some(b'e' | b'E') => self.parse_exponent(positive, sig, exponent),
-            _ => self.from_parts(positive, sig, exponent),
+            _ => self.f64_from_parts(positive, sig, exponent),
         }
     }
 
@@ -845,14 +849,14 @@ impl<'a> Cursor<'a> {
                 }
                 Some(b'.') => return self.parse_decimal(positive, sig, exponent),
                 Some(b'e' | b'E') => return self.parse_exponent(positive, sig, exponent),
-                _ => return self.from_parts(positive, sig, exponent),
+                _ => return self.f64_from_parts(positive, sig, exponent),
             }
         }
     }
 
     /// `serde_json`'s `f64_from_parts` (without `float_roundtrip`).
     #[inline]
-    fn from_parts(&self, positive: bool, sig: u64, mut exponent: i32) -> Scan<f64> {
+    fn f64_from_parts(&self, positive: bool, sig: u64, mut exponent: i32) -> Scan<f64> {
         let mut f = sig as f64;
         loop {
             match self.pow10.get(exponent.wrapping_abs() as usize) {

@@ -151,7 +151,7 @@ impl Projection {
                         continue;
                     }
                     let info = layout.entity(s as Slot);
-                    let rot = !position_only && !(first_of_on_in && k == 0);
+                    let rot = !(position_only || first_of_on_in && k == 0);
                     keep[s].0 = true;
                     keep[s].1 |= rot;
                     for &o in info
