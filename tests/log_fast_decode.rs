@@ -767,3 +767,177 @@ fn python_fixtures_read_the_same_either_way() {
     assert!(mcaps > 40);
     eprintln!("{indexed_files} of {mcaps} Python-written fixtures have a usable summary");
 }
+
+/// The projection's reading of the kernels, on every kind of spec: the project's own specs
+/// (LIBERO tabletop, navigation, the deformable rope), LIBERO-90 and BEHAVIOR (symbolic, read
+/// from facts). Random frames over each layout's entities, joints and predicates: the projected
+/// state gives the full decode's verdicts and margins for every atom and the goal.
+#[test]
+fn projection_agrees_on_every_kind_of_spec() {
+    let domains = evwm_tests::stdlib();
+    let mut specs = evwm_tests::files(&evwm_tests::repo().join("specs"), "bddl");
+    let mut libero90 = evwm_tests::files(&shared().join("corpus/libero/libero_90"), "bddl");
+    libero90.sort();
+    specs.extend(libero90.into_iter().step_by(9));
+    let mut behavior = evwm_tests::files(&shared().join("corpus/behavior"), "bddl");
+    behavior.sort();
+    specs.extend(behavior.into_iter().step_by(4));
+    // LIBERO-goal specs without their `:init`: the regions' parents (cabinet, stove, rack)
+    // are then no atom's argument, only read through contacts.
+    let mut variants: Vec<(PathBuf, String)> = specs
+        .iter()
+        .map(|p| (p.clone(), std::fs::read_to_string(p).unwrap()))
+        .collect();
+    for p in evwm_tests::files(&shared().join("corpus/libero/libero_goal"), "bddl") {
+        let text = std::fs::read_to_string(&p).unwrap();
+        if let Some(a) = text.find("(:init") {
+            let mut depth = 0;
+            let end = text[a..]
+                .char_indices()
+                .find_map(|(i, c)| {
+                    match c {
+                        '(' => depth += 1,
+                        ')' => depth -= 1,
+                        _ => {}
+                    }
+                    (depth == 0).then_some(a + i + 1)
+                })
+                .unwrap();
+            variants.push((p, format!("{}{}", &text[..a], &text[end..])));
+        }
+    }
+    let mut r = Rng::new(23);
+    let (mut checked, mut kinds) = (0, std::collections::BTreeSet::new());
+    let mut without_init = 0;
+    for (spec, text) in &variants {
+        let Some(g) = evwm_compiler::compile(text, &domains).graph else {
+            continue;
+        };
+        without_init += usize::from(g.init.is_empty());
+        kinds.insert(g.domain.clone());
+        // The rope's links and the target's points are scene entities (parts of the rope and
+        // of the goal), as the rope simulator writes them.
+        let mut scenes = vec![None];
+        if g.domain == "deformable" {
+            use evwm_runtime::state::{SceneEntity, SceneKind};
+            let mut sc = Scene::new();
+            sc.entities
+                .insert("rope_1".into(), SceneEntity::new(SceneKind::Object));
+            sc.entities
+                .insert("rope_1_goal".into(), SceneEntity::new(SceneKind::Fixture));
+            for i in 0..6 {
+                let mut link = SceneEntity::new(SceneKind::Object);
+                link.parent = Some(Some("rope_1".into()));
+                sc.entities.insert(format!("rope_1_link_{i}"), link);
+                let mut pt = SceneEntity::new(SceneKind::Site);
+                pt.parent = Some(Some("rope_1_goal".into()));
+                sc.entities.insert(format!("rope_1_goal_{i}"), pt);
+            }
+            scenes.push(Some(sc));
+        }
+        for scene in &scenes {
+            let it = Interpreter::new(&g, scene.as_ref());
+            let proj = Projection::new(&g, scene.as_ref(), false);
+            let layout = Projection::new(&g, scene.as_ref(), true).layout().clone();
+            let names: Vec<String> = layout
+                .entities()
+                .iter()
+                .map(|e| e.name.clone())
+                .chain(["not_in_the_spec".to_string()])
+                .collect();
+            for _ in 0..60 {
+                let mut poses = Vec::new();
+                for n in &names {
+                    if r.below(5) == 0 {
+                        continue;
+                    }
+                    // Mostly close together and upright, so that on/in decisions and contacts matter
+                    // (margins near zero), sometimes anywhere.
+                    let pos = if r.below(4) > 0 {
+                        format!(
+                            "[{:.4},{:.4},{:.4}]",
+                            r.range(-0.02, 0.02),
+                            r.range(-0.02, 0.02),
+                            r.range(0.0, 0.12)
+                        )
+                    } else {
+                        jarray(&mut r, 3)
+                    };
+                    let mut p = format!("\"pos\":{pos}");
+                    match r.below(5) {
+                        0 => p.push_str(&format!(",\"quat_wxyz\":{}", jarray(&mut r, 4))),
+                        1 => p.push_str(&format!(",\"rot\":{}", jarray(&mut r, 9))),
+                        2 => p.push_str(",\"quat_wxyz\":[1,0,0,0]"),
+                        3 => p.push_str(",\"rot\":[1,0,0,0,1,0,0,0,1]"),
+                        _ => {}
+                    }
+                    poses.push(format!("{}:{{{p}}}", serde_json::to_string(n).unwrap()));
+                }
+                let mut joints: Vec<String> = Vec::new();
+                for j in layout.joint_names() {
+                    if r.below(4) > 0 {
+                        let q = jnum(&mut r);
+                        joints.push(format!("{}:{q}", serde_json::to_string(j).unwrap()));
+                    }
+                }
+                let contacts: Vec<String> = (0..r.below(12))
+                    .map(|_| {
+                        let a = &names[r.below(names.len() as u64) as usize];
+                        let b = &names[r.below(names.len() as u64) as usize];
+                        format!(
+                            "[{},{}]",
+                            serde_json::to_string(a).unwrap(),
+                            serde_json::to_string(b).unwrap()
+                        )
+                    })
+                    .collect();
+                let facts: Vec<String> = (0..r.below(12))
+                    .filter_map(|_| {
+                        let preds = layout.predicates();
+                        if preds.is_empty() {
+                            return None;
+                        }
+                        let p = &preds[r.below(preds.len() as u64) as usize];
+                        let args: Vec<String> = (0..1 + r.below(2))
+                            .map(|_| {
+                                serde_json::to_string(&names[r.below(names.len() as u64) as usize])
+                                    .unwrap()
+                            })
+                            .collect();
+                        Some(format!(
+                            "[{},{}]",
+                            serde_json::to_string(p).unwrap(),
+                            args.join(",")
+                        ))
+                    })
+                    .collect();
+                let mut fields = vec![
+                    "\"type\":\"frame\"".to_string(),
+                    format!("\"t\":{}", r.below(100)),
+                    format!("\"poses\":{{{}}}", poses.join(",")),
+                    format!("\"joints\":{{{}}}", joints.join(",")),
+                ];
+                if r.below(4) > 0 {
+                    fields.push(format!("\"contacts\":[{}]", contacts.join(",")));
+                }
+                if r.below(4) > 0 {
+                    fields.push(format!("\"facts\":[{}]", facts.join(",")));
+                }
+                let text = format!("{{{}}}", fields.join(","));
+                let full: Frame = serde_json::from_str(&text).unwrap();
+                let fast = decode_state(text.as_bytes(), &proj).expect("the scanner reads it");
+                assert!(
+                    same_atoms(&it, &g, &full, &fast.state),
+                    "{}: {text}",
+                    spec.display()
+                );
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 1000, "{checked}");
+    assert!(without_init >= 10, "{without_init}");
+    for k in ["robosuite", "navigation", "deformable", "omnigibson"] {
+        assert!(kinds.contains(k), "{kinds:?}");
+    }
+}
