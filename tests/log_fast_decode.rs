@@ -9,6 +9,8 @@
 //! - random frames (escaped and unicode keys, exponents, integers, nulls, unknown nested fields,
 //!   shuffled keys, whitespace) and mutated frames: the scanner accepts only what `serde_json`
 //!   accepts, and then gives the same values;
+//! - the projection on every kind of spec (tabletop, navigation, rope, LIBERO-90, BEHAVIOR):
+//!   random frames give the full decode's verdicts and margins;
 //! - malformed frames: an error with the byte position, and `serde_json`'s message through the
 //!   fallback;
 //! - MCAP files with a summary are read through their chunk indexes, files without one (or with
