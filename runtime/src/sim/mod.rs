@@ -306,7 +306,7 @@ pub enum TaskSpec {
     WallSingle(NavNames),
     Rope(rope::RopeNames),
     /// The LIBERO-goal tabletop (`robosuite` domain).
-    Tabletop(tabletop::TabletopSpec),
+    Tabletop(Box<tabletop::TabletopSpec>),
 }
 
 impl TaskSpec {
@@ -317,7 +317,9 @@ impl TaskSpec {
             return Ok(TaskSpec::Rope(rope::RopeNames::from_graph(g)?));
         }
         if g.domain == "robosuite" {
-            return Ok(TaskSpec::Tabletop(tabletop::TabletopSpec::from_graph(g)?));
+            return Ok(TaskSpec::Tabletop(Box::new(
+                tabletop::TabletopSpec::from_graph(g)?,
+            )));
         }
         if g.domain != "navigation" {
             return Err(SimError(format!(
@@ -355,7 +357,7 @@ impl TaskSpec {
             }
             TaskSpec::WallSingle(n) => Box::new(Sim::new(wall::WallSingle::new(n.clone()))),
             TaskSpec::Rope(n) => Box::new(Sim::new(rope::Rope::new(n.clone()))),
-            TaskSpec::Tabletop(t) => Box::new(Sim::new(tabletop::Tabletop::new(t.clone()))),
+            TaskSpec::Tabletop(t) => Box::new(Sim::new(tabletop::Tabletop::new((**t).clone()))),
         }
     }
 }
