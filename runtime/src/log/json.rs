@@ -229,6 +229,27 @@ impl<'a> Cursor<'a> {
         }
     }
 
+    /// An object `{"key": value, ...}`: `member(self, key)` reads each value, the cursor just
+    /// past the key's `:`; then `,` or `}` as [`Cursor::more`] checks them.
+    #[inline]
+    pub fn members(
+        &mut self,
+        mut member: impl FnMut(&mut Self, Cow<'a, [u8]>) -> Scan<()>,
+    ) -> Scan<()> {
+        self.eat(b'{', "expected an object")?;
+        if self.empty(b'}') {
+            return Ok(());
+        }
+        loop {
+            let key = self.key()?;
+            self.eat(b':', "expected `:`")?;
+            member(self, key)?;
+            if !self.more(b'}')? {
+                return Ok(());
+            }
+        }
+    }
+
     /// After `{` or `[`: whitespace, then true if the container is empty (and consumed).
     #[inline]
     pub fn empty(&mut self, close: u8) -> bool {

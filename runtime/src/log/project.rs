@@ -234,76 +234,69 @@ pub fn decode_state(data: &[u8], proj: &Projection) -> Scan<StateFrame> {
         labels: BTreeMap::new(),
     };
     let mut seen = 0u16;
-    c.eat(b'{', "expected an object")?;
-    if !c.empty(b'}') {
-        loop {
-            let key = c.key()?;
-            c.eat(b':', "expected `:`")?;
-            let bit = match &*key {
-                b"type" => F_TYPE,
-                b"t" => F_T,
-                b"frame" => F_FRAME,
-                b"poses" => F_POSES,
-                b"joints" => F_JOINTS,
-                b"contacts" => F_CONTACTS,
-                b"facts" => F_FACTS,
-                b"action" => F_ACTION,
-                b"labels" => F_LABELS,
-                _ => 0,
-            };
-            if bit != 0 {
-                if seen & bit != 0 {
-                    return c.err("duplicate field");
-                }
-                seen |= bit;
+    c.members(|c, key| {
+        let bit = match &*key {
+            b"type" => F_TYPE,
+            b"t" => F_T,
+            b"frame" => F_FRAME,
+            b"poses" => F_POSES,
+            b"joints" => F_JOINTS,
+            b"contacts" => F_CONTACTS,
+            b"facts" => F_FACTS,
+            b"action" => F_ACTION,
+            b"labels" => F_LABELS,
+            _ => 0,
+        };
+        if bit != 0 {
+            if seen & bit != 0 {
+                return c.err("duplicate field");
             }
-            match bit {
-                F_TYPE => {
-                    if &*c.key()? != b"frame" {
-                        return c.err("not a frame record");
-                    }
+            seen |= bit;
+        }
+        match bit {
+            F_TYPE => {
+                if &*c.key()? != b"frame" {
+                    return c.err("not a frame record");
                 }
-                F_T => f.t = c.f64()?,
-                F_FRAME => {
-                    f.frame = if c.null()? { None } else { Some(c.u64()?) };
+            }
+            F_T => f.t = c.f64()?,
+            F_FRAME => {
+                f.frame = if c.null()? { None } else { Some(c.u64()?) };
+            }
+            F_POSES => poses(c, proj, &mut f.state)?,
+            F_JOINTS => joints(c, proj, &mut f.state)?,
+            F_CONTACTS => {
+                f.state.contacts = if c.null()? {
+                    None
+                } else {
+                    Some(contacts(c, proj)?)
                 }
-                F_POSES => poses(&mut c, proj, &mut f.state)?,
-                F_JOINTS => joints(&mut c, proj, &mut f.state)?,
-                F_CONTACTS => {
-                    f.state.contacts = if c.null()? {
-                        None
-                    } else {
-                        Some(contacts(&mut c, proj)?)
-                    }
+            }
+            F_FACTS => {
+                f.state.facts = if c.null()? {
+                    None
+                } else {
+                    Some(facts(c, &proj.layout)?)
                 }
-                F_FACTS => {
-                    f.state.facts = if c.null()? {
-                        None
-                    } else {
-                        Some(facts(&mut c, &proj.layout)?)
-                    }
-                }
-                F_ACTION => {
-                    if !c.null()? {
-                        c.eat(b'[', "expected an array")?;
-                        if !c.empty(b']') {
-                            loop {
-                                c.skip_f64()?;
-                                if !c.more(b']')? {
-                                    break;
-                                }
+            }
+            F_ACTION => {
+                if !c.null()? {
+                    c.eat(b'[', "expected an array")?;
+                    if !c.empty(b']') {
+                        loop {
+                            c.skip_f64()?;
+                            if !c.more(b']')? {
+                                break;
                             }
                         }
                     }
                 }
-                F_LABELS => labels(&mut c, proj.labels, &mut f.labels)?,
-                _ => c.skip_value()?,
             }
-            if !c.more(b'}')? {
-                break;
-            }
+            F_LABELS => labels(c, proj.labels, &mut f.labels)?,
+            _ => c.skip_value()?,
         }
-    }
+        Ok(())
+    })?;
     c.end()?;
     if seen & F_TYPE == 0 || seen & F_T == 0 {
         return c.err("missing field");
@@ -313,13 +306,7 @@ pub fn decode_state(data: &[u8], proj: &Projection) -> Scan<StateFrame> {
 }
 
 fn poses(c: &mut Cursor, proj: &Projection, st: &mut WorldState) -> Scan<()> {
-    c.eat(b'{', "expected an object")?;
-    if c.empty(b'}') {
-        return Ok(());
-    }
-    loop {
-        let name = c.key()?;
-        c.eat(b':', "expected `:`")?;
+    c.members(|c, name| {
         match proj.entity(&name) {
             Some(v) => {
                 let (s, rot) = (v & !ROT, v & ROT != 0);
@@ -332,10 +319,8 @@ fn poses(c: &mut Cursor, proj: &Projection, st: &mut WorldState) -> Scan<()> {
                 pose(c, false, false)?;
             }
         }
-        if !c.more(b'}')? {
-            return Ok(());
-        }
-    }
+        Ok(())
+    })
 }
 
 /// An array of exactly `N` numbers (converted when `keep`).
@@ -361,44 +346,37 @@ fn floats<const N: usize>(c: &mut Cursor, keep: bool) -> Scan<[f64; N]> {
 fn pose(c: &mut Cursor, keep: bool, keep_rot: bool) -> Scan<Pose> {
     let mut p = Pose::default();
     let mut seen = 0u8;
-    c.eat(b'{', "expected an object")?;
-    if !c.empty(b'}') {
-        loop {
-            let key = c.key()?;
-            c.eat(b':', "expected `:`")?;
-            let bit = match &*key {
-                b"pos" => 1,
-                b"quat_wxyz" => 2,
-                b"rot" => 4,
-                _ => 0,
-            };
-            if bit & seen != 0 {
-                return c.err("duplicate field");
-            }
-            seen |= bit;
-            match bit {
-                1 => p.pos = floats::<3>(c, keep)?,
-                2 => {
-                    p.quat_wxyz = if c.null()? {
-                        None
-                    } else {
-                        Some(floats::<4>(c, keep_rot)?)
-                    }
-                }
-                4 => {
-                    p.rot = if c.null()? {
-                        None
-                    } else {
-                        Some(floats::<9>(c, keep_rot)?)
-                    }
-                }
-                _ => c.skip_value()?,
-            }
-            if !c.more(b'}')? {
-                break;
-            }
+    c.members(|c, key| {
+        let bit = match &*key {
+            b"pos" => 1,
+            b"quat_wxyz" => 2,
+            b"rot" => 4,
+            _ => 0,
+        };
+        if bit & seen != 0 {
+            return c.err("duplicate field");
         }
-    }
+        seen |= bit;
+        match bit {
+            1 => p.pos = floats::<3>(c, keep)?,
+            2 => {
+                p.quat_wxyz = if c.null()? {
+                    None
+                } else {
+                    Some(floats::<4>(c, keep_rot)?)
+                }
+            }
+            4 => {
+                p.rot = if c.null()? {
+                    None
+                } else {
+                    Some(floats::<9>(c, keep_rot)?)
+                }
+            }
+            _ => c.skip_value()?,
+        }
+        Ok(())
+    })?;
     if seen & 1 == 0 {
         return c.err("missing field");
     }
@@ -406,13 +384,7 @@ fn pose(c: &mut Cursor, keep: bool, keep_rot: bool) -> Scan<Pose> {
 }
 
 fn joints(c: &mut Cursor, proj: &Projection, st: &mut WorldState) -> Scan<()> {
-    c.eat(b'{', "expected an object")?;
-    if c.empty(b'}') {
-        return Ok(());
-    }
-    loop {
-        let name = c.key()?;
-        c.eat(b':', "expected `:`")?;
+    c.members(|c, name| {
         match proj.joint(&name) {
             Some(j) => {
                 let q = c.f64()?;
@@ -420,10 +392,8 @@ fn joints(c: &mut Cursor, proj: &Projection, st: &mut WorldState) -> Scan<()> {
             }
             None => c.skip_f64()?,
         }
-        if !c.more(b'}')? {
-            return Ok(());
-        }
-    }
+        Ok(())
+    })
 }
 
 /// As `Layout::state`: pairs naming an entity the projection does not keep are dropped.
