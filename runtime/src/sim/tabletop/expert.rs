@@ -50,9 +50,7 @@ pub const DRAWER_OK: f64 = -0.143;
 /// (LIBERO's turn-on test is q ≥ 0.5).
 pub const KNOB_TURN: f64 = 1.2;
 pub const KNOB_DONE: f64 = 1.0;
-/// The knob on the stove (stove frame), its cylinder's height; the gripper's origin holds it
-/// this high over the knob's base.
-const KNOB_LOCAL: [f64; 3] = [-0.03, 0.07, 0.01];
+/// The gripper's origin holds the knob this high over the knob's base.
 const KNOB_GRIP_Z: f64 = 0.015;
 /// The pushing expert: the gripper's origin over the table while pushing (fingertips 4 mm
 /// above it, the open fingers' fronts on the plate's rim) and the plate's radius.
@@ -221,7 +219,7 @@ impl Tabletop {
             let want = sub(drop.p, qrot(q_star, rel.p));
             let pre = add(want, scale(normal, 0.10));
             let rot_err = norm(qlog(qmul(q_star, qconj(eef.q))));
-            let xy_pre = ((pre[0] - eef.p[0]).powi(2) + (pre[1] - eef.p[1]).powi(2)).sqrt();
+            let xy_pre = dist_xy(pre, eef.p);
             if segment_distance(eef.p, pre, want) < 0.015 {
                 let there = norm(sub(want, eef.p)) < 0.01 && rot_err < 0.05;
                 (want, q_star, !there)
@@ -242,7 +240,7 @@ impl Tabletop {
         } else {
             let neck = bottle.apply([0.0, 0.0, NECK_GRASP]);
             let above = [neck[0], neck[1], neck[2] + 0.12];
-            let xy = ((neck[0] - eef.p[0]).powi(2) + (neck[1] - eef.p[1]).powi(2)).sqrt();
+            let xy = dist_xy(neck, eef.p);
             if xy > 0.01 {
                 ([above[0], above[1], eef.p[2].max(above[2])], grip, false)
             } else {
@@ -327,7 +325,7 @@ impl Tabletop {
         let bowl = s.object(b);
         let rest = self.bowl_target(s, goal, 0.0);
         let up = qrot(bowl.q, [0.0, 0.0, 1.0]);
-        let xy_rest = ((bowl.p[0] - rest[0]).powi(2) + (bowl.p[1] - rest[1]).powi(2)).sqrt();
+        let xy_rest = dist_xy(bowl.p, rest);
         let dz = bowl.p[2] - rest[2];
         let placed = xy_rest < 0.02 && dz > -0.01 && dz < 0.03 && up[2] > 0.98;
         let level = |q: Q| {
@@ -340,7 +338,7 @@ impl Tabletop {
             let drop = self.bowl_target(s, goal, 0.012);
             let want = sub(drop, qrot(q_star, rel.p));
             let rot_err = norm(qlog(qmul(q_star, qconj(eef.q))));
-            let xy = ((want[0] - eef.p[0]).powi(2) + (want[1] - eef.p[1]).powi(2)).sqrt();
+            let xy = dist_xy(want, eef.p);
             let carry = BOWL_CARRY_Z.max(want[2] + 0.12);
             if xy < 0.02 {
                 // Over the target: straight down, release there.
@@ -369,7 +367,7 @@ impl Tabletop {
             let psi = f[1].atan2(f[0]);
             let grip = yaw(psi - PI * (psi / PI).round());
             let at = add(bowl.p, [0.0, 0.0, 0.008]);
-            let xy = ((at[0] - eef.p[0]).powi(2) + (at[1] - eef.p[1]).powi(2)).sqrt();
+            let xy = dist_xy(at, eef.p);
             if xy > 0.01 {
                 ([at[0], at[1], eef.p[2].max(at[2] + 0.10)], grip, false)
             } else {
@@ -377,19 +375,11 @@ impl Tabletop {
                 (at, grip, close)
             }
         } else {
-            // The wall nearest world +x: walls stand every π/4 about the bowl's axis.
-            let f = qrot(bowl.q, [1.0, 0.0, 0.0]);
-            let psi = f[1].atan2(f[0]);
-            let k = (-psi / (PI / 4.0)).round();
-            let a = psi + k * PI / 4.0;
-            let wall = add(
-                bowl.p,
-                [BOWL_WALL_R * a.cos(), BOWL_WALL_R * a.sin(), BOWL_GRIP],
-            );
+            let (a, wall) = bowl_wall(&bowl, 0.0);
             // Fingers close along the gripper's y: turn it so its y is radial.
             let grip = yaw(a + PI / 2.0);
             let above = [wall[0], wall[1], wall[2] + 0.10];
-            let xy = ((wall[0] - eef.p[0]).powi(2) + (wall[1] - eef.p[1]).powi(2)).sqrt();
+            let xy = dist_xy(wall, eef.p);
             if xy > 0.01 {
                 ([above[0], above[1], eef.p[2].max(above[2])], grip, false)
             } else {
@@ -449,19 +439,13 @@ impl Tabletop {
             let t = add(eef.p, [0.05 * away.cos(), 0.05 * away.sin(), 0.0]);
             return Some(servo_action(s, t, yaw(yaw_of(eef.q)), true));
         }
-        // The wall nearest `away`: walls stand every π/4 about the bowl's axis.
-        let psi = yaw_of(bowl.q);
-        let a = psi + ((away - psi) / (PI / 4.0)).round() * PI / 4.0;
+        let (a, wall) = bowl_wall(&bowl, away);
         let radial = [a.cos(), a.sin(), 0.0];
-        let wall = add(
-            add(bowl.p, scale(radial, BOWL_WALL_R)),
-            [0.0, 0.0, BOWL_GRIP],
-        );
         let grip = yaw(half_turn(a + PI / 2.0));
         let slide_z = wall[2] + 0.025;
         let pre = add([wall[0], wall[1], slide_z], scale(radial, 0.08));
         let over = [wall[0], wall[1], slide_z];
-        let xy = |p: V3| ((p[0] - eef.p[0]).powi(2) + (p[1] - eef.p[1]).powi(2)).sqrt();
+        let xy = |p: V3| dist_xy(p, eef.p);
         // Turned to the grip before coming down or sliding in (the palm is 12 cm long).
         let turned = half_turn(yaw_of(eef.q) - yaw_of(grip)).abs() < 0.1;
         let (target, close) = if xy(wall) < 0.008 && eef.p[2] < slide_z + 0.01 {
@@ -554,7 +538,7 @@ impl Tabletop {
         let eef = s.eef();
         let q = s.knob_q();
         let level = yaw(yaw_of(eef.q));
-        let xy = ((at[0] - eef.p[0]).powi(2) + (at[1] - eef.p[1]).powi(2)).sqrt();
+        let xy = dist_xy(at, eef.p);
         let (target, rot, close) = if s.held() == Some(Held::Knob) {
             if q > KNOB_DONE {
                 (eef.p, level, false)
@@ -626,16 +610,32 @@ impl Tabletop {
             add(t, scale(n, -lat * 0.5))
         } else if low && norm(sub(eef.p, behind)) > 0.015 {
             [eef.p[0], eef.p[1], high]
-        } else if !low
-            && (((eef.p[0] - behind[0]).powi(2) + (eef.p[1] - behind[1]).powi(2)).sqrt() > 0.01
-                || rot_err > 0.1)
-        {
+        } else if !low && (dist_xy(eef.p, behind) > 0.01 || rot_err > 0.1) {
             [behind[0], behind[1], high]
         } else {
             behind
         };
         servo_action(s, target, grip, false)
     }
+}
+
+/// The bowl's wall nearest the world direction `toward` (radians; walls stand every π/4 about
+/// the bowl's axis): its direction from the bowl's centre and the grip point on it
+/// ([`BOWL_GRIP`] over the base).
+fn bowl_wall(bowl: &Iso, toward: f64) -> (f64, V3) {
+    let psi = yaw_of(bowl.q);
+    let a = psi + ((toward - psi) / (PI / 4.0)).round() * PI / 4.0;
+    let wall = [
+        bowl.p[0] + BOWL_WALL_R * a.cos(),
+        bowl.p[1] + BOWL_WALL_R * a.sin(),
+        bowl.p[2] + BOWL_GRIP,
+    ];
+    (a, wall)
+}
+
+/// The horizontal distance between two points.
+fn dist_xy(a: V3, b: V3) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
 }
 
 /// The action that moves the gripper's goal pose to (`target`, `rot`), with the fingers

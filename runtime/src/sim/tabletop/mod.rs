@@ -98,6 +98,8 @@ pub const EEF: &str = "robot0_eef";
 pub const BOTTLE: [f64; 4] = [0.035, 0.18, 0.014, 0.28];
 /// Drawer levels: local z of each drawer region's centre (bottom, middle, top).
 const LEVELS: [(&str, f64); 3] = [("bottom", 0.04701), ("middle", 0.1169), ("top", 0.18563)];
+/// The knob's base on the stove (stove frame).
+const KNOB_LOCAL: [f64; 3] = [-0.03, 0.07, 0.01];
 /// Cabinet shell centre in its frame (xy) and outer half-sizes.
 const CAB_C: [f64; 2] = [0.0035, 0.013];
 const CAB_HALF: [f64; 2] = [0.125, 0.095];
@@ -554,9 +556,8 @@ impl Tabletop {
             fixed_body(&stove_at),
             vec![cuboid([0.16, 0.11, 0.0075], Iso::at([0.10, 0.0, 0.0025])).friction(1.0)],
         );
-        let knob_local = [-0.03, 0.07, 0.01];
         let kq = q0(&mut rng, &format!("{}_button", s.stove.0)).clamp(KNOB_RANGE[0], KNOB_RANGE[1]);
-        let knob_at = stove_at.mul(&Iso::new(knob_local, yaw(kq)));
+        let knob_at = stove_at.mul(&Iso::new(KNOB_LOCAL, yaw(kq)));
         let (knob, _) = p.insert(
             &s.stove.0,
             RigidBodyBuilder::dynamic()
@@ -568,7 +569,7 @@ impl Tabletop {
             ],
         );
         let kj = RevoluteJointBuilder::new(Vector::Z)
-            .local_anchor1(rv(knob_local))
+            .local_anchor1(rv(KNOB_LOCAL))
             .local_anchor2(Vector::ZERO)
             .limits([KNOB_RANGE[0] as f32, KNOB_RANGE[1] as f32])
             .motor_velocity(0.0, 50.0)
