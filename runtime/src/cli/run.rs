@@ -483,12 +483,24 @@ pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
     }
     let verdicts = verdicts.into_inner().unwrap_or_default();
     let reached = verdicts.iter().filter(|&&x| x).count();
-    let failed: Vec<String> = verdicts
-        .iter()
-        .enumerate()
-        .filter(|(_, &ok)| !ok)
-        .map(|(i, _)| args.seed.wrapping_add(i as u64).to_string())
-        .collect();
+    let failed = args.episodes - reached;
+    // Name the exceptions: the seeds that failed, or (when most failed) those that reached it.
+    let seeds = |ok: bool| -> String {
+        let v: Vec<String> = (verdicts.iter().enumerate())
+            .filter(|&(_, &x)| x == ok)
+            .map(|(i, _)| args.seed.wrapping_add(i as u64).to_string())
+            .collect();
+        v.join(", ")
+    };
+    let note = if failed == 0 || reached == 0 {
+        String::new()
+    } else if failed <= 10 {
+        format!(" (failed seeds: {})", seeds(false))
+    } else if reached <= 10 {
+        format!(" (reached in seeds: {})", seeds(true))
+    } else {
+        String::new()
+    };
     d.success = Some((
         format!("the goal at the last frame, profile {}", profile.name()),
         verdicts,
@@ -512,22 +524,6 @@ pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
             String::new()
         }
     );
-    // Name the exceptions: the seeds that failed, or (when most failed) those that reached it.
-    let seeds = |ok: bool| -> Vec<String> {
-        (0..args.episodes)
-            .filter(|&i| d.success.as_ref().is_some_and(|(_, v)| v[i] == ok))
-            .map(|i| args.seed.wrapping_add(i as u64).to_string())
-            .collect()
-    };
-    let note = if failed.is_empty() || reached == 0 {
-        String::new()
-    } else if failed.len() <= 10 {
-        format!(" (failed seeds: {})", failed.join(", "))
-    } else if reached <= 10 {
-        format!(" (reached in seeds: {})", seeds(true).join(", "))
-    } else {
-        String::new()
-    };
     println!(
         "goal reached at the last frame in {reached}/{} episodes{note}",
         args.episodes
