@@ -111,7 +111,6 @@ fn steps(c: &mut Criterion) {
 /// Whole expert episodes (reset, the expert's actions with noise, every frame), collected on
 /// one thread and on all CPUs: episodes per second when collecting in parallel.
 fn episodes(c: &mut Criterion) {
-    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
     let mut g = c.benchmark_group("episodes");
     g.sample_size(10)
         .measurement_time(Duration::from_secs(10))
@@ -124,57 +123,68 @@ fn episodes(c: &mut Criterion) {
             200
         };
         g.throughput(Throughput::Elements(n as u64));
-        let mut jobs = vec![1];
-        if cpus > 1 {
-            jobs.push(cpus);
-        }
-        for j in jobs {
-            let spec = Collect {
-                episodes: n,
-                steps: len as usize,
-                seed: 0,
-                // The tasks' default expert noise (`evwm run`): 0.02 for the rope.
-                policy: PolicyKind::Expert {
-                    noise: if name == "rope" { 0.02 } else { 0.1 },
-                },
-                images: false,
-                keep_images: false,
-                jobs: j,
-            };
-            g.bench_function(format!("{name}_{n}x{len}/{j}"), |b| {
-                b.iter(|| collect(&|| t.build(), &spec, false, &|_, _| {}))
-            });
-        }
+        // The tasks' default expert noise (`evwm run`): 0.02 for the rope.
+        let policy = PolicyKind::Expert {
+            noise: if name == "rope" { 0.02 } else { 0.1 },
+        };
+        bench_collect(
+            &mut g,
+            &t,
+            &format!("{name}_{n}x{len}"),
+            n,
+            len as usize,
+            policy,
+        );
     }
     g.finish();
 }
 
-fn dataset(c: &mut Criterion) {
-    let t = task("navigation/pointmaze_umaze.bddl");
+/// Collect `episodes` × `steps` of `policy` on one thread and on all CPUs, without images or
+/// logs: bench `{label}/{threads}`.
+fn bench_collect(
+    g: &mut criterion::BenchmarkGroup<criterion::measurement::WallTime>,
+    t: &TaskSpec,
+    label: &str,
+    episodes: usize,
+    steps: usize,
+    policy: PolicyKind,
+) {
     let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let mut g = c.benchmark_group("dataset");
-    g.sample_size(10)
-        .measurement_time(Duration::from_secs(20))
-        .warm_up_time(Duration::from_secs(1))
-        .throughput(Throughput::Elements(2000 * 100));
     let mut jobs = vec![1];
     if cpus > 1 {
         jobs.push(cpus);
     }
     for j in jobs {
         let spec = Collect {
-            episodes: 2000,
-            steps: 100,
+            episodes,
+            steps,
             seed: 0,
-            policy: PolicyKind::Random,
+            policy,
             images: false,
             keep_images: false,
             jobs: j,
         };
-        g.bench_function(format!("pointmaze_2000x100/{j}"), |b| {
+        g.bench_function(format!("{label}/{j}"), |b| {
             b.iter(|| collect(&|| t.build(), &spec, false, &|_, _| {}))
         });
     }
+}
+
+fn dataset(c: &mut Criterion) {
+    let t = task("navigation/pointmaze_umaze.bddl");
+    let mut g = c.benchmark_group("dataset");
+    g.sample_size(10)
+        .measurement_time(Duration::from_secs(20))
+        .warm_up_time(Duration::from_secs(1))
+        .throughput(Throughput::Elements(2000 * 100));
+    bench_collect(
+        &mut g,
+        &t,
+        "pointmaze_2000x100",
+        2000,
+        100,
+        PolicyKind::Random,
+    );
     g.finish();
 }
 
