@@ -889,13 +889,9 @@ impl Task for Tabletop {
         s.goal = Iso::new(gp, gq);
         let close = g(6) > 0.0;
         if !close {
-            if let Some((held, j)) = s.grasp.take() {
+            // Removing the joint wakes both bodies (rapier's `remove_impulse_joint`).
+            if let Some((_, j)) = s.grasp.take() {
                 s.physics.world.remove_impulse_joint(j);
-                // Rapier can put a body held still to sleep; a released one must fall.
-                let body = s.held_body(held);
-                if let Some(b) = s.physics.world.bodies.get_mut(body) {
-                    b.wake_up(true);
-                }
             }
         }
         for _ in 0..SUBSTEPS {
