@@ -1,0 +1,329 @@
+//! Hand-written layers on faer: forward on a batch (rows = samples), backward returning the
+//! input gradient and accumulating parameter gradients, each checked against finite
+//! differences in its tests.
+//!
+//! Conventions:
+//! - A [`Matrix`] is row-major `f32`, `rows` samples × `cols` features.
+//! - A layer's gradient has the layer's own type: `backward(&self, .., grads: &mut Self)`
+//!   *adds* into `grads` (so a layer used several times, as the dynamics is in a rollout,
+//!   accumulates), and returns the gradient with respect to the layer's input.
+//! - [`Params`] lists a module's tensors by name in a fixed order; the optimiser and the model
+//!   files both use that order and those names.
+//! - Matrix products go through faer's `matmul`; a product of at least [`PAR_MIN_FLOPS`]
+//!   floating-point operations runs on [`threads()`] rayon threads, smaller ones sequentially.
+//!   faer splits a product over output blocks, never over the reduction, so results are
+//!   bit-identical for a given thread count.
+
+mod act;
+mod linear;
+mod loss;
+mod mlp;
+mod norm;
+mod optim;
+
+pub use act::Activation;
+pub use linear::Linear;
+pub use loss::{
+    bce_with_logits, mse, ranking_loss, sigmoid, smooth_l1, LossGrad, RankLoss,
+};
+pub use mlp::{Mlp, MlpCache, MlpConfig};
+pub use norm::{LayerNorm, LayerNormCache};
+pub use optim::{AdamW, AdamWConfig};
+
+use faer::linalg::matmul::matmul;
+use faer::{Accum, MatMut, MatRef, Par};
+use std::cell::Cell;
+
+/// Products with fewer floating-point operations than this run on one thread (measured on
+/// the 2-core development machine: below about 2 MFLOP, waking a second thread costs more
+/// than it saves).
+pub const PAR_MIN_FLOPS: usize = 2 << 20;
+
+thread_local! {
+    static THREADS: Cell<usize> = const { Cell::new(0) };
+}
+
+/// Sets the number of threads that large products started *from the calling thread* use
+/// (0: rayon's global pool size, the default). Thread-local, so that two trainings on two
+/// threads cannot change each other's results.
+pub fn set_threads(n: usize) {
+    THREADS.with(|t| t.set(n));
+}
+
+/// The number of threads large products started from this thread use.
+pub fn threads() -> usize {
+    match THREADS.with(|t| t.get()) {
+        0 => faer::Par::rayon(0).degree(),
+        n => n,
+    }
+}
+
+fn par_for(m: usize, n: usize, k: usize) -> Par {
+    let t = threads();
+    if t > 1 && 2 * m * n * k >= PAR_MIN_FLOPS {
+        Par::rayon(t)
+    } else {
+        Par::Seq
+    }
+}
+
+/// A row-major `f32` matrix: `rows` samples × `cols` features.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct Matrix {
+    rows: usize,
+    cols: usize,
+    data: Vec<f32>,
+}
+
+impl Matrix {
+    pub fn zeros(rows: usize, cols: usize) -> Matrix {
+        Matrix { rows, cols, data: vec![0.0; rows * cols] }
+    }
+
+    /// Panics if `data.len() != rows * cols` (a programming error, not a data error).
+    pub fn from_vec(rows: usize, cols: usize, data: Vec<f32>) -> Matrix {
+        assert_eq!(data.len(), rows * cols, "Matrix::from_vec: {rows}x{cols} needs {} values", rows * cols);
+        Matrix { rows, cols, data }
+    }
+
+    pub fn from_fn(rows: usize, cols: usize, mut f: impl FnMut(usize, usize) -> f32) -> Matrix {
+        let mut data = Vec::with_capacity(rows * cols);
+        for i in 0..rows {
+            for j in 0..cols {
+                data.push(f(i, j));
+            }
+        }
+        Matrix { rows, cols, data }
+    }
+
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+    pub fn cols(&self) -> usize {
+        self.cols
+    }
+    pub fn shape(&self) -> (usize, usize) {
+        (self.rows, self.cols)
+    }
+    pub fn data(&self) -> &[f32] {
+        &self.data
+    }
+    pub fn data_mut(&mut self) -> &mut [f32] {
+        &mut self.data
+    }
+    pub fn into_vec(self) -> Vec<f32> {
+        self.data
+    }
+    pub fn row(&self, i: usize) -> &[f32] {
+        &self.data[i * self.cols..(i + 1) * self.cols]
+    }
+    pub fn row_mut(&mut self, i: usize) -> &mut [f32] {
+        &mut self.data[i * self.cols..(i + 1) * self.cols]
+    }
+    pub fn get(&self, i: usize, j: usize) -> f32 {
+        self.data[i * self.cols + j]
+    }
+
+    /// Reshapes in place keeping the row-major data (panics if the size differs).
+    pub fn reshape(&mut self, rows: usize, cols: usize) {
+        assert_eq!(rows * cols, self.data.len());
+        self.rows = rows;
+        self.cols = cols;
+    }
+
+    /// Resizes to `rows × cols` (contents unspecified afterwards; reuses the allocation).
+    pub fn resize(&mut self, rows: usize, cols: usize) {
+        self.rows = rows;
+        self.cols = cols;
+        self.data.resize(rows * cols, 0.0);
+    }
+
+    pub fn fill(&mut self, v: f32) {
+        self.data.fill(v);
+    }
+
+    /// `self += other` elementwise.
+    pub fn add_assign(&mut self, other: &Matrix) {
+        assert_eq!(self.shape(), other.shape());
+        for (a, b) in self.data.iter_mut().zip(&other.data) {
+            *a += b;
+        }
+    }
+
+    /// Columns `start..start+width` as a new matrix.
+    pub fn cols_range(&self, start: usize, width: usize) -> Matrix {
+        let mut out = Matrix::zeros(self.rows, width);
+        for i in 0..self.rows {
+            out.row_mut(i).copy_from_slice(&self.row(i)[start..start + width]);
+        }
+        out
+    }
+
+    /// Concatenates matrices with the same row count side by side.
+    pub fn hcat(parts: &[&Matrix]) -> Matrix {
+        let rows = parts.first().map_or(0, |m| m.rows);
+        let cols = parts.iter().map(|m| m.cols).sum();
+        let mut out = Matrix::zeros(rows, cols);
+        for i in 0..rows {
+            let mut off = 0;
+            for p in parts {
+                assert_eq!(p.rows, rows, "hcat: row counts differ");
+                out.row_mut(i)[off..off + p.cols].copy_from_slice(p.row(i));
+                off += p.cols;
+            }
+        }
+        out
+    }
+
+    pub fn as_faer(&self) -> MatRef<'_, f32> {
+        MatRef::from_row_major_slice(&self.data, self.rows, self.cols)
+    }
+    pub fn as_faer_mut(&mut self) -> MatMut<'_, f32> {
+        MatMut::from_row_major_slice_mut(&mut self.data, self.rows, self.cols)
+    }
+}
+
+/// `dst (+)= a · b` through faer, threaded when the product is large enough.
+pub fn gemm(dst: MatMut<'_, f32>, accumulate: bool, a: MatRef<'_, f32>, b: MatRef<'_, f32>) {
+    let par = par_for(a.nrows(), b.ncols(), a.ncols());
+    let accum = if accumulate { Accum::Add } else { Accum::Replace };
+    matmul(dst, accum, a, b, 1.0f32, par);
+}
+
+/// `out = x · wᵀ` for `x: n×i`, `w: o×i` (the forward product of a linear layer).
+pub fn matmul_xwt(out: &mut Matrix, x: &Matrix, w: &Matrix) {
+    out.resize(x.rows, w.rows);
+    gemm(out.as_faer_mut(), false, x.as_faer(), w.as_faer().transpose());
+}
+
+/// A module's parameter tensors, by name, in a fixed order.
+///
+/// Names are dot-separated paths (`trunk.layers.0.weight`); shapes follow PyTorch's
+/// (`Linear.weight` is `[out, in]`).
+pub trait Params {
+    /// Every tensor with its name and shape, in a fixed order.
+    fn named_tensors(&self) -> Vec<(String, Vec<usize>, &[f32])>;
+    /// The same tensors, mutably, in the same order.
+    fn tensors_mut(&mut self) -> Vec<&mut [f32]>;
+
+    /// Number of scalar parameters.
+    fn num_params(&self) -> usize {
+        self.named_tensors().iter().map(|t| t.2.len()).sum()
+    }
+
+    /// Sets every parameter to zero (to reuse a gradient buffer).
+    fn zero(&mut self) {
+        for t in self.tensors_mut() {
+            t.fill(0.0);
+        }
+    }
+}
+
+/// Prefixes a child module's tensor names with `prefix.`.
+pub fn prefixed<'a>(
+    prefix: &str,
+    tensors: Vec<(String, Vec<usize>, &'a [f32])>,
+) -> Vec<(String, Vec<usize>, &'a [f32])> {
+    tensors
+        .into_iter()
+        .map(|(n, s, d)| (format!("{prefix}.{n}"), s, d))
+        .collect()
+}
+
+impl<P: Params> Params for Vec<P> {
+    fn named_tensors(&self) -> Vec<(String, Vec<usize>, &[f32])> {
+        let mut out = Vec::new();
+        for (i, p) in self.iter().enumerate() {
+            out.extend(prefixed(&i.to_string(), p.named_tensors()));
+        }
+        out
+    }
+    fn tensors_mut(&mut self) -> Vec<&mut [f32]> {
+        self.iter_mut().flat_map(|p| p.tensors_mut()).collect()
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod gradcheck {
+    //! Central finite differences of `L(θ) = Σ y(θ) ⊙ R` for a fixed random `R`, summed in
+    //! f64. Inputs are O(1), ε = 1e-2 in f32: truncation error O(ε²) and rounding error
+    //! O(1e-7/ε) both stay far below the 2% relative tolerance, and every input is fixed by a
+    //! seed, so the checks are deterministic, not flaky.
+    use super::*;
+    use crate::rng::Rng;
+
+    pub const EPS: f32 = 1e-2;
+
+    pub fn random(rows: usize, cols: usize, seed: u64) -> Matrix {
+        let mut r = Rng::new(seed);
+        let mut m = Matrix::zeros(rows, cols);
+        r.fill_normal(m.data_mut(), 1.0);
+        m
+    }
+
+    pub fn dot(a: &Matrix, b: &Matrix) -> f64 {
+        a.data().iter().zip(b.data()).map(|(x, y)| *x as f64 * *y as f64).sum()
+    }
+
+    /// Compares `analytic` with finite differences of `f` over the values `get_mut` exposes.
+    pub fn check(
+        name: &str,
+        analytic: &[f32],
+        n: usize,
+        mut perturb: impl FnMut(usize, f32),
+        mut f: impl FnMut() -> f64,
+    ) {
+        assert_eq!(analytic.len(), n);
+        let scale = analytic.iter().fold(0f32, |m, v| m.max(v.abs())).max(1e-3);
+        for i in 0..n {
+            perturb(i, EPS);
+            let lp = f();
+            perturb(i, -2.0 * EPS);
+            let lm = f();
+            perturb(i, EPS);
+            let numeric = ((lp - lm) / (2.0 * EPS as f64)) as f32;
+            let err = (numeric - analytic[i]).abs();
+            assert!(
+                err <= 2e-2 * scale.max(numeric.abs()),
+                "{name}[{i}]: analytic {} numeric {numeric} (scale {scale})",
+                analytic[i]
+            );
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn threaded_products_are_deterministic_and_match_sequential() {
+        let a = gradcheck::random(300, 256, 1);
+        let w = gradcheck::random(512, 256, 2);
+        let mut seq = Matrix::default();
+        set_threads(1);
+        matmul_xwt(&mut seq, &a, &w);
+        set_threads(2);
+        let mut p1 = Matrix::default();
+        let mut p2 = Matrix::default();
+        matmul_xwt(&mut p1, &a, &w);
+        matmul_xwt(&mut p2, &a, &w);
+        set_threads(0);
+        assert_eq!(p1, p2, "same thread count, same bits");
+        for (x, y) in seq.data().iter().zip(p1.data()) {
+            assert!((x - y).abs() <= 1e-4 * x.abs().max(1.0));
+        }
+        // and against a plain loop
+        let naive: f64 = (0..256).map(|k| a.get(3, k) as f64 * w.get(5, k) as f64).sum();
+        assert!((seq.get(3, 5) as f64 - naive).abs() < 1e-3);
+    }
+
+    #[test]
+    fn hcat_and_cols_range_invert() {
+        let a = gradcheck::random(4, 3, 1);
+        let b = gradcheck::random(4, 2, 2);
+        let c = Matrix::hcat(&[&a, &b]);
+        assert_eq!(c.cols_range(0, 3), a);
+        assert_eq!(c.cols_range(3, 2), b);
+    }
+}
