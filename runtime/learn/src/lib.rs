@@ -4,3 +4,4 @@
 
 pub mod nn;
 pub mod rng;
+pub mod store;
