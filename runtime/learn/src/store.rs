@@ -312,6 +312,31 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     result
 }
 
+/// A model part that lives in a model file: its tensors under a prefix, and a JSON
+/// description (dimensions, configuration, statistics) that the caller places in the file's
+/// `"evwm"` metadata document.
+pub trait Component: Sized {
+    /// Dimensions and configuration: everything besides the tensors needed to rebuild it.
+    fn describe(&self) -> serde_json::Value;
+    /// Adds the tensors under `prefix.`.
+    fn write_tensors(&self, set: &mut ParamSet, prefix: &str);
+    /// Rebuilds it from `describe`'s output and the tensors under `prefix.`.
+    fn read(loader: &mut Loader<'_>, prefix: &str, description: &serde_json::Value) -> Result<Self, ModelFileError>;
+}
+
+/// Reads a `usize` field of a description.
+pub fn json_usize(loader: &Loader<'_>, v: &serde_json::Value, key: &str) -> Result<usize, ModelFileError> {
+    v.get(key).and_then(|x| x.as_u64()).map(|x| x as usize).ok_or_else(|| loader.metadata_error(format!("`{key}` missing or not a whole number")))
+}
+
+/// Reads a numeric array field of a description.
+pub fn json_f32s(loader: &Loader<'_>, v: &serde_json::Value, key: &str) -> Result<Vec<f32>, ModelFileError> {
+    v.get(key)
+        .and_then(|x| x.as_array())
+        .and_then(|a| a.iter().map(|x| x.as_f64().map(|f| f as f32)).collect::<Option<Vec<f32>>>())
+        .ok_or_else(|| loader.metadata_error(format!("`{key}` missing or not an array of numbers")))
+}
+
 /// Copies tensors from a [`ParamSet`] into modules, checking names and shapes, and at the
 /// end that no tensor was left over.
 pub struct Loader<'a> {
@@ -340,6 +365,16 @@ impl<'a> Loader<'a> {
         let t = set.expect(name, shape)?;
         self.used.insert(name.to_string());
         Ok(t)
+    }
+
+    /// An error about this set's file (for a component's own metadata checks).
+    pub fn error(&self, kind: ModelErrorKind) -> ModelFileError {
+        self.set.err(kind)
+    }
+
+    /// A metadata error naming this set's file.
+    pub fn metadata_error(&self, message: impl Into<String>) -> ModelFileError {
+        self.set.err(ModelErrorKind::Metadata(message.into()))
     }
 
     /// Errors on the first tensor no module or `tensor` call asked for.
