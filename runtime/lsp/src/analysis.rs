@@ -61,7 +61,10 @@ pub enum Target {
     Type(String),
     Verifier(String),
     /// A bare name in a `symbol`-typed argument (a BEHAVIOR room), with the parameter's type.
-    Symbol { name: String, ty: String },
+    Symbol {
+        name: String,
+        ty: String,
+    },
     Domain(String),
     /// A name that resolves to nothing (the compiler reports it).
     Unknown(String),
@@ -91,9 +94,19 @@ pub struct Analysis {
 impl Analysis {
     /// Analyse `text`. `decode_error` is the E0103 `evwm compile` would report for the bytes
     /// on disk (the protocol only carries valid text).
-    /// A panic in the compiler becomes one diagnostic (the server keeps the document).
-    pub fn new(text: String, domains: &Domains, decode_error: Option<Diagnostic>) -> Analysis {
-        let run = std::panic::AssertUnwindSafe(|| Self::build(text.clone(), domains, decode_error));
+    /// `domain_source`: the document is one of the domain files the set is built from; it
+    /// is then checked as `--domain FILE` is, any other file as `evwm compile FILE` is (a
+    /// domain there is E0201). A panic in the compiler becomes one diagnostic (the server
+    /// keeps the document).
+    pub fn new(
+        text: String,
+        domains: &Domains,
+        decode_error: Option<Diagnostic>,
+        domain_source: bool,
+    ) -> Analysis {
+        let run = std::panic::AssertUnwindSafe(|| {
+            Self::build(text.clone(), domains, decode_error, domain_source)
+        });
         std::panic::catch_unwind(run).unwrap_or_else(|panic| {
             let msg = crate::server::panic_message(&*panic);
             Analysis {
@@ -114,7 +127,12 @@ impl Analysis {
         })
     }
 
-    fn build(text: String, domains: &Domains, decode_error: Option<Diagnostic>) -> Analysis {
+    fn build(
+        text: String,
+        domains: &Domains,
+        decode_error: Option<Diagnostic>,
+        domain_source: bool,
+    ) -> Analysis {
         let mut scratch = Vec::new();
         let tree = syntax::parse(&text, &mut scratch);
         let file = ast::read_file(&tree, &text, &mut scratch);
@@ -123,7 +141,7 @@ impl Analysis {
             Some(ast::File::Problem(p)) => (false, Some(p)),
             None => (false, None),
         };
-        let mut diagnostics = if is_domain {
+        let mut diagnostics = if is_domain && domain_source {
             // What `evwm compile --domain FILE` reports for it.
             evwm_compiler::DomainSet::new()
                 .add_source("", &text)
@@ -321,11 +339,10 @@ struct Walker<'a> {
 
 impl Walker<'_> {
     fn declare(&mut self, v: &TypedName) {
-        let types: Vec<String> = v
-            .ty
-            .as_ref()
-            .map(|t| t.alternatives.iter().map(|n| n.text.clone()).collect())
-            .unwrap_or_default();
+        let types: Vec<String> =
+            v.ty.as_ref()
+                .map(|t| t.alternatives.iter().map(|n| n.text.clone()).collect())
+                .unwrap_or_default();
         for (alt, t) in v.ty.iter().flat_map(|t| &t.alternatives).zip(&types) {
             self.occs.push(Occ {
                 span: alt.span,

@@ -80,7 +80,10 @@ fn suggestion(help: &str) -> Option<&str> {
 }
 
 /// Quick fixes: replace the range of a diagnostic that suggests a name with the name.
-pub fn code_actions(doc_uri: &str, params: &lsp::CodeActionParams) -> Vec<lsp::CodeActionOrCommand> {
+pub fn code_actions(
+    doc_uri: &str,
+    params: &lsp::CodeActionParams,
+) -> Vec<lsp::CodeActionOrCommand> {
     params
         .context
         .diagnostics
@@ -88,6 +91,8 @@ pub fn code_actions(doc_uri: &str, params: &lsp::CodeActionParams) -> Vec<lsp::C
         .filter_map(|d| {
             let s = d.data.as_ref()?.get("suggestion")?.as_str()?.to_string();
             let edit = lsp::TextEdit::new(d.range, s.clone());
+            // `Uri` keys are what the protocol type holds; nothing mutates them.
+            #[allow(clippy::mutable_key_type)]
             let changes = [(uri(doc_uri), vec![edit])].into_iter().collect();
             Some(lsp::CodeActionOrCommand::CodeAction(lsp::CodeAction {
                 title: format!("replace with `{s}`"),
@@ -123,7 +128,11 @@ fn code_list(v: &[String]) -> String {
 fn entity_hover(a: &Analysis, d: &Decl) -> String {
     let line = a.lines.position(&a.text, d.span.start as usize).line + 1;
     let mut s = match (&d.category, &d.region) {
-        (Some(c), _) => format!("**{}** `{}` — category `{c}`\n\n", kind_name(d.kind), d.name),
+        (Some(c), _) => format!(
+            "**{}** `{}` — category `{c}`\n\n",
+            kind_name(d.kind),
+            d.name
+        ),
         (None, Some(r)) => {
             let target = a
                 .decl_by_name(&r.target)
@@ -142,7 +151,9 @@ fn entity_hover(a: &Analysis, d: &Decl) -> String {
             if r.ranges.is_empty() {
                 s.push_str("A site on its target (no `:ranges`): it moves with the target.\n\n");
             } else {
-                s.push_str("A zone on the target's surface; box (`:ranges`, x_min y_min x_max y_max):\n");
+                s.push_str(
+                    "A zone on the target's surface; box (`:ranges`, x_min y_min x_max y_max):\n",
+                );
                 for b in &r.ranges {
                     s.push_str(&format!(
                         "- x ∈ [{}, {}], y ∈ [{}, {}]\n",
@@ -207,7 +218,9 @@ pub fn hover(a: &Analysis, domains: &Domains, offset: usize) -> Option<lsp::Hove
         Target::Entity(i) => entity_hover(a, &a.decls[*i]),
         Target::Predicate(p) => predicate_hover(domains, a.domain.as_deref()?, p)?,
         Target::Variable { name, types, .. } => {
-            let inst: Vec<String> = instances(a, types).map(|d| format!("`{}`", d.name)).collect();
+            let inst: Vec<String> = instances(a, types)
+                .map(|d| format!("`{}`", d.name))
+                .collect();
             let ty = if types.is_empty() {
                 "untyped".to_string()
             } else {
@@ -219,13 +232,23 @@ pub fn hover(a: &Analysis, domains: &Domains, offset: usize) -> Option<lsp::Hove
                 inst.len(),
                 if inst.len() == 1 { "" } else { "s" },
                 if inst.is_empty() { "" } else { ": " },
-                if inst.len() > 12 { format!("{shown}, ...") } else { shown }
+                if inst.len() > 12 {
+                    format!("{shown}, ...")
+                } else {
+                    shown
+                }
             )
         }
         Target::Type(t) => {
             let model = a.model(domains);
             let anc: Vec<String> = model
-                .map(|m| m.ancestors_of(t).iter().filter(|x| *x != t).cloned().collect())
+                .map(|m| {
+                    m.ancestors_of(t)
+                        .iter()
+                        .filter(|x| *x != t)
+                        .cloned()
+                        .collect()
+                })
                 .unwrap_or_default();
             let n = a.decls.iter().filter(|d| d.has_type(t)).count();
             let mut s = format!("**type** `{t}`");
@@ -349,9 +372,10 @@ pub fn references(
         None => {
             // A predicate's name in a domain file.
             let f = domains.file_by_uri(doc_uri)?;
-            let (p, _) = f.predicates.iter().find(|(_, i)| {
-                i.span.start as usize <= offset && offset <= i.span.end as usize
-            })?;
+            let (p, _) = f
+                .predicates
+                .iter()
+                .find(|(_, i)| i.span.start as usize <= offset && offset <= i.span.end as usize)?;
             (f.name.clone()?, p.clone())
         }
     };
@@ -392,7 +416,8 @@ fn cursor(a: &Analysis, off: usize) -> Cursor {
         let s = tree.span(id);
         match &tree.node(id).kind {
             SKind::List { closed, .. } => {
-                (s.start as usize) < off && (off < s.end as usize || (!closed && off <= s.end as usize))
+                (s.start as usize) < off
+                    && (off < s.end as usize || (!closed && off <= s.end as usize))
             }
             _ => false,
         }
@@ -453,7 +478,10 @@ const CONNECTIVES: &[(&str, &str)] = &[
     ("forall", "(forall (?x - type) F)"),
     ("exists", "(exists (?x - type) F)"),
     ("forn", "(forn (N) (?x - type) F): exactly N hold"),
-    ("forpairs", "(forpairs (?a - t1) (?b - t2) F): coverage of pairs"),
+    (
+        "forpairs",
+        "(forpairs (?a - t1) (?b - t2) F): coverage of pairs",
+    ),
     ("fornpairs", "(fornpairs (N) (?a - t1) (?b - t2) F)"),
 ];
 
@@ -664,8 +692,8 @@ fn formula_completion(
     }
     // Variables in scope: those of the quantifiers around the cursor whose body holds it.
     let mut vars: Vec<(String, Vec<String>)> = Vec::new();
-    for k in 0..n.saturating_sub(1) {
-        let Some(h) = heads[k].as_deref() else { continue };
+    for (k, h) in heads.iter().enumerate().take(n.saturating_sub(1)) {
+        let Some(h) = h.as_deref() else { continue };
         let items = a.tree.items(c.path[k]);
         let child = items.iter().position(|&x| x == c.path[k + 1]);
         let decls = decl_indices(h);
@@ -683,7 +711,8 @@ fn formula_completion(
                 let info = file.and_then(|f| f.predicates.get(name));
                 let detail = info.map(|i| {
                     if i.derived {
-                        let params: Vec<&str> = sig.params.iter().map(|p| p.name.as_str()).collect();
+                        let params: Vec<&str> =
+                            sig.params.iter().map(|p| p.name.as_str()).collect();
                         format!("(derived) ({name} {})", params.join(" "))
                     } else {
                         i.decl.clone()
@@ -707,7 +736,9 @@ fn formula_completion(
                 out.push(item(
                     op,
                     K::KEYWORD,
-                    Some(format!("trajectory operator: {b} time bound(s), {f} formula(s)")),
+                    Some(format!(
+                        "trajectory operator: {b} time bound(s), {f} formula(s)"
+                    )),
                     None,
                     range,
                 ));
@@ -764,7 +795,13 @@ fn formula_completion(
         } else {
             K::VALUE
         };
-        let mut it = item(&d.name, kind, Some(detail), Some(format!("argument `{}`: {want}", param.name)), range);
+        let mut it = item(
+            &d.name,
+            kind,
+            Some(detail),
+            Some(format!("argument `{}`: {want}", param.name)),
+            range,
+        );
         it.sort_text = Some(format!("1{}", d.name));
         out.push(it);
     }
@@ -780,14 +817,20 @@ fn formula_completion(
             .chain(
                 m.constants
                     .iter()
-                    .filter(|(_, t)| m.ancestors_of(t).iter().any(|x| *x == ty))
+                    .filter(|(_, t)| m.ancestors_of(t).contains(&ty))
                     .map(|(n, _)| n.clone()),
             )
             .collect();
         names.sort();
         names.dedup();
         for s in names {
-            out.push(item(&s, K::ENUM_MEMBER, Some(format!("symbol - {ty}")), None, range));
+            out.push(item(
+                &s,
+                K::ENUM_MEMBER,
+                Some(format!("symbol - {ty}")),
+                None,
+                range,
+            ));
         }
     }
     out
@@ -847,7 +890,11 @@ pub fn document_symbols(a: &Analysis) -> Vec<lsp::DocumentSymbol> {
             let mut kids = Vec::new();
             for d in a.decls.iter().filter(|d| inside(d.span)) {
                 let (kind, detail, range) = match (&d.category, &d.region) {
-                    (_, Some(r)) => (lsp::SymbolKind::STRUCT, Some(format!("on {}", r.target)), r.span),
+                    (_, Some(r)) => (
+                        lsp::SymbolKind::STRUCT,
+                        Some(format!("on {}", r.target)),
+                        r.span,
+                    ),
                     (c, None) => (
                         if d.kind == EntityKind::Fixture {
                             lsp::SymbolKind::CONSTANT
@@ -858,7 +905,15 @@ pub fn document_symbols(a: &Analysis) -> Vec<lsp::DocumentSymbol> {
                         d.span,
                     ),
                 };
-                kids.push(symbol(a, d.name.clone(), detail, kind, range, d.span, vec![]));
+                kids.push(symbol(
+                    a,
+                    d.name.clone(),
+                    detail,
+                    kind,
+                    range,
+                    d.span,
+                    vec![],
+                ));
             }
             if let Some(p) = &a.problem {
                 for o in p.verifier.iter().filter(|o| inside(o.span)) {
@@ -873,7 +928,15 @@ pub fn document_symbols(a: &Analysis) -> Vec<lsp::DocumentSymbol> {
                     ));
                 }
             }
-            sections.push(symbol(a, h, None, lsp::SymbolKind::NAMESPACE, span, head_span, kids));
+            sections.push(symbol(
+                a,
+                h,
+                None,
+                lsp::SymbolKind::NAMESPACE,
+                span,
+                head_span,
+                kids,
+            ));
         }
         // `(problem NAME)` / `(domain NAME)`
         let (name, sel) = items

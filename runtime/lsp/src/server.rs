@@ -100,7 +100,9 @@ pub fn run(conn: &Connection, config: Config) -> Result<(), Error> {
     let mut server = Server {
         conn,
         cli_domains: config.extra_domains,
-        setting_domains: option(&opts, "domains").map(string_list).unwrap_or_default(),
+        setting_domains: option(&opts, "domains")
+            .map(string_list)
+            .unwrap_or_default(),
         root,
         domains: Domains::build(&[], &stdlib_uris),
         stdlib_uris,
@@ -184,10 +186,7 @@ impl Server<'_> {
     }
 
     fn log(&self, typ: lsp::MessageType, message: String) {
-        self.send(
-            "window/logMessage",
-            lsp::LogMessageParams { typ, message },
-        );
+        self.send("window/logMessage", lsp::LogMessageParams { typ, message });
     }
 
     fn doc(&self, uri: &lsp::Uri) -> Result<&Analysis, ResponseError> {
@@ -207,7 +206,11 @@ impl Server<'_> {
                 let p: lsp::HoverParams = params(req.params)?;
                 let tp = p.text_document_position_params;
                 let a = self.doc(&tp.text_document.uri)?;
-                to_value(features::hover(a, &self.domains, Self::offset(a, tp.position)))
+                to_value(features::hover(
+                    a,
+                    &self.domains,
+                    Self::offset(a, tp.position),
+                ))
             }
             "textDocument/definition" => {
                 let p: lsp::GotoDefinitionParams = params(req.params)?;
@@ -301,7 +304,9 @@ impl Server<'_> {
                     return;
                 };
                 let uri = p.text_document.uri.as_str().to_string();
-                let Some(doc) = self.docs.get(&uri) else { return };
+                let Some(doc) = self.docs.get(&uri) else {
+                    return;
+                };
                 let mut text = doc.analysis.text.clone();
                 for c in p.content_changes {
                     match c.range {
@@ -331,8 +336,7 @@ impl Server<'_> {
                 }
             }
             "workspace/didChangeConfiguration" => {
-                let Ok(p) =
-                    serde_json::from_value::<lsp::DidChangeConfigurationParams>(n.params)
+                let Ok(p) = serde_json::from_value::<lsp::DidChangeConfigurationParams>(n.params)
                 else {
                     return;
                 };
@@ -367,7 +371,12 @@ impl Server<'_> {
 
     fn update(&mut self, uri: &str, text: String, version: i32) {
         let decode_error = decode_error(uri, &text);
-        let analysis = Analysis::new(text, &self.domains, decode_error);
+        let analysis = Analysis::new(
+            text,
+            &self.domains,
+            decode_error,
+            self.is_domain_source(uri),
+        );
         self.docs.insert(uri.to_string(), Doc { version, analysis });
         if self.is_extra_domain(uri) {
             // Problems see the domain as it is in the editor.
@@ -375,6 +384,11 @@ impl Server<'_> {
         } else {
             self.publish(uri);
         }
+    }
+
+    /// A stdlib source or an extra domain file.
+    fn is_domain_source(&self, uri: &str) -> bool {
+        self.domains.file_by_uri(uri).is_some()
     }
 
     fn is_extra_domain(&self, uri: &str) -> bool {
@@ -444,7 +458,8 @@ impl Server<'_> {
             if let Some(d) = self.docs.remove(&uri) {
                 let text = d.analysis.text;
                 let decode_error = decode_error(&uri, &text);
-                let analysis = Analysis::new(text, &self.domains, decode_error);
+                let source = self.is_domain_source(&uri);
+                let analysis = Analysis::new(text, &self.domains, decode_error, source);
                 self.docs.insert(
                     uri.clone(),
                     Doc {

@@ -7,7 +7,9 @@ use common::*;
 use serde_json::Value;
 
 fn run(name: &str) {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name);
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(name);
     let text = std::fs::read_to_string(&path).unwrap();
     let mut t: Value = serde_json::from_str(&text).unwrap();
     let bless = std::env::var_os("EVWM_BLESS").is_some();
@@ -29,7 +31,11 @@ fn run(name: &str) {
             }
         }
     }
-    assert_eq!(c.join(), Ok(()), "{name}: the server ends cleanly after `exit`");
+    assert_eq!(
+        c.join(),
+        Ok(()),
+        "{name}: the server ends cleanly after `exit`"
+    );
     if bless {
         std::fs::write(&path, serde_json::to_string_pretty(&t).unwrap() + "\n").unwrap();
     }

@@ -21,7 +21,9 @@ fn through_wire(msg: &Message) -> (Message, Value) {
     let text = String::from_utf8(buf.clone()).expect("utf-8");
     let body = text.split_once("\r\n\r\n").expect("framed").1;
     let value: Value = serde_json::from_str(body).expect("json body");
-    let back = Message::read(&mut &buf[..]).expect("decode").expect("a message");
+    let back = Message::read(&mut &buf[..])
+        .expect("decode")
+        .expect("a message");
     (back, value)
 }
 
@@ -32,7 +34,8 @@ pub fn repo() -> std::path::PathBuf {
 impl Client {
     pub fn start(config: Config) -> Client {
         let (server, client) = Connection::memory();
-        let handle = std::thread::spawn(move || evwm_lsp::serve(server, config).map_err(|e| e.to_string()));
+        let handle =
+            std::thread::spawn(move || evwm_lsp::serve(server, config).map_err(|e| e.to_string()));
         Client {
             conn: client,
             server: Some(handle),
@@ -53,7 +56,10 @@ impl Client {
         let mut v = v.clone();
         v["jsonrpc"] = json!("2.0");
         let msg: Message = serde_json::from_value(v).expect("a JSON-RPC message");
-        self.conn.sender.send(through_wire(&msg).0).expect("server is running");
+        self.conn
+            .sender
+            .send(through_wire(&msg).0)
+            .expect("server is running");
     }
 
     /// Send one message and return everything the server sends in answer: up to the response
@@ -101,7 +107,9 @@ impl Client {
             "initialize",
             json!({"capabilities": {}, "initializationOptions": options}),
         );
-        assert!(self.send(&json!({"method": "initialized", "params": {}})).is_empty());
+        assert!(self
+            .send(&json!({"method": "initialized", "params": {}}))
+            .is_empty());
         r
     }
 
