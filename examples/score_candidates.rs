@@ -11,9 +11,9 @@
 //! are written straight into a structure-of-arrays [`StateBatch`], labelled against the
 //! initial state and scored with the spec's weights. Same seed, same output.
 
-use evwm_runtime::state::{Scene, SceneEntity, SceneKind};
-use evwm_runtime::world::{ContactSet, WorldState};
-use evwm_runtime::{Profile, Verifier};
+use evwm_verify::state::{Scene, SceneEntity, SceneKind};
+use evwm_verify::world::{ContactSet, WorldState};
+use evwm_verify::{Profile, Verifier};
 use nalgebra::{Matrix3, Vector3};
 use std::time::Instant;
 

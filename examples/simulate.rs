@@ -12,10 +12,10 @@
 //! distance to the goal, success) and scored, exactly as a planner would score imagined states.
 //! Same seed, same output.
 
-use evwm_runtime::sim::policy::PolicyKind;
-use evwm_runtime::sim::{EnvOptions, TaskSpec};
-use evwm_runtime::{Profile, Verifier};
+use evwm_sim::policy::PolicyKind;
+use evwm_sim::{EnvOptions, TaskSpec};
 use evwm_stdlib::state::Scene;
+use evwm_verify::{Profile, Verifier};
 
 fn main() {
     let mut args = std::env::args().skip(1);
@@ -49,7 +49,7 @@ fn main() {
     let verifier = Verifier::new(spec.graph().clone(), Some(&scene), Profile::Libero);
     let noise = if env.name() == "rope" { 0.02 } else { 0.1 };
     let mut policy = PolicyKind::Expert { noise }.build();
-    policy.reset(evwm_runtime::sim::policy::policy_seed(seed));
+    policy.reset(evwm_sim::policy::policy_seed(seed));
     let s0 = verifier.state(&env.reset(seed));
     let schema = verifier.schema();
     let channel = |ev: &[f64], name: &str| schema.index(name).map_or(f64::NAN, |i| ev[i]);

@@ -14,10 +14,10 @@ use evwm_compiler::arena::Arena;
 use evwm_compiler::ast::{self, FId, Formula, FormulaKind, Problem, QuantKind, TypedName};
 use evwm_compiler::graph::Graph;
 use evwm_compiler::DomainSet;
-use evwm_runtime::eval::Interpreter;
-use evwm_runtime::state::Frame;
-use evwm_runtime::{Profile, Truth};
 use evwm_tests::{shared, Rng};
+use evwm_verify::eval::Interpreter;
+use evwm_verify::state::Frame;
+use evwm_verify::{Profile, Truth};
 use std::collections::HashSet;
 use std::path::PathBuf;
 

@@ -4,12 +4,12 @@
 //! results of the frames read before it, never a panic. Also the writer: write → read → check
 //! round trips.
 
-use evwm_runtime::check::{CheckOptions, Checker, LogReport, Outcome};
-use evwm_runtime::log::{read_episode, LogReader};
-use evwm_runtime::record::{JsonlLogWriter, LogInfo, McapLogWriter};
-use evwm_runtime::state::{Frame, Scene};
-use evwm_runtime::{Eval, Profile, Truth};
+use evwm_logs::check::{CheckOptions, Checker, LogReport, Outcome};
+use evwm_logs::log::{read_episode, LogReader};
+use evwm_logs::record::{JsonlLogWriter, LogInfo, McapLogWriter};
 use evwm_tests::shared;
+use evwm_verify::state::{Frame, Scene};
+use evwm_verify::{Eval, Profile, Truth};
 use std::io::Cursor;
 use std::path::{Path, PathBuf};
 
@@ -406,8 +406,8 @@ fn written_logs_read_back_and_check_the_same() {
     }
     let jsonl_bytes = j.finish().unwrap();
     for bytes in [mcap_bytes.clone(), jsonl_bytes] {
-        let back = evwm_runtime::log::collect(LogReader::new(Cursor::new(bytes.clone())).unwrap())
-            .unwrap();
+        let back =
+            evwm_logs::log::collect(LogReader::new(Cursor::new(bytes.clone())).unwrap()).unwrap();
         assert_eq!(back.scene.as_ref(), Some(&scene));
         assert_eq!(back.frames, ep.frames);
         let (a, _) = check_bytes(&c, bytes);
@@ -441,13 +441,13 @@ fn written_logs_read_back_and_check_the_same() {
         if let Ok(shared_text) = std::fs::read_to_string(shared().join("schema").join(name)) {
             let ours = std::fs::read_to_string(
                 Path::new(env!("CARGO_MANIFEST_DIR"))
-                    .join("../runtime/schema")
+                    .join("../runtime/logs/schema")
                     .join(name),
             )
             .unwrap();
             assert_eq!(
                 ours, shared_text,
-                "runtime/schema/{name} is a copy of ../shared"
+                "runtime/logs/schema/{name} is a copy of ../shared"
             );
         }
     }
@@ -474,9 +474,9 @@ fn frames_without_a_scene_use_the_spec() {
 
 #[test]
 fn parallel_map_keeps_order() {
-    let v = evwm_runtime::check::parallel_map(100, 3, |i| i * 2);
+    let v = evwm_logs::check::parallel_map(100, 3, |i| i * 2);
     assert_eq!(v, (0..100).map(|i| i * 2).collect::<Vec<_>>());
-    assert!(evwm_runtime::check::parallel_map(0, 2, |i| i).is_empty());
+    assert!(evwm_logs::check::parallel_map(0, 2, |i| i).is_empty());
 }
 
 #[test]
@@ -506,16 +506,16 @@ fn long_logs_keep_bounded_timelines_and_draw_svg() {
         .find(|a| a.atom == "(open wooden_cabinet_1_top_region)")
         .unwrap()
         .track;
-    assert!(open.timeline.bins.len() <= evwm_runtime::check::TIMELINE_BINS);
+    assert!(open.timeline.bins.len() <= evwm_logs::check::TIMELINE_BINS);
     assert_eq!(open.timeline.frames, 5000);
     assert_eq!(open.timeline.frames_per_bin, 16);
     assert_eq!(open.flips, 2);
-    let strip = evwm_runtime::check::render::strip(&open.timeline, 50);
+    let strip = evwm_logs::check::render::strip(&open.timeline, 50);
     assert_eq!(
         strip,
         format!("{}{}{}", ".".repeat(16), "#".repeat(16), ".".repeat(18))
     );
-    let svg = evwm_runtime::check::render::timeline_svg(&[r]);
+    let svg = evwm_logs::check::render::timeline_svg(&[r]);
     assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
     assert!(svg.contains("(open wooden_cabinet_1_top_region)"));
     // Runs of equal bins are one rectangle each: the drawer row has three.

@@ -3,12 +3,12 @@
 //! composed through the tf tree; checking the bag gives the verdicts of the LIBERO episode it was
 //! made from; broken bags end with an error, never a panic.
 
-use evwm_runtime::check::{CheckOptions, Checker, Outcome};
-use evwm_runtime::log::read_episode;
-use evwm_runtime::ros2::{decode_joint_state, decode_tf, Clock, Ros2Reader, Ros2Scene};
-use evwm_runtime::state::{Frame, Record};
-use evwm_runtime::{Eval, Truth};
+use evwm_logs::check::{CheckOptions, Checker, Outcome};
+use evwm_logs::log::read_episode;
+use evwm_logs::ros2::{decode_joint_state, decode_tf, Clock, Ros2Reader, Ros2Scene};
 use evwm_tests::shared;
+use evwm_verify::state::{Frame, Record};
+use evwm_verify::{Eval, Truth};
 use serde_json::Value;
 use std::io::Cursor;
 use std::path::{Path, PathBuf};
@@ -23,7 +23,7 @@ fn scene() -> Ros2Scene {
     Ros2Scene::from_json(&std::fs::read_to_string(data("drawer.scene.json")).unwrap()).unwrap()
 }
 
-fn frames(bytes: Vec<u8>, clock: Clock) -> (Vec<Frame>, Option<evwm_runtime::log::LogError>) {
+fn frames(bytes: Vec<u8>, clock: Clock) -> (Vec<Frame>, Option<evwm_logs::log::LogError>) {
     let mut out = Vec::new();
     for r in Ros2Reader::new(Cursor::new(bytes), &scene(), clock) {
         match r {
@@ -215,7 +215,7 @@ fn the_check_cli_path_reports_ros2() {
 
 #[test]
 fn contacts_from_geometry() {
-    use evwm_runtime::geometry::Shape;
+    use evwm_logs::geometry::Shape;
     let run = |scene: &Ros2Scene| -> Vec<Frame> {
         Ros2Reader::new(
             Cursor::new(std::fs::read(data("drawer.mcap")).unwrap()),

@@ -8,9 +8,9 @@
 //!    logs and irregular times, which RTAMT cannot express.
 
 use evwm_compiler::ast::TemporalOp;
-use evwm_runtime::check::temporal::evaluate;
-use evwm_runtime::eval::{and, not, or};
-use evwm_runtime::{Eval, Truth};
+use evwm_logs::check::temporal::evaluate;
+use evwm_verify::eval::{and, not, or};
+use evwm_verify::{Eval, Truth};
 use serde_json::Value;
 use std::path::Path;
 

@@ -3,12 +3,12 @@
 //! margin > 0 exactly when the verdict is true. Also: the interpreter's connectives keep that
 //! agreement, and margins are finite for finite inputs.
 
-use evwm_runtime::eval::{and, coverage, exactly, not, or};
 use evwm_stdlib::kernels::geom::{in_body_strict, in_site, on_body, on_site, up, with_contact};
 use evwm_stdlib::kernels::joints::{quantify, test as joint_test};
 use evwm_stdlib::kernels::shape::{chamfer, shape_matches};
 use evwm_stdlib::kernels::table::{Cmp, JointTest, JOINT_CLASSES};
 use evwm_stdlib::{Eval, Truth};
+use evwm_verify::eval::{and, coverage, exactly, not, or};
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 use proptest::prelude::*;
 

@@ -90,23 +90,28 @@ pub fn temp_dir(tag: &str) -> PathBuf {
 /// Run one simulated episode with `policy` and return it as MCAP bytes, the spec attached as
 /// `spec_name`.
 pub fn record_mcap(
-    env: &mut dyn evwm_runtime::sim::Env,
-    policy: evwm_runtime::sim::policy::PolicyKind,
+    env: &mut dyn evwm_sim::Env,
+    policy: evwm_sim::policy::PolicyKind,
     seed: u64,
     steps: usize,
     spec_name: &str,
     text: &str,
 ) -> Vec<u8> {
     let mut p = policy.build();
-    let ep = evwm_runtime::sim::run_episode(env, p.as_mut(), seed, steps);
-    let info = evwm_runtime::record::LogInfo {
+    let ep = evwm_sim::run_episode(env, p.as_mut(), seed, steps);
+    let info = evwm_logs::record::LogInfo {
         task: Some(env.name().into()),
         source: Some("evwm sim test".into()),
         spec: Some((spec_name.into(), text.into())),
     };
-    ep.write_mcap(std::io::Cursor::new(Vec::new()), &info)
-        .expect("write to memory")
-        .into_inner()
+    evwm_logs::record::write_episode(
+        std::io::Cursor::new(Vec::new()),
+        &info,
+        &ep.scene,
+        &ep.frames,
+    )
+    .expect("write to memory")
+    .into_inner()
 }
 
 /// xorshift64*: a small seeded generator, so every test run draws the same cases.

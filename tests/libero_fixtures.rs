@@ -5,11 +5,11 @@
 //! stdlib domains and evaluated; each label must agree: `check_success` with the goal, every
 //! `(pred args...)` key with that atom, and a `null` label (LIBERO raised) with unknown.
 
-use evwm_runtime::eval::Interpreter;
-use evwm_runtime::log::{read_episode, Episode};
-use evwm_runtime::state::Label;
-use evwm_runtime::{Eval, Profile, Truth};
+use evwm_logs::log::{read_episode, Episode};
 use evwm_tests::shared;
+use evwm_verify::eval::Interpreter;
+use evwm_verify::state::Label;
+use evwm_verify::{Eval, Profile, Truth};
 use std::path::PathBuf;
 
 fn expected(label: &Label) -> Option<Truth> {

@@ -16,15 +16,15 @@
 //! - MCAP files with a summary are read through their chunk indexes, files without one (or with
 //!   a corrupt one) linearly, and both give the same records, errors and offsets.
 
-use evwm_runtime::check::{CheckOptions, Checker, LogReport};
-use evwm_runtime::eval::Interpreter;
-use evwm_runtime::log::indexed;
-use evwm_runtime::log::project::{decode_state, decode_state_or_full, Projection, StateFrame};
-use evwm_runtime::log::{Decoded, LogError, LogReader, RecordKind};
-use evwm_runtime::state::{Frame, Record, Scene};
-use evwm_runtime::world::WorldState;
-use evwm_runtime::Profile;
+use evwm_logs::check::{CheckOptions, Checker, LogReport};
+use evwm_logs::log::indexed;
+use evwm_logs::log::project::{decode_state, decode_state_or_full, Projection, StateFrame};
+use evwm_logs::log::{Decoded, LogError, LogReader, RecordKind};
 use evwm_tests::{episode_logs, shared, temp_dir, Rng};
+use evwm_verify::eval::Interpreter;
+use evwm_verify::state::{Frame, Record, Scene};
+use evwm_verify::world::WorldState;
+use evwm_verify::Profile;
 use std::io::Cursor;
 use std::path::{Path, PathBuf};
 
@@ -526,7 +526,7 @@ fn malformed_frames_report_the_byte_position() {
 
 fn fixture_frames(n: usize) -> (Scene, Vec<Frame>) {
     let task = "open_the_top_drawer_and_put_the_bowl_inside";
-    let ep = evwm_runtime::log::read_episode(
+    let ep = evwm_logs::log::read_episode(
         shared()
             .join("fixtures/libero-logs")
             .join(task)
@@ -631,9 +631,9 @@ fn indexed_and_linear_reads_agree() {
     // Our own writer's files have a summary too.
     let ours = dir.join("ours.mcap");
     {
-        let info = evwm_runtime::record::LogInfo::default();
+        let info = evwm_logs::record::LogInfo::default();
         let out = std::io::BufWriter::new(std::fs::File::create(&ours).unwrap());
-        let mut w = evwm_runtime::record::McapLogWriter::new(out, &info).unwrap();
+        let mut w = evwm_logs::record::McapLogWriter::new(out, &info).unwrap();
         w.scene(&scene).unwrap();
         for f in &frames {
             w.frame(f).unwrap();
@@ -821,7 +821,7 @@ fn projection_agrees_on_every_kind_of_spec() {
         // of the goal), as the rope simulator writes them.
         let mut scenes = vec![None];
         if g.domain == "deformable" {
-            use evwm_runtime::state::{SceneEntity, SceneKind};
+            use evwm_verify::state::{SceneEntity, SceneKind};
             let mut sc = Scene::new();
             sc.entities
                 .insert("rope_1".into(), SceneEntity::new(SceneKind::Object));

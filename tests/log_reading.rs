@@ -2,9 +2,9 @@
 //! same records; records survive a JSON round trip; truncated or corrupted files end with an
 //! error that gives a byte offset and the frames read so far, and never panic.
 
-use evwm_runtime::log::{collect, read_episode, Episode, Format, LogReader};
-use evwm_runtime::state::{Frame, Scene};
+use evwm_logs::log::{collect, read_episode, Episode, Format, LogReader};
 use evwm_tests::shared;
+use evwm_verify::state::{Frame, Scene};
 use std::path::PathBuf;
 
 fn logs() -> Vec<PathBuf> {
@@ -19,7 +19,7 @@ fn logs() -> Vec<PathBuf> {
     out
 }
 
-fn read_bytes(bytes: Vec<u8>) -> Result<Episode, Box<evwm_runtime::log::PartialRead>> {
+fn read_bytes(bytes: Vec<u8>) -> Result<Episode, Box<evwm_logs::log::PartialRead>> {
     let reader = LogReader::new(std::io::Cursor::new(bytes)).expect("a reader");
     collect(reader)
 }

@@ -9,14 +9,14 @@
 
 use evwm_compiler::graph::Graph;
 use evwm_compiler::lower;
-use evwm_runtime::eval::Interpreter;
-use evwm_runtime::program::{BoundProgram, Registers};
-use evwm_runtime::state::{Scene, SceneEntity, SceneKind};
-use evwm_runtime::verifier::Verifier;
-use evwm_runtime::world::{Layout, Role, WorldState};
-use evwm_runtime::{Profile, StateBatch, Truth};
 use evwm_stdlib::kernels::events::Thresholds;
 use evwm_tests::Rng;
+use evwm_verify::eval::Interpreter;
+use evwm_verify::program::{BoundProgram, Registers};
+use evwm_verify::state::{Scene, SceneEntity, SceneKind};
+use evwm_verify::verifier::Verifier;
+use evwm_verify::world::{Layout, Role, WorldState};
+use evwm_verify::{Profile, StateBatch, Truth};
 use nalgebra::{Matrix3, Rotation3, Vector3};
 use proptest::prelude::*;
 
@@ -213,7 +213,7 @@ fn random_state(r: &mut Rng, layout: &Layout, anchor: &[Vector3<f64>]) -> WorldS
         }
     }
     if r.below(4) != 0 {
-        st.contacts = Some(evwm_runtime::world::ContactSet::new(layout.len()));
+        st.contacts = Some(evwm_verify::world::ContactSet::new(layout.len()));
         for _ in 0..r.below(8) {
             let a = r.below(layout.len() as u64) as u32;
             let b = r.below(layout.len() as u64) as u32;
@@ -227,7 +227,7 @@ fn random_facts(r: &mut Rng, layout: &Layout, st: &mut WorldState) {
     if r.below(6) == 0 {
         return;
     }
-    let mut f = evwm_runtime::world::FactSet::default();
+    let mut f = evwm_verify::world::FactSet::default();
     let n = layout.len() as u64;
     for p in 0..layout.predicates().len() {
         for _ in 0..r.below(6) {

@@ -8,12 +8,12 @@
 //! be finite.
 
 use evwm_compiler::lower;
-use evwm_runtime::eval::Interpreter;
-use evwm_runtime::log::{read_episode, Episode};
-use evwm_runtime::program::{BoundProgram, Registers};
-use evwm_runtime::state::Label;
-use evwm_runtime::verifier::Verifier;
-use evwm_runtime::{Profile, StateBatch, Truth};
+use evwm_logs::log::{read_episode, Episode};
+use evwm_verify::eval::Interpreter;
+use evwm_verify::program::{BoundProgram, Registers};
+use evwm_verify::state::Label;
+use evwm_verify::verifier::Verifier;
+use evwm_verify::{Profile, StateBatch, Truth};
 use std::path::PathBuf;
 
 fn expected(label: &Label) -> Option<Truth> {

@@ -1,11 +1,11 @@
-//! The simulated tasks (runtime/src/sim): scripted experts reach the spec's goal as the compiled
+//! The simulated tasks (runtime/sim): scripted experts reach the spec's goal as the compiled
 //! verifier judges it on the recorded log read back from disk; same seed, same bytes; physics
 //! sanity; the renderer.
 
-use evwm_runtime::check::{CheckOptions, Checker};
-use evwm_runtime::sim::policy::PolicyKind;
-use evwm_runtime::sim::render::{palette, Image};
-use evwm_runtime::sim::{self, env_for_spec, Env, EnvOptions, GoalMode};
+use evwm_logs::check::{CheckOptions, Checker};
+use evwm_sim::policy::PolicyKind;
+use evwm_sim::render::{palette, Image};
+use evwm_sim::{self as sim, env_for_spec, Env, EnvOptions, GoalMode};
 use evwm_tests::{record_mcap, temp_dir};
 use std::path::Path;
 
@@ -117,7 +117,7 @@ fn same_seed_same_bytes() {
 
 #[test]
 fn pointmaze_physics_stays_in_free_space() {
-    use evwm_runtime::sim::pointmaze::PointMaze;
+    use evwm_sim::pointmaze::PointMaze;
     let (_, graph) = spec("pointmaze_umaze.bddl");
     let names = sim::NavNames::from_graph(&graph, "maze").unwrap();
     let mut env = sim::Sim::new(PointMaze::new(names, GoalMode::RandomState));
@@ -132,7 +132,7 @@ fn pointmaze_physics_stays_in_free_space() {
             let f = env.step(&[a[0].signum(), a[1]]);
             let s = env.proprio();
             assert!(
-                evwm_runtime::sim::pointmaze::PIECES
+                evwm_sim::pointmaze::PIECES
                     .iter()
                     .any(|r| s[0] >= r[0] - 0.02
                         && s[0] <= r[2] + 0.02
@@ -155,8 +155,8 @@ fn pointmaze_physics_stays_in_free_space() {
 
 #[test]
 fn pointmaze_force_accelerates_the_ball() {
-    use evwm_runtime::sim::pointmaze::PointMaze;
-    use evwm_runtime::sim::Task;
+    use evwm_sim::pointmaze::PointMaze;
+    use evwm_sim::Task;
     let (_, graph) = spec("pointmaze_umaze.bddl");
     let names = sim::NavNames::from_graph(&graph, "maze").unwrap();
     let task = PointMaze::new(names, GoalMode::RandomState);
@@ -234,7 +234,7 @@ fn a_tabletop_spec_builds_the_tabletop() {
 
 #[test]
 fn dataset_is_the_same_on_any_number_of_threads() {
-    use evwm_runtime::sim::dataset::{collect, Collect};
+    use evwm_sim::dataset::{collect, Collect};
     let (_, graph) = spec("pointmaze_umaze.bddl");
     let make = || env_for_spec(&graph, EnvOptions::default()).unwrap();
     let mut c = Collect {
@@ -259,7 +259,7 @@ fn dataset_is_the_same_on_any_number_of_threads() {
 
 #[test]
 fn streamed_observations_equal_the_in_memory_ones() {
-    use evwm_runtime::sim::dataset::{collect, Collect, ObsFile};
+    use evwm_sim::dataset::{collect, Collect, ObsFile};
     let (_, graph) = spec("wall_single.bddl");
     let make = || env_for_spec(&graph, EnvOptions::default()).unwrap();
     let mut c = Collect {

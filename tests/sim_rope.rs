@@ -1,14 +1,14 @@
-//! The rope task (runtime/src/sim/rope.rs): the scripted expert pushes the rope into its target
+//! The rope task (runtime/sim/src/rope.rs): the scripted expert pushes the rope into its target
 //! shape as the compiled verifier (`shape_matches`, Chamfer below the spec's `tau_chamfer`)
 //! judges it on the recorded log read back from disk; random strokes mostly do not; physics
 //! sanity (links rest on the table, the chain stays connected); same seed, same bytes; frames
 //! carry the parts the deformable kernel reads; the renderer.
 
-use evwm_runtime::check::{CheckOptions, Checker};
-use evwm_runtime::sim::policy::PolicyKind;
-use evwm_runtime::sim::render::{palette, Image};
-use evwm_runtime::sim::rope::{self, Rope, RopeNames};
-use evwm_runtime::sim::{self, env_for_spec, EnvOptions, Task, TaskSpec};
+use evwm_logs::check::{CheckOptions, Checker};
+use evwm_sim::policy::PolicyKind;
+use evwm_sim::render::{palette, Image};
+use evwm_sim::rope::{self, Rope, RopeNames};
+use evwm_sim::{self as sim, env_for_spec, EnvOptions, Task, TaskSpec};
 use evwm_stdlib::kernels::shape::chamfer;
 use evwm_stdlib::state::SceneKind;
 use evwm_tests::{record_mcap, temp_dir};

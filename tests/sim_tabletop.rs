@@ -1,15 +1,15 @@
-//! The LIBERO-goal tabletop (runtime/src/sim/tabletop.rs): physics sanity (objects rest, closed
+//! The LIBERO-goal tabletop (runtime/sim/src/tabletop/): physics sanity (objects rest, closed
 //! drawers stay closed, a released bottle falls, the gripper cannot pass through the cabinet),
 //! the spec's `:init` atoms hold at reset as the compiled interpreter judges them, and seeds
 //! decide everything.
 
-use evwm_runtime::check::{CheckOptions, Checker};
-use evwm_runtime::eval::Interpreter;
-use evwm_runtime::record::LogInfo;
-use evwm_runtime::sim::policy::PolicyKind;
-use evwm_runtime::sim::tabletop::{Held, Tabletop, TabletopSpec, TabletopState, EEF, POS_SCALE};
-use evwm_runtime::sim::{self, Env, Sim, Task};
+use evwm_logs::check::{CheckOptions, Checker};
+use evwm_logs::record::LogInfo;
+use evwm_sim::policy::PolicyKind;
+use evwm_sim::tabletop::{Held, Tabletop, TabletopSpec, TabletopState, EEF, POS_SCALE};
+use evwm_sim::{self as sim, Env, Sim, Task};
 use evwm_stdlib::{Profile, Truth};
+use evwm_verify::eval::Interpreter;
 
 const WINE_RACK: &str = "specs/libero_goal/put_the_wine_bottle_on_the_rack.bddl";
 
@@ -335,7 +335,13 @@ fn successes(
         let path =
             dir.join(format!("{stem}-{seed}-{policy:?}.mcap").replace([' ', '{', '}', ':'], ""));
         let file = std::fs::File::create(&path).unwrap();
-        ep.write_mcap(std::io::BufWriter::new(file), &info).unwrap();
+        evwm_logs::record::write_episode(
+            std::io::BufWriter::new(file),
+            &info,
+            &ep.scene,
+            &ep.frames,
+        )
+        .unwrap();
         let report = checker.check_path(&path, "log", &mut |_| {});
         assert!(report.error.is_none(), "{:?}", report.error);
         assert_eq!(report.frames, steps as u64 + 1);
@@ -495,9 +501,14 @@ fn same_seed_same_log_bytes() {
             source: Some("s".into()),
             spec: Some(("spec.bddl".into(), text.clone())),
         };
-        ep.write_mcap(std::io::Cursor::new(Vec::new()), &info)
-            .unwrap()
-            .into_inner()
+        evwm_logs::record::write_episode(
+            std::io::Cursor::new(Vec::new()),
+            &info,
+            &ep.scene,
+            &ep.frames,
+        )
+        .unwrap()
+        .into_inner()
     };
     assert_eq!(record(5), record(5));
     assert_ne!(record(5), record(6));
@@ -571,7 +582,7 @@ fn the_push_expert_pushes_the_plate_to_the_stove_front() {
 /// its pixels up, a drawer pulled out changes the pixels in front of the cabinet.
 #[test]
 fn the_front_view_shows_the_gripper_and_the_drawers() {
-    use evwm_runtime::sim::render::{palette, Image};
+    use evwm_sim::render::{palette, Image};
     let (_, t) = task();
     assert_eq!(t.views(), &["top", "front"]);
     let mut s = t.reset(2);
@@ -630,7 +641,7 @@ fn the_front_view_shows_the_gripper_and_the_drawers() {
 /// the same whether held in memory or streamed by episode.
 #[test]
 fn tabletop_datasets_hold_both_views() {
-    use evwm_runtime::sim::dataset::{collect, Collect, ObsFile};
+    use evwm_sim::dataset::{collect, Collect, ObsFile};
     let (_, g) = spec(STOVE_ON);
     let spec = TabletopSpec::from_graph(&g).unwrap();
     let make = || -> Box<dyn Env> { Box::new(Sim::new(Tabletop::new(spec.clone()))) };

@@ -1,9 +1,9 @@
 //! The event labeler and the score terms, case by case, and scores finite for any input.
 
-use evwm_runtime::state::{Scene, SceneEntity, SceneKind};
-use evwm_runtime::verifier::Verifier;
-use evwm_runtime::world::{ContactSet, WorldState};
-use evwm_runtime::{Profile, StateBatch};
+use evwm_verify::state::{Scene, SceneEntity, SceneKind};
+use evwm_verify::verifier::Verifier;
+use evwm_verify::world::{ContactSet, WorldState};
+use evwm_verify::{Profile, StateBatch};
 use nalgebra::{Matrix3, Vector3};
 use proptest::prelude::*;
 
@@ -345,7 +345,7 @@ proptest! {
         let (a, b) = (Vector3::from(a), Vector3::from(b));
         for e in [moved(&a, &b, tau), lifted(&a, &b, tau), near(&a, &b, tau)] {
             prop_assume!(e.margin.abs() > 1e-12);
-            prop_assert_eq!(e.truth == evwm_runtime::Truth::True, e.margin > 0.0);
+            prop_assert_eq!(e.truth == evwm_verify::Truth::True, e.margin > 0.0);
         }
     }
 }
@@ -406,7 +406,7 @@ fn navigation_task_score() {
 
 #[test]
 fn predicted_event_batches_score_like_vectors() {
-    use evwm_runtime::verifier::EventBatch;
+    use evwm_verify::verifier::EventBatch;
     let v = Verifier::from_spec(&wine_rack_text(), Profile::Libero).unwrap();
     let n = v.schema().len();
     // Two predicted lanes: probabilities, one lane claiming success.

@@ -25,13 +25,13 @@
 //! runs of each, the one least disturbed by other work on the machine). Deterministic input; wall-clock numbers
 //! are what this machine gave (see docs/PERFORMANCE.md, `## Check`).
 
-use evwm_runtime::check::{CheckOptions, Checker};
+use evwm_logs::check::{CheckOptions, Checker};
 
 /// The allocator the `evwm` binary uses.
 #[global_allocator]
 static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
-use evwm_runtime::log::{read_episode, LogReader};
-use evwm_runtime::record::{JsonlLogWriter, LogInfo, McapLogWriter};
+use evwm_logs::log::{read_episode, LogReader};
+use evwm_logs::record::{JsonlLogWriter, LogInfo, McapLogWriter};
 use evwm_tests::shared;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -101,7 +101,7 @@ fn child(mode: &str, file: &Path) {
     let frames = if mode == "floor" {
         let mut n = 0u64;
         for r in LogReader::open(file).unwrap() {
-            if let evwm_runtime::state::Record::Frame(_) = r.unwrap() {
+            if let evwm_verify::state::Record::Frame(_) = r.unwrap() {
                 n += 1;
             }
         }

@@ -15,11 +15,11 @@
 //!   episodes, arrays in memory, no images or logs.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use evwm_runtime::sim::dataset::{collect, Collect};
-use evwm_runtime::sim::policy::PolicyKind;
-use evwm_runtime::sim::render::Image;
-use evwm_runtime::sim::rng::Rng;
-use evwm_runtime::sim::{EnvOptions, TaskSpec};
+use evwm_sim::dataset::{collect, Collect};
+use evwm_sim::policy::PolicyKind;
+use evwm_sim::render::Image;
+use evwm_sim::rng::Rng;
+use evwm_sim::{EnvOptions, TaskSpec};
 use std::time::Duration;
 
 fn task(file: &str) -> TaskSpec {

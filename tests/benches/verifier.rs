@@ -12,14 +12,14 @@
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use evwm_compiler::lower;
-use evwm_runtime::eval::Interpreter;
-use evwm_runtime::log::read_episode;
-use evwm_runtime::program::{BoundProgram, Registers};
-use evwm_runtime::state::{Scene, SceneEntity, SceneKind};
-use evwm_runtime::verifier::{EventBatch, Verifier};
-use evwm_runtime::world::{ContactSet, WorldState};
-use evwm_runtime::{Profile, StateBatch};
+use evwm_logs::log::read_episode;
 use evwm_tests::*;
+use evwm_verify::eval::Interpreter;
+use evwm_verify::program::{BoundProgram, Registers};
+use evwm_verify::state::{Scene, SceneEntity, SceneKind};
+use evwm_verify::verifier::{EventBatch, Verifier};
+use evwm_verify::world::{ContactSet, WorldState};
+use evwm_verify::{Profile, StateBatch};
 use nalgebra::{Matrix3, Vector3};
 use std::time::Duration;
 

@@ -1,7 +1,7 @@
 //! `evwm check` as a library: evaluate a compiled spec over recorded episodes.
 //!
 //! A [`Checker`] holds one compiled spec and the options; [`Checker::check_reader`] streams one
-//! log through the reference interpreter ([`crate::eval::Interpreter`], the same evaluation the
+//! log through the reference interpreter ([`evwm_verify::eval::Interpreter`], the same evaluation the
 //! LIBERO fixture test checks against every label) and returns a [`LogReport`]: per-log
 //! summaries of the goal, every ground atom, the goal's top-level conjuncts, the
 //! `(:constraints ...)` (see [`temporal`]), label comparisons and an explanation of the goal at
@@ -15,7 +15,6 @@
 pub mod render;
 pub mod temporal;
 
-use crate::eval::Interpreter;
 use crate::log::project::Projection;
 use crate::log::project::StateFrame;
 use crate::log::{
@@ -27,6 +26,7 @@ use evwm_compiler::span::LineIndex;
 use evwm_stdlib::kernels::{Eval, Profile, Truth};
 use evwm_stdlib::state::{Frame, Label, Record, Scene};
 use evwm_stdlib::world::WorldState;
+use evwm_verify::eval::Interpreter;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::io::Write;

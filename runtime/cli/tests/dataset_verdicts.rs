@@ -3,12 +3,12 @@
 //! same episodes' recorded MCAP logs, read back from disk: for an expert that mostly succeeds and
 //! a random policy that mostly fails.
 
-use evwm_runtime::check::{CheckOptions, Checker};
+use evwm_logs::check::{CheckOptions, Checker};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
 fn verdicts_agree(spec: &str, policy: &str, episodes: usize) -> Vec<bool> {

@@ -1,9 +1,9 @@
-//! `evwm check`: the argv and terminal side; the checking itself is `evwm_runtime::check`.
+//! `evwm check`: the argv and terminal side; the checking itself is `evwm_logs::check`.
 
 use super::{print_diagnostics, read_source, EXIT_FAIL, EXIT_OK, EXIT_USAGE};
 use clap::ValueEnum;
-use evwm_runtime::check::{self, render, CheckOptions, Checker, LogReport, Outcome};
-use evwm_runtime::Profile;
+use evwm_logs::check::{self, render, CheckOptions, Checker, LogReport, Outcome};
+use evwm_verify::Profile;
 use std::collections::BTreeMap;
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -189,7 +189,7 @@ pub fn run(args: Args, color: bool) -> u8 {
             let scene = std::fs::read_to_string(p)
                 .map_err(|e| format!("error: cannot read `{}`: {e}", p.display()))
                 .and_then(|t| {
-                    evwm_runtime::ros2::Ros2Scene::from_json(&t)
+                    evwm_logs::ros2::Ros2Scene::from_json(&t)
                         .map_err(|e| format!("error: {}: {e}", p.display()))
                 });
             let scene = match scene {
@@ -200,15 +200,15 @@ pub fn run(args: Args, color: bool) -> u8 {
                 }
             };
             let clock = match (&args.clock, args.rate) {
-                (Some(t), _) => evwm_runtime::ros2::Clock::Topic(t.clone()),
+                (Some(t), _) => evwm_logs::ros2::Clock::Topic(t.clone()),
                 (None, Some(hz)) if hz.is_finite() && hz > 0.0 && hz <= 1e6 => {
-                    evwm_runtime::ros2::Clock::Rate(hz)
+                    evwm_logs::ros2::Clock::Rate(hz)
                 }
                 (None, Some(hz)) => {
                     eprintln!("error: --rate {hz}: a rate is a positive number of Hz, at most 1e6");
                     return EXIT_USAGE;
                 }
-                (None, None) => evwm_runtime::ros2::Clock::Rate(10.0),
+                (None, None) => evwm_logs::ros2::Clock::Rate(10.0),
             };
             Some((scene, clock))
         }
@@ -265,7 +265,7 @@ pub fn run(args: Args, color: bool) -> u8 {
                 &mut on_frame,
             ),
             None if path.as_os_str() == "-" => {
-                match evwm_runtime::log::LogReader::new(std::io::stdin()) {
+                match evwm_logs::log::LogReader::new(std::io::stdin()) {
                     Ok(r) => checker.check_reader("-", r, &mut on_frame),
                     Err(e) => {
                         checker.check_records("-", None, std::iter::once(Err(e)), &mut on_frame)

@@ -4,9 +4,9 @@
 
 use super::{EXIT_OK, EXIT_USAGE};
 use clap::ValueEnum;
-use evwm_runtime::log::LogReader;
-use evwm_runtime::record::{JsonlLogWriter, LogInfo, McapLogWriter, WriteError};
-use evwm_runtime::state::Record;
+use evwm_logs::log::LogReader;
+use evwm_logs::record::{JsonlLogWriter, LogInfo, McapLogWriter, WriteError};
+use evwm_verify::state::Record;
 use std::path::PathBuf;
 
 #[derive(clap::Args)]

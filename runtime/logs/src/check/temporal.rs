@@ -27,9 +27,9 @@
 //! Every operator runs in O(n) (sliding windows use monotone deques), so constraints scale to
 //! long logs; the operand signals themselves are O(n) memory.
 
-use crate::eval::{and, not, or};
 use evwm_compiler::ast::TemporalOp;
 use evwm_stdlib::kernels::{Eval, Truth};
+use evwm_verify::eval::{and, not, or};
 use std::collections::VecDeque;
 
 /// The value of one trajectory operator over an episode.

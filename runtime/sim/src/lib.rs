@@ -26,7 +26,6 @@ pub mod rope;
 pub mod tabletop;
 pub mod wall;
 
-use crate::record::{LogInfo, McapLogWriter, WriteError};
 use evwm_compiler::graph::{EntityKind, Graph};
 use evwm_stdlib::state::{Frame, Pose, Scene, SceneEntity, SceneKind};
 use render::Image;
@@ -401,20 +400,4 @@ pub fn run_episode(
         ep.proprio.push(env.proprio());
     }
     ep
-}
-
-impl Episode {
-    /// Write as an MCAP evwm log (`record::McapLogWriter`: zstd chunks, the spec attached).
-    pub fn write_mcap<W: std::io::Write + std::io::Seek>(
-        &self,
-        out: W,
-        info: &LogInfo,
-    ) -> Result<W, WriteError> {
-        let mut w = McapLogWriter::new(out, info)?;
-        w.scene(&self.scene)?;
-        for f in &self.frames {
-            w.frame(f)?;
-        }
-        w.finish()
-    }
 }

@@ -4,12 +4,12 @@
 
 use super::{print_diagnostics, read_source, Source, EXIT_FAIL, EXIT_OK, EXIT_USAGE};
 use clap::ValueEnum;
-use evwm_runtime::check::{render, CheckOptions, Checker, Outcome};
-use evwm_runtime::record::LogInfo;
-use evwm_runtime::sim::dataset::{collect, Collect, ObsFile};
-use evwm_runtime::sim::policy::PolicyKind;
-use evwm_runtime::sim::render::Image;
-use evwm_runtime::sim::{self, env_for_spec, EnvOptions, GoalMode, TaskSpec};
+use evwm_logs::check::{render, CheckOptions, Checker, Outcome};
+use evwm_logs::record::LogInfo;
+use evwm_sim::dataset::{collect, Collect, ObsFile};
+use evwm_sim::policy::PolicyKind;
+use evwm_sim::render::Image;
+use evwm_sim::{env_for_spec, EnvOptions, GoalMode, TaskSpec};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
@@ -18,12 +18,12 @@ use std::path::{Path, PathBuf};
 /// command works from any directory).
 const RUN_DEFAULT: (&str, &str) = (
     "specs/libero_goal/put_the_wine_bottle_on_the_rack.bddl",
-    include_str!("../../../specs/libero_goal/put_the_wine_bottle_on_the_rack.bddl"),
+    include_str!("../../../../specs/libero_goal/put_the_wine_bottle_on_the_rack.bddl"),
 );
 /// `evwm dataset`'s default: PointMaze, the classic offline dataset.
 const DATASET_DEFAULT: (&str, &str) = (
     "specs/navigation/pointmaze_umaze.bddl",
-    include_str!("../../../specs/navigation/pointmaze_umaze.bddl"),
+    include_str!("../../../../specs/navigation/pointmaze_umaze.bddl"),
 );
 
 #[derive(Clone, Copy, PartialEq, ValueEnum)]
@@ -246,7 +246,7 @@ pub fn run(args: RunArgs, color: bool) -> u8 {
         return EXIT_USAGE;
     };
     let mut p = policy.build();
-    let ep = sim::run_episode(env.as_mut(), p.as_mut(), args.seed, steps);
+    let ep = evwm_sim::run_episode(env.as_mut(), p.as_mut(), args.seed, steps);
     let info = LogInfo {
         task: Some(task_name(&src)),
         source: Some(format!(
@@ -269,7 +269,12 @@ pub fn run(args: RunArgs, color: bool) -> u8 {
             return EXIT_USAGE;
         }
     };
-    if let Err(e) = ep.write_mcap(std::io::BufWriter::new(file), &info) {
+    if let Err(e) = evwm_logs::record::write_episode(
+        std::io::BufWriter::new(file),
+        &info,
+        &ep.scene,
+        &ep.frames,
+    ) {
         eprintln!("error: cannot write `{}`: {e}", args.out.display());
         return EXIT_USAGE;
     }
@@ -302,7 +307,7 @@ pub fn run(args: RunArgs, color: bool) -> u8 {
     let name = args.out.display().to_string();
     let report = checker.check_path(&args.out, &name, &mut |_| {});
     if json {
-        let doc = evwm_runtime::check::run_json(&src.origin, &opts, std::slice::from_ref(&report));
+        let doc = evwm_logs::check::run_json(&src.origin, &opts, std::slice::from_ref(&report));
         println!("{}", serde_json::to_string_pretty(&doc).unwrap_or_default());
         eprint!("{}", render::log_quiet(&report));
         eprint!("{}", render::totals(std::slice::from_ref(&report), &opts));
@@ -407,7 +412,7 @@ pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
     let mut obs = Vec::new();
     if args.images {
         for (k, v) in view_names.iter().enumerate() {
-            let path = args.out.join(evwm_runtime::sim::dataset::view_file(k, v));
+            let path = args.out.join(evwm_sim::dataset::view_file(k, v));
             match ObsFile::create(&path, args.episodes, steps) {
                 Ok(f) => obs.push(f),
                 Err(e) => {
@@ -435,7 +440,7 @@ pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
     // Each episode judged as `evwm run` judges one: the compiled goal at its last frame.
     let profile = CheckOptions::default().profile;
     let scene = probe.scene();
-    let judge = evwm_runtime::eval::Interpreter::new(&graph, Some(&scene));
+    let judge = evwm_verify::eval::Interpreter::new(&graph, Some(&scene));
     let verdicts = std::sync::Mutex::new(vec![false; args.episodes]);
     let started = std::time::Instant::now();
     let make = || task.build();
@@ -450,7 +455,7 @@ pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
             if let Err(e) = f.write(i, images) {
                 if let Ok(mut w) = write_error.lock() {
                     let v = view_names.get(k).copied().unwrap_or("top");
-                    let name = evwm_runtime::sim::dataset::view_file(k, v);
+                    let name = evwm_sim::dataset::view_file(k, v);
                     w.get_or_insert(format!("error: cannot write {name}: {e}"));
                 }
             }
@@ -460,9 +465,14 @@ pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
             let res = std::fs::File::create(&path)
                 .map_err(|e| e.to_string())
                 .and_then(|f| {
-                    ep.write_mcap(std::io::BufWriter::new(f), &info)
-                        .map(drop)
-                        .map_err(|e| e.to_string())
+                    evwm_logs::record::write_episode(
+                        std::io::BufWriter::new(f),
+                        &info,
+                        &ep.scene,
+                        &ep.frames,
+                    )
+                    .map(drop)
+                    .map_err(|e| e.to_string())
                 });
             if let Err(e) = res {
                 if let Ok(mut w) = write_error.lock() {

@@ -1,14 +1,9 @@
-//! evwm's runtime library: world state (re-exported from the stdlib), log readers and the
-//! reference interpreter that evaluates a compiled spec on states.
+//! evwm's verifier crate: the reference interpreter ([`eval`]), the lowered program's batch
+//! evaluator ([`program`]) and the verifier a planner calls ([`verifier`]: event schema,
+//! labeler, score terms). No I/O, no physics, no terminal.
 
-pub mod check;
 pub mod eval;
-pub mod geometry;
-pub mod log;
 pub mod program;
-pub mod record;
-pub mod ros2;
-pub mod sim;
 pub mod verifier;
 
 pub use eval::Interpreter;

@@ -136,7 +136,7 @@ mod tests {
             x1: 3.6,
             y1: 3.6,
         };
-        let mut rng = crate::sim::rng::Rng::new(5);
+        let mut rng = crate::rng::Rng::new(5);
         for _ in 0..200 {
             let (cx, cy, r) = (
                 rng.uniform(-0.5, 4.0),

@@ -2,7 +2,7 @@
 //!
 //! - [`McapLogWriter`]: MCAP with channels `/evwm/scene` and `/evwm/frame` (message encoding
 //!   `json`), each registered with its `jsonschema` schema (`evwm.scene/1`, `evwm.frame/1`, the
-//!   files in `runtime/schema/`, copies of `../shared/schema/`), zstd-compressed chunks, the spec
+//!   files in `runtime/logs/schema/`, copies of `../shared/schema/`), zstd-compressed chunks, the spec
 //!   text as an attachment and a metadata record `evwm` holding the task name. Message log times
 //!   are the frames' `t` in nanoseconds.
 //! - [`JsonlLogWriter`]: JSON Lines, the scene record, then one frame record per line.
@@ -151,6 +151,22 @@ impl<W: Write + Seek> McapLogWriter<W> {
         self.w.finish().map_err(err)?;
         Ok(self.w.into_inner())
     }
+}
+
+/// Write one episode (its scene, then its frames in order) as an MCAP evwm log: zstd chunks, the
+/// spec attached. The simulator hands its frames here rather than writing MCAP itself.
+pub fn write_episode<W: Write + Seek>(
+    out: W,
+    info: &LogInfo,
+    scene: &Scene,
+    frames: &[Frame],
+) -> Result<W, WriteError> {
+    let mut w = McapLogWriter::new(out, info)?;
+    w.scene(scene)?;
+    for f in frames {
+        w.frame(f)?;
+    }
+    w.finish()
 }
 
 /// A JSON Lines evwm log.

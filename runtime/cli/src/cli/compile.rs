@@ -3,8 +3,8 @@
 use super::{read_source, EXIT_FAIL, EXIT_OK, EXIT_USAGE};
 use clap::ValueEnum;
 use evwm_compiler::{emit, lower, Diagnostic};
-use evwm_runtime::verifier::Verifier;
-use evwm_runtime::Profile;
+use evwm_verify::verifier::Verifier;
+use evwm_verify::Profile;
 use serde_json::json;
 use std::path::PathBuf;
 
