@@ -2,6 +2,7 @@
 //! parameter container and safetensors model files ([`store`]), frozen encoders
 //! ([`encoder`]), the feature dynamics ([`dynamics`]) and the event heads ([`heads`]).
 
+pub mod dynamics;
 pub mod encoder;
 pub mod nn;
 pub mod rng;

@@ -16,6 +16,41 @@ pub enum Activation {
 }
 
 const SQRT_2_OVER_PI: f32 = 0.797_884_6;
+
+/// `eˣ` to about 2 ulp by Cephes' `expf` (range reduction by ln 2, degree-6 polynomial),
+/// written with plain arithmetic only (rounding by the 1.5·2²³ trick rather than `floor`),
+/// so that loops over it vectorise; `f32::exp` is a libm call per element and made GELU
+/// cost as much as the matrix products around it. Inputs are clamped to ±87.
+#[inline(always)]
+pub fn fast_exp(x: f32) -> f32 {
+    const LOG2E: f32 = std::f32::consts::LOG2_E;
+    const C1: f32 = 0.693_359_4;
+    const C2: f32 = -2.121_944_4e-4;
+    const ROUND: f32 = 12_582_912.0; // 1.5 · 2²³
+    let x = x.clamp(-87.0, 87.0);
+    let n = (x * LOG2E + ROUND) - ROUND;
+    let r = x - n * C1 - n * C2;
+    let mut p = 1.987_569_2e-4f32;
+    p = p * r + 1.398_199_9e-3;
+    p = p * r + 8.333_452e-3;
+    p = p * r + 4.166_579_6e-2;
+    p = p * r + 1.666_666_5e-1;
+    p = p * r + 5.000_000_1e-1;
+    let y = p * r * r + r + 1.0;
+    y * f32::from_bits(((n as i32 + 127) as u32) << 23)
+}
+
+/// `tanh` through [`fast_exp`]: `1 − 2/(e^{2u} + 1)` (absolute error below 1e-7).
+#[inline(always)]
+pub fn fast_tanh(u: f32) -> f32 {
+    1.0 - 2.0 / (fast_exp(2.0 * u) + 1.0)
+}
+
+/// `σ(x) = 1/(1 + e^{−x})` through [`fast_exp`].
+#[inline(always)]
+pub fn fast_sigmoid(x: f32) -> f32 {
+    1.0 / (1.0 + fast_exp(-x))
+}
 const GELU_C: f32 = 0.044_715;
 
 impl Activation {
@@ -48,12 +83,10 @@ impl Activation {
         match self {
             Activation::Identity => x,
             Activation::Relu => x.max(0.0),
-            Activation::Gelu => {
-                0.5 * x * (1.0 + (SQRT_2_OVER_PI * (x + GELU_C * x * x * x)).tanh())
-            }
-            Activation::Silu => x * super::sigmoid(x),
-            Activation::Tanh => x.tanh(),
-            Activation::Sigmoid => super::sigmoid(x),
+            Activation::Gelu => 0.5 * x * (1.0 + fast_tanh(SQRT_2_OVER_PI * (x + GELU_C * x * x * x))),
+            Activation::Silu => x * fast_sigmoid(x),
+            Activation::Tanh => fast_tanh(x),
+            Activation::Sigmoid => fast_sigmoid(x),
         }
     }
 
@@ -71,12 +104,12 @@ impl Activation {
             }
             Activation::Gelu => {
                 let u = SQRT_2_OVER_PI * (x + GELU_C * x * x * x);
-                let t = u.tanh();
+                let t = fast_tanh(u);
                 let du = SQRT_2_OVER_PI * (1.0 + 3.0 * GELU_C * x * x);
                 0.5 * (1.0 + t) + 0.5 * x * (1.0 - t * t) * du
             }
             Activation::Silu => {
-                let s = super::sigmoid(x);
+                let s = fast_sigmoid(x);
                 s * (1.0 + x * (1.0 - s))
             }
             Activation::Tanh => 1.0 - y * y,
@@ -150,6 +183,17 @@ mod tests {
                 || dot(&act.forward(&cell.borrow()), &r),
             );
             assert_eq!(Activation::from_name(act.name()), Some(act));
+        }
+    }
+
+    #[test]
+    fn fast_exp_is_accurate() {
+        let mut x = -87.0f32;
+        while x < 87.0 {
+            let (a, b) = (fast_exp(x), (x as f64).exp());
+            assert!(((a as f64 - b) / b).abs() < 5e-7, "exp({x}) = {a}, want {b}");
+            assert!((fast_tanh(x / 10.0) as f64 - (x as f64 / 10.0).tanh()).abs() < 2e-7);
+            x += 0.0137;
         }
     }
 
