@@ -114,12 +114,19 @@ pub fn run(conn: &Connection, config: Config) -> Result<(), Error> {
     });
     conn.initialize_finish(id, result)?;
     server.rebuild_domains();
+    let mut shutting_down = false;
     for msg in &conn.receiver {
         match msg {
+            Message::Request(req) if req.method == "shutdown" => {
+                shutting_down = true;
+                conn.sender.send(Response::new_ok(req.id, ()).into())?;
+            }
+            Message::Request(req) if shutting_down => {
+                let e = "the server is shutting down".to_string();
+                conn.sender
+                    .send(Response::new_err(req.id, ErrorCode::InvalidRequest as i32, e).into())?;
+            }
             Message::Request(req) => {
-                if conn.handle_shutdown(&req)? {
-                    return Ok(());
-                }
                 let id = req.id.clone();
                 let method = req.method.clone();
                 let resp = match catch_unwind(AssertUnwindSafe(|| server.request(req))) {
@@ -136,10 +143,15 @@ pub fn run(conn: &Connection, config: Config) -> Result<(), Error> {
                 };
                 conn.sender.send(resp.into())?;
             }
+            Message::Notification(n) if n.method == "exit" => {
+                // The protocol's exit status 1 for an `exit` without `shutdown`.
+                return if shutting_down {
+                    Ok(())
+                } else {
+                    Err("`exit` before `shutdown`".into())
+                };
+            }
             Message::Notification(n) => {
-                if n.method == "exit" {
-                    return Ok(());
-                }
                 let method = n.method.clone();
                 if let Err(panic) = catch_unwind(AssertUnwindSafe(|| server.notification(n))) {
                     server.log(
@@ -151,6 +163,7 @@ pub fn run(conn: &Connection, config: Config) -> Result<(), Error> {
             Message::Response(_) => {}
         }
     }
+    // The client went away (end of input): nothing is left to do.
     Ok(())
 }
 
