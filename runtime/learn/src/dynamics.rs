@@ -120,12 +120,14 @@ impl Standardiser {
         self.mean.len()
     }
 
-    fn write(&self, set: &mut ParamSet, prefix: &str) {
+    /// Adds `prefix.mean` and `prefix.std`.
+    pub fn write_to(&self, set: &mut ParamSet, prefix: &str) {
         set.insert(format!("{prefix}.mean"), vec![self.dim()], self.mean.clone());
         set.insert(format!("{prefix}.std"), vec![self.dim()], self.std.clone());
     }
 
-    fn read(ld: &mut Loader<'_>, prefix: &str, dim: usize) -> Result<Standardiser, ModelFileError> {
+    /// Reads `prefix.mean` and `prefix.std` (σ must be positive).
+    pub fn read_from(ld: &mut Loader<'_>, prefix: &str, dim: usize) -> Result<Standardiser, ModelFileError> {
         let mean = ld.tensor(&format!("{prefix}.mean"), &[dim])?.data.clone();
         let std = ld.tensor(&format!("{prefix}.std"), &[dim])?.data.clone();
         if let Some(i) = std.iter().position(|s| *s <= 0.0) {
@@ -510,9 +512,9 @@ impl Component for Dynamics {
 
     fn write_tensors(&self, set: &mut ParamSet, prefix: &str) {
         set.insert_module(&format!("{prefix}.mlp"), &self.mlp);
-        self.state_norm.write(set, &format!("{prefix}.state_norm"));
-        self.action_norm.write(set, &format!("{prefix}.action_norm"));
-        self.delta_norm.write(set, &format!("{prefix}.delta_norm"));
+        self.state_norm.write_to(set, &format!("{prefix}.state_norm"));
+        self.action_norm.write_to(set, &format!("{prefix}.action_norm"));
+        self.delta_norm.write_to(set, &format!("{prefix}.delta_norm"));
     }
 
     fn read(ld: &mut Loader<'_>, prefix: &str, d: &serde_json::Value) -> Result<Self, ModelFileError> {
@@ -536,9 +538,9 @@ impl Component for Dynamics {
         let mut model = Dynamics::new(config, 0);
         ld.module(&format!("{prefix}.mlp"), &mut model.mlp)?;
         let (s, a) = (model.config.state_dim(), model.config.action_dim);
-        model.state_norm = Standardiser::read(ld, &format!("{prefix}.state_norm"), s)?;
-        model.action_norm = Standardiser::read(ld, &format!("{prefix}.action_norm"), a)?;
-        model.delta_norm = Standardiser::read(ld, &format!("{prefix}.delta_norm"), s)?;
+        model.state_norm = Standardiser::read_from(ld, &format!("{prefix}.state_norm"), s)?;
+        model.action_norm = Standardiser::read_from(ld, &format!("{prefix}.action_norm"), a)?;
+        model.delta_norm = Standardiser::read_from(ld, &format!("{prefix}.delta_norm"), s)?;
         Ok(model)
     }
 }

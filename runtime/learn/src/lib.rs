@@ -4,6 +4,7 @@
 
 pub mod dynamics;
 pub mod encoder;
+pub mod heads;
 pub mod nn;
 pub mod rng;
 pub mod store;

@@ -23,9 +23,9 @@ mod optim;
 
 pub use act::Activation;
 pub use linear::Linear;
-pub use loss::{
-    bce_with_logits, mse, ranking_loss, sigmoid, smooth_l1, LossGrad, RankLoss,
-};
+pub use act::{fast_exp, fast_sigmoid, fast_tanh};
+pub(crate) use loss::{bce_elem, smooth_l1_elem};
+pub use loss::{bce_with_logits, mse, ranking_loss, sigmoid, smooth_l1, LossGrad, RankLoss};
 pub use mlp::{Mlp, MlpCache, MlpConfig};
 pub use norm::{LayerNorm, LayerNormCache};
 pub use optim::{AdamW, AdamWConfig};
