@@ -22,7 +22,9 @@
 //! later steps that read it, through both the residual and the MLP's input); nothing is
 //! detached. At the first rollout step the two losses coincide.
 
-use crate::nn::{mse, prefixed, AdamW, AdamWConfig, Activation, Matrix, Mlp, MlpCache, MlpConfig, Params};
+use crate::nn::{
+    mse, prefixed, Activation, AdamW, AdamWConfig, Matrix, Mlp, MlpCache, MlpConfig, Params,
+};
 use crate::rng::Rng;
 use crate::store::{json_usize, Component, Loader, ModelFileError, ParamSet};
 
@@ -83,7 +85,10 @@ pub struct Standardiser {
 
 impl Standardiser {
     pub fn identity(dim: usize) -> Standardiser {
-        Standardiser { mean: vec![0.0; dim], std: vec![1.0; dim] }
+        Standardiser {
+            mean: vec![0.0; dim],
+            std: vec![1.0; dim],
+        }
     }
 
     /// Fits on `rows` of `dim` values each (f64 sums).
@@ -122,12 +127,20 @@ impl Standardiser {
 
     /// Adds `prefix.mean` and `prefix.std`.
     pub fn write_to(&self, set: &mut ParamSet, prefix: &str) {
-        set.insert(format!("{prefix}.mean"), vec![self.dim()], self.mean.clone());
+        set.insert(
+            format!("{prefix}.mean"),
+            vec![self.dim()],
+            self.mean.clone(),
+        );
         set.insert(format!("{prefix}.std"), vec![self.dim()], self.std.clone());
     }
 
     /// Reads `prefix.mean` and `prefix.std` (σ must be positive).
-    pub fn read_from(ld: &mut Loader<'_>, prefix: &str, dim: usize) -> Result<Standardiser, ModelFileError> {
+    pub fn read_from(
+        ld: &mut Loader<'_>,
+        prefix: &str,
+        dim: usize,
+    ) -> Result<Standardiser, ModelFileError> {
         let mean = ld.tensor(&format!("{prefix}.mean"), &[dim])?.data.clone();
         let std = ld.tensor(&format!("{prefix}.std"), &[dim])?.data.clone();
         if let Some(i) = std.iter().position(|s| *s <= 0.0) {
@@ -167,7 +180,11 @@ impl Windows {
         let (s, a, k, r) = (self.state_dim, self.action_dim, self.history, self.horizon);
         let t = states.len() / s;
         assert_eq!(states.len(), t * s);
-        assert_eq!(actions.len(), t.saturating_sub(1) * a, "push_episode: need one action between consecutive frames");
+        assert_eq!(
+            actions.len(),
+            t.saturating_sub(1) * a,
+            "push_episode: need one action between consecutive frames"
+        );
         if t < k + r {
             return;
         }
@@ -203,7 +220,11 @@ impl Windows {
             }
             out
         };
-        Windows { states: pick(&self.states), actions: pick(&self.actions), ..self.clone_shape() }
+        Windows {
+            states: pick(&self.states),
+            actions: pick(&self.actions),
+            ..self.clone_shape()
+        }
     }
 
     fn clone_shape(&self) -> Windows {
@@ -272,9 +293,19 @@ impl Dynamics {
     }
 
     fn check_windows(&self, w: &Windows) {
-        assert_eq!(w.history, self.config.history, "windows' history differs from the model's");
-        assert_eq!(w.state_dim, self.config.state_dim(), "windows' state_dim differs from the model's");
-        assert_eq!(w.action_dim, self.config.action_dim, "windows' action_dim differs from the model's");
+        assert_eq!(
+            w.history, self.config.history,
+            "windows' history differs from the model's"
+        );
+        assert_eq!(
+            w.state_dim,
+            self.config.state_dim(),
+            "windows' state_dim differs from the model's"
+        );
+        assert_eq!(
+            w.action_dim, self.config.action_dim,
+            "windows' action_dim differs from the model's"
+        );
     }
 
     /// Writes one MLP input row: normalised `frames` (k·S raw values) and the action.
@@ -293,9 +324,20 @@ impl Dynamics {
     }
 
     /// Loss of a batch, adding its gradient into `grads` (an MLP of the model's shape).
-    pub fn loss_and_grad(&self, w: &Windows, rollout_weight: f32, grads: &mut Mlp) -> DynamicsLosses {
+    pub fn loss_and_grad(
+        &self,
+        w: &Windows,
+        rollout_weight: f32,
+        grads: &mut Mlp,
+    ) -> DynamicsLosses {
         self.check_windows(w);
-        let (s, a, k, r, n) = (self.config.state_dim(), self.config.action_dim, w.history, w.horizon, w.len());
+        let (s, a, k, r, n) = (
+            self.config.state_dim(),
+            self.config.action_dim,
+            w.history,
+            w.horizon,
+            w.len(),
+        );
         let inp = self.config.input_dim();
         // Teacher forcing: all n·r one-step predictions as one batch.
         let mut x = Matrix::zeros(n * r, inp);
@@ -305,7 +347,11 @@ impl Dynamics {
             let ac = w.actions.row(i);
             for j in 0..r {
                 let row = i * r + j;
-                self.input_row(&st[j * s..(j + k) * s], &ac[j * a..(j + 1) * a], x.row_mut(row));
+                self.input_row(
+                    &st[j * s..(j + k) * s],
+                    &ac[j * a..(j + 1) * a],
+                    x.row_mut(row),
+                );
                 let t = target.row_mut(row);
                 for c in 0..s {
                     let d = st[(j + k) * s + c] - st[(j + k - 1) * s + c];
@@ -317,7 +363,11 @@ impl Dynamics {
         let out = self.mlp.forward_train(&x, &mut cache);
         let tf = mse(out, &target, None);
         self.mlp.backward(&cache, &tf.grad, grads, None);
-        let mut losses = DynamicsLosses { teacher: tf.loss, rollout: 0.0, total: tf.loss };
+        let mut losses = DynamicsLosses {
+            teacher: tf.loss,
+            rollout: 0.0,
+            total: tf.loss,
+        };
         if rollout_weight > 0.0 && r > 0 {
             let roll = self.rollout_loss_and_grad(w, rollout_weight, grads);
             losses.rollout = roll;
@@ -329,7 +379,13 @@ impl Dynamics {
     /// The rollout loss (mean over steps, windows and features of `((ŝ − s)/σ_Δ)²`), adding
     /// `weight ×` its gradient into `grads` by backpropagation through the rollout.
     fn rollout_loss_and_grad(&self, w: &Windows, weight: f32, grads: &mut Mlp) -> f32 {
-        let (s, a, k, r, n) = (self.config.state_dim(), self.config.action_dim, w.history, w.horizon, w.len());
+        let (s, a, k, r, n) = (
+            self.config.state_dim(),
+            self.config.action_dim,
+            w.history,
+            w.horizon,
+            w.len(),
+        );
         let inp = self.config.input_dim();
         let ds = &self.delta_norm.std;
         let dm = &self.delta_norm.mean;
@@ -342,7 +398,10 @@ impl Dynamics {
         let mut x = Matrix::zeros(n, inp);
         for j in 0..r {
             for i in 0..n {
-                let (frames, action) = (&seq.row(i)[j * s..(j + k) * s], &w.actions.row(i)[j * a..(j + 1) * a]);
+                let (frames, action) = (
+                    &seq.row(i)[j * s..(j + k) * s],
+                    &w.actions.row(i)[j * a..(j + 1) * a],
+                );
                 let mut row = vec![0f32; inp];
                 self.input_row(frames, action, &mut row);
                 x.row_mut(i).copy_from_slice(&row);
@@ -389,7 +448,12 @@ impl Dynamics {
                 }
             }
             let need_dx = j > 0;
-            self.mlp.backward(&caches[j], &dy, grads, if need_dx { Some(&mut dx) } else { None });
+            self.mlp.backward(
+                &caches[j],
+                &dy,
+                grads,
+                if need_dx { Some(&mut dx) } else { None },
+            );
             if need_dx {
                 // input slot m reads frame j + m; only predicted frames (index ≥ k) get gradients
                 for i in 0..n {
@@ -413,18 +477,40 @@ impl Dynamics {
     ///
     /// `history`: the last `k` states, `k × S` (shared by every candidate) or `b × k × S`;
     /// `actions`: `b × h × A`. Returns the predicted states, `b × h × S`.
-    pub fn rollout(&self, history: &[f32], actions: &[f32], b: usize, h: usize, ws: &mut RolloutWorkspace) -> Vec<f32> {
-        let (s, a, k) = (self.config.state_dim(), self.config.action_dim, self.config.history);
+    pub fn rollout(
+        &self,
+        history: &[f32],
+        actions: &[f32],
+        b: usize,
+        h: usize,
+        ws: &mut RolloutWorkspace,
+    ) -> Vec<f32> {
+        let (s, a, k) = (
+            self.config.state_dim(),
+            self.config.action_dim,
+            self.config.history,
+        );
         let shared = history.len() == k * s;
-        assert!(shared || history.len() == b * k * s, "rollout: history must be k×S or b×k×S values");
-        assert_eq!(actions.len(), b * h * a, "rollout: actions must be b×h×A values");
+        assert!(
+            shared || history.len() == b * k * s,
+            "rollout: history must be k×S or b×k×S values"
+        );
+        assert_eq!(
+            actions.len(),
+            b * h * a,
+            "rollout: actions must be b×h×A values"
+        );
         let inp = self.config.input_dim();
         let width = (k + h) * s;
         // normalised states per candidate: k history frames then predictions
         ws.normed.resize(b * width, 0.0);
         let (sm, ss) = (&self.state_norm.mean, &self.state_norm.std);
         for i in 0..b {
-            let src = if shared { history } else { &history[i * k * s..(i + 1) * k * s] };
+            let src = if shared {
+                history
+            } else {
+                &history[i * k * s..(i + 1) * k * s]
+            };
             let dst = &mut ws.normed[i * width..i * width + k * s];
             for (f, chunk) in src.chunks_exact(s).enumerate() {
                 for c in 0..s {
@@ -438,16 +524,22 @@ impl Dynamics {
         for j in 0..h {
             for i in 0..b {
                 let row = ws.input.row_mut(i);
-                row[..k * s].copy_from_slice(&ws.normed[i * width + j * s..i * width + (j + k) * s]);
+                row[..k * s]
+                    .copy_from_slice(&ws.normed[i * width + j * s..i * width + (j + k) * s]);
                 let act = &actions[(i * h + j) * a..(i * h + j + 1) * a];
                 for c in 0..a {
                     row[k * s + c] = (act[c] - self.action_norm.mean[c]) / self.action_norm.std[c];
                 }
             }
-            self.mlp.forward_into(&ws.input, &mut ws.out, &mut ws.scratch);
+            self.mlp
+                .forward_into(&ws.input, &mut ws.out, &mut ws.scratch);
             for i in 0..b {
                 let prev: &[f32] = if j == 0 {
-                    let src = if shared { history } else { &history[i * k * s..(i + 1) * k * s] };
+                    let src = if shared {
+                        history
+                    } else {
+                        &history[i * k * s..(i + 1) * k * s]
+                    };
                     &src[(k - 1) * s..k * s]
                 } else {
                     &out[(i * h + j - 1) * s..(i * h + j) * s]
@@ -485,7 +577,11 @@ pub struct DynamicsTrainer {
 
 impl DynamicsTrainer {
     pub fn new(model: &Dynamics, optimizer: AdamWConfig, rollout_weight: f32) -> DynamicsTrainer {
-        DynamicsTrainer { optimizer: AdamW::new(optimizer), rollout_weight, grads: model.mlp.zeros_like() }
+        DynamicsTrainer {
+            optimizer: AdamW::new(optimizer),
+            rollout_weight,
+            grads: model.mlp.zeros_like(),
+        }
     }
 
     /// One optimiser step on one batch.
@@ -512,13 +608,21 @@ impl Component for Dynamics {
 
     fn write_tensors(&self, set: &mut ParamSet, prefix: &str) {
         set.insert_module(&format!("{prefix}.mlp"), &self.mlp);
-        self.state_norm.write_to(set, &format!("{prefix}.state_norm"));
-        self.action_norm.write_to(set, &format!("{prefix}.action_norm"));
-        self.delta_norm.write_to(set, &format!("{prefix}.delta_norm"));
+        self.state_norm
+            .write_to(set, &format!("{prefix}.state_norm"));
+        self.action_norm
+            .write_to(set, &format!("{prefix}.action_norm"));
+        self.delta_norm
+            .write_to(set, &format!("{prefix}.delta_norm"));
     }
 
-    fn read(ld: &mut Loader<'_>, prefix: &str, d: &serde_json::Value) -> Result<Self, ModelFileError> {
-        let mlp_cfg = MlpConfig::from_json(d.get("mlp").unwrap_or(&serde_json::Value::Null)).map_err(|e| ld.metadata_error(format!("dynamics: {e}")))?;
+    fn read(
+        ld: &mut Loader<'_>,
+        prefix: &str,
+        d: &serde_json::Value,
+    ) -> Result<Self, ModelFileError> {
+        let mlp_cfg = MlpConfig::from_json(d.get("mlp").unwrap_or(&serde_json::Value::Null))
+            .map_err(|e| ld.metadata_error(format!("dynamics: {e}")))?;
         let config = DynamicsConfig {
             latent_dim: json_usize(ld, d, "latent_dim")?,
             proprio_dim: json_usize(ld, d, "proprio_dim")?,
@@ -575,7 +679,10 @@ mod tests {
         assert_eq!(w.len(), 6);
         m.fit_statistics(&w);
         // make the statistics non-trivial but O(1)
-        m.delta_norm.std.iter_mut().for_each(|s| *s = 0.5 + *s * 0.1);
+        m.delta_norm
+            .std
+            .iter_mut()
+            .for_each(|s| *s = 0.5 + *s * 0.1);
         (m, w)
     }
 
@@ -588,10 +695,16 @@ mod tests {
             let mm = RefCell::new(m.clone());
             let grads: Vec<Vec<f32>> = g.named_tensors().iter().map(|t| t.2.to_vec()).collect();
             for (t, an) in grads.iter().enumerate() {
-                check(&format!("w={weight} tensor {t}"), an, an.len(), |i, d| mm.borrow_mut().mlp.tensors_mut()[t][i] += d, || {
-                    let mut scratch = mm.borrow().mlp.zeros_like();
-                    mm.borrow().loss_and_grad(&w, weight, &mut scratch).total as f64
-                });
+                check(
+                    &format!("w={weight} tensor {t}"),
+                    an,
+                    an.len(),
+                    |i, d| mm.borrow_mut().mlp.tensors_mut()[t][i] += d,
+                    || {
+                        let mut scratch = mm.borrow().mlp.zeros_like();
+                        mm.borrow().loss_and_grad(&w, weight, &mut scratch).total as f64
+                    },
+                );
             }
         }
     }
@@ -601,9 +714,16 @@ mod tests {
         let (m, w) = tiny();
         let mut g = m.mlp.zeros_like();
         // horizon-1 windows: the rollout loss is the teacher-forced loss
-        let w1 = Windows { states: w.states.cols_range(0, 9), actions: w.actions.cols_range(0, 2), ..Windows::empty(2, 1, 3, 2) };
+        let w1 = Windows {
+            states: w.states.cols_range(0, 9),
+            actions: w.actions.cols_range(0, 2),
+            ..Windows::empty(2, 1, 3, 2)
+        };
         let l = m.loss_and_grad(&w1, 1.0, &mut g);
-        assert!((l.teacher - l.rollout).abs() < 1e-5 * l.teacher.max(1.0), "{l:?}");
+        assert!(
+            (l.teacher - l.rollout).abs() < 1e-5 * l.teacher.max(1.0),
+            "{l:?}"
+        );
         // rollout() on window 0 reproduces a step-by-step prediction
         let mut ws = RolloutWorkspace::default();
         let hist = &w.states.row(0)[..6];
@@ -612,7 +732,11 @@ mod tests {
         let mut frames = hist.to_vec();
         for j in 0..3 {
             let mut row = vec![0f32; m.config.input_dim()];
-            m.input_row(&frames[frames.len() - 6..], &acts[j * 2..j * 2 + 2], &mut row);
+            m.input_row(
+                &frames[frames.len() - 6..],
+                &acts[j * 2..j * 2 + 2],
+                &mut row,
+            );
             let y = m.mlp.forward(&Matrix::from_vec(1, row.len(), row));
             let last = frames[frames.len() - 3..].to_vec();
             for c in 0..3 {
@@ -630,7 +754,10 @@ mod tests {
         assert_eq!(m.rollout(&hist5, &acts, 5, 3, &mut ws), all);
         for i in 0..5 {
             let one = m.rollout(hist, &acts[i * 6..(i + 1) * 6], 1, 3, &mut ws);
-            assert!(one.iter().zip(&all[i * 9..(i + 1) * 9]).all(|(a, b)| (a - b).abs() < 1e-5));
+            assert!(one
+                .iter()
+                .zip(&all[i * 9..(i + 1) * 9])
+                .all(|(a, b)| (a - b).abs() < 1e-5));
         }
     }
 

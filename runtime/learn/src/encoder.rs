@@ -47,7 +47,9 @@ pub enum LinearKind {
         /// Total variance of the fitting frames (for the fraction explained).
         total_variance: f32,
     },
-    RandomProjection { seed: u64 },
+    RandomProjection {
+        seed: u64,
+    },
 }
 
 /// `z = ((x − μ) · Pᵀ) ⊙ s`.
@@ -78,7 +80,14 @@ pub struct PcaConfig {
 
 impl Default for PcaConfig {
     fn default() -> Self {
-        PcaConfig { dim: 64, oversample: 10, power_iterations: 2, whiten: false, max_samples: 2048, seed: 0 }
+        PcaConfig {
+            dim: 64,
+            oversample: 10,
+            power_iterations: 2,
+            whiten: false,
+            max_samples: 2048,
+            seed: 0,
+        }
     }
 }
 
@@ -96,7 +105,10 @@ pub enum FitError {
 impl std::fmt::Display for FitError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            FitError::TooFewFrames { frames, dim } => write!(f, "PCA needs more than {dim} frames for {dim} features, got {frames}"),
+            FitError::TooFewFrames { frames, dim } => write!(
+                f,
+                "PCA needs more than {dim} frames for {dim} features, got {frames}"
+            ),
             FitError::BadInput(m) => write!(f, "{m}"),
             FitError::Svd => write!(f, "the SVD of the projected frames did not converge"),
         }
@@ -110,20 +122,44 @@ fn orthonormal_columns(m: MatRef<'_, f32>) -> faer::Mat<f32> {
 }
 
 impl LinearEncoder {
-    fn build(kind: LinearKind, mean: Vec<f32>, components: Matrix, scale: Vec<f32>) -> LinearEncoder {
+    fn build(
+        kind: LinearKind,
+        mean: Vec<f32>,
+        components: Matrix,
+        scale: Vec<f32>,
+    ) -> LinearEncoder {
         let d = components.rows();
         let mut offset = vec![0f32; d];
         for (i, o) in offset.iter_mut().enumerate() {
-            let dot: f64 = components.row(i).iter().zip(&mean).map(|(p, m)| *p as f64 * *m as f64).sum();
+            let dot: f64 = components
+                .row(i)
+                .iter()
+                .zip(&mean)
+                .map(|(p, m)| *p as f64 * *m as f64)
+                .sum();
             *o = dot as f32 * scale[i];
         }
-        LinearEncoder { kind, mean, components, scale, offset }
+        LinearEncoder {
+            kind,
+            mean,
+            components,
+            scale,
+            offset,
+        }
     }
 
     /// Fits a PCA encoder on `n` frames of `input_dim` values each.
-    pub fn fit_pca(pixels: &[f32], n: usize, input_dim: usize, cfg: &PcaConfig) -> Result<LinearEncoder, FitError> {
+    pub fn fit_pca(
+        pixels: &[f32],
+        n: usize,
+        input_dim: usize,
+        cfg: &PcaConfig,
+    ) -> Result<LinearEncoder, FitError> {
         if input_dim == 0 || pixels.len() != n * input_dim {
-            return Err(FitError::BadInput(format!("{} values is not {n} frames of {input_dim}", pixels.len())));
+            return Err(FitError::BadInput(format!(
+                "{} values is not {n} frames of {input_dim}",
+                pixels.len()
+            )));
         }
         let mut rng = Rng::new(cfg.seed);
         // Seeded subsample without replacement, kept in frame order.
@@ -199,28 +235,53 @@ impl LinearEncoder {
         }
         let scale = if cfg.whiten {
             let eps = 1e-6 * explained_variance[0].max(f32::MIN_POSITIVE);
-            explained_variance.iter().map(|v| 1.0 / (v + eps).sqrt()).collect()
+            explained_variance
+                .iter()
+                .map(|v| 1.0 / (v + eps).sqrt())
+                .collect()
         } else {
             vec![1.0; k]
         };
-        Ok(LinearEncoder::build(LinearKind::Pca { whiten: cfg.whiten, explained_variance, total_variance }, mean, components, scale))
+        Ok(LinearEncoder::build(
+            LinearKind::Pca {
+                whiten: cfg.whiten,
+                explained_variance,
+                total_variance,
+            },
+            mean,
+            components,
+            scale,
+        ))
     }
 
     /// A seeded Gaussian projection to `dim` features, centred on `mean` (zeros if `None`).
-    pub fn random_projection(input_dim: usize, dim: usize, seed: u64, mean: Option<Vec<f32>>) -> LinearEncoder {
+    pub fn random_projection(
+        input_dim: usize,
+        dim: usize,
+        seed: u64,
+        mean: Option<Vec<f32>>,
+    ) -> LinearEncoder {
         let mut rng = Rng::new(seed);
         let mut p = Matrix::zeros(dim, input_dim);
         rng.fill_normal(p.data_mut(), 1.0 / (input_dim.max(1) as f32).sqrt());
         let mean = mean.unwrap_or_else(|| vec![0.0; input_dim]);
         assert_eq!(mean.len(), input_dim);
-        LinearEncoder::build(LinearKind::RandomProjection { seed }, mean, p, vec![1.0; dim])
+        LinearEncoder::build(
+            LinearKind::RandomProjection { seed },
+            mean,
+            p,
+            vec![1.0; dim],
+        )
     }
 
     /// The per-pixel mean of `n` frames (to centre a random projection like PCA).
     pub fn frame_mean(pixels: &[f32], n: usize, input_dim: usize) -> Vec<f32> {
         let mut s = vec![0f64; input_dim];
         for i in 0..n {
-            for (a, &v) in s.iter_mut().zip(&pixels[i * input_dim..(i + 1) * input_dim]) {
+            for (a, &v) in s
+                .iter_mut()
+                .zip(&pixels[i * input_dim..(i + 1) * input_dim])
+            {
                 *a += v as f64;
             }
         }
@@ -230,7 +291,11 @@ impl LinearEncoder {
     /// Fraction of the fitting frames' variance the PCA directions keep (None for others).
     pub fn explained_fraction(&self) -> Option<f32> {
         match &self.kind {
-            LinearKind::Pca { explained_variance, total_variance, .. } => {
+            LinearKind::Pca {
+                explained_variance,
+                total_variance,
+                ..
+            } => {
                 Some(explained_variance.iter().sum::<f32>() / total_variance.max(f32::MIN_POSITIVE))
             }
             LinearKind::RandomProjection { .. } => None,
@@ -247,9 +312,19 @@ impl Encoder for LinearEncoder {
     }
     fn encode_batch(&self, pixels: &[f32], n: usize) -> Vec<f32> {
         let (d, dd) = (self.dim(), self.input_dim());
-        assert_eq!(pixels.len(), n * dd, "encode_batch: {} values is not {n} images of {dd}", pixels.len());
+        assert_eq!(
+            pixels.len(),
+            n * dd,
+            "encode_batch: {} values is not {n} images of {dd}",
+            pixels.len()
+        );
         let mut out = Matrix::zeros(n, d);
-        gemm(out.as_faer_mut(), false, MatRef::from_row_major_slice(pixels, n, dd), self.components.as_faer().transpose());
+        gemm(
+            out.as_faer_mut(),
+            false,
+            MatRef::from_row_major_slice(pixels, n, dd),
+            self.components.as_faer().transpose(),
+        );
         for i in 0..n {
             for ((z, s), o) in out.row_mut(i).iter_mut().zip(&self.scale).zip(&self.offset) {
                 *z = *z * s - o;
@@ -263,7 +338,11 @@ impl Component for LinearEncoder {
     fn describe(&self) -> serde_json::Value {
         let mut v = serde_json::json!({ "input_dim": self.input_dim(), "dim": self.dim() });
         match &self.kind {
-            LinearKind::Pca { whiten, total_variance, .. } => {
+            LinearKind::Pca {
+                whiten,
+                total_variance,
+                ..
+            } => {
                 v["kind"] = "pca".into();
                 v["whiten"] = (*whiten).into();
                 v["total_variance"] = (*total_variance as f64).into();
@@ -279,29 +358,62 @@ impl Component for LinearEncoder {
     fn write_tensors(&self, set: &mut ParamSet, prefix: &str) {
         let (d, dd) = (self.dim(), self.input_dim());
         set.insert(format!("{prefix}.mean"), vec![dd], self.mean.clone());
-        set.insert(format!("{prefix}.components"), vec![d, dd], self.components.data().to_vec());
+        set.insert(
+            format!("{prefix}.components"),
+            vec![d, dd],
+            self.components.data().to_vec(),
+        );
         set.insert(format!("{prefix}.scale"), vec![d], self.scale.clone());
-        if let LinearKind::Pca { explained_variance, .. } = &self.kind {
-            set.insert(format!("{prefix}.explained_variance"), vec![d], explained_variance.clone());
+        if let LinearKind::Pca {
+            explained_variance, ..
+        } = &self.kind
+        {
+            set.insert(
+                format!("{prefix}.explained_variance"),
+                vec![d],
+                explained_variance.clone(),
+            );
         }
     }
 
-    fn read(ld: &mut Loader<'_>, prefix: &str, desc: &serde_json::Value) -> Result<Self, ModelFileError> {
+    fn read(
+        ld: &mut Loader<'_>,
+        prefix: &str,
+        desc: &serde_json::Value,
+    ) -> Result<Self, ModelFileError> {
         let d = json_usize(ld, desc, "dim")?;
         let dd = json_usize(ld, desc, "input_dim")?;
         let kind = match desc.get("kind").and_then(|k| k.as_str()) {
             Some("pca") => LinearKind::Pca {
-                whiten: desc.get("whiten").and_then(|w| w.as_bool()).ok_or_else(|| ld.metadata_error("encoder: `whiten` missing"))?,
-                explained_variance: ld.tensor(&format!("{prefix}.explained_variance"), &[d])?.data.clone(),
-                total_variance: desc.get("total_variance").and_then(|t| t.as_f64()).unwrap_or(0.0) as f32,
+                whiten: desc
+                    .get("whiten")
+                    .and_then(|w| w.as_bool())
+                    .ok_or_else(|| ld.metadata_error("encoder: `whiten` missing"))?,
+                explained_variance: ld
+                    .tensor(&format!("{prefix}.explained_variance"), &[d])?
+                    .data
+                    .clone(),
+                total_variance: desc
+                    .get("total_variance")
+                    .and_then(|t| t.as_f64())
+                    .unwrap_or(0.0) as f32,
             },
             Some("random_projection") => LinearKind::RandomProjection {
-                seed: desc.get("seed").and_then(|s| s.as_u64()).ok_or_else(|| ld.metadata_error("encoder: `seed` missing"))?,
+                seed: desc
+                    .get("seed")
+                    .and_then(|s| s.as_u64())
+                    .ok_or_else(|| ld.metadata_error("encoder: `seed` missing"))?,
             },
             other => return Err(ld.metadata_error(format!("encoder: unknown kind {other:?}"))),
         };
         let mean = ld.tensor(&format!("{prefix}.mean"), &[dd])?.data.clone();
-        let components = Matrix::from_vec(d, dd, ld.tensor(&format!("{prefix}.components"), &[d, dd])?.data.clone());
+        let components = Matrix::from_vec(
+            d,
+            dd,
+            ld.tensor(&format!("{prefix}.components"), &[d, dd])?
+                .data
+                .clone(),
+        );
         let scale = ld.tensor(&format!("{prefix}.scale"), &[d])?.data.clone();
         Ok(LinearEncoder::build(kind, mean, components, scale))
     }
@@ -342,19 +454,29 @@ mod tests {
     fn pca_recovers_a_planted_subspace() {
         let sigmas = [5.0, 4.0, 3.0, 2.0, 1.0];
         let (x, basis) = planted(400, 300, &sigmas, 0.01, 1);
-        let cfg = PcaConfig { dim: 5, max_samples: 300, seed: 3, ..Default::default() };
+        let cfg = PcaConfig {
+            dim: 5,
+            max_samples: 300,
+            seed: 3,
+            ..Default::default()
+        };
         let enc = LinearEncoder::fit_pca(&x, 400, 300, &cfg).unwrap();
         // ‖P Bᵀ‖²_F = Σ cos² of the principal angles = 5 when the subspaces agree.
         let mut frob = 0f64;
         for a in 0..5 {
             for b in 0..5 {
-                let dot: f64 = (0..300).map(|j| enc.components.get(a, j) as f64 * basis.get(b, j) as f64).sum();
+                let dot: f64 = (0..300)
+                    .map(|j| enc.components.get(a, j) as f64 * basis.get(b, j) as f64)
+                    .sum();
                 frob += dot * dot;
             }
         }
         assert!((frob - 5.0).abs() < 1e-3, "{frob}");
         // variances in decreasing order near σ²
-        if let LinearKind::Pca { explained_variance, .. } = &enc.kind {
+        if let LinearKind::Pca {
+            explained_variance, ..
+        } = &enc.kind
+        {
             for (v, s) in explained_variance.iter().zip(sigmas) {
                 assert!((v.sqrt() / s - 1.0).abs() < 0.2, "{v} vs {s}²");
             }
@@ -369,7 +491,11 @@ mod tests {
     #[test]
     fn whitened_features_have_unit_variance() {
         let (x, _) = planted(300, 64, &[4.0, 2.0, 1.0], 0.01, 2);
-        let cfg = PcaConfig { dim: 3, whiten: true, ..Default::default() };
+        let cfg = PcaConfig {
+            dim: 3,
+            whiten: true,
+            ..Default::default()
+        };
         let enc = LinearEncoder::fit_pca(&x, 300, 64, &cfg).unwrap();
         let z = enc.encode_batch(&x, 300);
         for c in 0..3 {
@@ -381,7 +507,12 @@ mod tests {
     #[test]
     fn fitting_and_encoding_are_deterministic() {
         let (x, _) = planted(500, 120, &[3.0, 2.0, 1.0, 0.5], 0.05, 4);
-        let cfg = PcaConfig { dim: 4, max_samples: 200, seed: 9, ..Default::default() };
+        let cfg = PcaConfig {
+            dim: 4,
+            max_samples: 200,
+            seed: 9,
+            ..Default::default()
+        };
         let a = LinearEncoder::fit_pca(&x, 500, 120, &cfg).unwrap();
         let b = LinearEncoder::fit_pca(&x, 500, 120, &cfg).unwrap();
         assert_eq!(a, b);
@@ -401,19 +532,51 @@ mod tests {
         let a = enc.encode_batch_u8(&img, 2);
         let b = enc.encode_batch(&f, 2);
         assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-6));
-        assert!(matches!(LinearEncoder::fit_pca(&f, 2, 12, &PcaConfig { dim: 3, ..Default::default() }), Err(FitError::TooFewFrames { .. })));
-        assert!(matches!(LinearEncoder::fit_pca(&f, 3, 12, &PcaConfig::default()), Err(FitError::BadInput(_))));
+        assert!(matches!(
+            LinearEncoder::fit_pca(
+                &f,
+                2,
+                12,
+                &PcaConfig {
+                    dim: 3,
+                    ..Default::default()
+                }
+            ),
+            Err(FitError::TooFewFrames { .. })
+        ));
+        assert!(matches!(
+            LinearEncoder::fit_pca(&f, 3, 12, &PcaConfig::default()),
+            Err(FitError::BadInput(_))
+        ));
     }
 
     #[test]
     fn encoders_round_trip_through_a_model_file() {
         let (x, _) = planted(100, 50, &[2.0, 1.0], 0.01, 5);
-        let pca = LinearEncoder::fit_pca(&x, 100, 50, &PcaConfig { dim: 2, whiten: true, ..Default::default() }).unwrap();
-        let rp = LinearEncoder::random_projection(50, 4, 7, Some(LinearEncoder::frame_mean(&x, 100, 50)));
+        let pca = LinearEncoder::fit_pca(
+            &x,
+            100,
+            50,
+            &PcaConfig {
+                dim: 2,
+                whiten: true,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let rp = LinearEncoder::random_projection(
+            50,
+            4,
+            7,
+            Some(LinearEncoder::frame_mean(&x, 100, 50)),
+        );
         let mut set = ParamSet::new();
         pca.write_tensors(&mut set, "pca");
         rp.write_tensors(&mut set, "rp");
-        set.set_json("evwm", &serde_json::json!({"pca": pca.describe(), "rp": rp.describe()}));
+        set.set_json(
+            "evwm",
+            &serde_json::json!({"pca": pca.describe(), "rp": rp.describe()}),
+        );
         let back = ParamSet::from_bytes(&set.to_bytes(), std::path::Path::new("m")).unwrap();
         let doc = back.json("evwm").unwrap();
         let mut ld = back.loader();

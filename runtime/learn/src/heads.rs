@@ -27,8 +27,8 @@
 
 use crate::dynamics::Standardiser;
 use crate::nn::{
-    bce_elem, fast_sigmoid, prefixed, ranking_loss, smooth_l1_elem, AdamW, AdamWConfig, Activation, Matrix, Mlp, MlpCache,
-    MlpConfig, Params, RankLoss,
+    bce_elem, fast_sigmoid, prefixed, ranking_loss, smooth_l1_elem, Activation, AdamW, AdamWConfig,
+    Matrix, Mlp, MlpCache, MlpConfig, Params, RankLoss,
 };
 use crate::rng::{derive_seed, Rng};
 use crate::store::{json_usize, Component, Loader, ModelFileError, ParamSet};
@@ -56,10 +56,16 @@ pub struct Channel {
 
 impl Channel {
     pub fn binary(name: &str) -> Channel {
-        Channel { name: name.into(), kind: ChannelKind::Binary }
+        Channel {
+            name: name.into(),
+            kind: ChannelKind::Binary,
+        }
     }
     pub fn continuous(name: &str) -> Channel {
-        Channel { name: name.into(), kind: ChannelKind::Continuous }
+        Channel {
+            name: name.into(),
+            kind: ChannelKind::Continuous,
+        }
     }
 }
 
@@ -72,7 +78,10 @@ pub struct InputBlock {
 
 impl InputBlock {
     pub fn new(name: &str, dim: usize) -> InputBlock {
-        InputBlock { name: name.into(), dim }
+        InputBlock {
+            name: name.into(),
+            dim,
+        }
     }
 }
 
@@ -132,7 +141,10 @@ fn z_score(x: &Matrix, norm: &Standardiser) -> Matrix {
 
 impl EventHead {
     pub fn new(config: EventHeadConfig, seed: u64) -> EventHead {
-        assert!(config.ensemble >= 1, "EventHead: ensemble must be at least 1");
+        assert!(
+            config.ensemble >= 1,
+            "EventHead: ensemble must be at least 1"
+        );
         let mlp = MlpConfig {
             input: config.input_dim(),
             hidden: config.hidden.clone(),
@@ -140,7 +152,9 @@ impl EventHead {
             activation: config.activation,
             layer_norm: config.layer_norm,
         };
-        let members = (0..config.ensemble).map(|m| Mlp::new(mlp.clone(), &mut Rng::new(derive_seed(seed, m as u64)))).collect();
+        let members = (0..config.ensemble)
+            .map(|m| Mlp::new(mlp.clone(), &mut Rng::new(derive_seed(seed, m as u64))))
+            .collect();
         EventHead {
             input_norm: Standardiser::identity(config.input_dim()),
             target_norm: Standardiser::identity(config.channels.len()),
@@ -158,9 +172,21 @@ impl EventHead {
         if self.config.channels == expected {
             return Ok(());
         }
-        let have: Vec<String> = self.config.channels.iter().map(|c| format!("{}:{}", c.name, c.kind.name())).collect();
-        let want: Vec<String> = expected.iter().map(|c| format!("{}:{}", c.name, c.kind.name())).collect();
-        Err(format!("the heads predict [{}] but the schema asks for [{}]", have.join(", "), want.join(", ")))
+        let have: Vec<String> = self
+            .config
+            .channels
+            .iter()
+            .map(|c| format!("{}:{}", c.name, c.kind.name()))
+            .collect();
+        let want: Vec<String> = expected
+            .iter()
+            .map(|c| format!("{}:{}", c.name, c.kind.name()))
+            .collect();
+        Err(format!(
+            "the heads predict [{}] but the schema asks for [{}]",
+            have.join(", "),
+            want.join(", ")
+        ))
     }
 
     /// Fits the input statistics, and the continuous channels' label statistics over their
@@ -171,7 +197,10 @@ impl EventHead {
         let mut norm = Standardiser::identity(c);
         for (j, ch) in self.config.channels.iter().enumerate() {
             if ch.kind == ChannelKind::Continuous {
-                let vals: Vec<f32> = (0..targets.rows()).filter(|&i| mask.get(i, j) != 0.0).map(|i| targets.get(i, j)).collect();
+                let vals: Vec<f32> = (0..targets.rows())
+                    .filter(|&i| mask.get(i, j) != 0.0)
+                    .map(|i| targets.get(i, j))
+                    .collect();
                 let s = Standardiser::fit(&vals, 1);
                 norm.mean[j] = s.mean[0];
                 norm.std[j] = s.std[0];
@@ -183,17 +212,43 @@ impl EventHead {
     /// Per-element loss weights: `mask / (known labels of the channel · channels with any)`.
     fn weights(&self, mask: &Matrix) -> Matrix {
         let (n, c) = mask.shape();
-        let counts: Vec<f32> = (0..c).map(|j| (0..n).map(|i| (mask.get(i, j) != 0.0) as u32 as f32).sum()).collect();
+        let counts: Vec<f32> = (0..c)
+            .map(|j| (0..n).map(|i| (mask.get(i, j) != 0.0) as u32 as f32).sum())
+            .collect();
         let active = counts.iter().filter(|&&k| k > 0.0).count().max(1) as f32;
-        Matrix::from_fn(n, c, |i, j| if mask.get(i, j) != 0.0 { 1.0 / (counts[j] * active) } else { 0.0 })
+        Matrix::from_fn(n, c, |i, j| {
+            if mask.get(i, j) != 0.0 {
+                1.0 / (counts[j] * active)
+            } else {
+                0.0
+            }
+        })
     }
 
     /// Mean loss over the members, adding each member's gradient into `grads[m]`.
-    pub fn loss_and_grad(&self, inputs: &Matrix, targets: &Matrix, mask: &Matrix, grads: &mut [Mlp]) -> f32 {
+    pub fn loss_and_grad(
+        &self,
+        inputs: &Matrix,
+        targets: &Matrix,
+        mask: &Matrix,
+        grads: &mut [Mlp],
+    ) -> f32 {
         let c = self.config.channels.len();
-        assert_eq!(targets.cols(), c, "EventHead: targets need one column per channel");
-        assert_eq!(mask.shape(), targets.shape(), "EventHead: mask and targets differ in shape");
-        assert_eq!(inputs.cols(), self.config.input_dim(), "EventHead: input rows have the wrong width");
+        assert_eq!(
+            targets.cols(),
+            c,
+            "EventHead: targets need one column per channel"
+        );
+        assert_eq!(
+            mask.shape(),
+            targets.shape(),
+            "EventHead: mask and targets differ in shape"
+        );
+        assert_eq!(
+            inputs.cols(),
+            self.config.input_dim(),
+            "EventHead: input rows have the wrong width"
+        );
         let x = z_score(inputs, &self.input_norm);
         let w = self.weights(mask);
         let m = self.members.len() as f32;
@@ -211,7 +266,8 @@ impl EventHead {
                     let (l, d) = match ch.kind {
                         ChannelKind::Binary => bce_elem(out.get(i, j), targets.get(i, j)),
                         ChannelKind::Continuous => {
-                            let t = (targets.get(i, j) - self.target_norm.mean[j]) / self.target_norm.std[j];
+                            let t = (targets.get(i, j) - self.target_norm.mean[j])
+                                / self.target_norm.std[j];
                             smooth_l1_elem(out.get(i, j), t, self.config.smooth_l1_beta)
                         }
                     };
@@ -254,12 +310,17 @@ impl EventHead {
                 u += (sum2.get(i, j) / m - mean * mean).max(0.0).sqrt();
                 values.row_mut(i)[j] = match ch.kind {
                     ChannelKind::Binary => mean,
-                    ChannelKind::Continuous => mean * self.target_norm.std[j] + self.target_norm.mean[j],
+                    ChannelKind::Continuous => {
+                        mean * self.target_norm.std[j] + self.target_norm.mean[j]
+                    }
                 };
             }
             uncertainty[i] = u / c.max(1) as f32;
         }
-        Prediction { values, uncertainty }
+        Prediction {
+            values,
+            uncertainty,
+        }
     }
 
     /// Zeroed gradient buffers, one per member.
@@ -285,10 +346,19 @@ pub struct EventHeadTrainer {
 
 impl EventHeadTrainer {
     pub fn new(head: &EventHead, optimizer: AdamWConfig) -> EventHeadTrainer {
-        EventHeadTrainer { optimizer: AdamW::new(optimizer), grads: head.zero_grads() }
+        EventHeadTrainer {
+            optimizer: AdamW::new(optimizer),
+            grads: head.zero_grads(),
+        }
     }
 
-    pub fn step(&mut self, head: &mut EventHead, inputs: &Matrix, targets: &Matrix, mask: &Matrix) -> f32 {
+    pub fn step(
+        &mut self,
+        head: &mut EventHead,
+        inputs: &Matrix,
+        targets: &Matrix,
+        mask: &Matrix,
+    ) -> f32 {
         self.grads.zero();
         let loss = head.loss_and_grad(inputs, targets, mask, &mut self.grads);
         self.optimizer.step(&mut head.members, &self.grads);
@@ -310,7 +380,11 @@ fn read_inputs(ld: &Loader<'_>, d: &serde_json::Value) -> Result<Vec<InputBlock>
         .iter()
         .map(|b| {
             Ok(InputBlock {
-                name: b.get("name").and_then(|n| n.as_str()).ok_or_else(|| ld.metadata_error("heads: an input block has no name"))?.into(),
+                name: b
+                    .get("name")
+                    .and_then(|n| n.as_str())
+                    .ok_or_else(|| ld.metadata_error("heads: an input block has no name"))?
+                    .into(),
                 dim: json_usize(ld, b, "dim")?,
             })
         })
@@ -320,7 +394,12 @@ fn read_inputs(ld: &Loader<'_>, d: &serde_json::Value) -> Result<Vec<InputBlock>
 impl Component for EventHead {
     fn describe(&self) -> serde_json::Value {
         let mut d = describe_common(&self.config.inputs, &self.members[0].config);
-        d["channels"] = self.config.channels.iter().map(|c| serde_json::json!({"name": c.name, "kind": c.kind.name()})).collect();
+        d["channels"] = self
+            .config
+            .channels
+            .iter()
+            .map(|c| serde_json::json!({"name": c.name, "kind": c.kind.name()}))
+            .collect();
         d["ensemble"] = self.config.ensemble.into();
         d["smooth_l1_beta"] = (self.config.smooth_l1_beta as f64).into();
         d
@@ -328,26 +407,42 @@ impl Component for EventHead {
 
     fn write_tensors(&self, set: &mut ParamSet, prefix: &str) {
         set.insert_module(prefix, self);
-        self.input_norm.write_to(set, &format!("{prefix}.input_norm"));
-        self.target_norm.write_to(set, &format!("{prefix}.target_norm"));
+        self.input_norm
+            .write_to(set, &format!("{prefix}.input_norm"));
+        self.target_norm
+            .write_to(set, &format!("{prefix}.target_norm"));
     }
 
-    fn read(ld: &mut Loader<'_>, prefix: &str, d: &serde_json::Value) -> Result<Self, ModelFileError> {
+    fn read(
+        ld: &mut Loader<'_>,
+        prefix: &str,
+        d: &serde_json::Value,
+    ) -> Result<Self, ModelFileError> {
         let inputs = read_inputs(ld, d)?;
-        let mlp = MlpConfig::from_json(d.get("mlp").unwrap_or(&serde_json::Value::Null)).map_err(|e| ld.metadata_error(format!("heads: {e}")))?;
+        let mlp = MlpConfig::from_json(d.get("mlp").unwrap_or(&serde_json::Value::Null))
+            .map_err(|e| ld.metadata_error(format!("heads: {e}")))?;
         let channels = d
             .get("channels")
             .and_then(|v| v.as_array())
             .ok_or_else(|| ld.metadata_error("heads: `channels` missing"))?
             .iter()
             .map(|c| {
-                let name = c.get("name").and_then(|n| n.as_str()).ok_or_else(|| ld.metadata_error("heads: a channel has no name"))?;
+                let name = c
+                    .get("name")
+                    .and_then(|n| n.as_str())
+                    .ok_or_else(|| ld.metadata_error("heads: a channel has no name"))?;
                 let kind = match c.get("kind").and_then(|k| k.as_str()) {
                     Some("binary") => ChannelKind::Binary,
                     Some("continuous") => ChannelKind::Continuous,
-                    other => return Err(ld.metadata_error(format!("heads: channel `{name}` has kind {other:?}"))),
+                    other => {
+                        return Err(ld
+                            .metadata_error(format!("heads: channel `{name}` has kind {other:?}")))
+                    }
                 };
-                Ok(Channel { name: name.into(), kind })
+                Ok(Channel {
+                    name: name.into(),
+                    kind,
+                })
             })
             .collect::<Result<Vec<_>, _>>()?;
         let config = EventHeadConfig {
@@ -357,15 +452,29 @@ impl Component for EventHead {
             activation: mlp.activation,
             layer_norm: mlp.layer_norm,
             ensemble: json_usize(ld, d, "ensemble")?,
-            smooth_l1_beta: d.get("smooth_l1_beta").and_then(|b| b.as_f64()).ok_or_else(|| ld.metadata_error("heads: `smooth_l1_beta` missing"))? as f32,
+            smooth_l1_beta: d
+                .get("smooth_l1_beta")
+                .and_then(|b| b.as_f64())
+                .ok_or_else(|| ld.metadata_error("heads: `smooth_l1_beta` missing"))?
+                as f32,
         };
-        if config.ensemble == 0 || mlp.input != config.input_dim() || mlp.output != config.channels.len() {
-            return Err(ld.metadata_error("heads: the MLP's shape does not match the inputs and channels"));
+        if config.ensemble == 0
+            || mlp.input != config.input_dim()
+            || mlp.output != config.channels.len()
+        {
+            return Err(
+                ld.metadata_error("heads: the MLP's shape does not match the inputs and channels")
+            );
         }
         let mut head = EventHead::new(config, 0);
         ld.module(prefix, &mut head)?;
-        head.input_norm = Standardiser::read_from(ld, &format!("{prefix}.input_norm"), head.config.input_dim())?;
-        head.target_norm = Standardiser::read_from(ld, &format!("{prefix}.target_norm"), head.config.channels.len())?;
+        head.input_norm =
+            Standardiser::read_from(ld, &format!("{prefix}.input_norm"), head.config.input_dim())?;
+        head.target_norm = Standardiser::read_from(
+            ld,
+            &format!("{prefix}.target_norm"),
+            head.config.channels.len(),
+        )?;
         Ok(head)
     }
 }
@@ -380,10 +489,30 @@ pub struct RankedScorer {
 }
 
 impl RankedScorer {
-    pub fn new(inputs: Vec<InputBlock>, hidden: Vec<usize>, activation: Activation, loss: RankLoss, seed: u64) -> RankedScorer {
+    pub fn new(
+        inputs: Vec<InputBlock>,
+        hidden: Vec<usize>,
+        activation: Activation,
+        loss: RankLoss,
+        seed: u64,
+    ) -> RankedScorer {
         let dim = inputs.iter().map(|b| b.dim).sum();
-        let mlp = Mlp::new(MlpConfig { input: dim, hidden, output: 1, activation, layer_norm: false }, &mut Rng::new(seed));
-        RankedScorer { inputs, input_norm: Standardiser::identity(dim), mlp, loss }
+        let mlp = Mlp::new(
+            MlpConfig {
+                input: dim,
+                hidden,
+                output: 1,
+                activation,
+                layer_norm: false,
+            },
+            &mut Rng::new(seed),
+        );
+        RankedScorer {
+            inputs,
+            input_norm: Standardiser::identity(dim),
+            mlp,
+            loss,
+        }
     }
 
     /// Fits the input statistics on both sides of the pairs.
@@ -394,15 +523,24 @@ impl RankedScorer {
     }
 
     pub fn score(&self, inputs: &Matrix) -> Vec<f32> {
-        self.mlp.forward(&z_score(inputs, &self.input_norm)).into_vec()
+        self.mlp
+            .forward(&z_score(inputs, &self.input_norm))
+            .into_vec()
     }
 
     /// Mean ranking loss of pairs `(pos[i], neg[i])`, adding its gradient into `grads`.
     pub fn loss_and_grad(&self, pos: &Matrix, neg: &Matrix, grads: &mut Mlp) -> f32 {
-        assert_eq!(pos.shape(), neg.shape(), "RankedScorer: pair matrices differ in shape");
+        assert_eq!(
+            pos.shape(),
+            neg.shape(),
+            "RankedScorer: pair matrices differ in shape"
+        );
         let n = pos.rows();
         // one forward over both sides
-        let both = z_score(&Matrix::from_vec(2 * n, pos.cols(), [pos.data(), neg.data()].concat()), &self.input_norm);
+        let both = z_score(
+            &Matrix::from_vec(2 * n, pos.cols(), [pos.data(), neg.data()].concat()),
+            &self.input_norm,
+        );
         let mut cache = MlpCache::default();
         let s = self.mlp.forward_train(&both, &mut cache).clone();
         let (l, gp, gn) = ranking_loss(&s.data()[..n], &s.data()[n..], self.loss);
@@ -430,25 +568,46 @@ impl Component for RankedScorer {
 
     fn write_tensors(&self, set: &mut ParamSet, prefix: &str) {
         set.insert_module(&format!("{prefix}.mlp"), &self.mlp);
-        self.input_norm.write_to(set, &format!("{prefix}.input_norm"));
+        self.input_norm
+            .write_to(set, &format!("{prefix}.input_norm"));
     }
 
-    fn read(ld: &mut Loader<'_>, prefix: &str, d: &serde_json::Value) -> Result<Self, ModelFileError> {
+    fn read(
+        ld: &mut Loader<'_>,
+        prefix: &str,
+        d: &serde_json::Value,
+    ) -> Result<Self, ModelFileError> {
         let inputs = read_inputs(ld, d)?;
-        let cfg = MlpConfig::from_json(d.get("mlp").unwrap_or(&serde_json::Value::Null)).map_err(|e| ld.metadata_error(format!("ranked: {e}")))?;
+        let cfg = MlpConfig::from_json(d.get("mlp").unwrap_or(&serde_json::Value::Null))
+            .map_err(|e| ld.metadata_error(format!("ranked: {e}")))?;
         let dim: usize = inputs.iter().map(|b| b.dim).sum();
         if cfg.input != dim || cfg.output != 1 {
             return Err(ld.metadata_error("ranked: the MLP's shape does not match the inputs"));
         }
-        let loss = match d.get("loss").and_then(|l| l.get("kind")).and_then(|k| k.as_str()) {
+        let loss = match d
+            .get("loss")
+            .and_then(|l| l.get("kind"))
+            .and_then(|k| k.as_str())
+        {
             Some("logistic") => RankLoss::Logistic,
-            Some("margin") => RankLoss::Margin(d["loss"].get("margin").and_then(|m| m.as_f64()).ok_or_else(|| ld.metadata_error("ranked: margin missing"))? as f32),
+            Some("margin") => RankLoss::Margin(
+                d["loss"]
+                    .get("margin")
+                    .and_then(|m| m.as_f64())
+                    .ok_or_else(|| ld.metadata_error("ranked: margin missing"))?
+                    as f32,
+            ),
             other => return Err(ld.metadata_error(format!("ranked: unknown loss {other:?}"))),
         };
         let mut mlp = Mlp::new(cfg, &mut Rng::new(0));
         ld.module(&format!("{prefix}.mlp"), &mut mlp)?;
         let input_norm = Standardiser::read_from(ld, &format!("{prefix}.input_norm"), dim)?;
-        Ok(RankedScorer { inputs, input_norm, mlp, loss })
+        Ok(RankedScorer {
+            inputs,
+            input_norm,
+            mlp,
+            loss,
+        })
     }
 }
 
@@ -460,7 +619,11 @@ mod tests {
 
     fn config(ensemble: usize) -> EventHeadConfig {
         EventHeadConfig {
-            channels: vec![Channel::binary("success"), Channel::continuous("goal_distance"), Channel::binary("moved")],
+            channels: vec![
+                Channel::binary("success"),
+                Channel::continuous("goal_distance"),
+                Channel::binary("moved"),
+            ],
             inputs: vec![InputBlock::new("terminal", 3), InputBlock::new("goal", 2)],
             hidden: vec![8],
             activation: Activation::Tanh,
@@ -492,23 +655,44 @@ mod tests {
         let h = RefCell::new(head.clone());
         let grads: Vec<Vec<f32>> = g.named_tensors().iter().map(|t| t.2.to_vec()).collect();
         for (k, an) in grads.iter().enumerate() {
-            check(&format!("head tensor {k}"), an, an.len(), |i, d| h.borrow_mut().tensors_mut()[k][i] += d, || {
-                let hh = h.borrow();
-                hh.loss_and_grad(&x, &t, &mask, &mut hh.zero_grads()) as f64
-            });
+            check(
+                &format!("head tensor {k}"),
+                an,
+                an.len(),
+                |i, d| h.borrow_mut().tensors_mut()[k][i] += d,
+                || {
+                    let hh = h.borrow();
+                    hh.loss_and_grad(&x, &t, &mask, &mut hh.zero_grads()) as f64
+                },
+            );
         }
         // an unknown label does not matter
         let mut t2 = t.clone();
         t2.row_mut(1)[1] = 1e6;
-        assert_eq!(head.loss_and_grad(&x, &t2, &mask, &mut head.zero_grads()), head.loss_and_grad(&x, &t, &mask, &mut head.zero_grads()));
+        assert_eq!(
+            head.loss_and_grad(&x, &t2, &mask, &mut head.zero_grads()),
+            head.loss_and_grad(&x, &t, &mask, &mut head.zero_grads())
+        );
     }
 
     #[test]
     fn head_learns_and_reports_disagreement() {
-        let mut head = EventHead::new(EventHeadConfig { hidden: vec![32], ..config(3) }, 7);
+        let mut head = EventHead::new(
+            EventHeadConfig {
+                hidden: vec![32],
+                ..config(3)
+            },
+            7,
+        );
         let (x, t, mask) = data(128, 3);
         head.fit_statistics(&x, &t, &mask);
-        let mut tr = EventHeadTrainer::new(&head, AdamWConfig { lr: 1e-2, ..Default::default() });
+        let mut tr = EventHeadTrainer::new(
+            &head,
+            AdamWConfig {
+                lr: 1e-2,
+                ..Default::default()
+            },
+        );
         let first = tr.step(&mut head, &x, &t, &mask);
         let mut last = first;
         for _ in 0..300 {
@@ -517,9 +701,14 @@ mod tests {
         assert!(last < first / 4.0, "{first} -> {last}");
         let p = head.predict(&x);
         assert_eq!(p.values.shape(), (128, 3));
-        let acc = (0..128).filter(|&i| (p.values.get(i, 0) > 0.5) == (t.get(i, 0) > 0.5)).count();
+        let acc = (0..128)
+            .filter(|&i| (p.values.get(i, 0) > 0.5) == (t.get(i, 0) > 0.5))
+            .count();
         assert!(acc > 115, "{acc}/128");
-        let mae: f32 = (0..128).map(|i| (p.values.get(i, 1) - t.get(i, 1)).abs()).sum::<f32>() / 128.0;
+        let mae: f32 = (0..128)
+            .map(|i| (p.values.get(i, 1) - t.get(i, 1)).abs())
+            .sum::<f32>()
+            / 128.0;
         assert!(mae < 0.4, "{mae}"); // labels span about 3..11
         assert!(p.values.data().iter().all(|v| v.is_finite()));
         assert!(p.uncertainty.iter().all(|u| *u >= 0.0));
@@ -528,7 +717,11 @@ mod tests {
         let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len() as f32;
         assert!(mean(&head.predict(&far).uncertainty) > mean(&p.uncertainty));
         // a single head has no disagreement
-        assert!(EventHead::new(config(1), 7).predict(&x).uncertainty.iter().all(|u| *u == 0.0));
+        assert!(EventHead::new(config(1), 7)
+            .predict(&x)
+            .uncertainty
+            .iter()
+            .all(|u| *u == 0.0));
         assert!((binary_entropy(0.5) - std::f32::consts::LN_2).abs() < 1e-6);
     }
 
@@ -537,11 +730,20 @@ mod tests {
         let mut head = EventHead::new(config(2), 1);
         let (x, t, mask) = data(10, 2);
         head.fit_statistics(&x, &t, &mask);
-        let scorer = RankedScorer::new(config(1).inputs, vec![4], Activation::Relu, RankLoss::Margin(0.5), 3);
+        let scorer = RankedScorer::new(
+            config(1).inputs,
+            vec![4],
+            Activation::Relu,
+            RankLoss::Margin(0.5),
+            3,
+        );
         let mut set = ParamSet::new();
         head.write_tensors(&mut set, "heads");
         scorer.write_tensors(&mut set, "ranked");
-        set.set_json("evwm", &serde_json::json!({"heads": head.describe(), "ranked": scorer.describe()}));
+        set.set_json(
+            "evwm",
+            &serde_json::json!({"heads": head.describe(), "ranked": scorer.describe()}),
+        );
         let back = ParamSet::from_bytes(&set.to_bytes(), std::path::Path::new("m")).unwrap();
         let doc = back.json("evwm").unwrap();
         let mut ld = back.loader();
@@ -555,13 +757,22 @@ mod tests {
         let mut other = config(1).channels;
         other[1] = Channel::binary("goal_distance");
         let e = h2.check_channels(&other).unwrap_err();
-        assert!(e.contains("goal_distance:continuous") && e.contains("goal_distance:binary"), "{e}");
+        assert!(
+            e.contains("goal_distance:continuous") && e.contains("goal_distance:binary"),
+            "{e}"
+        );
     }
 
     #[test]
     fn ranked_scorer_gradients_and_training() {
         for loss in [RankLoss::Logistic, RankLoss::Margin(1.0)] {
-            let mut sc = RankedScorer::new(vec![InputBlock::new("window", 4)], vec![6], Activation::Tanh, loss, 2);
+            let mut sc = RankedScorer::new(
+                vec![InputBlock::new("window", 4)],
+                vec![6],
+                Activation::Tanh,
+                loss,
+                2,
+            );
             let pos = random(5, 4, 1);
             let neg = random(5, 4, 2);
             sc.fit_statistics(&pos, &neg);
@@ -570,10 +781,16 @@ mod tests {
             let s = RefCell::new(sc.clone());
             let grads: Vec<Vec<f32>> = g.named_tensors().iter().map(|t| t.2.to_vec()).collect();
             for (k, an) in grads.iter().enumerate() {
-                check(&format!("{loss:?} tensor {k}"), an, an.len(), |i, d| s.borrow_mut().mlp.tensors_mut()[k][i] += d, || {
-                    let ss = s.borrow();
-                    ss.loss_and_grad(&pos, &neg, &mut ss.mlp.zeros_like()) as f64
-                });
+                check(
+                    &format!("{loss:?} tensor {k}"),
+                    an,
+                    an.len(),
+                    |i, d| s.borrow_mut().mlp.tensors_mut()[k][i] += d,
+                    || {
+                        let ss = s.borrow();
+                        ss.loss_and_grad(&pos, &neg, &mut ss.mlp.zeros_like()) as f64
+                    },
+                );
             }
         }
         // demonstrations (smooth) above noise
@@ -581,9 +798,18 @@ mod tests {
         let pos = Matrix::from_fn(64, 4, |i, j| ((i + j) as f32 * 0.1).sin());
         let mut neg = Matrix::zeros(64, 4);
         rng.fill_normal(neg.data_mut(), 1.0);
-        let mut sc = RankedScorer::new(vec![InputBlock::new("window", 4)], vec![16], Activation::Relu, RankLoss::Logistic, 2);
+        let mut sc = RankedScorer::new(
+            vec![InputBlock::new("window", 4)],
+            vec![16],
+            Activation::Relu,
+            RankLoss::Logistic,
+            2,
+        );
         sc.fit_statistics(&pos, &neg);
-        let mut opt = AdamW::new(AdamWConfig { lr: 1e-2, ..Default::default() });
+        let mut opt = AdamW::new(AdamWConfig {
+            lr: 1e-2,
+            ..Default::default()
+        });
         let mut g = sc.mlp.zeros_like();
         for _ in 0..200 {
             g.zero();

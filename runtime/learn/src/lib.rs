@@ -2,9 +2,13 @@
 //! parameter container and safetensors model files ([`store`]), frozen encoders
 //! ([`encoder`]), the feature dynamics ([`dynamics`]) and the event heads ([`heads`]).
 
+// Numeric kernels index several arrays with one loop variable; iterator zips would hide that.
+#![allow(clippy::needless_range_loop)]
+
 pub mod dynamics;
 pub mod encoder;
 pub mod heads;
+pub mod model;
 pub mod nn;
 pub mod rng;
 pub mod store;

@@ -34,16 +34,34 @@ pub struct Tensor {
 pub enum ModelErrorKind {
     Io(std::io::Error),
     /// The file ends before the header or the tensor data it declares.
-    Truncated { expected: u64, actual: u64 },
+    Truncated {
+        expected: u64,
+        actual: u64,
+    },
     /// Not a safetensors file, or a malformed one (the crate's message).
     Format(String),
     /// A tensor that is not F32.
-    Dtype { tensor: String, dtype: String },
-    MissingTensor { tensor: String },
-    UnexpectedTensor { tensor: String },
-    Shape { tensor: String, expected: Vec<usize>, found: Vec<usize> },
+    Dtype {
+        tensor: String,
+        dtype: String,
+    },
+    MissingTensor {
+        tensor: String,
+    },
+    UnexpectedTensor {
+        tensor: String,
+    },
+    Shape {
+        tensor: String,
+        expected: Vec<usize>,
+        found: Vec<usize>,
+    },
     /// A NaN or infinity in a tensor (the first one's flat index).
-    NonFinite { tensor: String, index: usize, value: f32 },
+    NonFinite {
+        tensor: String,
+        index: usize,
+        value: f32,
+    },
     /// The metadata is missing, is not the JSON expected, or describes another model.
     Metadata(String),
 }
@@ -58,7 +76,10 @@ pub struct ModelFileError {
 
 impl ModelFileError {
     pub fn new(path: impl Into<PathBuf>, kind: ModelErrorKind) -> ModelFileError {
-        ModelFileError { path: path.into(), kind }
+        ModelFileError {
+            path: path.into(),
+            kind,
+        }
     }
 }
 
@@ -68,16 +89,32 @@ impl fmt::Display for ModelErrorKind {
         match self {
             Io(e) => write!(f, "{e}"),
             Truncated { expected, actual } => {
-                write!(f, "truncated: the header declares {expected} bytes, the file has {actual}")
+                write!(
+                    f,
+                    "truncated: the header declares {expected} bytes, the file has {actual}"
+                )
             }
             Format(m) => write!(f, "not a valid safetensors file: {m}"),
             Dtype { tensor, dtype } => write!(f, "tensor `{tensor}` is {dtype}, expected F32"),
             MissingTensor { tensor } => write!(f, "tensor `{tensor}` is missing"),
-            UnexpectedTensor { tensor } => write!(f, "unexpected tensor `{tensor}` (not part of this model)"),
-            Shape { tensor, expected, found } => {
-                write!(f, "tensor `{tensor}` has shape {found:?}, expected {expected:?}")
+            UnexpectedTensor { tensor } => {
+                write!(f, "unexpected tensor `{tensor}` (not part of this model)")
             }
-            NonFinite { tensor, index, value } => {
+            Shape {
+                tensor,
+                expected,
+                found,
+            } => {
+                write!(
+                    f,
+                    "tensor `{tensor}` has shape {found:?}, expected {expected:?}"
+                )
+            }
+            NonFinite {
+                tensor,
+                index,
+                value,
+            } => {
                 write!(f, "tensor `{tensor}` holds {value} at flat index {index}")
             }
             Metadata(m) => write!(f, "metadata: {m}"),
@@ -128,7 +165,11 @@ impl ParamSet {
 
     /// Adds a tensor (panics if `data.len()` does not match `shape`: a programming error).
     pub fn insert(&mut self, name: impl Into<String>, shape: Vec<usize>, data: Vec<f32>) {
-        assert_eq!(shape.iter().product::<usize>(), data.len(), "ParamSet::insert: shape and data disagree");
+        assert_eq!(
+            shape.iter().product::<usize>(),
+            data.len(),
+            "ParamSet::insert: shape and data disagree"
+        );
         self.tensors.insert(name.into(), Tensor { shape, data });
     }
 
@@ -150,25 +191,41 @@ impl ParamSet {
 
     /// Parses the JSON text under `key`.
     pub fn json(&self, key: &str) -> Result<serde_json::Value, ModelFileError> {
-        let text = self
-            .metadata
-            .get(key)
-            .ok_or_else(|| self.err(ModelErrorKind::Metadata(format!("no `{key}` entry in __metadata__"))))?;
-        serde_json::from_str(text).map_err(|e| self.err(ModelErrorKind::Metadata(format!("`{key}` is not JSON: {e}"))))
+        let text = self.metadata.get(key).ok_or_else(|| {
+            self.err(ModelErrorKind::Metadata(format!(
+                "no `{key}` entry in __metadata__"
+            )))
+        })?;
+        serde_json::from_str(text).map_err(|e| {
+            self.err(ModelErrorKind::Metadata(format!(
+                "`{key}` is not JSON: {e}"
+            )))
+        })
     }
 
     /// A tensor that must exist with this shape.
     pub fn expect(&self, name: &str, shape: &[usize]) -> Result<&Tensor, ModelFileError> {
-        let t = self.get(name).ok_or_else(|| self.err(ModelErrorKind::MissingTensor { tensor: name.to_string() }))?;
+        let t = self.get(name).ok_or_else(|| {
+            self.err(ModelErrorKind::MissingTensor {
+                tensor: name.to_string(),
+            })
+        })?;
         if t.shape != shape {
-            return Err(self.err(ModelErrorKind::Shape { tensor: name.to_string(), expected: shape.to_vec(), found: t.shape.clone() }));
+            return Err(self.err(ModelErrorKind::Shape {
+                tensor: name.to_string(),
+                expected: shape.to_vec(),
+                found: t.shape.clone(),
+            }));
         }
         Ok(t)
     }
 
     /// A loader that checks every tensor is used exactly once.
     pub fn loader(&self) -> Loader<'_> {
-        Loader { set: self, used: BTreeSet::new() }
+        Loader {
+            set: self,
+            used: BTreeSet::new(),
+        }
     }
 
     /// The file's bytes (deterministic: the same set gives the same bytes).
@@ -225,35 +282,67 @@ impl ParamSet {
         let err = |kind| ModelFileError::new(path, kind);
         let actual = bytes.len() as u64;
         if bytes.len() < 8 {
-            return Err(err(ModelErrorKind::Truncated { expected: 8, actual }));
+            return Err(err(ModelErrorKind::Truncated {
+                expected: 8,
+                actual,
+            }));
         }
         let n = u64::from_le_bytes(bytes[..8].try_into().expect("8 bytes"));
         if n.saturating_add(8) > actual {
-            return Err(err(ModelErrorKind::Truncated { expected: n.saturating_add(8), actual }));
+            return Err(err(ModelErrorKind::Truncated {
+                expected: n.saturating_add(8),
+                actual,
+            }));
         }
         let st = SafeTensors::deserialize(bytes).map_err(|e| match e {
             SafeTensorError::MetadataIncompleteBuffer => match declared_len(bytes, n) {
-                Some(expected) if expected > actual => ModelErrorKind::Truncated { expected, actual },
-                Some(expected) => ModelErrorKind::Format(format!("{} bytes after the last tensor's data", actual - expected)),
+                Some(expected) if expected > actual => {
+                    ModelErrorKind::Truncated { expected, actual }
+                }
+                Some(expected) => ModelErrorKind::Format(format!(
+                    "{} bytes after the last tensor's data",
+                    actual - expected
+                )),
                 None => ModelErrorKind::Format(e.to_string()),
             },
             e => ModelErrorKind::Format(e.to_string()),
         });
         let st = st.map_err(err)?;
-        let mut set = ParamSet { source: Some(path.to_path_buf()), ..ParamSet::default() };
-        let (_, meta) = SafeTensors::read_metadata(bytes).map_err(|e| err(ModelErrorKind::Format(e.to_string())))?;
+        let mut set = ParamSet {
+            source: Some(path.to_path_buf()),
+            ..ParamSet::default()
+        };
+        let (_, meta) = SafeTensors::read_metadata(bytes)
+            .map_err(|e| err(ModelErrorKind::Format(e.to_string())))?;
         if let Some(m) = meta.metadata() {
             set.metadata = m.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
         }
         for (name, view) in st.iter() {
             if view.dtype() != Dtype::F32 {
-                return Err(err(ModelErrorKind::Dtype { tensor: name.to_string(), dtype: format!("{:?}", view.dtype()) }));
+                return Err(err(ModelErrorKind::Dtype {
+                    tensor: name.to_string(),
+                    dtype: format!("{:?}", view.dtype()),
+                }));
             }
-            let data: Vec<f32> = view.data().chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes"))).collect();
+            let data: Vec<f32> = view
+                .data()
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
+                .collect();
             if let Some((index, &value)) = data.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-                return Err(err(ModelErrorKind::NonFinite { tensor: name.to_string(), index, value }));
+                return Err(err(ModelErrorKind::NonFinite {
+                    tensor: name.to_string(),
+                    index,
+                    value,
+                }));
             }
-            set.tensors.insert(name.to_string(), Tensor { shape: view.shape().to_vec(), data });
+            set.tensors.insert(
+                name.to_string(),
+                Tensor {
+                    shape: view.shape().to_vec(),
+                    data,
+                },
+            );
         }
         Ok(set)
     }
@@ -261,11 +350,13 @@ impl ParamSet {
     /// Writes atomically: a temporary file in the same directory, flushed, then renamed over
     /// `path`, so an interrupted write never leaves a half-written file under that name.
     pub fn save(&self, path: &Path) -> Result<(), ModelFileError> {
-        write_atomic(path, &self.to_bytes()).map_err(|e| ModelFileError::new(path, ModelErrorKind::Io(e)))
+        write_atomic(path, &self.to_bytes())
+            .map_err(|e| ModelFileError::new(path, ModelErrorKind::Io(e)))
     }
 
     pub fn load(path: &Path) -> Result<ParamSet, ModelFileError> {
-        let bytes = std::fs::read(path).map_err(|e| ModelFileError::new(path, ModelErrorKind::Io(e)))?;
+        let bytes =
+            std::fs::read(path).map_err(|e| ModelFileError::new(path, ModelErrorKind::Io(e)))?;
         ParamSet::from_bytes(&bytes, path)
     }
 }
@@ -292,7 +383,9 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => PathBuf::from("."),
     };
-    let name = path.file_name().ok_or_else(|| std::io::Error::new(std::io::ErrorKind::InvalidInput, "no file name"))?;
+    let name = path
+        .file_name()
+        .ok_or_else(|| std::io::Error::new(std::io::ErrorKind::InvalidInput, "no file name"))?;
     let tmp = dir.join(format!(
         ".{}.tmp-{}-{}",
         name.to_string_lossy(),
@@ -321,19 +414,38 @@ pub trait Component: Sized {
     /// Adds the tensors under `prefix.`.
     fn write_tensors(&self, set: &mut ParamSet, prefix: &str);
     /// Rebuilds it from `describe`'s output and the tensors under `prefix.`.
-    fn read(loader: &mut Loader<'_>, prefix: &str, description: &serde_json::Value) -> Result<Self, ModelFileError>;
+    fn read(
+        loader: &mut Loader<'_>,
+        prefix: &str,
+        description: &serde_json::Value,
+    ) -> Result<Self, ModelFileError>;
 }
 
 /// Reads a `usize` field of a description.
-pub fn json_usize(loader: &Loader<'_>, v: &serde_json::Value, key: &str) -> Result<usize, ModelFileError> {
-    v.get(key).and_then(|x| x.as_u64()).map(|x| x as usize).ok_or_else(|| loader.metadata_error(format!("`{key}` missing or not a whole number")))
+pub fn json_usize(
+    loader: &Loader<'_>,
+    v: &serde_json::Value,
+    key: &str,
+) -> Result<usize, ModelFileError> {
+    v.get(key)
+        .and_then(|x| x.as_u64())
+        .map(|x| x as usize)
+        .ok_or_else(|| loader.metadata_error(format!("`{key}` missing or not a whole number")))
 }
 
 /// Reads a numeric array field of a description.
-pub fn json_f32s(loader: &Loader<'_>, v: &serde_json::Value, key: &str) -> Result<Vec<f32>, ModelFileError> {
+pub fn json_f32s(
+    loader: &Loader<'_>,
+    v: &serde_json::Value,
+    key: &str,
+) -> Result<Vec<f32>, ModelFileError> {
     v.get(key)
         .and_then(|x| x.as_array())
-        .and_then(|a| a.iter().map(|x| x.as_f64().map(|f| f as f32)).collect::<Option<Vec<f32>>>())
+        .and_then(|a| {
+            a.iter()
+                .map(|x| x.as_f64().map(|f| f as f32))
+                .collect::<Option<Vec<f32>>>()
+        })
         .ok_or_else(|| loader.metadata_error(format!("`{key}` missing or not an array of numbers")))
 }
 
@@ -347,8 +459,11 @@ pub struct Loader<'a> {
 impl<'a> Loader<'a> {
     /// Fills `module`'s tensors from `prefix.<name>`; each must exist with the module's shape.
     pub fn module(&mut self, prefix: &str, module: &mut dyn Params) -> Result<(), ModelFileError> {
-        let expected: Vec<(String, Vec<usize>)> =
-            module.named_tensors().into_iter().map(|(n, s, _)| (format!("{prefix}.{n}"), s)).collect();
+        let expected: Vec<(String, Vec<usize>)> = module
+            .named_tensors()
+            .into_iter()
+            .map(|(n, s, _)| (format!("{prefix}.{n}"), s))
+            .collect();
         let mut sources = Vec::with_capacity(expected.len());
         for (name, shape) in &expected {
             sources.push(self.tensor(name, shape)?);
@@ -380,7 +495,9 @@ impl<'a> Loader<'a> {
     /// Errors on the first tensor no module or `tensor` call asked for.
     pub fn finish(self) -> Result<(), ModelFileError> {
         match self.set.tensors.keys().find(|k| !self.used.contains(*k)) {
-            Some(k) => Err(self.set.err(ModelErrorKind::UnexpectedTensor { tensor: k.clone() })),
+            Some(k) => Err(self
+                .set
+                .err(ModelErrorKind::UnexpectedTensor { tensor: k.clone() })),
             None => Ok(()),
         }
     }
@@ -400,11 +517,21 @@ mod tests {
     use crate::rng::Rng;
 
     fn sample() -> (Mlp, ParamSet) {
-        let cfg = MlpConfig { input: 3, hidden: vec![5], output: 2, activation: Activation::Gelu, layer_norm: true };
+        let cfg = MlpConfig {
+            input: 3,
+            hidden: vec![5],
+            output: 2,
+            activation: Activation::Gelu,
+            layer_norm: true,
+        };
         let mlp = Mlp::new(cfg, &mut Rng::new(1));
         let mut set = ParamSet::new();
         set.insert_module("net", &mlp);
-        set.insert("stats.mean", vec![3], vec![0.1, -0.0, f32::MIN_POSITIVE / 2.0]); // -0 and a subnormal
+        set.insert(
+            "stats.mean",
+            vec![3],
+            vec![0.1, -0.0, f32::MIN_POSITIVE / 2.0],
+        ); // -0 and a subnormal
         set.set_json("evwm", &serde_json::json!({"kind": "test", "dims": [3, 2]}));
         set.metadata.insert("format".into(), "pt".into());
         (mlp, set)
@@ -421,7 +548,11 @@ mod tests {
         for (k, t) in &set.tensors {
             let b = &back.tensors[k];
             assert_eq!(b.shape, t.shape);
-            assert!(b.data.iter().zip(&t.data).all(|(x, y)| x.to_bits() == y.to_bits()));
+            assert!(b
+                .data
+                .iter()
+                .zip(&t.data)
+                .all(|(x, y)| x.to_bits() == y.to_bits()));
         }
         assert_eq!(back.to_bytes(), std::fs::read(&path).unwrap());
         let mut m2 = mlp.zeros_like();
@@ -440,13 +571,28 @@ mod tests {
     fn bytes_equal_the_crates_own_serializer() {
         let (_, mut set) = sample();
         set.metadata.remove("format");
-        let views: Vec<(String, Vec<u8>, Vec<usize>)> =
-            set.tensors.iter().map(|(k, t)| (k.clone(), t.data.iter().flat_map(|v| v.to_le_bytes()).collect(), t.shape.clone())).collect();
+        let views: Vec<(String, Vec<u8>, Vec<usize>)> = set
+            .tensors
+            .iter()
+            .map(|(k, t)| {
+                (
+                    k.clone(),
+                    t.data.iter().flat_map(|v| v.to_le_bytes()).collect(),
+                    t.shape.clone(),
+                )
+            })
+            .collect();
         let tv: Vec<(String, safetensors::tensor::TensorView)> = views
             .iter()
-            .map(|(k, b, s)| (k.clone(), safetensors::tensor::TensorView::new(Dtype::F32, s.clone(), b).unwrap()))
+            .map(|(k, b, s)| {
+                (
+                    k.clone(),
+                    safetensors::tensor::TensorView::new(Dtype::F32, s.clone(), b).unwrap(),
+                )
+            })
             .collect();
-        let meta: std::collections::HashMap<String, String> = set.metadata.clone().into_iter().collect();
+        let meta: std::collections::HashMap<String, String> =
+            set.metadata.clone().into_iter().collect();
         let theirs = safetensors::serialize(tv, Some(meta)).unwrap();
         assert_eq!(set.to_bytes(), theirs);
     }
@@ -458,54 +604,98 @@ mod tests {
         let p = Path::new("model.safetensors");
         for cut in [0, 5, 8, 20, bytes.len() - 1] {
             let e = ParamSet::from_bytes(&bytes[..cut], p).unwrap_err();
-            assert!(matches!(e.kind, ModelErrorKind::Truncated { .. }), "cut {cut}: {e}");
-            assert!(e.to_string().starts_with("model.safetensors: truncated"), "{e}");
+            assert!(
+                matches!(e.kind, ModelErrorKind::Truncated { .. }),
+                "cut {cut}: {e}"
+            );
+            assert!(
+                e.to_string().starts_with("model.safetensors: truncated"),
+                "{e}"
+            );
         }
         let mut extra = bytes.clone();
         extra.push(0);
-        assert!(matches!(ParamSet::from_bytes(&extra, p).unwrap_err().kind, ModelErrorKind::Format(_)));
-        let garbage = [16u8, 0, 0, 0, 0, 0, 0, 0, b'{', b'x', b'x', b'x', b' ', b' ', b' ', b' ', b' ', b' ', b' ', b' ', b' ', b' ', b' ', b' '];
-        assert!(matches!(ParamSet::from_bytes(&garbage, p).unwrap_err().kind, ModelErrorKind::Format(_)));
+        assert!(matches!(
+            ParamSet::from_bytes(&extra, p).unwrap_err().kind,
+            ModelErrorKind::Format(_)
+        ));
+        let garbage = [
+            16u8, 0, 0, 0, 0, 0, 0, 0, b'{', b'x', b'x', b'x', b' ', b' ', b' ', b' ', b' ', b' ',
+            b' ', b' ', b' ', b' ', b' ', b' ',
+        ];
+        assert!(matches!(
+            ParamSet::from_bytes(&garbage, p).unwrap_err().kind,
+            ModelErrorKind::Format(_)
+        ));
 
         let mut nan = set.clone();
         nan.tensors.get_mut("net.layers.1.bias").unwrap().data[1] = f32::NAN;
         let e = ParamSet::from_bytes(&nan.to_bytes(), p).unwrap_err();
-        assert!(matches!(&e.kind, ModelErrorKind::NonFinite { tensor, index: 1, .. } if tensor == "net.layers.1.bias"), "{e}");
+        assert!(
+            matches!(&e.kind, ModelErrorKind::NonFinite { tensor, index: 1, .. } if tensor == "net.layers.1.bias"),
+            "{e}"
+        );
         let mut inf = set.clone();
         inf.tensors.get_mut("stats.mean").unwrap().data[0] = f32::NEG_INFINITY;
-        assert!(matches!(ParamSet::from_bytes(&inf.to_bytes(), p).unwrap_err().kind, ModelErrorKind::NonFinite { .. }));
+        assert!(matches!(
+            ParamSet::from_bytes(&inf.to_bytes(), p).unwrap_err().kind,
+            ModelErrorKind::NonFinite { .. }
+        ));
 
         // wrong shape, missing, unexpected
         let mut shape = set.clone();
         shape.tensors.get_mut("net.layers.0.weight").unwrap().shape = vec![3, 5];
         let shape = ParamSet::from_bytes(&shape.to_bytes(), p).unwrap();
-        let e = shape.loader().module("net", &mut mlp.zeros_like()).unwrap_err();
+        let e = shape
+            .loader()
+            .module("net", &mut mlp.zeros_like())
+            .unwrap_err();
         assert!(matches!(e.kind, ModelErrorKind::Shape { .. }), "{e}");
         assert!(e.to_string().contains("net.layers.0.weight"), "{e}");
         let mut missing = set.clone();
         missing.tensors.remove("net.norms.0.weight");
-        let e = missing.loader().module("net", &mut mlp.zeros_like()).unwrap_err();
-        assert!(matches!(e.kind, ModelErrorKind::MissingTensor { .. }), "{e}");
+        let e = missing
+            .loader()
+            .module("net", &mut mlp.zeros_like())
+            .unwrap_err();
+        assert!(
+            matches!(e.kind, ModelErrorKind::MissingTensor { .. }),
+            "{e}"
+        );
         let mut ld = set.loader();
         ld.module("net", &mut mlp.zeros_like()).unwrap();
         let e = ld.finish().unwrap_err();
-        assert!(matches!(&e.kind, ModelErrorKind::UnexpectedTensor { tensor } if tensor == "stats.mean"), "{e}");
+        assert!(
+            matches!(&e.kind, ModelErrorKind::UnexpectedTensor { tensor } if tensor == "stats.mean"),
+            "{e}"
+        );
         assert!(set.json("nope").is_err());
 
         // a non-F32 tensor written by the crate
         let b = [1u8, 2];
-        let tv = vec![("x".to_string(), safetensors::tensor::TensorView::new(Dtype::U8, vec![2], &b).unwrap())];
+        let tv = vec![(
+            "x".to_string(),
+            safetensors::tensor::TensorView::new(Dtype::U8, vec![2], &b).unwrap(),
+        )];
         let other = safetensors::serialize(tv, None).unwrap();
-        assert!(matches!(ParamSet::from_bytes(&other, p).unwrap_err().kind, ModelErrorKind::Dtype { .. }));
+        assert!(matches!(
+            ParamSet::from_bytes(&other, p).unwrap_err().kind,
+            ModelErrorKind::Dtype { .. }
+        ));
 
         let e = ParamSet::load(Path::new("/nonexistent/dir/m.safetensors")).unwrap_err();
-        assert!(matches!(e.kind, ModelErrorKind::Io(_)) && e.to_string().contains("/nonexistent/dir/m.safetensors"));
+        assert!(
+            matches!(e.kind, ModelErrorKind::Io(_))
+                && e.to_string().contains("/nonexistent/dir/m.safetensors")
+        );
     }
 
     #[test]
     fn failed_save_leaves_nothing() {
         let (_, set) = sample();
-        let e = set.save(Path::new("/nonexistent/dir/m.safetensors")).unwrap_err();
+        let e = set
+            .save(Path::new("/nonexistent/dir/m.safetensors"))
+            .unwrap_err();
         assert!(matches!(e.kind, ModelErrorKind::Io(_)));
     }
 }

@@ -3,7 +3,9 @@
 //! (numbers in runtime/learn/README.md). Each prints the median of several runs.
 
 use evwm_learn::dynamics::{Dynamics, DynamicsConfig, DynamicsTrainer, RolloutWorkspace, Windows};
-use evwm_learn::nn::{self, mse, AdamW, AdamWConfig, Activation, Matrix, Mlp, MlpCache, MlpConfig, Params};
+use evwm_learn::nn::{
+    self, mse, Activation, AdamW, AdamWConfig, Matrix, Mlp, MlpCache, MlpConfig, Params,
+};
 use evwm_learn::rng::Rng;
 use std::time::Instant;
 
@@ -56,11 +58,20 @@ fn time_rollout_300x5() {
 #[ignore]
 fn time_mlp_training_step() {
     let mut rng = Rng::new(3);
-    for (input, label) in [(202, "202-256-256-64 (dynamics: k=3, d=64, a=10)"), (128, "128-256-256-64 (DESIGN.md's)")] {
+    for (input, label) in [
+        (202, "202-256-256-64 (dynamics: k=3, d=64, a=10)"),
+        (128, "128-256-256-64 (DESIGN.md's)"),
+    ] {
         for threads in [1, 2] {
             nn::set_threads(threads);
             for batch in [32, 64, 128, 256] {
-                let cfg = MlpConfig { input, hidden: vec![256, 256], output: 64, activation: Activation::Gelu, layer_norm: false };
+                let cfg = MlpConfig {
+                    input,
+                    hidden: vec![256, 256],
+                    output: 64,
+                    activation: Activation::Gelu,
+                    layer_norm: false,
+                };
                 let mut mlp = Mlp::new(cfg, &mut rng);
                 let mut grads = mlp.zeros_like();
                 let mut opt = AdamW::new(AdamWConfig::default());
@@ -105,7 +116,9 @@ fn time_dynamics_step_with_rollout_loss() {
         let ms = median_ms(21, || {
             tr.step(&mut m, &batch);
         });
-        println!("dynamics step, 64 windows x 3 steps, rollout weight {rollout_weight}: {ms:.2} ms");
+        println!(
+            "dynamics step, 64 windows x 3 steps, rollout weight {rollout_weight}: {ms:.2} ms"
+        );
     }
 }
 
@@ -120,11 +133,21 @@ fn time_parts() {
     rng.fill_normal(w.data_mut(), 1.0);
     let mut out = Matrix::default();
     let ms = median_ms(51, || nn::matmul_xwt(&mut out, &x, &w));
-    println!("gemm 256x256x256 (x·wᵀ, row-major): {ms:.3} ms = {:.1} GFLOP/s", 2.0 * 256f64.powi(3) / ms / 1e6);
+    println!(
+        "gemm 256x256x256 (x·wᵀ, row-major): {ms:.3} ms = {:.1} GFLOP/s",
+        2.0 * 256f64.powi(3) / ms / 1e6
+    );
     let mut g = Matrix::zeros(256, 256);
-    let ms = median_ms(51, || nn::gemm(g.as_faer_mut(), true, x.as_faer().transpose(), w.as_faer()));
+    let ms = median_ms(51, || {
+        nn::gemm(g.as_faer_mut(), true, x.as_faer().transpose(), w.as_faer())
+    });
     println!("gemm 256x256x256 (xᵀ·w, accumulate): {ms:.3} ms");
-    for act in [Activation::Relu, Activation::Gelu, Activation::Silu, Activation::Tanh] {
+    for act in [
+        Activation::Relu,
+        Activation::Gelu,
+        Activation::Silu,
+        Activation::Tanh,
+    ] {
         let ms = median_ms(51, || {
             std::hint::black_box(act.forward(&x));
         });

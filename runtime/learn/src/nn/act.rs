@@ -35,7 +35,7 @@ pub fn fast_exp(x: f32) -> f32 {
     p = p * r + 8.333_452e-3;
     p = p * r + 4.166_579_6e-2;
     p = p * r + 1.666_666_5e-1;
-    p = p * r + 5.000_000_1e-1;
+    p = p * r + 0.5;
     let y = p * r * r + r + 1.0;
     y * f32::from_bits(((n as i32 + 127) as u32) << 23)
 }
@@ -83,7 +83,9 @@ impl Activation {
         match self {
             Activation::Identity => x,
             Activation::Relu => x.max(0.0),
-            Activation::Gelu => 0.5 * x * (1.0 + fast_tanh(SQRT_2_OVER_PI * (x + GELU_C * x * x * x))),
+            Activation::Gelu => {
+                0.5 * x * (1.0 + fast_tanh(SQRT_2_OVER_PI * (x + GELU_C * x * x * x)))
+            }
             Activation::Silu => x * fast_sigmoid(x),
             Activation::Tanh => fast_tanh(x),
             Activation::Sigmoid => fast_sigmoid(x),
@@ -191,7 +193,10 @@ mod tests {
         let mut x = -87.0f32;
         while x < 87.0 {
             let (a, b) = (fast_exp(x), (x as f64).exp());
-            assert!(((a as f64 - b) / b).abs() < 5e-7, "exp({x}) = {a}, want {b}");
+            assert!(
+                ((a as f64 - b) / b).abs() < 5e-7,
+                "exp({x}) = {a}, want {b}"
+            );
             assert!((fast_tanh(x / 10.0) as f64 - (x as f64 / 10.0).tanh()).abs() < 2e-7);
             x += 0.0137;
         }

@@ -23,7 +23,10 @@ impl Linear {
     }
 
     pub fn zeros(input: usize, output: usize) -> Linear {
-        Linear { weight: Matrix::zeros(output, input), bias: vec![0.0; output] }
+        Linear {
+            weight: Matrix::zeros(output, input),
+            bias: vec![0.0; output],
+        }
     }
 
     /// A zeroed layer of the same shape (a gradient buffer).
@@ -39,7 +42,13 @@ impl Linear {
     }
 
     pub fn forward_into(&self, x: &Matrix, out: &mut Matrix) {
-        assert_eq!(x.cols(), self.input_dim(), "Linear: input has {} features, layer wants {}", x.cols(), self.input_dim());
+        assert_eq!(
+            x.cols(),
+            self.input_dim(),
+            "Linear: input has {} features, layer wants {}",
+            x.cols(),
+            self.input_dim()
+        );
         matmul_xwt(out, x, &self.weight);
         let o = self.output_dim();
         for i in 0..out.rows() {
@@ -64,10 +73,21 @@ impl Linear {
 
     /// As [`Linear::backward`], writing `dx` only when asked (the first layer's input
     /// gradient is often not needed).
-    pub fn backward_into(&self, x: &Matrix, dy: &Matrix, grads: &mut Linear, dx: Option<&mut Matrix>) {
+    pub fn backward_into(
+        &self,
+        x: &Matrix,
+        dy: &Matrix,
+        grads: &mut Linear,
+        dx: Option<&mut Matrix>,
+    ) {
         assert_eq!(dy.cols(), self.output_dim());
         assert_eq!(dy.rows(), x.rows());
-        gemm(grads.weight.as_faer_mut(), true, dy.as_faer().transpose(), x.as_faer());
+        gemm(
+            grads.weight.as_faer_mut(),
+            true,
+            dy.as_faer().transpose(),
+            x.as_faer(),
+        );
         for i in 0..dy.rows() {
             for (g, d) in grads.bias.iter_mut().zip(dy.row(i)) {
                 *g += d;
@@ -83,7 +103,11 @@ impl Linear {
 impl Params for Linear {
     fn named_tensors(&self) -> Vec<(String, Vec<usize>, &[f32])> {
         vec![
-            ("weight".into(), vec![self.output_dim(), self.input_dim()], self.weight.data()),
+            (
+                "weight".into(),
+                vec![self.output_dim(), self.input_dim()],
+                self.weight.data(),
+            ),
             ("bias".into(), vec![self.output_dim()], &self.bias),
         ]
     }
@@ -108,14 +132,28 @@ mod tests {
         let dx = layer.backward(&x, &r, &mut g);
 
         let lx = RefCell::new(x.clone());
-        check("dx", dx.data(), 18, |i, d| lx.borrow_mut().data_mut()[i] += d, || {
-            dot(&layer.forward(&lx.borrow()), &r)
-        });
+        check(
+            "dx",
+            dx.data(),
+            18,
+            |i, d| lx.borrow_mut().data_mut()[i] += d,
+            || dot(&layer.forward(&lx.borrow()), &r),
+        );
         let l = RefCell::new(layer.clone());
-        check("dW", g.weight.data(), 24, |i, d| l.borrow_mut().weight.data_mut()[i] += d, || {
-            dot(&l.borrow().forward(&x), &r)
-        });
-        check("db", &g.bias, 4, |i, d| l.borrow_mut().bias[i] += d, || dot(&l.borrow().forward(&x), &r));
+        check(
+            "dW",
+            g.weight.data(),
+            24,
+            |i, d| l.borrow_mut().weight.data_mut()[i] += d,
+            || dot(&l.borrow().forward(&x), &r),
+        );
+        check(
+            "db",
+            &g.bias,
+            4,
+            |i, d| l.borrow_mut().bias[i] += d,
+            || dot(&l.borrow().forward(&x), &r),
+        );
     }
 
     #[test]

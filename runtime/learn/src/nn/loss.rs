@@ -30,7 +30,11 @@ pub(crate) fn weighted_sum(
     weights: Option<&Matrix>,
     f: impl Fn(f32, f32) -> (f64, f32),
 ) -> (f64, f64, Matrix) {
-    assert_eq!(pred.shape(), target.shape(), "loss: prediction and target shapes differ");
+    assert_eq!(
+        pred.shape(),
+        target.shape(),
+        "loss: prediction and target shapes differ"
+    );
     if let Some(w) = weights {
         assert_eq!(w.shape(), pred.shape(), "loss: weight shape differs");
     }
@@ -49,7 +53,12 @@ pub(crate) fn weighted_sum(
     (total, wsum, grad)
 }
 
-fn mean(pred: &Matrix, target: &Matrix, weights: Option<&Matrix>, f: impl Fn(f32, f32) -> (f64, f32)) -> LossGrad {
+fn mean(
+    pred: &Matrix,
+    target: &Matrix,
+    weights: Option<&Matrix>,
+    f: impl Fn(f32, f32) -> (f64, f32),
+) -> LossGrad {
     let (total, wsum, mut grad) = weighted_sum(pred, target, weights, f);
     if wsum == 0.0 {
         return LossGrad { loss: 0.0, grad };
@@ -58,7 +67,10 @@ fn mean(pred: &Matrix, target: &Matrix, weights: Option<&Matrix>, f: impl Fn(f32
     for g in grad.data_mut() {
         *g *= inv;
     }
-    LossGrad { loss: (total / wsum) as f32, grad }
+    LossGrad {
+        loss: (total / wsum) as f32,
+        grad,
+    }
 }
 
 pub(crate) fn mse_elem(p: f32, t: f32) -> (f64, f32) {
@@ -109,7 +121,11 @@ pub enum RankLoss {
 /// Mean pairwise ranking loss over pairs `(pos[i], neg[i])`, with its gradients with respect
 /// to `pos` and `neg`.
 pub fn ranking_loss(pos: &[f32], neg: &[f32], kind: RankLoss) -> (f32, Vec<f32>, Vec<f32>) {
-    assert_eq!(pos.len(), neg.len(), "ranking_loss: pair lists differ in length");
+    assert_eq!(
+        pos.len(),
+        neg.len(),
+        "ranking_loss: pair lists differ in length"
+    );
     let n = pos.len().max(1) as f32;
     let mut total = 0f64;
     let mut gp = vec![0f32; pos.len()];
@@ -146,7 +162,13 @@ mod tests {
         let lg = f(&pred);
         let p = RefCell::new(pred);
         let n = lg.grad.data().len();
-        check(name, lg.grad.data(), n, |i, d| p.borrow_mut().data_mut()[i] += d, || f(&p.borrow()).loss as f64);
+        check(
+            name,
+            lg.grad.data(),
+            n,
+            |i, d| p.borrow_mut().data_mut()[i] += d,
+            || f(&p.borrow()).loss as f64,
+        );
     }
 
     #[test]
@@ -166,11 +188,27 @@ mod tests {
             }
         }
         check_loss("mse", |p| mse(p, &target, None), pred.clone());
-        check_loss("mse weighted", |p| mse(p, &target, Some(&weights)), pred.clone());
+        check_loss(
+            "mse weighted",
+            |p| mse(p, &target, Some(&weights)),
+            pred.clone(),
+        );
         check_loss("bce", |p| bce_with_logits(p, &probs, None), pred.clone());
-        check_loss("bce weighted", |p| bce_with_logits(p, &probs, Some(&weights)), pred.clone());
-        check_loss("smooth_l1", |p| smooth_l1(p, &target, 0.5, None), pred.clone());
-        check_loss("smooth_l1 weighted", |p| smooth_l1(p, &target, 0.5, Some(&weights)), pred);
+        check_loss(
+            "bce weighted",
+            |p| bce_with_logits(p, &probs, Some(&weights)),
+            pred.clone(),
+        );
+        check_loss(
+            "smooth_l1",
+            |p| smooth_l1(p, &target, 0.5, None),
+            pred.clone(),
+        );
+        check_loss(
+            "smooth_l1 weighted",
+            |p| smooth_l1(p, &target, 0.5, Some(&weights)),
+            pred,
+        );
     }
 
     #[test]
@@ -186,9 +224,21 @@ mod tests {
             }
             let (_, gp, gn) = ranking_loss(&pos, &neg, kind);
             let p = RefCell::new(pos.clone());
-            check("rank pos", &gp, 8, |i, d| p.borrow_mut()[i] += d, || ranking_loss(&p.borrow(), &neg, kind).0 as f64);
+            check(
+                "rank pos",
+                &gp,
+                8,
+                |i, d| p.borrow_mut()[i] += d,
+                || ranking_loss(&p.borrow(), &neg, kind).0 as f64,
+            );
             let q = RefCell::new(neg.clone());
-            check("rank neg", &gn, 8, |i, d| q.borrow_mut()[i] += d, || ranking_loss(&pos, &q.borrow(), kind).0 as f64);
+            check(
+                "rank neg",
+                &gn,
+                8,
+                |i, d| q.borrow_mut()[i] += d,
+                || ranking_loss(&pos, &q.borrow(), kind).0 as f64,
+            );
         }
     }
 
@@ -198,9 +248,18 @@ mod tests {
         let t = Matrix::from_vec(1, 2, vec![1.0, 1.0]);
         let l = bce_with_logits(&p, &t, None);
         assert!((l.loss - std::f32::consts::LN_2 / 2.0).abs() < 1e-6);
-        let l = bce_with_logits(&Matrix::from_vec(1, 1, vec![-100.0]), &Matrix::from_vec(1, 1, vec![1.0]), None);
+        let l = bce_with_logits(
+            &Matrix::from_vec(1, 1, vec![-100.0]),
+            &Matrix::from_vec(1, 1, vec![1.0]),
+            None,
+        );
         assert!((l.loss - 100.0).abs() < 1e-4 && l.loss.is_finite());
-        let l = smooth_l1(&Matrix::from_vec(1, 2, vec![0.5, 3.0]), &Matrix::zeros(1, 2), 1.0, None);
+        let l = smooth_l1(
+            &Matrix::from_vec(1, 2, vec![0.5, 3.0]),
+            &Matrix::zeros(1, 2),
+            1.0,
+            None,
+        );
         assert!((l.loss - (0.125 + 2.5) / 2.0).abs() < 1e-6);
         let z = Matrix::zeros(1, 2);
         let l = mse(&z, &t, Some(&Matrix::zeros(1, 2)));

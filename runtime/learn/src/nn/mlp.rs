@@ -27,22 +27,36 @@ impl MlpConfig {
 
     pub fn from_json(v: &serde_json::Value) -> Result<MlpConfig, String> {
         let num = |k: &str| {
-            v.get(k).and_then(|x| x.as_u64()).map(|x| x as usize).ok_or_else(|| format!("mlp: `{k}` missing or not a number"))
+            v.get(k)
+                .and_then(|x| x.as_u64())
+                .map(|x| x as usize)
+                .ok_or_else(|| format!("mlp: `{k}` missing or not a number"))
         };
         let hidden = v
             .get("hidden")
             .and_then(|h| h.as_array())
             .ok_or("mlp: `hidden` missing")?
             .iter()
-            .map(|x| x.as_u64().map(|x| x as usize).ok_or("mlp: `hidden` holds a non-number"))
+            .map(|x| {
+                x.as_u64()
+                    .map(|x| x as usize)
+                    .ok_or("mlp: `hidden` holds a non-number")
+            })
             .collect::<Result<Vec<_>, _>>()?;
-        let act = v.get("activation").and_then(|a| a.as_str()).ok_or("mlp: `activation` missing")?;
+        let act = v
+            .get("activation")
+            .and_then(|a| a.as_str())
+            .ok_or("mlp: `activation` missing")?;
         Ok(MlpConfig {
             input: num("input")?,
             hidden,
             output: num("output")?,
-            activation: Activation::from_name(act).ok_or_else(|| format!("mlp: unknown activation `{act}`"))?,
-            layer_norm: v.get("layer_norm").and_then(|b| b.as_bool()).ok_or("mlp: `layer_norm` missing")?,
+            activation: Activation::from_name(act)
+                .ok_or_else(|| format!("mlp: unknown activation `{act}`"))?,
+            layer_norm: v
+                .get("layer_norm")
+                .and_then(|b| b.as_bool())
+                .ok_or("mlp: `layer_norm` missing")?,
         })
     }
 }
@@ -72,9 +86,20 @@ impl Mlp {
         let mut dims = vec![config.input];
         dims.extend(&config.hidden);
         dims.push(config.output);
-        let layers = dims.windows(2).map(|w| Linear::new(w[0], w[1], rng)).collect();
-        let norms = if config.layer_norm { config.hidden.iter().map(|&h| LayerNorm::new(h)).collect() } else { Vec::new() };
-        Mlp { config, layers, norms }
+        let layers = dims
+            .windows(2)
+            .map(|w| Linear::new(w[0], w[1], rng))
+            .collect();
+        let norms = if config.layer_norm {
+            config.hidden.iter().map(|&h| LayerNorm::new(h)).collect()
+        } else {
+            Vec::new()
+        };
+        Mlp {
+            config,
+            layers,
+            norms,
+        }
     }
 
     /// A zeroed MLP of the same shape (a gradient buffer).
@@ -99,7 +124,10 @@ impl Mlp {
         cache.inputs.resize_with(nh + 1, Matrix::default);
         cache.pre.resize_with(nh, Matrix::default);
         cache.normed.resize_with(nh, Matrix::default);
-        cache.ln.resize_with(if self.config.layer_norm { nh } else { 0 }, LayerNormCache::default);
+        cache.ln.resize_with(
+            if self.config.layer_norm { nh } else { 0 },
+            LayerNormCache::default,
+        );
         cache.inputs[0].clone_from(x);
         for l in 0..nh {
             self.layers[l].forward_into(&cache.inputs[l], &mut cache.pre[l]);
@@ -110,7 +138,9 @@ impl Mlp {
             }
             let (head, tail) = cache.inputs.split_at_mut(l + 1);
             let _ = head;
-            self.config.activation.forward_into(&cache.normed[l], &mut tail[0]);
+            self.config
+                .activation
+                .forward_into(&cache.normed[l], &mut tail[0]);
         }
         self.layers[nh].forward_into(&cache.inputs[nh], &mut cache.output);
         &cache.output
@@ -151,7 +181,13 @@ impl Mlp {
 
     /// Adds the parameter gradients of `Σ dy ⊙ output` into `grads`; writes the input
     /// gradient into `dx` when given.
-    pub fn backward(&self, cache: &MlpCache, dy: &Matrix, grads: &mut Mlp, dx: Option<&mut Matrix>) {
+    pub fn backward(
+        &self,
+        cache: &MlpCache,
+        dy: &Matrix,
+        grads: &mut Mlp,
+        dx: Option<&mut Matrix>,
+    ) {
         let nh = self.layers.len() - 1;
         let mut g = Matrix::default();
         if nh == 0 {
@@ -161,7 +197,11 @@ impl Mlp {
         self.layers[nh].backward_into(&cache.inputs[nh], dy, &mut grads.layers[nh], Some(&mut g));
         let mut dx = dx;
         for l in (0..nh).rev() {
-            self.config.activation.backward_in_place(&cache.normed[l], &cache.inputs[l + 1], &mut g);
+            self.config.activation.backward_in_place(
+                &cache.normed[l],
+                &cache.inputs[l + 1],
+                &mut g,
+            );
             if self.config.layer_norm {
                 g = self.norms[l].backward(&cache.ln[l], &g, &mut grads.norms[l]);
             }
@@ -169,7 +209,12 @@ impl Mlp {
                 self.layers[0].backward_into(&cache.inputs[0], &g, &mut grads.layers[0], dx.take());
             } else {
                 let mut next = Matrix::default();
-                self.layers[l].backward_into(&cache.inputs[l], &g, &mut grads.layers[l], Some(&mut next));
+                self.layers[l].backward_into(
+                    &cache.inputs[l],
+                    &g,
+                    &mut grads.layers[l],
+                    Some(&mut next),
+                );
                 g = next;
             }
         }
@@ -197,10 +242,27 @@ mod tests {
 
     fn configs() -> Vec<MlpConfig> {
         let mut v = Vec::new();
-        for (act, ln) in [(Activation::Tanh, false), (Activation::Gelu, true), (Activation::Silu, true), (Activation::Sigmoid, false)] {
-            v.push(MlpConfig { input: 5, hidden: vec![7, 6], output: 3, activation: act, layer_norm: ln });
+        for (act, ln) in [
+            (Activation::Tanh, false),
+            (Activation::Gelu, true),
+            (Activation::Silu, true),
+            (Activation::Sigmoid, false),
+        ] {
+            v.push(MlpConfig {
+                input: 5,
+                hidden: vec![7, 6],
+                output: 3,
+                activation: act,
+                layer_norm: ln,
+            });
         }
-        v.push(MlpConfig { input: 5, hidden: vec![], output: 3, activation: Activation::Relu, layer_norm: false });
+        v.push(MlpConfig {
+            input: 5,
+            hidden: vec![],
+            output: 3,
+            activation: Activation::Relu,
+            layer_norm: false,
+        });
         v
     }
 
@@ -212,19 +274,33 @@ mod tests {
             let r = random(4, 3, 2);
             let mut cache = MlpCache::default();
             let y = mlp.forward_train(&x, &mut cache).clone();
-            assert!(y.data().iter().zip(mlp.forward(&x).data()).all(|(a, b)| (a - b).abs() < 1e-6));
+            assert!(y
+                .data()
+                .iter()
+                .zip(mlp.forward(&x).data())
+                .all(|(a, b)| (a - b).abs() < 1e-6));
             let mut g = mlp.zeros_like();
             let mut dx = Matrix::default();
             mlp.backward(&cache, &r, &mut g, Some(&mut dx));
             let lx = RefCell::new(x.clone());
-            check("dx", dx.data(), 20, |i, d| lx.borrow_mut().data_mut()[i] += d, || dot(&mlp.forward(&lx.borrow()), &r));
+            check(
+                "dx",
+                dx.data(),
+                20,
+                |i, d| lx.borrow_mut().data_mut()[i] += d,
+                || dot(&mlp.forward(&lx.borrow()), &r),
+            );
             let m = RefCell::new(mlp.clone());
             let grads: Vec<Vec<f32>> = g.named_tensors().iter().map(|t| t.2.to_vec()).collect();
             let names: Vec<String> = g.named_tensors().iter().map(|t| t.0.clone()).collect();
             for (k, an) in grads.iter().enumerate() {
-                check(&format!("{:?} {}", cfg.activation, names[k]), an, an.len(), |i, d| m.borrow_mut().tensors_mut()[k][i] += d, || {
-                    dot(&m.borrow().forward(&x), &r)
-                });
+                check(
+                    &format!("{:?} {}", cfg.activation, names[k]),
+                    an,
+                    an.len(),
+                    |i, d| m.borrow_mut().tensors_mut()[k][i] += d,
+                    || dot(&m.borrow().forward(&x), &r),
+                );
             }
         }
     }

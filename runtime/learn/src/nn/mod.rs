@@ -22,8 +22,8 @@ mod norm;
 mod optim;
 
 pub use act::Activation;
-pub use linear::Linear;
 pub use act::{fast_exp, fast_sigmoid, fast_tanh};
+pub use linear::Linear;
 pub(crate) use loss::{bce_elem, smooth_l1_elem};
 pub use loss::{bce_with_logits, mse, ranking_loss, sigmoid, smooth_l1, LossGrad, RankLoss};
 pub use mlp::{Mlp, MlpCache, MlpConfig};
@@ -77,12 +77,21 @@ pub struct Matrix {
 
 impl Matrix {
     pub fn zeros(rows: usize, cols: usize) -> Matrix {
-        Matrix { rows, cols, data: vec![0.0; rows * cols] }
+        Matrix {
+            rows,
+            cols,
+            data: vec![0.0; rows * cols],
+        }
     }
 
     /// Panics if `data.len() != rows * cols` (a programming error, not a data error).
     pub fn from_vec(rows: usize, cols: usize, data: Vec<f32>) -> Matrix {
-        assert_eq!(data.len(), rows * cols, "Matrix::from_vec: {rows}x{cols} needs {} values", rows * cols);
+        assert_eq!(
+            data.len(),
+            rows * cols,
+            "Matrix::from_vec: {rows}x{cols} needs {} values",
+            rows * cols
+        );
         Matrix { rows, cols, data }
     }
 
@@ -154,7 +163,8 @@ impl Matrix {
     pub fn cols_range(&self, start: usize, width: usize) -> Matrix {
         let mut out = Matrix::zeros(self.rows, width);
         for i in 0..self.rows {
-            out.row_mut(i).copy_from_slice(&self.row(i)[start..start + width]);
+            out.row_mut(i)
+                .copy_from_slice(&self.row(i)[start..start + width]);
         }
         out
     }
@@ -186,14 +196,23 @@ impl Matrix {
 /// `dst (+)= a · b` through faer, threaded when the product is large enough.
 pub fn gemm(dst: MatMut<'_, f32>, accumulate: bool, a: MatRef<'_, f32>, b: MatRef<'_, f32>) {
     let par = par_for(a.nrows(), b.ncols(), a.ncols());
-    let accum = if accumulate { Accum::Add } else { Accum::Replace };
+    let accum = if accumulate {
+        Accum::Add
+    } else {
+        Accum::Replace
+    };
     matmul(dst, accum, a, b, 1.0f32, par);
 }
 
 /// `out = x · wᵀ` for `x: n×i`, `w: o×i` (the forward product of a linear layer).
 pub fn matmul_xwt(out: &mut Matrix, x: &Matrix, w: &Matrix) {
     out.resize(x.rows, w.rows);
-    gemm(out.as_faer_mut(), false, x.as_faer(), w.as_faer().transpose());
+    gemm(
+        out.as_faer_mut(),
+        false,
+        x.as_faer(),
+        w.as_faer().transpose(),
+    );
 }
 
 /// A module's parameter tensors, by name, in a fixed order.
@@ -262,7 +281,11 @@ pub(crate) mod gradcheck {
     }
 
     pub fn dot(a: &Matrix, b: &Matrix) -> f64 {
-        a.data().iter().zip(b.data()).map(|(x, y)| *x as f64 * *y as f64).sum()
+        a.data()
+            .iter()
+            .zip(b.data())
+            .map(|(x, y)| *x as f64 * *y as f64)
+            .sum()
     }
 
     /// Compares `analytic` with finite differences of `f` over the values `get_mut` exposes.
@@ -314,7 +337,9 @@ mod tests {
             assert!((x - y).abs() <= 1e-4 * x.abs().max(1.0));
         }
         // and against a plain loop
-        let naive: f64 = (0..256).map(|k| a.get(3, k) as f64 * w.get(5, k) as f64).sum();
+        let naive: f64 = (0..256)
+            .map(|k| a.get(3, k) as f64 * w.get(5, k) as f64)
+            .sum();
         assert!((seq.get(3, 5) as f64 - naive).abs() < 1e-3);
     }
 

@@ -21,11 +21,19 @@ pub struct LayerNormCache {
 impl LayerNorm {
     /// γ = 1, β = 0, ε = 1e-5 (PyTorch's defaults).
     pub fn new(dim: usize) -> LayerNorm {
-        LayerNorm { weight: vec![1.0; dim], bias: vec![0.0; dim], eps: 1e-5 }
+        LayerNorm {
+            weight: vec![1.0; dim],
+            bias: vec![0.0; dim],
+            eps: 1e-5,
+        }
     }
 
     pub fn zeros_like(&self) -> LayerNorm {
-        LayerNorm { weight: vec![0.0; self.dim()], bias: vec![0.0; self.dim()], eps: self.eps }
+        LayerNorm {
+            weight: vec![0.0; self.dim()],
+            bias: vec![0.0; self.dim()],
+            eps: self.eps,
+        }
     }
 
     pub fn dim(&self) -> usize {
@@ -121,12 +129,28 @@ mod tests {
         let mut g = ln.zeros_like();
         let dx = ln.backward(&cache, &r, &mut g);
         let lx = RefCell::new(x.clone());
-        check("dx", dx.data(), 24, |i, d| lx.borrow_mut().data_mut()[i] += d, || {
-            dot(&ln.forward(&lx.borrow()).0, &r)
-        });
+        check(
+            "dx",
+            dx.data(),
+            24,
+            |i, d| lx.borrow_mut().data_mut()[i] += d,
+            || dot(&ln.forward(&lx.borrow()).0, &r),
+        );
         let l = RefCell::new(ln.clone());
-        check("dgamma", &g.weight, 6, |i, d| l.borrow_mut().weight[i] += d, || dot(&l.borrow().forward(&x).0, &r));
-        check("dbeta", &g.bias, 6, |i, d| l.borrow_mut().bias[i] += d, || dot(&l.borrow().forward(&x).0, &r));
+        check(
+            "dgamma",
+            &g.weight,
+            6,
+            |i, d| l.borrow_mut().weight[i] += d,
+            || dot(&l.borrow().forward(&x).0, &r),
+        );
+        check(
+            "dbeta",
+            &g.bias,
+            6,
+            |i, d| l.borrow_mut().bias[i] += d,
+            || dot(&l.borrow().forward(&x).0, &r),
+        );
     }
 
     #[test]

@@ -18,7 +18,14 @@ pub struct AdamWConfig {
 impl Default for AdamWConfig {
     /// PyTorch's defaults except `lr` (DINO-WM's predictor uses 5e-4).
     fn default() -> Self {
-        AdamWConfig { lr: 5e-4, beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay: 0.01, decay_matrices_only: true }
+        AdamWConfig {
+            lr: 5e-4,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            weight_decay: 0.01,
+            decay_matrices_only: true,
+        }
     }
 }
 
@@ -41,7 +48,12 @@ pub struct AdamW {
 
 impl AdamW {
     pub fn new(config: AdamWConfig) -> AdamW {
-        AdamW { config, step: 0, m: Vec::new(), v: Vec::new() }
+        AdamW {
+            config,
+            step: 0,
+            m: Vec::new(),
+            v: Vec::new(),
+        }
     }
 
     pub fn steps(&self) -> u64 {
@@ -53,21 +65,38 @@ impl AdamW {
         let g = grads.named_tensors();
         let ranks: Vec<usize> = g.iter().map(|t| t.1.len()).collect();
         let mut p = params.tensors_mut();
-        assert_eq!(p.len(), g.len(), "AdamW: parameters and gradients differ in tensor count");
+        assert_eq!(
+            p.len(),
+            g.len(),
+            "AdamW: parameters and gradients differ in tensor count"
+        );
         if self.m.is_empty() {
             self.m = g.iter().map(|t| vec![0.0; t.2.len()]).collect();
             self.v = self.m.clone();
         }
-        assert_eq!(self.m.len(), g.len(), "AdamW: a different module than the first step's");
+        assert_eq!(
+            self.m.len(),
+            g.len(),
+            "AdamW: a different module than the first step's"
+        );
         self.step += 1;
         let c = &self.config;
         let bc1 = 1.0 - (c.beta1 as f64).powi(self.step as i32);
         let bc2 = 1.0 - (c.beta2 as f64).powi(self.step as i32);
         let step_size = (c.lr as f64 / bc1) as f32;
         let bc2_sqrt = bc2.sqrt() as f32;
-        for (k, ((pt, (_, _, gt)), (mt, vt))) in p.iter_mut().zip(g.iter()).zip(self.m.iter_mut().zip(self.v.iter_mut())).enumerate() {
+        for (k, ((pt, (_, _, gt)), (mt, vt))) in p
+            .iter_mut()
+            .zip(g.iter())
+            .zip(self.m.iter_mut().zip(self.v.iter_mut()))
+            .enumerate()
+        {
             assert_eq!(pt.len(), gt.len());
-            let decay = if !c.decay_matrices_only || ranks[k] >= 2 { 1.0 - c.lr * c.weight_decay } else { 1.0 };
+            let decay = if !c.decay_matrices_only || ranks[k] >= 2 {
+                1.0 - c.lr * c.weight_decay
+            } else {
+                1.0
+            };
             for i in 0..pt.len() {
                 let gi = gt[i];
                 mt[i] = c.beta1 * mt[i] + (1.0 - c.beta1) * gi;
@@ -87,9 +116,19 @@ mod tests {
     #[test]
     fn first_steps_match_pytorch_formula() {
         // One Linear(1 -> 1): weight decayed, bias not.
-        let mut p = Linear { weight: Matrix::from_vec(1, 1, vec![1.0]), bias: vec![0.5] };
-        let g = Linear { weight: Matrix::from_vec(1, 1, vec![0.2]), bias: vec![-0.1] };
-        let cfg = AdamWConfig { lr: 0.1, weight_decay: 0.5, ..AdamWConfig::default() };
+        let mut p = Linear {
+            weight: Matrix::from_vec(1, 1, vec![1.0]),
+            bias: vec![0.5],
+        };
+        let g = Linear {
+            weight: Matrix::from_vec(1, 1, vec![0.2]),
+            bias: vec![-0.1],
+        };
+        let cfg = AdamWConfig {
+            lr: 0.1,
+            weight_decay: 0.5,
+            ..AdamWConfig::default()
+        };
         let mut opt = AdamW::new(cfg);
         opt.step(&mut p, &g);
         // step 1: m̂ = g, v̂ = g², so θ ← θ(1 − lr·λ) − lr·g/(|g| + ε)
@@ -98,23 +137,45 @@ mod tests {
         assert!((p.weight.data()[0] as f64 - w1).abs() < 1e-6);
         assert!((p.bias[0] as f64 - b1).abs() < 1e-6);
         // step 2 with gradient 0.4, computed in f64 from PyTorch's update rule
-        let g2 = Linear { weight: Matrix::from_vec(1, 1, vec![0.4]), bias: vec![0.0] };
+        let g2 = Linear {
+            weight: Matrix::from_vec(1, 1, vec![0.4]),
+            bias: vec![0.0],
+        };
         opt.step(&mut p, &g2);
         let m = 0.9 * (0.1 * 0.2) + 0.1 * 0.4;
-        let v = 0.999 * (0.001 * 0.04) + 0.001 * 0.16;
+        let v: f64 = 0.999 * (0.001 * 0.04) + 0.001 * 0.16;
         let (bc1, bc2) = (1.0 - 0.81f64, 1.0 - 0.999f64 * 0.999);
-        let w2 = w1 * 0.95 - 0.1 / bc1 * m / ((v as f64).sqrt() / bc2.sqrt() + 1e-8);
-        assert!((p.weight.data()[0] as f64 - w2).abs() < 1e-5, "{} vs {w2}", p.weight.data()[0]);
+        let w2 = w1 * 0.95 - 0.1 / bc1 * m / (v.sqrt() / bc2.sqrt() + 1e-8);
+        assert!(
+            (p.weight.data()[0] as f64 - w2).abs() < 1e-5,
+            "{} vs {w2}",
+            p.weight.data()[0]
+        );
     }
 
     #[test]
     fn minimises_a_quadratic() {
-        let mut p = Linear { weight: Matrix::from_vec(1, 2, vec![3.0, -2.0]), bias: vec![1.0] };
-        let mut opt = AdamW::new(AdamWConfig { lr: 0.05, weight_decay: 0.0, ..Default::default() });
+        let mut p = Linear {
+            weight: Matrix::from_vec(1, 2, vec![3.0, -2.0]),
+            bias: vec![1.0],
+        };
+        let mut opt = AdamW::new(AdamWConfig {
+            lr: 0.05,
+            weight_decay: 0.0,
+            ..Default::default()
+        });
         for _ in 0..500 {
-            let g = Linear { weight: Matrix::from_vec(1, 2, p.weight.data().iter().map(|w| 2.0 * w).collect()), bias: vec![2.0 * p.bias[0]] };
+            let g = Linear {
+                weight: Matrix::from_vec(1, 2, p.weight.data().iter().map(|w| 2.0 * w).collect()),
+                bias: vec![2.0 * p.bias[0]],
+            };
             opt.step(&mut p, &g);
         }
-        assert!(p.weight.data().iter().chain(&p.bias).all(|w| w.abs() < 0.05));
+        assert!(p
+            .weight
+            .data()
+            .iter()
+            .chain(&p.bias)
+            .all(|w| w.abs() < 0.05));
     }
 }
