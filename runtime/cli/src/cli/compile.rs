@@ -13,9 +13,15 @@ pub struct Args {
     /// Add a domain file, or override a stdlib domain of the same name (repeatable).
     #[arg(long = "domain", value_name = "FILE")]
     domains: Vec<PathBuf>,
-    /// What to print on stdout for each file.
-    #[arg(long, value_enum, default_value_t = Emit::Summary)]
+    /// What to print on stdout for each file (`--emit` is the old spelling).
+    #[arg(long = "format", alias = "emit", value_name = "FORMAT", value_enum, default_value_t = Emit::Summary)]
     emit: Emit,
+    /// Predicate semantics of the verifier that `--format program` prints.
+    #[arg(long, value_enum, default_value_t = super::ProfileArg::Libero)]
+    profile: super::ProfileArg,
+    /// Threads compiling files (default: the number of CPUs).
+    #[arg(long, value_name = "N")]
+    jobs: Option<usize>,
     /// Task specs to compile: files, directories (every `.bddl` below them, domain files left
     /// out) or `-` for standard input.
     #[arg(required = true, value_name = "SPEC")]
@@ -51,11 +57,11 @@ fn diag_json(d: &Diagnostic, text: &str) -> serde_json::Value {
     })
 }
 
-/// `--emit program`: the lowered program of the task's roots, then the verifier's event schema
-/// (profile `libero`, no scene).
-fn program_text(g: &evwm_compiler::Graph, origin: &str) -> String {
+/// `--format program`: the lowered program of the task's roots, then the verifier's event schema
+/// (no scene).
+fn program_text(g: &evwm_compiler::Graph, origin: &str, profile: Profile) -> String {
     let program = lower::lower(g, &lower::task_roots(g));
-    let v = Verifier::new(g.clone(), None, Profile::Libero);
+    let v = Verifier::new(g.clone(), None, profile);
     format!(
         "{origin}: program {} ({} instructions, {} atoms)\n{}event schema: {} channels\n{}",
         g.problem,
@@ -74,7 +80,16 @@ pub fn run(args: Args, color: bool) -> u8 {
     };
     // Files compile in parallel (one worker per CPU); output keeps argument order.
     let specs = super::expand_specs(&args.specs);
-    let outcomes = compile_all(&specs, &domains, args.emit, color);
+    if args.jobs == Some(0) {
+        eprintln!("error: --jobs 0: give at least one thread");
+        return EXIT_USAGE;
+    }
+    let how = How {
+        emit: args.emit,
+        profile: args.profile.profile(),
+        color,
+    };
+    let outcomes = compile_all(&specs, &domains, how, args.jobs);
     let mut files = Vec::new();
     let (mut n_err_files, mut n_warn) = (0, 0);
     for outcome in outcomes {
@@ -125,48 +140,41 @@ struct Done {
     warnings: usize,
 }
 
+/// What to make of each file.
+#[derive(Clone, Copy)]
+struct How {
+    emit: Emit,
+    profile: Profile,
+    color: bool,
+}
+
 fn compile_all(
     specs: &[PathBuf],
     domains: &evwm_compiler::DomainSet,
-    emit: Emit,
-    color: bool,
+    how: How,
+    jobs: Option<usize>,
 ) -> Vec<Outcome> {
-    use std::sync::atomic::{AtomicUsize, Ordering};
-    use std::sync::Mutex;
-    let workers = std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1)
-        .clamp(1, specs.len().max(1));
-    let next = AtomicUsize::new(0);
-    let slots: Vec<Mutex<Option<Outcome>>> = specs.iter().map(|_| Mutex::new(None)).collect();
-    std::thread::scope(|scope| {
-        for _ in 0..workers {
-            scope.spawn(|| loop {
-                let i = next.fetch_add(1, Ordering::Relaxed);
-                let Some(path) = specs.get(i) else { break };
-                let outcome = compile_one(path, domains, emit, color);
-                *slots[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(outcome);
-            });
-        }
-    });
-    slots
-        .into_iter()
-        .map(|m| {
-            m.into_inner()
-                .unwrap_or_else(|e| e.into_inner())
-                .unwrap_or_else(|| {
-                    Outcome::Unreadable("error: internal: a file was not compiled".into())
-                })
+    use rayon::prelude::*;
+    let workers = jobs
+        .unwrap_or_else(|| {
+            std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1)
         })
-        .collect()
+        .clamp(1, specs.len().max(1));
+    let each = |path: &PathBuf| compile_one(path, domains, how);
+    match rayon::ThreadPoolBuilder::new().num_threads(workers).build() {
+        Ok(pool) if workers > 1 => pool.install(|| specs.par_iter().map(each).collect()),
+        _ => specs.iter().map(each).collect(),
+    }
 }
 
-fn compile_one(
-    path: &PathBuf,
-    domains: &evwm_compiler::DomainSet,
-    emit: Emit,
-    color: bool,
-) -> Outcome {
+fn compile_one(path: &PathBuf, domains: &evwm_compiler::DomainSet, how: How) -> Outcome {
+    let How {
+        emit,
+        profile,
+        color,
+    } = how;
     let src = match read_source(path) {
         Ok(s) => s,
         Err(e) => return Outcome::Unreadable(e),
@@ -190,7 +198,7 @@ fn compile_one(
     let (stdout, json) = match (emit, &out.graph) {
         (Emit::Summary, Some(g)) => (emit::summary(g, &src.origin), None),
         (Emit::Dot, Some(g)) => (emit::dot(g), None),
-        (Emit::Program, Some(g)) => (program_text(g, &src.origin), None),
+        (Emit::Program, Some(g)) => (program_text(g, &src.origin, profile), None),
         (Emit::Json, graph) => (
             String::new(),
             Some(json!({

@@ -1,0 +1,1 @@
+compile --format program --profile strict specs/libero_goal/turn_on_the_stove.bddl
