@@ -3,6 +3,7 @@
 mod check;
 mod compile;
 mod fmt;
+mod lsp;
 mod record;
 mod run;
 
@@ -56,6 +57,9 @@ enum Command {
     Run(run::RunArgs),
     /// Collect many simulated episodes (states, actions, optional images and MCAP logs).
     Dataset(run::DatasetArgs),
+    /// Serve the Language Server Protocol over stdio: diagnostics as you type, hover,
+    /// definitions, completion and formatting for task files.
+    Lsp(lsp::Args),
 }
 
 pub fn main() -> ExitCode {
@@ -78,8 +82,39 @@ pub fn main() -> ExitCode {
         Command::Record(a) => record::run(a),
         Command::Run(a) => run::run(a, color),
         Command::Dataset(a) => run::dataset(a, color),
+        Command::Lsp(a) => lsp::run(a),
     };
     ExitCode::from(code)
+}
+
+/// Predicate semantics, the same flag on every command that compiles or judges.
+#[derive(Clone, Copy, PartialEq, ValueEnum, Default)]
+pub enum ProfileArg {
+    /// Reproduce the reference benchmark (LIBERO's `check_success`, bddl's evaluation).
+    #[default]
+    Libero,
+    /// Repair its weak spots (table zones need contact; `In` an object is containment).
+    Strict,
+}
+
+impl ProfileArg {
+    pub fn profile(self) -> evwm_verify::Profile {
+        match self {
+            ProfileArg::Libero => evwm_verify::Profile::Libero,
+            ProfileArg::Strict => evwm_verify::Profile::Strict,
+        }
+    }
+}
+
+/// `--profile` and `--domain`, flattened into every command that compiles a spec and judges it.
+#[derive(clap::Args, Default)]
+pub struct JudgeArgs {
+    /// Predicate semantics: `libero` reproduces LIBERO's check_success, `strict` repairs it.
+    #[arg(long, value_enum, default_value_t = ProfileArg::Libero)]
+    pub profile: ProfileArg,
+    /// Add a domain file, or override a stdlib domain of the same name (repeatable).
+    #[arg(long = "domain", value_name = "FILE")]
+    pub domains: Vec<PathBuf>,
 }
 
 /// A source file read from disk (or `-` for standard input).

@@ -11,21 +11,24 @@ use std::path::PathBuf;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Embed this task spec as an attachment (its file stem is the default task name).
-    #[arg(long, value_name = "FILE")]
+    /// `[SPEC] INPUT`: the task spec to embed as an attachment (its file stem is the default task
+    /// name), then the input log: MCAP or JSON Lines; `-` reads JSON Lines (or MCAP) from
+    /// standard input. With one path, it is the input.
+    #[arg(value_name = "PATH", num_args = 1..=2, required = true)]
+    paths: Vec<PathBuf>,
+    /// The spec, as a flag (the old spelling; the positional SPEC is the convention).
+    #[arg(long, value_name = "FILE", hide = true)]
     spec: Option<PathBuf>,
     /// Task name for the metadata record (default: the spec's file stem, else the scene's task).
     #[arg(long)]
     task: Option<String>,
-    /// Output format (default: from the output's extension, `.jsonl` or else MCAP).
-    #[arg(long, value_enum)]
-    format: Option<OutFormat>,
+    /// The container written (default: from the output's extension, `.jsonl` or else MCAP;
+    /// `--format` is the old spelling).
+    #[arg(long, value_enum, alias = "format")]
+    container: Option<OutFormat>,
     /// Output file.
-    #[arg(short, long, value_name = "FILE")]
+    #[arg(short, long = "out", alias = "output", value_name = "FILE")]
     output: PathBuf,
-    /// Input log: MCAP or JSON Lines; `-` reads JSON Lines (or MCAP) from standard input.
-    #[arg(value_name = "INPUT")]
-    input: PathBuf,
 }
 
 #[derive(Clone, Copy, PartialEq, ValueEnum)]
@@ -57,7 +60,15 @@ impl Sink {
 }
 
 pub fn run(args: Args) -> u8 {
-    let spec = match &args.spec {
+    let (spec_path, input) = match (args.paths.as_slice(), &args.spec) {
+        ([input], spec) => (spec.clone(), input.clone()),
+        ([spec, input], None) => (Some(spec.clone()), input.clone()),
+        (_, _) => {
+            eprintln!("error: give the spec once: `evwm record SPEC INPUT -o OUT` (or `--spec SPEC INPUT`)");
+            return EXIT_USAGE;
+        }
+    };
+    let spec = match &spec_path {
         Some(p) => match std::fs::read_to_string(p) {
             Ok(t) => Some((
                 p.file_name()
@@ -72,19 +83,19 @@ pub fn run(args: Args) -> u8 {
         },
         None => None,
     };
-    let reader = if args.input.as_os_str() == "-" {
+    let reader = if input.as_os_str() == "-" {
         LogReader::new(std::io::stdin())
     } else {
-        LogReader::open(&args.input)
+        LogReader::open(&input)
     };
     let reader = match reader {
         Ok(r) => r,
         Err(e) => {
-            eprintln!("error: {}: {e}", args.input.display());
+            eprintln!("error: {}: {e}", input.display());
             return EXIT_USAGE;
         }
     };
-    let format = args.format.unwrap_or_else(|| {
+    let format = args.container.unwrap_or_else(|| {
         if args.output.extension().is_some_and(|e| e == "jsonl") {
             OutFormat::Jsonl
         } else {
@@ -136,7 +147,7 @@ pub fn run(args: Args) -> u8 {
                 }
             }
             Err(e) => {
-                eprintln!("error: {}: {e}", args.input.display());
+                eprintln!("error: {}: {e}", input.display());
                 status = EXIT_USAGE;
                 break;
             }

@@ -2,7 +2,7 @@
 //! policy, record MCAP, and (for `run`) check the log with the compiled verifier, exactly as
 //! `evwm check` would.
 
-use super::{print_diagnostics, read_source, Source, EXIT_FAIL, EXIT_OK, EXIT_USAGE};
+use super::{print_diagnostics, read_source, JudgeArgs, Source, EXIT_FAIL, EXIT_OK, EXIT_USAGE};
 use clap::ValueEnum;
 use evwm_logs::check::{render, CheckOptions, Checker, Outcome};
 use evwm_logs::record::LogInfo;
@@ -13,17 +13,11 @@ use evwm_sim::{env_for_spec, EnvOptions, GoalMode, TaskSpec};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
-/// The spec `evwm run` uses without one: PointMaze, shipped in the binary.
-/// `evwm run`'s default: the wine-rack task on the LIBERO-goal tabletop (built in, so the
-/// command works from any directory).
-const RUN_DEFAULT: (&str, &str) = (
+/// The one default task of every simulating command (`evwm run`, `evwm dataset`): the wine-rack
+/// task on the LIBERO-goal tabletop (built in, so the commands work from any directory).
+pub const DEFAULT_SPEC: (&str, &str) = (
     "specs/libero_goal/put_the_wine_bottle_on_the_rack.bddl",
     include_str!("../../../../specs/libero_goal/put_the_wine_bottle_on_the_rack.bddl"),
-);
-/// `evwm dataset`'s default: PointMaze, the classic offline dataset.
-const DATASET_DEFAULT: (&str, &str) = (
-    "specs/navigation/pointmaze_umaze.bddl",
-    include_str!("../../../../specs/navigation/pointmaze_umaze.bddl"),
 );
 
 #[derive(Clone, Copy, PartialEq, ValueEnum)]
@@ -59,13 +53,16 @@ pub struct Common {
     /// (default: 0.1; 0.02 for the rope, whose actions span the table).
     #[arg(long, value_name = "SIGMA")]
     noise: Option<f64>,
-    /// PointMaze goal sampler.
-    #[arg(long, value_enum, default_value_t = GoalArg::Dataset)]
-    goal: GoalArg,
+    /// Goal sampler of the navigation tasks (PointMaze, Wall-Single; default: dataset). Other
+    /// tasks take their goal from the spec, and refuse the flag.
+    #[arg(long, value_enum)]
+    goal: Option<GoalArg>,
     /// Environment steps per episode (default: 100 for PointMaze, 60 for Wall-Single, 40
     /// strokes for the rope, 150 for the tabletop).
     #[arg(long, value_name = "N")]
     steps: Option<usize>,
+    #[command(flatten)]
+    judge: JudgeArgs,
 }
 
 #[derive(clap::Args)]
@@ -76,7 +73,13 @@ pub struct RunArgs {
     #[arg(long, default_value_t = 0, value_name = "N")]
     seed: u64,
     /// Where to write the episode's MCAP log.
-    #[arg(long, short, default_value = "evwm-run.mcap", value_name = "FILE.mcap")]
+    #[arg(
+        long,
+        short,
+        default_value = "evwm-run.mcap",
+        value_name = "FILE.mcap",
+        alias = "output"
+    )]
     out: PathBuf,
     /// Also write the last observation (64x64 RGB) as a PPM image.
     #[arg(long, value_name = "FILE.ppm")]
@@ -119,9 +122,10 @@ pub struct DatasetArgs {
     #[arg(long, value_name = "N")]
     jobs: Option<usize>,
     /// Output directory (dataset.json, proprio.f32, actions.f32, obs.u8).
-    #[arg(long, short, value_name = "DIR")]
+    #[arg(long, short, value_name = "DIR", alias = "output")]
     out: PathBuf,
-    /// Task spec (default: the built-in PointMaze spec, specs/navigation/pointmaze_umaze.bddl).
+    /// Task spec, as for `evwm run` (default: the built-in wine-rack spec,
+    /// specs/libero_goal/put_the_wine_bottle_on_the_rack.bddl).
     #[arg(value_name = "SPEC")]
     spec: Option<PathBuf>,
 }
@@ -138,8 +142,8 @@ fn load_spec(spec: &Option<PathBuf>, default: (&str, &str)) -> Result<Source, St
 }
 
 /// Compile the spec; diagnostics and a reason on failure.
-fn compile(src: &Source, color: bool) -> Option<evwm_compiler::graph::Graph> {
-    let (domains, _) = super::load_domains(&[], color).ok()?;
+fn compile(src: &Source, judge: &JudgeArgs, color: bool) -> Option<evwm_compiler::graph::Graph> {
+    let (domains, _) = super::load_domains(&judge.domains, color).ok()?;
     let mut out = evwm_compiler::compile(&src.text, &domains);
     if let Some(d) = src.decode_error.clone() {
         out.diagnostics.insert(0, d);
@@ -159,6 +163,7 @@ impl Common {
             .unwrap_or(if task == "rope" { 0.02 } else { 0.1 })
     }
     fn policy(&self, task: &str) -> Result<PolicyKind, String> {
+        self.check_goal(task)?;
         let noise = self.noise(task);
         if !(noise.is_finite() && noise >= 0.0) {
             return Err(format!(
@@ -179,9 +184,19 @@ impl Common {
     fn env_options(&self) -> EnvOptions {
         EnvOptions {
             goal_mode: match self.goal {
-                GoalArg::Dataset => GoalMode::Dataset,
-                GoalArg::RandomState => GoalMode::RandomState,
+                None | Some(GoalArg::Dataset) => GoalMode::Dataset,
+                Some(GoalArg::RandomState) => GoalMode::RandomState,
             },
+        }
+    }
+    /// `--goal` means something to the navigation tasks only.
+    fn check_goal(&self, task: &str) -> Result<(), String> {
+        match (self.goal, task) {
+            (Some(_), t) if t != "pointmaze" && t != "wall_single" => Err(format!(
+                "error: --goal: the {t} task takes its goal from the spec; \
+                 --goal samples goals for PointMaze and Wall-Single only"
+            )),
+            _ => Ok(()),
         }
     }
     fn steps(&self, task: &str) -> Result<usize, String> {
@@ -205,14 +220,14 @@ fn task_name(src: &Source) -> String {
 }
 
 pub fn run(args: RunArgs, color: bool) -> u8 {
-    let src = match load_spec(&args.spec, RUN_DEFAULT) {
+    let src = match load_spec(&args.spec, DEFAULT_SPEC) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("{e}");
             return EXIT_USAGE;
         }
     };
-    let Some(graph) = compile(&src, color) else {
+    let Some(graph) = compile(&src, &args.common.judge, color) else {
         return EXIT_USAGE;
     };
     let mut env = match env_for_spec(&graph, args.common.env_options()) {
@@ -302,7 +317,10 @@ pub fn run(args: RunArgs, color: bool) -> u8 {
         println!("{ran}");
     }
     // The recorded log, read back from disk and checked as `evwm check` would.
-    let opts = CheckOptions::default();
+    let opts = CheckOptions {
+        profile: args.common.judge.profile.profile(),
+        ..CheckOptions::default()
+    };
     let checker = Checker::new(&graph, &src.text, opts.clone());
     let name = args.out.display().to_string();
     let report = checker.check_path(&args.out, &name, &mut |_| {});
@@ -336,14 +354,14 @@ pub fn run(args: RunArgs, color: bool) -> u8 {
 }
 
 pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
-    let src = match load_spec(&args.spec, DATASET_DEFAULT) {
+    let src = match load_spec(&args.spec, DEFAULT_SPEC) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("{e}");
             return EXIT_USAGE;
         }
     };
-    let Some(graph) = compile(&src, color) else {
+    let Some(graph) = compile(&src, &args.common.judge, color) else {
         return EXIT_USAGE;
     };
     let opts = args.common.env_options();
@@ -438,7 +456,7 @@ pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
     };
     let write_error = std::sync::Mutex::new(None::<String>);
     // Each episode judged as `evwm run` judges one: the compiled goal at its last frame.
-    let profile = CheckOptions::default().profile;
+    let profile = args.common.judge.profile.profile();
     let scene = probe.scene();
     let judge = evwm_verify::eval::Interpreter::new(&graph, Some(&scene));
     let verdicts = std::sync::Mutex::new(vec![false; args.episodes]);

@@ -1,0 +1,1 @@
+run --goal random-state --steps 5 -o /tmp/evwm-cli-run-goal.mcap
