@@ -3,6 +3,7 @@
 mod check;
 mod compile;
 mod fmt;
+mod label;
 mod lsp;
 mod record;
 mod run;
@@ -57,6 +58,8 @@ enum Command {
     Run(run::RunArgs),
     /// Collect many simulated episodes (states, actions, optional images and MCAP logs).
     Dataset(run::DatasetArgs),
+    /// Print the verifier's event vector and score terms on every frame of recorded logs.
+    Label(label::Args),
     /// Serve the Language Server Protocol over stdio: diagnostics as you type, hover,
     /// definitions, completion and formatting for task files.
     Lsp(lsp::Args),
@@ -82,6 +85,7 @@ pub fn main() -> ExitCode {
         Command::Record(a) => record::run(a),
         Command::Run(a) => run::run(a, color),
         Command::Dataset(a) => run::dataset(a, color),
+        Command::Label(a) => label::run(a, color),
         Command::Lsp(a) => lsp::run(a),
     };
     ExitCode::from(code)
