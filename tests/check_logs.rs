@@ -473,13 +473,6 @@ fn frames_without_a_scene_use_the_spec() {
 }
 
 #[test]
-fn parallel_map_keeps_order() {
-    let v = evwm_logs::check::parallel_map(100, 3, |i| i * 2);
-    assert_eq!(v, (0..100).map(|i| i * 2).collect::<Vec<_>>());
-    assert!(evwm_logs::check::parallel_map(0, 2, |i| i).is_empty());
-}
-
-#[test]
 fn long_logs_keep_bounded_timelines_and_draw_svg() {
     let (g, text) = constraints_graph();
     let c = Checker::new(&g, &text, CheckOptions::default());

@@ -122,34 +122,32 @@ pub fn collect(
     with_episodes: bool,
     on_episode: &(dyn Fn(usize, &Collected) + Sync),
 ) -> Dataset {
+    use rayon::prelude::*;
     let jobs = c.jobs.max(1).min(c.episodes.max(1));
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let parts: std::sync::Mutex<Vec<Option<Collected>>> =
-        std::sync::Mutex::new((0..c.episodes).map(|_| None).collect());
     let probe = make_env();
-    std::thread::scope(|s| {
-        for _ in 0..jobs {
-            s.spawn(|| {
-                let mut env = make_env();
-                loop {
-                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    if i >= c.episodes {
-                        break;
-                    }
-                    let mut r = collect_one(env.as_mut(), c, i, with_episodes);
-                    on_episode(i, &r);
-                    r.episode = None;
-                    if !c.keep_images {
-                        r.images = Vec::new();
-                        r.views = Vec::new();
-                    }
-                    if let Ok(mut p) = parts.lock() {
-                        p[i] = Some(r);
-                    }
-                }
-            });
+    let one = |env: &mut Box<dyn Env>, i: usize| {
+        let mut r = collect_one(env.as_mut(), c, i, with_episodes);
+        on_episode(i, &r);
+        r.episode = None;
+        if !c.keep_images {
+            r.images = Vec::new();
+            r.views = Vec::new();
         }
-    });
+        r
+    };
+    // Each rayon job makes its own environment (episodes depend only on their seeds).
+    let parts: Vec<Collected> = match rayon::ThreadPoolBuilder::new().num_threads(jobs).build() {
+        Ok(pool) if jobs > 1 => pool.install(|| {
+            (0..c.episodes)
+                .into_par_iter()
+                .map_init(make_env, one)
+                .collect()
+        }),
+        _ => {
+            let mut env = make_env();
+            (0..c.episodes).map(|i| one(&mut env, i)).collect()
+        }
+    };
     let mut d = Dataset {
         task: probe.name().to_string(),
         episodes: c.episodes,
@@ -164,7 +162,7 @@ pub fn collect(
     if c.images && c.keep_images {
         d.view_images = vec![Vec::new(); d.views.len().saturating_sub(1)];
     }
-    for r in parts.into_inner().unwrap_or_default().into_iter().flatten() {
+    for r in parts {
         d.proprio.extend_from_slice(&r.proprio);
         d.actions.extend_from_slice(&r.actions);
         if let Some(im) = d.images.as_mut() {

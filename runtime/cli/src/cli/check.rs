@@ -2,7 +2,7 @@
 
 use super::{print_diagnostics, read_source, EXIT_FAIL, EXIT_OK, EXIT_USAGE};
 use clap::ValueEnum;
-use evwm_logs::check::{self, render, CheckOptions, Checker, LogReport, Outcome};
+use evwm_logs::check::{self, render, CheckOptions, Checker, Outcome};
 use evwm_verify::Profile;
 use std::collections::BTreeMap;
 use std::io::{IsTerminal, Write};
@@ -141,6 +141,21 @@ impl Ordered {
     }
 }
 
+/// `f` over `0..n` on a rayon pool of `jobs` threads, results in index order. Indexes are
+/// taken in order as threads come free (`par_bridge`), so JSON Lines of the logs after the
+/// head buffer for at most about `jobs` logs at a time.
+fn in_order<T: Send>(n: usize, jobs: usize, f: impl Fn(usize) -> T + Sync + Send) -> Vec<T> {
+    use rayon::iter::{ParallelBridge, ParallelIterator};
+    let pool = match rayon::ThreadPoolBuilder::new().num_threads(jobs).build() {
+        Ok(p) if jobs > 1 => p,
+        _ => return (0..n).map(f).collect(),
+    };
+    let mut out: Vec<(usize, T)> =
+        pool.install(|| (0..n).par_bridge().map(|i| (i, f(i))).collect());
+    out.sort_by_key(|(i, _)| *i);
+    out.into_iter().map(|(_, t)| t).collect()
+}
+
 pub fn run(args: Args, color: bool) -> u8 {
     let domains = match super::load_domains(&args.domains, color) {
         Ok((_, true)) => {
@@ -243,7 +258,7 @@ pub fn run(args: Args, color: bool) -> u8 {
         state: Mutex::new((0, BTreeMap::new())),
     };
     let jsonl = args.format == OutFormat::Jsonl;
-    let reports: Vec<LogReport> = check::parallel_map(logs.len(), jobs, |i| {
+    let check_one = |i: usize| {
         let path: &Path = &logs[i];
         let name = path.display().to_string();
         let mut buf = Vec::new();
@@ -282,7 +297,8 @@ pub fn run(args: Args, color: bool) -> u8 {
             eprint!("\rchecked {n}/{} logs", logs.len());
         }
         report
-    });
+    };
+    let reports = in_order(logs.len(), jobs, check_one);
     if progress {
         eprint!("\r\x1b[K");
     }

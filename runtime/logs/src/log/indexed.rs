@@ -24,6 +24,7 @@ use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use std::collections::HashMap;
 use std::fs::File;
 use std::io::{BufReader, Read, Seek, SeekFrom};
+use std::path::Path;
 
 /// How messages on one channel are treated.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -56,6 +57,19 @@ fn read_at(f: &mut BufReader<&File>, pos: &mut u64, at: u64, buf: &mut [u8]) -> 
     f.read_exact(buf).ok()?;
     *pos = at + buf.len() as u64;
     Some(())
+}
+
+/// Open `path` if it is an MCAP file (it starts with the magic) with a usable summary: the
+/// file and its chunk plan. `None` for anything else, which is read linearly.
+pub fn open_indexed(path: &Path) -> Option<(File, ChunkPlan)> {
+    let mut f = File::open(path).ok()?;
+    let mut head = [0u8; 8];
+    f.read_exact(&mut head).ok()?;
+    if head != MCAP_MAGIC {
+        return None;
+    }
+    let plan = plan(&f)?;
+    Some((f, plan))
 }
 
 /// The chunk plan of an MCAP file, or `None` when it has no usable summary (see the module

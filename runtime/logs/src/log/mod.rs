@@ -15,8 +15,10 @@
 //!
 //! [`ProjectedRecords`] decodes frames with the projection decoder ([`project`]): only the
 //! values a compiled spec can read, with the full `serde_json` decoder as the fallback that
-//! gives every error.
+//! gives every error. [`frames::with_decoded`] is a file's decoded records, sequentially or
+//! with decoding on several threads (what the checker reads).
 
+pub mod frames;
 pub mod indexed;
 pub mod json;
 pub mod project;
@@ -265,21 +267,16 @@ impl LogReader {
     /// is read through its chunk indexes, any other linearly (see the module documentation).
     pub fn open(path: impl AsRef<Path>) -> Result<LogReader, LogError> {
         let path = path.as_ref();
-        let mut f = Self::open_file(path)?;
-        let mut head = [0u8; 8];
-        let n = read_up_to(&mut f, &mut head);
-        if n == head.len() && head == MCAP_MAGIC {
-            if let Some(plan) = indexed::plan(&f) {
-                let mut r = Self::with_format(Box::new(io::empty()), Format::Mcap);
-                r.inner = Inner::Indexed {
-                    file: f,
-                    plan,
-                    next_chunk: 0,
-                    pending: VecDeque::new(),
-                };
-                r.path = Some(path.to_path_buf());
-                return Ok(r);
-            }
+        if let Some((file, plan)) = indexed::open_indexed(path) {
+            let mut r = Self::with_format(Box::new(io::empty()), Format::Mcap);
+            r.inner = Inner::Indexed {
+                file,
+                plan,
+                next_chunk: 0,
+                pending: VecDeque::new(),
+            };
+            r.path = Some(path.to_path_buf());
+            return Ok(r);
         }
         Self::open_linear(path)
     }
@@ -511,20 +508,6 @@ impl LogReader {
             }));
         }
     }
-}
-
-/// Read until `buf` is full or the end; the number of bytes read.
-fn read_up_to(r: &mut impl Read, buf: &mut [u8]) -> usize {
-    let mut n = 0;
-    while n < buf.len() {
-        match r.read(&mut buf[n..]) {
-            Ok(0) => break,
-            Ok(k) => n += k,
-            Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
-            Err(_) => break,
-        }
-    }
-    n
 }
 
 fn trim_ascii(b: &[u8]) -> &[u8] {
