@@ -1,9 +1,16 @@
 //! Contacts from geometry, for logs that do not record them (ROS 2 bags with
 //! `--contacts-from-geometry`): each entity may be given a box (half-extents) or a sphere
 //! (radius) centred at its frame's origin; two entities are in contact when their shapes, each
-//! grown by half the tolerance, overlap. Boxes are tested with the separating-axis theorem (the
-//! 15 axes of two oriented boxes), spheres against boxes with the closest point.
+//! grown by half the tolerance, overlap (touching counts).
+//!
+//! Poses are nalgebra isometries (f64); the overlap test is parry3d's `intersection_test`
+//! (separating axes for two boxes, closest point for a sphere and a box). parry3d computes in
+//! f32, so the pair is first expressed in the first shape's frame in f64: the f32 values are
+//! then the shapes' relative offsets (centimetres to metres), not world coordinates.
 
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use parry3d::math::{Pose, Rot3, Vec3};
+use parry3d::shape::{Ball, Cuboid};
 use serde::{Deserialize, Serialize};
 
 /// A shape in an entity's own frame, centred at its origin.
@@ -16,47 +23,21 @@ pub enum Shape {
     Sphere(f64),
 }
 
-/// A shape placed in the world: centre and rotation (columns are the shape's axes).
+/// A shape placed in the world.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Placed {
     pub shape: Shape,
-    pub centre: [f64; 3],
-    /// Row-major rotation matrix, shape frame to world.
-    pub rot: [[f64; 3]; 3],
+    /// Shape frame to world.
+    pub pose: Isometry3<f64>,
 }
 
-/// Rotation matrix (row-major, frame to world) of a unit quaternion (w, x, y, z).
-pub fn quat_matrix(q: [f64; 4]) -> [[f64; 3]; 3] {
-    let [w, x, y, z] = q;
-    [
-        [
-            1.0 - 2.0 * (y * y + z * z),
-            2.0 * (x * y - w * z),
-            2.0 * (x * z + w * y),
-        ],
-        [
-            2.0 * (x * y + w * z),
-            1.0 - 2.0 * (x * x + z * z),
-            2.0 * (y * z - w * x),
-        ],
-        [
-            2.0 * (x * z - w * y),
-            2.0 * (y * z + w * x),
-            1.0 - 2.0 * (x * x + y * y),
-        ],
-    ]
-}
-
-fn axis(r: &[[f64; 3]; 3], i: usize) -> [f64; 3] {
-    [r[0][i], r[1][i], r[2][i]]
-}
-
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+/// The isometry of a position and a unit quaternion (w, x, y, z), normalised here.
+pub fn isometry(pos: [f64; 3], quat_wxyz: [f64; 4]) -> Isometry3<f64> {
+    let [w, x, y, z] = quat_wxyz;
+    Isometry3::from_parts(
+        Translation3::new(pos[0], pos[1], pos[2]),
+        UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
+    )
 }
 
 fn grow(s: Shape, by: f64) -> Shape {
@@ -66,110 +47,52 @@ fn grow(s: Shape, by: f64) -> Shape {
     }
 }
 
-/// Whether two oriented boxes overlap (touching counts), by the separating-axis theorem.
-fn boxes(
-    a: [f64; 3],
-    ca: [f64; 3],
-    ra: &[[f64; 3]; 3],
-    b: [f64; 3],
-    cb: [f64; 3],
-    rb: &[[f64; 3]; 3],
-) -> bool {
-    const EPS: f64 = 1e-12;
-    let au = [axis(ra, 0), axis(ra, 1), axis(ra, 2)];
-    let bu = [axis(rb, 0), axis(rb, 1), axis(rb, 2)];
-    let mut r = [[0.0; 3]; 3];
-    let mut abs = [[0.0; 3]; 3];
-    for i in 0..3 {
-        for j in 0..3 {
-            r[i][j] = dot(au[i], bu[j]);
-            abs[i][j] = r[i][j].abs() + EPS;
-        }
+fn parry_shape(s: Shape) -> Box<dyn parry3d::shape::Shape> {
+    match s {
+        Shape::Box(e) => Box::new(Cuboid::new(Vec3::new(
+            e[0] as f32,
+            e[1] as f32,
+            e[2] as f32,
+        ))),
+        Shape::Sphere(r) => Box::new(Ball::new(r as f32)),
     }
-    let d = sub(cb, ca);
-    let t = [dot(d, au[0]), dot(d, au[1]), dot(d, au[2])];
-    for i in 0..3 {
-        let rb_ = b[0] * abs[i][0] + b[1] * abs[i][1] + b[2] * abs[i][2];
-        if t[i].abs() > a[i] + rb_ {
-            return false;
-        }
-    }
-    for j in 0..3 {
-        let ra_ = a[0] * abs[0][j] + a[1] * abs[1][j] + a[2] * abs[2][j];
-        let tj = t[0] * r[0][j] + t[1] * r[1][j] + t[2] * r[2][j];
-        if tj.abs() > ra_ + b[j] {
-            return false;
-        }
-    }
-    for i in 0..3 {
-        let (i1, i2) = ((i + 1) % 3, (i + 2) % 3);
-        for j in 0..3 {
-            let (j1, j2) = ((j + 1) % 3, (j + 2) % 3);
-            let ra_ = a[i1] * abs[i2][j] + a[i2] * abs[i1][j];
-            let rb_ = b[j1] * abs[i][j2] + b[j2] * abs[i][j1];
-            let tl = t[i2] * r[i1][j] - t[i1] * r[i2][j];
-            if tl.abs() > ra_ + rb_ {
-                return false;
-            }
-        }
-    }
-    true
-}
-
-/// Whether a sphere overlaps an oriented box (touching counts).
-fn sphere_box(radius: f64, c: [f64; 3], e: [f64; 3], cb: [f64; 3], rb: &[[f64; 3]; 3]) -> bool {
-    let d = sub(c, cb);
-    let mut dist2 = 0.0;
-    for i in 0..3 {
-        let local = dot(d, axis(rb, i));
-        let excess = (local.abs() - e[i]).max(0.0);
-        dist2 += excess * excess;
-    }
-    dist2 <= radius * radius
 }
 
 /// Whether two placed shapes, each grown by `tolerance / 2`, overlap.
 pub fn in_contact(a: &Placed, b: &Placed, tolerance: f64) -> bool {
     let h = tolerance.max(0.0) / 2.0;
-    match (grow(a.shape, h), grow(b.shape, h)) {
-        (Shape::Sphere(r1), Shape::Sphere(r2)) => {
-            let d = sub(a.centre, b.centre);
-            dot(d, d) <= (r1 + r2) * (r1 + r2)
-        }
-        (Shape::Sphere(r), Shape::Box(e)) => sphere_box(r, a.centre, e, b.centre, &b.rot),
-        (Shape::Box(e), Shape::Sphere(r)) => sphere_box(r, b.centre, e, a.centre, &a.rot),
-        (Shape::Box(ea), Shape::Box(eb)) => boxes(ea, a.centre, &a.rot, eb, b.centre, &b.rot),
-    }
+    let rel = a.pose.inv_mul(&b.pose);
+    let t = rel.translation.vector;
+    let q = rel.rotation.quaternion();
+    let pos12 = Pose::from_parts(
+        Vec3::new(t.x as f32, t.y as f32, t.z as f32),
+        Rot3::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32).normalize(),
+    );
+    let (ga, gb) = (parry_shape(grow(a.shape, h)), parry_shape(grow(b.shape, h)));
+    parry3d::query::intersection_test(&Pose::IDENTITY, &*ga, &pos12, &*gb)
+        .is_ok_and(|r| r.intersecting)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    const I: [[f64; 3]; 3] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-
     fn placed(shape: Shape, centre: [f64; 3], q: [f64; 4]) -> Placed {
-        let n = q.iter().map(|x| x * x).sum::<f64>().sqrt();
         Placed {
             shape,
-            centre,
-            rot: quat_matrix([q[0] / n, q[1] / n, q[2] / n, q[3] / n]),
+            pose: isometry(centre, q),
         }
+    }
+
+    fn at(shape: Shape, centre: [f64; 3]) -> Placed {
+        placed(shape, centre, [1.0, 0.0, 0.0, 0.0])
     }
 
     #[test]
     fn hand_made_cases() {
         let unit = Shape::Box([0.5; 3]);
-        let a = Placed {
-            shape: unit,
-            centre: [0.0; 3],
-            rot: I,
-        };
-        let b = |x: f64| Placed {
-            shape: unit,
-            centre: [x, 0.0, 0.0],
-            rot: I,
-        };
+        let a = at(unit, [0.0; 3]);
+        let b = |x: f64| at(unit, [x, 0.0, 0.0]);
         assert!(in_contact(&a, &b(0.99), 0.0));
         assert!(in_contact(&a, &b(1.0), 0.0)); // touching
         assert!(!in_contact(&a, &b(1.01), 0.0));
@@ -182,34 +105,18 @@ mod tests {
         assert!(!in_contact(&a, &turned(1.21), 0.0));
         // Edge against edge: needs a cross-product axis. Two long thin boxes, crossed and
         // one above the other.
-        let rod_x = Placed {
-            shape: Shape::Box([1.0, 0.05, 0.05]),
-            centre: [0.0; 3],
-            rot: I,
-        };
-        let rod_y = |z: f64| Placed {
-            shape: Shape::Box([0.05, 1.0, 0.05]),
-            centre: [0.0, 0.0, z],
-            rot: I,
-        };
+        let rod_x = at(Shape::Box([1.0, 0.05, 0.05]), [0.0; 3]);
+        let rod_y = |z: f64| at(Shape::Box([0.05, 1.0, 0.05]), [0.0, 0.0, z]);
         assert!(in_contact(&rod_x, &rod_y(0.1), 0.0));
         assert!(!in_contact(&rod_x, &rod_y(0.11), 0.0));
         // Spheres.
-        let ball = |x: f64| Placed {
-            shape: Shape::Sphere(0.25),
-            centre: [x, 0.0, 0.0],
-            rot: I,
-        };
+        let ball = |x: f64| at(Shape::Sphere(0.25), [x, 0.0, 0.0]);
         assert!(in_contact(&ball(0.0), &ball(0.5), 0.0));
         assert!(!in_contact(&ball(0.0), &ball(0.51), 0.0));
         assert!(in_contact(&a, &ball(0.75), 0.0));
         assert!(!in_contact(&a, &ball(0.76), 0.0));
         // Near a box corner the sphere must reach the corner itself.
-        let corner = Placed {
-            shape: Shape::Sphere(0.25),
-            centre: [0.7, 0.7, 0.0],
-            rot: I,
-        };
+        let corner = at(Shape::Sphere(0.25), [0.7, 0.7, 0.0]);
         assert!(!in_contact(&a, &corner, 0.0)); // distance 0.283 > 0.25
         assert!(in_contact(&corner, &a, 0.07));
     }
@@ -225,10 +132,10 @@ mod tests {
             seed ^= seed << 17;
             (seed >> 11) as f64 / (1u64 << 53) as f64
         };
-        let inside = |p: [f64; 3], b: &Placed| {
+        let inside = |p: nalgebra::Point3<f64>, b: &Placed| {
             let Shape::Box(e) = b.shape else { return false };
-            let d = sub(p, b.centre);
-            (0..3).all(|i| dot(d, axis(&b.rot, i)).abs() <= e[i])
+            let l = b.pose.inverse_transform_point(&p);
+            (0..3).all(|i| l[i].abs() <= e[i])
         };
         let mut overlaps = 0;
         for _ in 0..400 {
@@ -255,14 +162,8 @@ mod tests {
                 for j in 0..=k {
                     for l in 0..=k {
                         let f = |n: usize, e: f64| e * (2.0 * n as f64 / k as f64 - 1.0);
-                        let local = [f(i, ea[0]), f(j, ea[1]), f(l, ea[2])];
-                        let mut p = a.centre;
-                        for r in 0..3 {
-                            for s in 0..3 {
-                                p[r] += a.rot[r][s] * local[s];
-                            }
-                        }
-                        if inside(p, &b) {
+                        let local = nalgebra::Point3::new(f(i, ea[0]), f(j, ea[1]), f(l, ea[2]));
+                        if inside(a.pose * local, &b) {
                             found = true;
                             break 'outer;
                         }

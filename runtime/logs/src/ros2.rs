@@ -15,8 +15,10 @@
 //! written by Python's `mcap-ros2-support` (`tests/data/ros2/`). Nothing here panics on bad
 //! input: malformed messages end the stream with a [`LogError`] naming the byte offset.
 
+use crate::geometry::isometry;
 use crate::log::{LogError, MAX_RECORD};
 use evwm_stdlib::state::{Frame, Pose, Record, Scene};
+use nalgebra::Isometry3;
 use std::cell::Cell;
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::io::{BufReader, Read};
@@ -73,49 +75,8 @@ pub enum Clock {
     Rate(f64),
 }
 
-/// A rigid transform: translation and unit quaternion (w, x, y, z).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Transform {
-    pub translation: [f64; 3],
-    pub rotation: [f64; 4],
-}
-
-impl Transform {
-    pub const IDENTITY: Transform = Transform {
-        translation: [0.0; 3],
-        rotation: [1.0, 0.0, 0.0, 0.0],
-    };
-
-    /// `self ∘ b`: `b` is expressed in `self`'s child frame.
-    pub fn compose(&self, b: &Transform) -> Transform {
-        let r = rotate(self.rotation, b.translation);
-        Transform {
-            translation: [
-                self.translation[0] + r[0],
-                self.translation[1] + r[1],
-                self.translation[2] + r[2],
-            ],
-            rotation: qmul(self.rotation, b.rotation),
-        }
-    }
-}
-
-fn qmul(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
-    let [aw, ax, ay, az] = a;
-    let [bw, bx, by, bz] = b;
-    [
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    ]
-}
-
-fn rotate(q: [f64; 4], v: [f64; 3]) -> [f64; 3] {
-    let c = [q[0], -q[1], -q[2], -q[3]];
-    let r = qmul(qmul(q, [0.0, v[0], v[1], v[2]]), c);
-    [r[1], r[2], r[3]]
-}
+/// A rigid transform (child frame to parent frame).
+pub type Transform = Isometry3<f64>;
 
 /// One `geometry_msgs/TransformStamped`.
 #[derive(Clone, Debug, PartialEq)]
@@ -220,10 +181,7 @@ pub fn decode_tf(data: &[u8]) -> Result<Vec<StampedTransform>, String> {
         out.push(StampedTransform {
             parent,
             child,
-            transform: Transform {
-                translation: t,
-                rotation: [w / norm, x / norm, y / norm, z / norm],
-            },
+            transform: isometry(t, [w / norm, x / norm, y / norm, z / norm]),
         });
     }
     Ok(out)
@@ -353,11 +311,12 @@ impl Ros2Reader {
         let mut cur = frame;
         for _ in 0..64 {
             if cur == self.world {
-                let mut t = Transform::IDENTITY;
-                for link in chain.iter().rev() {
-                    t = t.compose(link);
-                }
-                return Some(t);
+                return Some(
+                    chain
+                        .iter()
+                        .rev()
+                        .fold(Transform::identity(), |t, link| t * link),
+                );
             }
             let (parent, t) = self.tf.get(cur).or_else(|| self.tf_static.get(cur))?;
             chain.push(*t);
@@ -371,11 +330,12 @@ impl Ros2Reader {
         f.frame = Some(self.emitted as u64);
         for (entity, id) in &self.frames {
             if let Some(p) = self.world_pose(id) {
+                let (t, q) = (p.translation.vector, p.rotation.quaternion());
                 f.poses.insert(
                     entity.clone(),
                     Pose {
-                        pos: p.translation,
-                        quat_wxyz: Some(p.rotation),
+                        pos: [t.x, t.y, t.z],
+                        quat_wxyz: Some([q.w, q.i, q.j, q.k]),
                         rot: None,
                     },
                 );
@@ -395,8 +355,7 @@ impl Ros2Reader {
                         e,
                         crate::geometry::Placed {
                             shape: *shape,
-                            centre: p.pos,
-                            rot: crate::geometry::quat_matrix(p.quat_wxyz?),
+                            pose: isometry(p.pos, p.quat_wxyz?),
                         },
                     ))
                 })
