@@ -526,8 +526,8 @@ fn parallel_decoding_gives_the_same_reports() {
     };
     let seq = Checker::new(&g, &text, opts(0));
     let par = Checker::new(&g, &text, opts(3));
-    let dir = std::env::temp_dir().join(format!("evwm-check-par-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let tmp = evwm_tests::temp_dir("check-par");
+    let dir = tmp.path();
     let mcap = fixture_mcap();
     let jsonl = std::fs::read(fixture(TASK, "episode_07_teleport.jsonl")).unwrap();
     let mut cases: Vec<Vec<u8>> = vec![mcap.clone(), jsonl.clone(), Vec::new()];
@@ -561,5 +561,4 @@ fn parallel_decoding_gives_the_same_reports() {
         seq.check_path(&missing, "m", &mut |_| {}),
         par.check_path(&missing, "m", &mut |_| {})
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }

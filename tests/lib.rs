@@ -80,11 +80,14 @@ pub fn render_all(origin: &str, text: &str, diags: &[evwm_compiler::Diagnostic])
         .collect()
 }
 
-/// A fresh scratch directory for one test (`<tmp>/evwm-test-<tag>-<pid>`).
-pub fn temp_dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("evwm-test-{tag}-{}", std::process::id()));
-    std::fs::create_dir_all(&d).expect("create a scratch directory");
-    d
+/// A fresh scratch directory for one test (`<tmp>/evwm-test-<tag>-XXXXXX`), removed with
+/// everything in it when the value is dropped — at the end of the test, whether it passes or
+/// fails (a panic unwinds through the drop). Use `.path()`.
+pub fn temp_dir(tag: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("evwm-test-{tag}-"))
+        .tempdir()
+        .expect("create a scratch directory")
 }
 
 /// Run one simulated episode with `policy` and return it as MCAP bytes, the spec attached as

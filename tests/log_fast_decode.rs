@@ -609,7 +609,8 @@ fn file(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {
 
 #[test]
 fn indexed_and_linear_reads_agree() {
-    let dir = temp_dir("fast-decode-indexed");
+    let tmp = temp_dir("fast-decode-indexed");
+    let dir = tmp.path();
     let (scene, frames) = fixture_frames(1200);
     let with = write_mcap(&scene, &frames, 32 << 10, true);
     let without = write_mcap(&scene, &frames, 32 << 10, false);
@@ -745,7 +746,6 @@ fn indexed_and_linear_reads_agree() {
             assert_eq!(check(&par, p), want);
         }
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

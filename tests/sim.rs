@@ -26,8 +26,9 @@ fn successes(
 ) -> (usize, usize) {
     let (text, graph) = spec(file);
     let mut env = env_for_spec(&graph, opts).unwrap();
-    let dir =
+    let tmp =
         temp_dir(&format!("{file}-{}-{policy:?}", seeds.start).replace([' ', '{', '}', ':'], ""));
+    let dir = tmp.path();
     let checker = Checker::new(&graph, &text, CheckOptions::default());
     let mut ok = 0;
     let n = seeds.clone().count();
@@ -42,7 +43,6 @@ fn successes(
             ok += 1;
         }
     }
-    let _ = std::fs::remove_dir_all(&dir);
     eprintln!("{file} {policy:?}: {ok}/{n} satisfy the spec");
     (ok, n)
 }
@@ -272,7 +272,8 @@ fn streamed_observations_equal_the_in_memory_ones() {
         jobs: 2,
     };
     let held = collect(&make, &c, false, &|_, _| {});
-    let dir = temp_dir("obs");
+    let tmp = temp_dir("obs");
+    let dir = tmp.path();
     let path = dir.join("obs.u8");
     let obs = ObsFile::create(&path, 5, 8).unwrap();
     c.keep_images = false;
@@ -280,5 +281,4 @@ fn streamed_observations_equal_the_in_memory_ones() {
     assert!(streamed.images.is_none());
     drop(obs);
     assert!(std::fs::read(&path).unwrap() == held.images.unwrap());
-    let _ = std::fs::remove_dir_all(&dir);
 }

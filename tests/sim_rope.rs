@@ -34,7 +34,8 @@ fn successes(policy: PolicyKind, seeds: std::ops::Range<u64>, steps: usize) -> (
         PolicyKind::Random => "random".to_string(),
         PolicyKind::Expert { .. } => format!("expert{}", seeds.start),
     };
-    let dir = temp_dir(&format!("rope-{tag}"));
+    let tmp = temp_dir(&format!("rope-{tag}"));
+    let dir = tmp.path();
     let checker = Checker::new(&graph, &text, CheckOptions::default());
     let (mut ok, n) = (0, seeds.clone().count());
     for seed in seeds {
@@ -53,7 +54,6 @@ fn successes(policy: PolicyKind, seeds: std::ops::Range<u64>, steps: usize) -> (
             ok += 1;
         }
     }
-    let _ = std::fs::remove_dir_all(&dir);
     eprintln!("rope {policy:?}: {ok}/{n} satisfy the spec");
     (ok, n)
 }

@@ -319,8 +319,8 @@ fn successes(
         .to_string_lossy();
     let t = Tabletop::new(TabletopSpec::from_graph(&g).unwrap());
     let mut env = Sim::new(t);
-    let dir = std::env::temp_dir().join(format!("evwm-sim-tabletop-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let tmp = evwm_tests::temp_dir("sim-tabletop");
+    let dir = tmp.path();
     let checker = Checker::new(&g, &text, CheckOptions::default());
     let mut ok = 0;
     let mut failed = Vec::new();
@@ -661,7 +661,8 @@ fn tabletop_datasets_hold_both_views() {
     assert_eq!(held.view_images.len(), 1);
     assert_eq!(held.view_images[0].len(), per);
     assert_ne!(held.images.as_ref().unwrap(), &held.view_images[0]);
-    let dir = evwm_tests::temp_dir("tabletop-views");
+    let tmp = evwm_tests::temp_dir("tabletop-views");
+    let dir = tmp.path();
     let obs = ObsFile::create(&dir.join("obs_front.u8"), 2, 6).unwrap();
     c.keep_images = false;
     collect(&make, &c, false, &|i, r| obs.write(i, &r.views[0]).unwrap());

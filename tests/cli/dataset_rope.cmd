@@ -1,1 +1,1 @@
-dataset specs/rope/push_rope.bddl --episodes 2 --steps 3 --jobs 1 --mcap -o /tmp/evwm-cli-dataset-rope
+dataset specs/rope/push_rope.bddl --episodes 2 --steps 3 --jobs 1 --mcap -o $TMP/evwm-cli-dataset-rope

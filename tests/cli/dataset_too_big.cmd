@@ -1,1 +1,1 @@
-dataset --episodes 2000000 -o /tmp/evwm-cli-dataset-big
+dataset --episodes 2000000 -o $TMP/evwm-cli-dataset-big

@@ -1,1 +1,1 @@
-run --noise nan --out /tmp/evwm-cli-run-nan.mcap
+run --noise nan --out $TMP/evwm-cli-run-nan.mcap

@@ -1,1 +1,1 @@
-run specs/navigation/wall_single.bddl --view front -q --out /tmp/evwm-cli-bad-view.mcap
+run specs/navigation/wall_single.bddl --view front -q --out $TMP/evwm-cli-bad-view.mcap

@@ -1,1 +1,1 @@
-run tests/data/sim/no_fixture.bddl --out /tmp/evwm-cli-run-nofixture.mcap
+run tests/data/sim/no_fixture.bddl --out $TMP/evwm-cli-run-nofixture.mcap

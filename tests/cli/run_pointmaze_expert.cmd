@@ -1,1 +1,1 @@
-run specs/navigation/pointmaze_umaze.bddl --goal random-state --seed 3 --out /tmp/evwm-cli-run-pointmaze.mcap
+run specs/navigation/pointmaze_umaze.bddl --goal random-state --seed 3 --out $TMP/evwm-cli-run-pointmaze.mcap

@@ -1,1 +1,1 @@
-run specs/navigation/pointmaze_umaze.bddl --policy random --seed 1 -q --out /tmp/evwm-cli-run-random.mcap
+run specs/navigation/pointmaze_umaze.bddl --policy random --seed 1 -q --out $TMP/evwm-cli-run-random.mcap

@@ -1,1 +1,1 @@
-run specs/rope/push_rope.bddl --policy random --seed 1 -q --out /tmp/evwm-cli-run-rope-random.mcap
+run specs/rope/push_rope.bddl --policy random --seed 1 -q --out $TMP/evwm-cli-run-rope-random.mcap

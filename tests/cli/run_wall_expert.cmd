@@ -1,1 +1,1 @@
-run specs/navigation/wall_single.bddl --seed 1 --out /tmp/evwm-cli-run-wall.mcap
+run specs/navigation/wall_single.bddl --seed 1 --out $TMP/evwm-cli-run-wall.mcap

@@ -1,1 +1,1 @@
-run --steps 0 --out /tmp/evwm-cli-run-zero.mcap
+run --steps 0 --out $TMP/evwm-cli-run-zero.mcap

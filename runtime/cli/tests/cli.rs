@@ -1,6 +1,7 @@
 //! CLI golden tests. Each `tests/cli/NAME.cmd` holds one command line for `evwm` (split on
-//! whitespace; `$SHARED` is `../shared`; a line `stdin: FILE` after it feeds that file), run from
-//! the repository root. `NAME.out` beside it holds the expected exit status, stdout and stderr.
+//! whitespace; `$SHARED` is `../shared`; `$TMP` is a scratch directory of the case's own,
+//! removed after it whether it passes or fails; a line `stdin: FILE` after it feeds that file),
+//! run from the repository root. `NAME.out` beside it holds the expected exit status, stdout and stderr.
 //! Set `EVWM_BLESS=1` to rewrite the expectations.
 
 use std::path::{Path, PathBuf};
@@ -17,11 +18,16 @@ fn shared() -> String {
 fn run_case(cmd: &Path) -> Result<(), String> {
     let spec = std::fs::read_to_string(cmd).unwrap();
     let mut lines = spec.lines();
+    let tmp = tempfile::Builder::new()
+        .prefix("evwm-cli-")
+        .tempdir()
+        .unwrap();
+    let tmp_path = tmp.path().display().to_string();
     let args: Vec<String> = lines
         .next()
         .unwrap_or("")
         .split_whitespace()
-        .map(|a| a.replace("$SHARED", &shared()))
+        .map(|a| a.replace("$SHARED", &shared()).replace("$TMP", &tmp_path))
         .collect();
     let stdin_file = lines
         .find_map(|l| l.strip_prefix("stdin:"))
@@ -45,7 +51,11 @@ fn run_case(cmd: &Path) -> Result<(), String> {
         child.stdin.take().unwrap().write_all(&bytes).unwrap();
     }
     let out = child.wait_with_output().unwrap();
-    let norm = |b: &[u8]| String::from_utf8_lossy(b).replace(&shared(), "$SHARED");
+    let norm = |b: &[u8]| {
+        String::from_utf8_lossy(b)
+            .replace(&shared(), "$SHARED")
+            .replace(&tmp_path, "$TMP")
+    };
     let actual = format!(
         "status: {}\n--- stdout\n{}--- stderr\n{}",
         out.status

@@ -12,12 +12,11 @@ fn repo() -> PathBuf {
 }
 
 fn verdicts_agree(spec: &str, policy: &str, episodes: usize) -> Vec<bool> {
-    let dir = std::env::temp_dir().join(format!(
-        "evwm-dataset-verdicts-{}-{policy}-{}",
-        std::process::id(),
-        Path::new(spec).file_stem().unwrap().to_string_lossy()
-    ));
-    let _ = std::fs::remove_dir_all(&dir);
+    let tmp = tempfile::Builder::new()
+        .prefix("evwm-dataset-verdicts-")
+        .tempdir()
+        .unwrap();
+    let dir = tmp.path().join("dataset");
     let out = Command::new(env!("CARGO_BIN_EXE_evwm"))
         .current_dir(repo())
         .args(["dataset", spec, "--policy", policy, "--mcap", "--jobs", "2"])
@@ -62,7 +61,6 @@ fn verdicts_agree(spec: &str, policy: &str, episodes: usize) -> Vec<bool> {
         assert!(report.error.is_none(), "{:?}", report.error);
         assert_eq!(report.satisfied(), ok, "episode {i} of {spec} ({policy})");
     }
-    let _ = std::fs::remove_dir_all(&dir);
     listed
 }
 
