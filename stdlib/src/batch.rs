@@ -384,13 +384,6 @@ impl ContactView<'_> {
     }
 }
 
-/// How `On(a, site)` depends on contact, decided once per atom.
-enum SiteContact<'a> {
-    Pair(ContactView<'a>),
-    Always,
-    Never,
-}
-
 fn fill(out_t: &mut [Truth], out_m: &mut [f64], e: Eval) {
     out_t.fill(e.truth);
     out_m.fill(e.margin);
@@ -414,7 +407,6 @@ pub fn eval_atom_batch(
     out_t: &mut [Truth],
     out_m: &mut [f64],
 ) {
-    use Primitive::*;
     let n = batch.len();
     let (out_t, out_m) = (&mut out_t[..n], &mut out_m[..n]);
     if args
@@ -423,77 +415,193 @@ pub fn eval_atom_batch(
     {
         return fill(out_t, out_m, Eval::UNKNOWN);
     }
-    match (prim, args) {
-        (On, &[a, b]) => on_batch(layout, batch, profile, a, b, out_t, out_m),
-        (In, &[a, b]) => in_batch(layout, batch, profile, a, b, out_t, out_m),
-        (Up, &[a]) => {
-            if layout.entity(a).role != Role::Body {
-                return fill(out_t, out_m, Eval::UNKNOWN);
-            }
-            let pa = batch.pos_cols(a);
-            for i in 0..n {
-                let e = match pa.get(i) {
-                    Some(p) => geom::up(&p),
-                    None => Eval::UNKNOWN,
-                };
-                put(out_t, out_m, i, e);
-            }
-        }
-        (At, &[a, g]) => {
-            let (pa, pg) = (batch.pos_cols(a), batch.pos_cols(g));
-            for i in 0..n {
-                let e = match (pa.get(i), pg.get(i)) {
-                    (Some(x), Some(y)) => geom::at(&x, &y, layout.tau_g),
-                    _ => Eval::UNKNOWN,
-                };
-                put(out_t, out_m, i, e);
-            }
-        }
-        (ShapeMatches, &[r, g]) => {
-            let parts = || layout.parts(r).iter().chain(layout.parts(g));
-            if parts().any(|&s| s as usize >= batch.slots()) {
-                // A part the batch has no column for is never known (as on one state).
-                return fill(out_t, out_m, Eval::UNKNOWN);
-            }
-            let cols = |s: Slot| batch.pos_cols(s);
-            let (pr, pg): (Vec<PosCols>, Vec<PosCols>) = (
-                layout.parts(r).iter().map(|&s| cols(s)).collect(),
-                layout.parts(g).iter().map(|&s| cols(s)).collect(),
-            );
-            let (mut a, mut b) = (Vec::new(), Vec::new());
-            for i in 0..n {
-                let e = if gather_lane(&pr, i, &mut a) && gather_lane(&pg, i, &mut b) {
-                    shape::shape_matches(&a, &b, layout.tau_chamfer)
-                } else {
-                    Eval::UNKNOWN
-                };
-                put(out_t, out_m, i, e);
-            }
-        }
-        (InContact, &[a, b]) => {
-            let c = batch.contact_view(a, b);
-            for i in 0..n {
-                put(out_t, out_m, i, geom::contact_term(c.get(i)));
-            }
-        }
-        (Open, &[x]) => joints_batch(layout, batch, x, joints::State::Open, out_t, out_m),
-        (Close, &[x]) => joints_batch(layout, batch, x, joints::State::Close, out_t, out_m),
-        (TurnOn, &[x]) => joints_batch(layout, batch, x, joints::State::TurnOn, out_t, out_m),
-        (TurnOff, &[x]) => joints_batch(layout, batch, x, joints::State::TurnOff, out_t, out_m),
-        (Symbolic(p), args) => {
-            for i in 0..n {
-                let e = match batch.facts(i) {
-                    None => Eval::UNKNOWN,
-                    Some(f) => {
-                        let b = f.contains(p, args);
-                        Eval::known(b, if b { 1.0 } else { -1.0 })
-                    }
-                };
-                put(out_t, out_m, i, e);
-            }
+    (prim.def().batch)(layout, batch, profile, prim, args, out_t, out_m)
+}
+
+// The batch kernels the registry's rows name (`crate::registry::PRIMITIVES`), one per
+// primitive, each lane's verdict the scalar kernel's. They share one signature, so the arity
+// is matched here: a wrong one gives unknown, as on one state.
+
+pub(crate) fn on_kernel(
+    layout: &Layout,
+    batch: &StateBatch,
+    profile: Profile,
+    _: Primitive,
+    args: &[Slot],
+    out_t: &mut [Truth],
+    out_m: &mut [f64],
+) {
+    match *args {
+        [a, b] => on_batch(layout, batch, profile, a, b, out_t, out_m),
+        _ => fill(out_t, out_m, Eval::UNKNOWN),
+    }
+}
+
+pub(crate) fn in_kernel(
+    layout: &Layout,
+    batch: &StateBatch,
+    profile: Profile,
+    _: Primitive,
+    args: &[Slot],
+    out_t: &mut [Truth],
+    out_m: &mut [f64],
+) {
+    match *args {
+        [a, b] => in_batch(layout, batch, profile, a, b, out_t, out_m),
+        _ => fill(out_t, out_m, Eval::UNKNOWN),
+    }
+}
+
+pub(crate) fn up_kernel(
+    layout: &Layout,
+    batch: &StateBatch,
+    _: Profile,
+    _: Primitive,
+    args: &[Slot],
+    out_t: &mut [Truth],
+    out_m: &mut [f64],
+) {
+    let &[a] = args else {
+        return fill(out_t, out_m, Eval::UNKNOWN);
+    };
+    if layout.entity(a).role != Role::Body {
+        return fill(out_t, out_m, Eval::UNKNOWN);
+    }
+    let pa = batch.pos_cols(a);
+    for i in 0..batch.len() {
+        let e = match pa.get(i) {
+            Some(p) => geom::up(&p),
+            None => Eval::UNKNOWN,
+        };
+        put(out_t, out_m, i, e);
+    }
+}
+
+pub(crate) fn at_kernel(
+    layout: &Layout,
+    batch: &StateBatch,
+    _: Profile,
+    _: Primitive,
+    args: &[Slot],
+    out_t: &mut [Truth],
+    out_m: &mut [f64],
+) {
+    let &[a, g] = args else {
+        return fill(out_t, out_m, Eval::UNKNOWN);
+    };
+    let (pa, pg) = (batch.pos_cols(a), batch.pos_cols(g));
+    for i in 0..batch.len() {
+        let e = match (pa.get(i), pg.get(i)) {
+            (Some(x), Some(y)) => geom::at(&x, &y, layout.tau_g),
+            _ => Eval::UNKNOWN,
+        };
+        put(out_t, out_m, i, e);
+    }
+}
+
+pub(crate) fn shape_kernel(
+    layout: &Layout,
+    batch: &StateBatch,
+    _: Profile,
+    _: Primitive,
+    args: &[Slot],
+    out_t: &mut [Truth],
+    out_m: &mut [f64],
+) {
+    let &[r, g] = args else {
+        return fill(out_t, out_m, Eval::UNKNOWN);
+    };
+    let parts = || layout.parts(r).iter().chain(layout.parts(g));
+    if parts().any(|&s| s as usize >= batch.slots()) {
+        // A part the batch has no column for is never known (as on one state).
+        return fill(out_t, out_m, Eval::UNKNOWN);
+    }
+    let cols = |s: Slot| batch.pos_cols(s);
+    let (pr, pg): (Vec<PosCols>, Vec<PosCols>) = (
+        layout.parts(r).iter().map(|&s| cols(s)).collect(),
+        layout.parts(g).iter().map(|&s| cols(s)).collect(),
+    );
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    for i in 0..batch.len() {
+        let e = if gather_lane(&pr, i, &mut a) && gather_lane(&pg, i, &mut b) {
+            shape::shape_matches(&a, &b, layout.tau_chamfer)
+        } else {
+            Eval::UNKNOWN
+        };
+        put(out_t, out_m, i, e);
+    }
+}
+
+pub(crate) fn contact_kernel(
+    _: &Layout,
+    batch: &StateBatch,
+    _: Profile,
+    _: Primitive,
+    args: &[Slot],
+    out_t: &mut [Truth],
+    out_m: &mut [f64],
+) {
+    let &[a, b] = args else {
+        return fill(out_t, out_m, Eval::UNKNOWN);
+    };
+    let c = batch.contact_view(a, b);
+    for i in 0..batch.len() {
+        put(out_t, out_m, i, geom::contact_term(c.get(i)));
+    }
+}
+
+pub(crate) fn joint_kernel(
+    layout: &Layout,
+    batch: &StateBatch,
+    _: Profile,
+    prim: Primitive,
+    args: &[Slot],
+    out_t: &mut [Truth],
+    out_m: &mut [f64],
+) {
+    match (args, prim.def().channels) {
+        (&[x], crate::registry::Channels::Articulation(which)) => {
+            joints_batch(layout, batch, x, which, out_t, out_m)
         }
         _ => fill(out_t, out_m, Eval::UNKNOWN),
     }
+}
+
+pub(crate) fn symbolic_kernel(
+    _: &Layout,
+    batch: &StateBatch,
+    _: Profile,
+    prim: Primitive,
+    args: &[Slot],
+    out_t: &mut [Truth],
+    out_m: &mut [f64],
+) {
+    let Primitive::Symbolic(p) = prim else {
+        return fill(out_t, out_m, Eval::UNKNOWN);
+    };
+    for i in 0..batch.len() {
+        let e = match batch.facts(i) {
+            None => Eval::UNKNOWN,
+            Some(f) => {
+                let b = f.contains(p, args);
+                Eval::known(b, if b { 1.0 } else { -1.0 })
+            }
+        };
+        put(out_t, out_m, i, e);
+    }
+}
+
+/// Event predicates are not defined on one state: unknown here (see [`eval_event_batch`]).
+pub(crate) fn unknown_kernel(
+    _: &Layout,
+    _: &StateBatch,
+    _: Profile,
+    _: Primitive,
+    _: &[Slot],
+    out_t: &mut [Truth],
+    out_m: &mut [f64],
+) {
+    fill(out_t, out_m, Eval::UNKNOWN)
 }
 
 /// The positions of one lane from resolved part columns, as [`shape::gather`] collects them.
@@ -537,23 +645,19 @@ fn on_batch(
             let Some(h) = eb.half_extents else {
                 return fill(out_t, out_m, Eval::UNKNOWN);
             };
-            let contact = match (eb.parent, profile) {
-                (Some(p), _) => SiteContact::Pair(batch.contact_view(a, p)),
-                (None, Profile::Libero) => SiteContact::Always,
-                (None, Profile::Strict) if layout.entity(a).fixture => SiteContact::Always,
-                (None, Profile::Strict) => match eb.target {
-                    Some(t) => SiteContact::Pair(batch.contact_view(a, t)),
-                    None => SiteContact::Never,
-                },
+            let rule = geom::site_contact(layout, profile, a, b);
+            let pair = match rule {
+                geom::SiteContact::With(c) => Some(batch.contact_view(a, c)),
+                _ => None,
             };
             let (pa, pb, rb) = (batch.pos_cols(a), batch.pos_cols(b), batch.rot_cols(b));
             for i in 0..batch.len() {
                 let e = match (pa.get(i), pb.get(i), rb.get(i)) {
                     (Some(pa), Some(ps), Some(rs)) => {
-                        let c = match &contact {
-                            SiteContact::Pair(v) => v.get(i),
-                            SiteContact::Always => Some(true),
-                            SiteContact::Never => None,
+                        let c = match (&pair, rule) {
+                            (Some(v), _) => v.get(i),
+                            (None, geom::SiteContact::NotNeeded) => Some(true),
+                            (None, _) => None,
                         };
                         geom::on_site(&pa, &ps, &rs, &h, c)
                     }
@@ -597,21 +701,15 @@ fn in_batch(
             let c = batch.contact_view(a, b);
             let (pa, pb, rb) = (batch.pos_cols(a), batch.pos_cols(b), batch.rot_cols(b));
             for i in 0..batch.len() {
-                let contact = c.get(i);
                 let e = match pa.get(i) {
                     None => Eval::UNKNOWN,
-                    Some(pa) => match profile {
-                        Profile::Libero => geom::in_body_libero(contact),
-                        Profile::Strict => match (pb.get(i), rb.get(i), eb.half_extents) {
-                            (Some(pb), Some(rb), Some(hb)) => {
-                                geom::in_body_strict(&pa, &pb, &rb, &hb, contact)
-                            }
-                            _ if contact == Some(false) => {
-                                Eval::known(false, -crate::kernels::table::CONTACT_MARGIN)
-                            }
-                            _ => Eval::UNKNOWN,
-                        },
-                    },
+                    Some(pa) => {
+                        let body = match (pb.get(i), rb.get(i), eb.half_extents) {
+                            (Some(pb), Some(rb), Some(hb)) => Some((pb, rb, hb)),
+                            _ => None,
+                        };
+                        geom::in_body(profile, &pa, body.as_ref(), c.get(i))
+                    }
                 };
                 put(out_t, out_m, i, e);
             }
@@ -632,13 +730,7 @@ fn joints_batch(
     let (Some(class), Some(js)) = (e.joint_class, e.joints.as_ref()) else {
         return fill(out_t, out_m, Eval::UNKNOWN);
     };
-    let (t, all) = match which {
-        joints::State::Open => (class.open, false),
-        joints::State::Close => (class.close, true),
-        joints::State::TurnOn => (class.turn_on, false),
-        joints::State::TurnOff => (class.turn_off, true),
-    };
-    let Some(t) = t else {
+    let Some((t, all)) = which.test(&class) else {
         return fill(out_t, out_m, Eval::UNKNOWN);
     };
     for i in 0..batch.len() {

@@ -43,7 +43,9 @@ pub fn domain_set() -> (DomainSet, Vec<DomainReport>) {
 
 pub mod batch;
 pub mod kernels;
+pub mod registry;
 pub mod state;
+pub mod table;
 pub mod world;
 
 pub use kernels::{Eval, Primitive, Profile, Truth};

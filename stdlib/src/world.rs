@@ -4,7 +4,7 @@
 //! A [`Layout`] merges what the spec (the compiler's [`Graph`]) and the scene say about each
 //! entity: its role (body, site, table surface, ...), category, parent, site half-sizes, joints
 //! and articulation class. The scene wins where it speaks; otherwise the spec's table-zone
-//! `:ranges` and the stdlib defaults of [`crate::kernels::table`] fill in. Graph entity `i` is
+//! `:ranges` and the stdlib defaults of [`crate::table`] fill in. Graph entity `i` is
 //! always slot `i`; scene-only entities follow.
 //!
 //! A planner builds a [`WorldState`] directly (`WorldState::new` and the setters), a log reader
@@ -12,8 +12,8 @@
 //! joint values, a contact bit matrix), so a structure-of-arrays batch evaluator can gather the
 //! same fields per slot.
 
-use crate::kernels::table::{self, JointClass};
 use crate::state::{Frame, Scene, SceneKind};
+use crate::table::{self, JointClass};
 use evwm_compiler::graph::{EntityKind, Graph};
 use nalgebra::{Matrix3, Vector3};
 use std::collections::{HashMap, HashSet};

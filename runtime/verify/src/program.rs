@@ -116,7 +116,38 @@ impl BoundProgram {
         events: Option<(&WorldState, &Thresholds)>,
         regs: &mut Registers,
     ) {
-        let n = batch.len();
+        self.run(batch.len(), regs, |r, out_t, out_m| {
+            match &self.kernels[r] {
+                Kernel::Prim(prim, args) => {
+                    eval_atom_batch(&self.layout, batch, profile, *prim, args, out_t, out_m)
+                }
+                Kernel::Event(ev, args) => match events {
+                    Some((s0, th)) => {
+                        eval_event_batch(&self.layout, s0, batch, *ev, args, th, out_t, out_m)
+                    }
+                    None => {
+                        out_t.fill(Truth::Unknown);
+                        out_m.fill(f64::NAN);
+                    }
+                },
+                Kernel::None => {
+                    out_t.fill(Truth::Unknown);
+                    out_m.fill(f64::NAN);
+                }
+            }
+        })
+    }
+
+    /// The program's one forward loop over `n` lanes: `atom(r, truths, margins)` fills the lanes
+    /// of each atom register `r`; every connective is evaluated here, as the interpreter
+    /// evaluates it. [`BoundProgram::eval_batch`] fills atoms from the kernels; the verifier's
+    /// composite channel fills them from proxy events — one evaluator for both.
+    pub fn run(
+        &self,
+        n: usize,
+        regs: &mut Registers,
+        mut atom: impl FnMut(usize, &mut [Truth], &mut [f64]),
+    ) {
         let p = &self.program;
         regs.resize(p.len(), n);
         let mut scratch: Vec<Eval> = Vec::new();
@@ -132,24 +163,7 @@ impl BoundProgram {
                     out_t.fill(Truth::from_bool(b));
                     out_m.fill(if b { f64::INFINITY } else { f64::NEG_INFINITY });
                 }
-                Instr::Atom(_) => match &self.kernels[r] {
-                    Kernel::Prim(prim, args) => {
-                        eval_atom_batch(&self.layout, batch, profile, *prim, args, out_t, out_m)
-                    }
-                    Kernel::Event(ev, args) => match events {
-                        Some((s0, th)) => {
-                            eval_event_batch(&self.layout, s0, batch, *ev, args, th, out_t, out_m)
-                        }
-                        None => {
-                            out_t.fill(Truth::Unknown);
-                            out_m.fill(f64::NAN);
-                        }
-                    },
-                    Kernel::None => {
-                        out_t.fill(Truth::Unknown);
-                        out_m.fill(f64::NAN);
-                    }
-                },
+                Instr::Atom(_) => atom(r, out_t, out_m),
                 Instr::Not(x) => {
                     let (xt, xm) = (col_t(x), col_m(x));
                     for i in 0..n {

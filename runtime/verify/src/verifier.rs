@@ -19,14 +19,15 @@
 
 use crate::program::{BoundProgram, Registers};
 use evwm_compiler::graph::{AtomId, EntityKind, Graph};
-use evwm_compiler::lower::{self, Instr, Reg, NO_CELL};
+use evwm_compiler::lower::{self, Reg};
 use evwm_compiler::Diagnostic;
 use evwm_stdlib::batch::StateBatch;
 use evwm_stdlib::kernels::events::Thresholds;
 use evwm_stdlib::kernels::shape;
-use evwm_stdlib::kernels::table::{Cmp, JointTest};
-use evwm_stdlib::kernels::{Eval, Primitive, Profile, Truth};
+use evwm_stdlib::kernels::{Primitive, Profile, Truth};
+use evwm_stdlib::registry::Channels;
 use evwm_stdlib::state::{Frame, Scene};
+use evwm_stdlib::table::{Cmp, JointTest};
 use evwm_stdlib::world::{JointSlot, Layout, Role, Slot, WorldState};
 use std::fmt;
 
@@ -397,39 +398,23 @@ impl Verifier {
                 continue;
             }
             let prim = Primitive::resolve(layout, &atom.predicate);
-            let proxy = match (prim, slots.as_slice()) {
-                (Some(Primitive::On | Primitive::In), &[x, t]) => Some(push(
+            let proxy = match (prim.map(|p| (p, p.def().channels)), slots.as_slice()) {
+                (Some((_, Channels::Placement)), &[x, t]) => Some(push(
                     &mut ch,
                     format!("placed({}, {})", name(x), name(t)),
                     Group::B,
                     Source::Placed(x, t),
                 )),
-                (
-                    Some(
-                        p @ (Primitive::Open
-                        | Primitive::Close
-                        | Primitive::TurnOn
-                        | Primitive::TurnOff),
-                    ),
-                    &[x],
-                ) => joint_event(layout, p, x)
+                (Some((p, Channels::Articulation(_))), &[x]) => joint_event(layout, p, x)
                     .map(|je| push(&mut ch, format!("joint{text}"), Group::B, Source::Joint(je))),
-                (Some(Primitive::Up), &[x]) => Some(push(
+                (Some((_, Channels::Lift)), &[x]) => Some(push(
                     &mut ch,
                     format!("lifted({})", name(x)),
                     Group::B,
                     Source::Lifted(x),
                 )),
                 // Event, contact, goal-radius and shape atoms are their own proxies.
-                (
-                    Some(
-                        Primitive::Event
-                        | Primitive::InContact
-                        | Primitive::At
-                        | Primitive::ShapeMatches,
-                    ),
-                    _,
-                ) => Some(vi),
+                (Some((_, Channels::Itself | Channels::Reach | Channels::Shape)), _) => Some(vi),
                 _ => None,
             };
             match proxy {
@@ -523,12 +508,10 @@ impl Verifier {
                 continue;
             }
             let slots: Vec<Slot> = atom.args.iter().map(|&e| layout.graph_slot(e)).collect();
-            match (
-                Primitive::resolve(layout, &atom.predicate),
-                slots.as_slice(),
-            ) {
-                (Some(p @ (Primitive::On | Primitive::In | Primitive::At)), &[x, t]) => {
-                    let scale = if p == Primitive::At {
+            let channels = Primitive::resolve(layout, &atom.predicate).map(|p| p.def().channels);
+            match (channels, slots.as_slice()) {
+                (Some(c @ (Channels::Placement | Channels::Reach)), &[x, t]) => {
+                    let scale = if c == Channels::Reach {
                         layout.tau_g
                     } else {
                         th.tau_place
@@ -549,7 +532,7 @@ impl Verifier {
                     );
                     terms.rho.push(r);
                 }
-                (Some(Primitive::ShapeMatches), &[x, t]) => {
+                (Some(Channels::Shape), &[x, t]) => {
                     terms.margins.push((mi, layout.tau_chamfer));
                     let d = push(
                         &mut ch,
@@ -566,13 +549,8 @@ impl Verifier {
                     );
                     terms.rho.push(r);
                 }
-                (Some(Primitive::Up), _) => terms.margins.push((mi, th.tau_lift)),
-                (
-                    Some(
-                        Primitive::Open | Primitive::Close | Primitive::TurnOn | Primitive::TurnOff,
-                    ),
-                    _,
-                ) => terms.margins.push((mi, th.tau_j)),
+                (Some(Channels::Lift), _) => terms.margins.push((mi, th.tau_lift)),
+                (Some(Channels::Articulation(_)), _) => terms.margins.push((mi, th.tau_j)),
                 _ => {}
             }
         }
@@ -607,19 +585,9 @@ impl Verifier {
             for &a in &goal_atoms {
                 let atom = &g.atoms[a];
                 let slots: Vec<Slot> = atom.args.iter().map(|&e| layout.graph_slot(e)).collect();
-                match (
-                    Primitive::resolve(layout, &atom.predicate),
-                    slots.as_slice(),
-                ) {
-                    (
-                        Some(
-                            p @ (Primitive::Open
-                            | Primitive::Close
-                            | Primitive::TurnOn
-                            | Primitive::TurnOff),
-                        ),
-                        &[x],
-                    ) => {
+                let prim = Primitive::resolve(layout, &atom.predicate);
+                match (prim.map(|p| (p, p.def().channels)), slots.as_slice()) {
+                    (Some((p, Channels::Articulation(_))), &[x]) => {
                         if let Some(je) = joint_event(layout, p, x) {
                             terms.progress.push(push(
                                 &mut ch,
@@ -629,7 +597,7 @@ impl Verifier {
                             ));
                         }
                     }
-                    (Some(p @ (Primitive::On | Primitive::In)), &[x, t]) => {
+                    (Some((p, Channels::Placement)), &[x, t]) => {
                         if let Some(c) = required_contact(layout, self.profile, p, x, t) {
                             terms.progress.push(push(
                                 &mut ch,
@@ -734,8 +702,12 @@ impl Verifier {
         out.values.clear();
         out.values.resize(nch * n, 0.0);
         let eef = self.eef;
-        let mut composite = Vec::new();
         for (c, chan) in self.schema.channels.iter().enumerate() {
+            if matches!(chan.source, Source::Composite) {
+                // The whole column at once: every channel before it is filled for every lane.
+                self.composite_column(c, n, regs, &mut out.values);
+                continue;
+            }
             for i in 0..n {
                 let pos = |s: Slot| batch.position(i, s);
                 let v = match &chan.source {
@@ -770,9 +742,7 @@ impl Verifier {
                         }
                         truth_value(acc)
                     }
-                    Source::Composite => {
-                        truth_value(self.composite(&out.values, n, i, regs, &mut composite))
-                    }
+                    Source::Composite => unreachable!("filled by composite_column"),
                     Source::Dist(x, t) => match (pos(*x), pos(*t)) {
                         (Some(a), Some(b)) => (a - b).norm(),
                         _ => f64::NAN,
@@ -837,17 +807,10 @@ impl Verifier {
         }
     }
 
-    /// The goal's logic over the proxy events of lane `i` (truth only).
-    fn composite(
-        &self,
-        values: &[f64],
-        n: usize,
-        i: usize,
-        regs: &Registers,
-        t: &mut Vec<Truth>,
-    ) -> Truth {
-        let p = self.program.program();
-        t.clear();
+    /// The composite channel (column `c`): the goal re-evaluated by the program's own forward
+    /// loop with each proxied atom read from its proxy event (1 true, 0 false, else unknown) and
+    /// every other atom from `regs`.
+    fn composite_column(&self, c: usize, n: usize, regs: &Registers, values: &mut [f64]) {
         let from_value = |v: f64| {
             if v == 1.0 {
                 Truth::True
@@ -857,49 +820,23 @@ impl Verifier {
                 Truth::Unknown
             }
         };
-        for (r, ins) in p.instrs.iter().enumerate() {
-            let v = match *ins {
-                Instr::Const(b) => Truth::from_bool(b),
-                Instr::Atom(_) => match self.proxies[r] {
-                    Some(c) => from_value(values[c * n + i]),
-                    None => regs.truth(r as Reg)[i],
-                },
-                Instr::Not(x) => !t[x as usize],
-                Instr::And(o) => p
-                    .args(o)
-                    .iter()
-                    .fold(Truth::True, |a, &x| a.and(t[x as usize])),
-                Instr::Or(o) => p
-                    .args(o)
-                    .iter()
-                    .fold(Truth::False, |a, &x| a.or(t[x as usize])),
-                Instr::Imply(a, c) => (!t[a as usize]).or(t[c as usize]),
-                Instr::Exactly { n: k, args } => {
-                    let vals: Vec<Eval> = p
-                        .args(args)
-                        .iter()
-                        .map(|&x| Eval::new(t[x as usize], f64::NAN))
-                        .collect();
-                    crate::eval::exactly(k, &vals).truth
+        let mut cregs = Registers::new();
+        let vals: &[f64] = values;
+        self.program.run(n, &mut cregs, |r, out_t, out_m| {
+            match self.proxies[r] {
+                Some(p) => {
+                    for (i, t) in out_t.iter_mut().enumerate() {
+                        *t = from_value(vals[p * n + i]);
+                    }
                 }
-                Instr::Cover {
-                    need,
-                    rows,
-                    cols,
-                    cells,
-                } => {
-                    let grid: Vec<Option<Eval>> = p
-                        .args(cells)
-                        .iter()
-                        .map(|&x| (x != NO_CELL).then(|| Eval::new(t[x as usize], f64::NAN)))
-                        .collect();
-                    crate::eval::coverage(need, rows as usize, cols as usize, &grid).truth
-                }
-                Instr::Unknown => Truth::Unknown,
-            };
-            t.push(v);
+                None => out_t.copy_from_slice(&regs.truth(r as Reg)[..n]),
+            }
+            out_m.fill(f64::NAN);
+        });
+        let goal = cregs.truth(self.goal_reg);
+        for i in 0..n {
+            values[c * n + i] = truth_value(goal[i]);
         }
-        t[self.goal_reg as usize]
     }
 
     /// The score terms of one event vector (a labeler's or a predictor's). Missing channels
@@ -1031,13 +968,10 @@ fn joint_event(layout: &Layout, p: Primitive, x: Slot) -> Option<JointEvent> {
     let e = layout.entity(x);
     let class = e.joint_class?;
     let joints = e.joints.clone().filter(|j| !j.is_empty())?;
-    let (test, all) = match p {
-        Primitive::Open => (class.open?, false),
-        Primitive::Close => (class.close?, true),
-        Primitive::TurnOn => (class.turn_on?, false),
-        Primitive::TurnOff => (class.turn_off?, true),
-        _ => return None,
+    let Channels::Articulation(which) = p.def().channels else {
+        return None;
     };
+    let (test, all) = which.test(&class)?;
     let sigma = match test.cmp {
         Cmp::Lt => -1.0,
         Cmp::Gt | Cmp::Ge => 1.0,
@@ -1088,11 +1022,12 @@ fn required_contact(
     let et = layout.entity(t);
     match (p, et.role) {
         (Primitive::On, Role::Body) => Some(t),
-        (Primitive::On, Role::Site) => match (et.parent, profile) {
-            (Some(par), _) => Some(par),
-            (None, Profile::Strict) if !layout.entity(x).fixture => et.target,
-            _ => None,
-        },
+        (Primitive::On, Role::Site) => {
+            match evwm_stdlib::kernels::geom::site_contact(layout, profile, x, t) {
+                evwm_stdlib::kernels::geom::SiteContact::With(c) => Some(c),
+                _ => None,
+            }
+        }
         (Primitive::In, Role::Body) => Some(t),
         _ => None,
     }

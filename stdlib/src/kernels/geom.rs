@@ -23,10 +23,10 @@
 //! strictly inside b's box (half-extents from the scene, in b's frame: lb = p_b − \|R_b·h_b\|,
 //! ub = p_b + \|R_b·h_b\|), unknown when the scene gives b no box.
 
-use super::table::{
+use super::{Eval, Profile, Truth};
+use crate::table::{
     CONTACT_MARGIN, IN_SITE_Z_SLACK, ON_SITE_ABOVE, ON_SITE_BELOW, ON_XY_TOLERANCE, UP_HEIGHT,
 };
-use super::{Eval, Profile, Truth};
 use crate::world::{Layout, Role, Slot, WorldState};
 use nalgebra::{Matrix3, Vector3};
 
@@ -112,6 +112,52 @@ pub fn in_body_strict(pa: &V3, pb: &V3, rb: &M3, hb: &V3, contact: Option<bool>)
     with_contact(r.truth == Truth::True, r.margin, contact)
 }
 
+/// `In(a, b)`, b a body, under `profile`: LIBERO's rule, or (strict) containment in b's box
+/// `(p_b, R_b, h_b)` when the scene gives one, false without contact when it does not.
+pub fn in_body(
+    profile: Profile,
+    pa: &V3,
+    body: Option<&(V3, M3, V3)>,
+    contact: Option<bool>,
+) -> Eval {
+    match profile {
+        Profile::Libero => in_body_libero(contact),
+        Profile::Strict => match body {
+            Some((pb, rb, hb)) => in_body_strict(pa, pb, rb, hb, contact),
+            None if contact == Some(false) => Eval::known(false, -CONTACT_MARGIN),
+            None => Eval::UNKNOWN,
+        },
+    }
+}
+
+/// Which contact `On(a, s)` needs when `s` is a site: the profile's contact rule, written once
+/// for the scalar and the batch kernels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SiteContact {
+    /// Contact of `a` with this entity (the site's parent; strict: a zone's target, the table).
+    With(Slot),
+    /// No contact needed.
+    NotNeeded,
+    /// A contact is needed but the scene names nothing to touch: the verdict cannot be true.
+    Unknowable,
+}
+
+/// The contact rule of `On(a, site)`.
+pub fn site_contact(layout: &Layout, profile: Profile, a: Slot, site: Slot) -> SiteContact {
+    let es = layout.entity(site);
+    match (es.parent, profile) {
+        (Some(p), _) => SiteContact::With(p),
+        (None, Profile::Libero) => SiteContact::NotNeeded,
+        // Fixtures are attached to the world: the simulator reports no contacts for them, and
+        // their placement is by construction, so they keep LIBERO's test.
+        (None, Profile::Strict) if layout.entity(a).fixture => SiteContact::NotNeeded,
+        (None, Profile::Strict) => match es.target {
+            Some(t) => SiteContact::With(t),
+            None => SiteContact::Unknowable,
+        },
+    }
+}
+
 /// `At(a, g)`: the agent within `tau` of the goal's position.
 pub fn at(pa: &V3, pg: &V3, tau: f64) -> Eval {
     let d = (pa - pg).norm();
@@ -142,16 +188,10 @@ pub fn on(layout: &Layout, st: &WorldState, profile: Profile, a: Slot, b: Slot) 
             else {
                 return Eval::UNKNOWN;
             };
-            let contact = match (eb.parent, profile) {
-                (Some(p), _) => st.in_contact(a, p),
-                (None, Profile::Libero) => Some(true),
-                // Fixtures are attached to the world: the simulator reports no contacts for
-                // them, and their placement is by construction, so they keep LIBERO's test.
-                (None, Profile::Strict) if layout.entity(a).fixture => Some(true),
-                (None, Profile::Strict) => match eb.target {
-                    Some(t) => st.in_contact(a, t),
-                    None => None,
-                },
+            let contact = match site_contact(layout, profile, a, b) {
+                SiteContact::With(c) => st.in_contact(a, c),
+                SiteContact::NotNeeded => Some(true),
+                SiteContact::Unknowable => None,
             };
             on_site(&pa, &ps, &rs, &h, contact)
         }
@@ -174,15 +214,11 @@ pub fn inside(layout: &Layout, st: &WorldState, profile: Profile, a: Slot, b: Sl
             _ => Eval::UNKNOWN,
         },
         Role::Body => {
-            let contact = st.in_contact(a, b);
-            match profile {
-                Profile::Libero => in_body_libero(contact),
-                Profile::Strict => match (st.position(b), st.rotation(b), eb.half_extents) {
-                    (Some(pb), Some(rb), Some(hb)) => in_body_strict(&pa, &pb, &rb, &hb, contact),
-                    _ if contact == Some(false) => Eval::known(false, -CONTACT_MARGIN),
-                    _ => Eval::UNKNOWN,
-                },
-            }
+            let body = match (st.position(b), st.rotation(b), eb.half_extents) {
+                (Some(pb), Some(rb), Some(hb)) => Some((pb, rb, hb)),
+                _ => None,
+            };
+            in_body(profile, &pa, body.as_ref(), st.in_contact(a, b))
         }
         _ => Eval::UNKNOWN,
     }

@@ -1,7 +1,7 @@
 //! Articulation kernels: `Open`, `Close`, `TurnOn`, `TurnOff`.
 //!
 //! An entity's joints are its own (a fixture) or the site's (a region on a fixture), tested with
-//! the class thresholds of [`super::table::JOINT_CLASSES`] (a site uses its parent's class).
+//! the class thresholds of [`crate::table::JOINT_CLASSES`] (a site uses its parent's class).
 //! As in LIBERO, `Open` and `TurnOn` hold when **any** joint passes, `Close` and `TurnOff` when
 //! **every** joint passes; the tests are strict where LIBERO's are, so q = 0 is neither closed nor
 //! off for the cabinets and the stove.
@@ -13,8 +13,8 @@
 //! Margin of one joint test `q cmp c`: `c − q` for `<`, `q − c` for `>`/`≥` (radians or metres);
 //! any = max over joints, all = min.
 
-use super::table::{Cmp, JointTest};
 use super::{Eval, Truth};
+use crate::table::{Cmp, JointTest};
 use crate::world::{Layout, Slot, WorldState};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -73,12 +73,22 @@ pub fn articulated(layout: &Layout, st: &WorldState, x: Slot, which: State) -> E
     let (Some(class), Some(joints)) = (e.joint_class, e.joints.as_ref()) else {
         return Eval::UNKNOWN;
     };
-    let (t, all) = match which {
-        State::Open => (class.open, false),
-        State::Close => (class.close, true),
-        State::TurnOn => (class.turn_on, false),
-        State::TurnOff => (class.turn_off, true),
+    let Some((t, all)) = which.test(&class) else {
+        return Eval::UNKNOWN;
     };
-    let Some(t) = t else { return Eval::UNKNOWN };
     quantify(&t, joints.iter().map(|&j| st.joint(j)), all)
+}
+
+impl State {
+    /// The class's test for this state and whether every joint must pass it (`Close` and
+    /// `TurnOff`: all joints; `Open` and `TurnOn`: any); `None` when the class has no such
+    /// state.
+    pub fn test(self, class: &crate::table::JointClass) -> Option<(JointTest, bool)> {
+        match self {
+            State::Open => class.open.map(|t| (t, false)),
+            State::Close => class.close.map(|t| (t, true)),
+            State::TurnOn => class.turn_on.map(|t| (t, false)),
+            State::TurnOff => class.turn_off.map(|t| (t, true)),
+        }
+    }
 }

@@ -19,9 +19,8 @@ pub mod events;
 pub mod geom;
 pub mod joints;
 pub mod shape;
-pub mod table;
 
-use crate::world::{DomainKind, Layout, PredSlot, Role, Slot, WorldState};
+use crate::world::{Layout, PredSlot, Role, Slot, WorldState};
 
 /// Kleene's three truth values, ordered False < Unknown < True so that `and` is `min` and `or`
 /// is `max`.
@@ -142,64 +141,12 @@ impl Profile {
     }
 }
 
-/// A predicate resolved to its kernel.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum Primitive {
-    On,
-    In,
-    Open,
-    Close,
-    TurnOn,
-    TurnOff,
-    Up,
-    InContact,
-    /// Navigation: the agent within the goal radius of the goal.
-    At,
-    /// Deformable: the Chamfer distance between an object's parts and a target's parts below
-    /// `tau_chamfer`.
-    ShapeMatches,
-    /// Event predicates that compare with the episode's first state (`moved`, `lifted`) or need
-    /// the labeler's thresholds (`near`): not defined on one state, always unknown here.
-    Event,
-    /// Read from `facts`.
-    Symbolic(PredSlot),
-}
+pub use crate::registry::Primitive;
+/// The threshold table moved to the crate root ([`crate::table`]); this path is kept for callers.
+pub use crate::table;
 
-impl Primitive {
-    /// The kernel for predicate `name` in `layout`'s domain; `None` when there is none (a
-    /// symbolic predicate the layout has not registered, or an unknown geometric one).
-    pub fn resolve(layout: &Layout, name: &str) -> Option<Primitive> {
-        match layout.domain {
-            DomainKind::Symbolic => layout.predicate_slot(name).map(Primitive::Symbolic),
-            DomainKind::Geometric => Some(match name {
-                "on" => Primitive::On,
-                "in" => Primitive::In,
-                "open" => Primitive::Open,
-                "close" => Primitive::Close,
-                "turnon" => Primitive::TurnOn,
-                "turnoff" => Primitive::TurnOff,
-                "up" => Primitive::Up,
-                "incontact" => Primitive::InContact,
-                "at" => Primitive::At,
-                "shape_matches" => Primitive::ShapeMatches,
-                "moved" | "lifted" | "near" => Primitive::Event,
-                _ => return None,
-            }),
-        }
-    }
-
-    /// The number of arguments, `None` for symbolic predicates (any).
-    pub fn arity(self) -> Option<usize> {
-        use Primitive::*;
-        match self {
-            On | In | InContact | At | ShapeMatches => Some(2),
-            Open | Close | TurnOn | TurnOff | Up => Some(1),
-            Event | Symbolic(_) => None,
-        }
-    }
-}
-
-/// Evaluate one atom. A wrong arity or a slot outside `layout` gives unknown.
+/// Evaluate one atom with its registry row's scalar kernel ([`crate::registry`]). A wrong arity
+/// or a slot outside `layout` gives unknown.
 pub fn eval_atom(
     layout: &Layout,
     st: &WorldState,
@@ -207,35 +154,16 @@ pub fn eval_atom(
     prim: Primitive,
     args: &[Slot],
 ) -> Eval {
-    use Primitive::*;
     if args.iter().any(|&a| a as usize >= layout.len()) {
         return Eval::UNKNOWN;
     }
-    match (prim, args) {
-        (On, &[a, b]) => geom::on(layout, st, profile, a, b),
-        (In, &[a, b]) => geom::inside(layout, st, profile, a, b),
-        (Up, &[a]) => match (layout.entity(a).role, st.position(a)) {
-            (Role::Body, Some(p)) => geom::up(&p),
-            _ => Eval::UNKNOWN,
-        },
-        (InContact, &[a, b]) => geom::contact_term(st.in_contact(a, b)),
-        (At, &[a, g]) => match (st.position(a), st.position(g)) {
-            (Some(pa), Some(pg)) => geom::at(&pa, &pg, layout.tau_g),
-            _ => Eval::UNKNOWN,
-        },
-        (ShapeMatches, &[r, g]) => shape::eval(
-            layout,
-            |s| st.position(s),
-            r,
-            g,
-            &mut Vec::new(),
-            &mut Vec::new(),
-        ),
-        (Open, &[x]) => joints::articulated(layout, st, x, joints::State::Open),
-        (Close, &[x]) => joints::articulated(layout, st, x, joints::State::Close),
-        (TurnOn, &[x]) => joints::articulated(layout, st, x, joints::State::TurnOn),
-        (TurnOff, &[x]) => joints::articulated(layout, st, x, joints::State::TurnOff),
-        (Symbolic(p), args) => symbolic(st, p, args),
+    (prim.def().scalar)(layout, st, profile, prim, args)
+}
+
+/// `Up(a)` on a state: a body's height.
+pub(crate) fn up_atom(layout: &Layout, st: &WorldState, a: Slot) -> Eval {
+    match (layout.entity(a).role, st.position(a)) {
+        (Role::Body, Some(p)) => geom::up(&p),
         _ => Eval::UNKNOWN,
     }
 }
