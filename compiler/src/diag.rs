@@ -276,3 +276,25 @@ pub fn suggest<'a>(name: &str, candidates: impl IntoIterator<Item = &'a str>) ->
     }
     best.map(|(_, c)| c)
 }
+
+/// Most diagnostics reported for one file; the rest are counted in a final E0001.
+pub const MAX_DIAGNOSTICS: usize = 100;
+
+/// Sort by position, drop exact duplicates and cap the count at [`MAX_DIAGNOSTICS`].
+pub fn sort_diagnostics(diags: &mut Vec<Diagnostic>) {
+    diags.sort_by(|a, b| {
+        (a.span().start, a.code, &a.message).cmp(&(b.span().start, b.code, &b.message))
+    });
+    diags.dedup();
+    if diags.len() > MAX_DIAGNOSTICS {
+        let rest = diags.len() - MAX_DIAGNOSTICS;
+        let span = diags[MAX_DIAGNOSTICS].span();
+        diags.truncate(MAX_DIAGNOSTICS);
+        diags.push(Diagnostic::error(
+            "E0001",
+            format!("too many diagnostics: {rest} more not shown"),
+            span,
+            "the next one is here",
+        ));
+    }
+}

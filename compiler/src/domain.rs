@@ -142,7 +142,7 @@ impl DomainSet {
             )),
             None => {}
         }
-        crate::sort_diagnostics(&mut diags);
+        crate::diag::sort_diagnostics(&mut diags);
         DomainReport {
             origin: origin.to_string(),
             source: text.to_string(),
