@@ -10,5 +10,6 @@ pub mod encoder;
 pub mod heads;
 pub mod model;
 pub mod nn;
+pub mod plan;
 pub mod rng;
 pub mod store;
