@@ -71,7 +71,7 @@ pub struct JointEvent {
 
 /// Where a channel's value comes from.
 #[derive(Clone, Debug, PartialEq)]
-pub enum Source {
+pub enum ChannelSource {
     /// A program register's verdict (b, s).
     Verdict(Reg),
     /// A program register's margin (r).
@@ -116,7 +116,7 @@ pub enum Source {
 pub struct Channel {
     pub name: String,
     pub group: Group,
-    pub source: Source,
+    pub source: ChannelSource,
 }
 
 /// The named channels of a compiled task, in order: an event vector has one value per channel.
@@ -344,7 +344,7 @@ impl Verifier {
         let name = |s: Slot| layout.entity(s).name.clone();
         let mut ch: Vec<Channel> = Vec::new();
         let mut terms = ScoreTerms::default();
-        let push = |ch: &mut Vec<Channel>, name: String, group: Group, source: Source| {
+        let push = |ch: &mut Vec<Channel>, name: String, group: Group, source: ChannelSource| {
             ch.push(Channel {
                 name,
                 group,
@@ -389,7 +389,7 @@ impl Verifier {
             let atom = &g.atoms[a];
             let reg = atom_reg(a);
             let text = g.atom_text(a);
-            let vi = push(&mut ch, text.clone(), Group::B, Source::Verdict(reg));
+            let vi = push(&mut ch, text.clone(), Group::B, ChannelSource::Verdict(reg));
             let slots: Vec<Slot> = atom.args.iter().map(|&e| layout.graph_slot(e)).collect();
             for &s in &slots {
                 mentioned[s as usize] = true;
@@ -403,15 +403,23 @@ impl Verifier {
                     &mut ch,
                     format!("placed({}, {})", name(x), name(t)),
                     Group::B,
-                    Source::Placed(x, t),
+                    ChannelSource::Placed(x, t),
                 )),
-                (Some((p, Channels::Articulation(_))), &[x]) => joint_event(layout, p, x)
-                    .map(|je| push(&mut ch, format!("joint{text}"), Group::B, Source::Joint(je))),
+                (Some((p, Channels::Articulation(_))), &[x]) => {
+                    joint_event(layout, p, x).map(|je| {
+                        push(
+                            &mut ch,
+                            format!("joint{text}"),
+                            Group::B,
+                            ChannelSource::Joint(je),
+                        )
+                    })
+                }
                 (Some((_, Channels::Lift)), &[x]) => Some(push(
                     &mut ch,
                     format!("lifted({})", name(x)),
                     Group::B,
-                    Source::Lifted(x),
+                    ChannelSource::Lifted(x),
                 )),
                 // Event, contact, goal-radius and shape atoms are their own proxies.
                 (Some((_, Channels::Itself | Channels::Reach | Channels::Shape)), _) => Some(vi),
@@ -450,7 +458,7 @@ impl Verifier {
                     &mut ch,
                     format!("moved({})", name(o)),
                     Group::B,
-                    Source::Moved(o),
+                    ChannelSource::Moved(o),
                 );
                 moved.push(m);
                 if !mentioned[o as usize] {
@@ -463,13 +471,13 @@ impl Verifier {
                     &mut ch,
                     format!("near_eef({})", name(o)),
                     Group::B,
-                    Source::NearEef(o),
+                    ChannelSource::NearEef(o),
                 );
                 push(
                     &mut ch,
                     format!("lifted({})", name(o)),
                     Group::B,
-                    Source::Lifted(o),
+                    ChannelSource::Lifted(o),
                 );
             }
         }
@@ -480,11 +488,16 @@ impl Verifier {
                 &mut ch,
                 format!("subgoal[{k}]"),
                 Group::B,
-                Source::Verdict(reg),
+                ChannelSource::Verdict(reg),
             ));
         }
         if all_proxied {
-            push(&mut ch, "composite".into(), Group::B, Source::Composite);
+            push(
+                &mut ch,
+                "composite".into(),
+                Group::B,
+                ChannelSource::Composite,
+            );
         }
 
         // r: margins, distances, progress.
@@ -493,7 +506,7 @@ impl Verifier {
             &mut ch,
             "margin(goal)".into(),
             Group::R,
-            Source::Margin(self.goal_reg),
+            ChannelSource::Margin(self.goal_reg),
         );
         for &a in &goal_atoms {
             let atom = &g.atoms[a];
@@ -502,7 +515,7 @@ impl Verifier {
                 &mut ch,
                 format!("margin{}", g.atom_text(a)),
                 Group::R,
-                Source::Margin(reg),
+                ChannelSource::Margin(reg),
             );
             if !geometric {
                 continue;
@@ -521,14 +534,14 @@ impl Verifier {
                         &mut ch,
                         format!("dist({}, {})", name(x), name(t)),
                         Group::R,
-                        Source::Dist(x, t),
+                        ChannelSource::Dist(x, t),
                     );
                     terms.distances.push(d);
                     let r = push(
                         &mut ch,
                         format!("progress({}, {})", name(x), name(t)),
                         Group::R,
-                        Source::Progress(x, t),
+                        ChannelSource::Progress(x, t),
                     );
                     terms.rho.push(r);
                 }
@@ -538,14 +551,14 @@ impl Verifier {
                         &mut ch,
                         format!("chamfer({}, {})", name(x), name(t)),
                         Group::R,
-                        Source::Chamfer(x, t),
+                        ChannelSource::Chamfer(x, t),
                     );
                     terms.distances.push(d);
                     let r = push(
                         &mut ch,
                         format!("chamfer_progress({}, {})", name(x), name(t)),
                         Group::R,
-                        Source::ChamferProgress(x, t),
+                        ChannelSource::ChamferProgress(x, t),
                     );
                     terms.rho.push(r);
                 }
@@ -560,7 +573,7 @@ impl Verifier {
                     &mut ch,
                     format!("move_dist({})", name(o)),
                     Group::R,
-                    Source::MoveDist(o),
+                    ChannelSource::MoveDist(o),
                 );
                 if navigation || deformable {
                     continue;
@@ -569,7 +582,7 @@ impl Verifier {
                     &mut ch,
                     format!("eef_dist({})", name(o)),
                     Group::R,
-                    Source::EefDist(o),
+                    ChannelSource::EefDist(o),
                 );
             }
         }
@@ -577,7 +590,7 @@ impl Verifier {
             &mut ch,
             "subgoal_fraction".into(),
             Group::R,
-            Source::SubgoalFraction,
+            ChannelSource::SubgoalFraction,
         );
 
         // q: joint progress and required contacts of goal atoms.
@@ -593,7 +606,7 @@ impl Verifier {
                                 &mut ch,
                                 format!("joint_progress{}", g.atom_text(a)),
                                 Group::Q,
-                                Source::JointProgress(je),
+                                ChannelSource::JointProgress(je),
                             ));
                         }
                     }
@@ -603,7 +616,7 @@ impl Verifier {
                                 &mut ch,
                                 format!("contact({}, {})", name(x), name(c)),
                                 Group::Q,
-                                Source::Contact(x, c),
+                                ChannelSource::Contact(x, c),
                             ));
                         }
                     }
@@ -617,9 +630,14 @@ impl Verifier {
             &mut ch,
             "success".into(),
             Group::S,
-            Source::Verdict(self.goal_reg),
+            ChannelSource::Verdict(self.goal_reg),
         );
-        terms.uncertainty = push(&mut ch, "uncertainty".into(), Group::U, Source::Uncertainty);
+        terms.uncertainty = push(
+            &mut ch,
+            "uncertainty".into(),
+            Group::U,
+            ChannelSource::Uncertainty,
+        );
 
         self.schema = EventSchema { channels: ch };
         self.terms = terms;
@@ -703,7 +721,7 @@ impl Verifier {
         out.values.resize(nch * n, 0.0);
         let eef = self.eef;
         for (c, chan) in self.schema.channels.iter().enumerate() {
-            if matches!(chan.source, Source::Composite) {
+            if matches!(chan.source, ChannelSource::Composite) {
                 // The whole column at once: every channel before it is filled for every lane.
                 self.composite_column(c, n, regs, &mut out.values);
                 continue;
@@ -711,25 +729,25 @@ impl Verifier {
             for i in 0..n {
                 let pos = |s: Slot| batch.position(i, s);
                 let v = match &chan.source {
-                    Source::Verdict(r) => truth_value(regs.truth(*r)[i]),
-                    Source::Margin(r) => regs.margin(*r)[i],
-                    Source::Moved(o) => match (s0.position(*o), pos(*o)) {
+                    ChannelSource::Verdict(r) => truth_value(regs.truth(*r)[i]),
+                    ChannelSource::Margin(r) => regs.margin(*r)[i],
+                    ChannelSource::Moved(o) => match (s0.position(*o), pos(*o)) {
                         (Some(a), Some(b)) => bool_value(Some((b - a).norm() > th.tau_move)),
                         _ => 0.5,
                     },
-                    Source::NearEef(o) => match (eef.and_then(pos), pos(*o)) {
+                    ChannelSource::NearEef(o) => match (eef.and_then(pos), pos(*o)) {
                         (Some(e), Some(p)) => bool_value(Some((p - e).norm() < th.tau_eef)),
                         _ => 0.5,
                     },
-                    Source::Lifted(o) => match (s0.position(*o), pos(*o)) {
+                    ChannelSource::Lifted(o) => match (s0.position(*o), pos(*o)) {
                         (Some(a), Some(b)) => bool_value(Some(b.z - a.z > th.tau_lift)),
                         _ => 0.5,
                     },
-                    Source::Placed(x, t) => match (pos(*x), pos(*t)) {
+                    ChannelSource::Placed(x, t) => match (pos(*x), pos(*t)) {
                         (Some(a), Some(b)) => bool_value(Some((a - b).norm() < th.tau_place)),
                         _ => 0.5,
                     },
-                    Source::Joint(je) => {
+                    ChannelSource::Joint(je) => {
                         let mut acc = if je.all { Truth::True } else { Truth::False };
                         for &j in &je.joints {
                             let t = match (s0.joint(j), batch.joint(i, j)) {
@@ -742,12 +760,12 @@ impl Verifier {
                         }
                         truth_value(acc)
                     }
-                    Source::Composite => unreachable!("filled by composite_column"),
-                    Source::Dist(x, t) => match (pos(*x), pos(*t)) {
+                    ChannelSource::Composite => unreachable!("filled by composite_column"),
+                    ChannelSource::Dist(x, t) => match (pos(*x), pos(*t)) {
                         (Some(a), Some(b)) => (a - b).norm(),
                         _ => f64::NAN,
                     },
-                    Source::Progress(x, t) => {
+                    ChannelSource::Progress(x, t) => {
                         match (s0.position(*x), s0.position(*t), pos(*x), pos(*t)) {
                             (Some(a0), Some(b0), Some(a), Some(b)) => {
                                 let d0 = (a0 - b0).norm();
@@ -756,21 +774,21 @@ impl Verifier {
                             _ => f64::NAN,
                         }
                     }
-                    Source::Chamfer(x, t) => shape::distance(self.layout(), pos, *x, *t),
-                    Source::ChamferProgress(x, t) => {
+                    ChannelSource::Chamfer(x, t) => shape::distance(self.layout(), pos, *x, *t),
+                    ChannelSource::ChamferProgress(x, t) => {
                         let c0 = shape::distance(self.layout(), |s| s0.position(s), *x, *t);
                         let ct = shape::distance(self.layout(), pos, *x, *t);
                         ((c0 - ct) / (c0 + RHO_EPS)).clamp(-1.0, 1.0)
                     }
-                    Source::MoveDist(o) => match (s0.position(*o), pos(*o)) {
+                    ChannelSource::MoveDist(o) => match (s0.position(*o), pos(*o)) {
                         (Some(a), Some(b)) => (b - a).norm(),
                         _ => f64::NAN,
                     },
-                    Source::EefDist(o) => match (eef.and_then(pos), pos(*o)) {
+                    ChannelSource::EefDist(o) => match (eef.and_then(pos), pos(*o)) {
                         (Some(e), Some(p)) => (p - e).norm(),
                         _ => f64::NAN,
                     },
-                    Source::SubgoalFraction => {
+                    ChannelSource::SubgoalFraction => {
                         let k = self.terms.subgoals.len();
                         if k == 0 {
                             f64::NAN
@@ -783,9 +801,9 @@ impl Verifier {
                                 / k as f64
                         }
                     }
-                    Source::JointProgress(je) => joint_progress(je, s0, batch, i),
-                    Source::Contact(a, b) => bool_value(batch.in_contact(i, *a, *b)),
-                    Source::Uncertainty => {
+                    ChannelSource::JointProgress(je) => joint_progress(je, s0, batch, i),
+                    ChannelSource::Contact(a, b) => bool_value(batch.in_contact(i, *a, *b)),
+                    ChannelSource::Uncertainty => {
                         let (mut unknown, mut total) = (0usize, 0usize);
                         for (k, ck) in self.schema.channels.iter().enumerate() {
                             if matches!(ck.group, Group::B | Group::S) {

@@ -94,11 +94,11 @@ pub fn run(args: Args, color: bool) -> u8 {
     let (mut n_err_files, mut n_warn) = (0, 0);
     for outcome in outcomes {
         let done = match outcome {
-            Outcome::Unreadable(e) => {
+            FileResult::Unreadable(e) => {
                 eprintln!("{e}");
                 return EXIT_USAGE;
             }
-            Outcome::Compiled(done) => done,
+            FileResult::Compiled(done) => done,
         };
         eprint!("{}", done.diagnostics);
         print!("{}", done.stdout);
@@ -126,7 +126,7 @@ pub fn run(args: Args, color: bool) -> u8 {
     }
 }
 
-enum Outcome {
+enum FileResult {
     Unreadable(String),
     Compiled(Done),
 }
@@ -153,7 +153,7 @@ fn compile_all(
     domains: &evwm_compiler::DomainSet,
     how: How,
     jobs: Option<usize>,
-) -> Vec<Outcome> {
+) -> Vec<FileResult> {
     use rayon::prelude::*;
     let workers = jobs
         .unwrap_or_else(|| {
@@ -169,7 +169,7 @@ fn compile_all(
     }
 }
 
-fn compile_one(path: &PathBuf, domains: &evwm_compiler::DomainSet, how: How) -> Outcome {
+fn compile_one(path: &PathBuf, domains: &evwm_compiler::DomainSet, how: How) -> FileResult {
     let How {
         emit,
         profile,
@@ -177,7 +177,7 @@ fn compile_one(path: &PathBuf, domains: &evwm_compiler::DomainSet, how: How) -> 
     } = how;
     let src = match read_source(path) {
         Ok(s) => s,
-        Err(e) => return Outcome::Unreadable(e),
+        Err(e) => return FileResult::Unreadable(e),
     };
     let mut out = evwm_compiler::compile(&src.text, domains);
     if let Some(d) = src.decode_error.clone() {
@@ -211,7 +211,7 @@ fn compile_one(path: &PathBuf, domains: &evwm_compiler::DomainSet, how: How) -> 
         ),
         _ => (String::new(), None),
     };
-    Outcome::Compiled(Done {
+    FileResult::Compiled(Done {
         diagnostics,
         stdout,
         json,

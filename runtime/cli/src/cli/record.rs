@@ -25,14 +25,14 @@ pub struct Args {
     /// The container written (default: from the output's extension, `.jsonl` or else MCAP;
     /// `--format` is the old spelling).
     #[arg(long, value_enum, alias = "format")]
-    container: Option<OutFormat>,
+    container: Option<Container>,
     /// Output file.
     #[arg(short, long = "out", alias = "output", value_name = "FILE")]
     output: PathBuf,
 }
 
 #[derive(Clone, Copy, PartialEq, ValueEnum)]
-enum OutFormat {
+enum Container {
     Mcap,
     Jsonl,
 }
@@ -97,9 +97,9 @@ pub fn run(args: Args) -> u8 {
     };
     let format = args.container.unwrap_or_else(|| {
         if args.output.extension().is_some_and(|e| e == "jsonl") {
-            OutFormat::Jsonl
+            Container::Jsonl
         } else {
-            OutFormat::Mcap
+            Container::Mcap
         }
     });
     let file = match std::fs::File::create(&args.output) {
@@ -125,14 +125,14 @@ pub fn run(args: Args) -> u8 {
         spec: spec.map(|(name, text, _)| (name, text)),
     };
     let mut sink = match format {
-        OutFormat::Mcap => match McapLogWriter::new(file, &info) {
+        Container::Mcap => match McapLogWriter::new(file, &info) {
             Ok(w) => Sink::Mcap(Box::new(w)),
             Err(e) => {
                 eprintln!("error: {}: {e}", args.output.display());
                 return EXIT_USAGE;
             }
         },
-        OutFormat::Jsonl => Sink::Jsonl(JsonlLogWriter::new(file)),
+        Container::Jsonl => Sink::Jsonl(JsonlLogWriter::new(file)),
     };
     let (mut frames, mut status) = (0u64, EXIT_OK);
     for r in records {
