@@ -119,17 +119,20 @@ fn score_json(out: &mut Vec<u8>, s: &Score) {
     out.push(b'}');
 }
 
-/// Label one log into `out`; `Err` is the message for a log that could not be read whole
-/// (the frames before the break are in `out`).
+/// Label one log into `out`: the frames labelled, and the message when the log could not be
+/// read whole (the frames before the break are in `out`).
 fn label_log(
     graph: &evwm_compiler::Graph,
     profile: Profile,
     path: &std::path::Path,
     format: OutFormat,
     out: &mut Vec<u8>,
-) -> Result<usize, String> {
+) -> (usize, Option<String>) {
     let name = path.display().to_string();
-    let reader = LogReader::open(path).map_err(|e| format!("{name}: {e}"))?;
+    let reader = match LogReader::open(path) {
+        Ok(r) => r,
+        Err(e) => return (0, Some(format!("{name}: {e}"))),
+    };
     let mut scene: Option<Scene> = None;
     let mut v: Option<(Verifier, evwm_verify::world::WorldState)> = None;
     let mut frames = 0usize;
@@ -142,7 +145,7 @@ fn label_log(
                 continue;
             }
             Ok(Record::Frame(f)) => f,
-            Err(e) => return Err(format!("{name}: {e} (after {frames} frames)")),
+            Err(e) => return (frames, Some(format!("{name}: {e}"))),
         };
         let (ver, s0) = v.get_or_insert_with(|| {
             let ver = Verifier::new(graph.clone(), scene.as_ref(), profile);
@@ -215,7 +218,7 @@ fn label_log(
         }
         frames += 1;
     }
-    Ok(frames)
+    (frames, None)
 }
 
 pub fn run(args: Args, color: bool) -> u8 {
@@ -266,24 +269,22 @@ pub fn run(args: Args, color: bool) -> u8 {
         None => Box::new(std::io::stdout().lock()),
     };
     let (mut code, mut frames) = (EXIT_OK, 0usize);
-    for (buf, r) in &results {
+    for (buf, (n, err)) in &results {
         if let Err(e) = sink.write_all(buf) {
             eprintln!("error: cannot write the output: {e}");
             return EXIT_USAGE;
         }
-        match r {
-            Ok(n) => frames += n,
-            Err(e) => {
-                eprintln!("error: {e}");
-                code = EXIT_USAGE;
-            }
+        frames += n;
+        if let Some(e) = err {
+            eprintln!("error: {e}");
+            code = EXIT_USAGE;
         }
     }
     if let Err(e) = sink.flush() {
         eprintln!("error: cannot write the output: {e}");
         return EXIT_USAGE;
     }
-    let failed = results.iter().filter(|(_, r)| r.is_err()).count();
+    let failed = results.iter().filter(|(_, (_, e))| e.is_some()).count();
     eprintln!(
         "labelled {} log{} ({frames} frames, profile {}){}",
         results.len(),
