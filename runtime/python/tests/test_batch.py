@@ -311,3 +311,10 @@ def test_goal_batch_is_the_success_channel(v):
     assert_same(g["value"], ev[:, v.index("success")])
     assert_same(g["margin"], ev[:, v.index("margin(goal)")])
     assert 0 < (g["value"] == 1).sum() < 500
+
+
+def test_zero_candidates(v):
+    s0 = v.state(s0_frame())
+    got = v.score_batch(s0, positions=np.zeros((0, 1, 3)), entities=["wine_bottle_1"], events=True)
+    assert got["total"].shape == (0,) and got["events"].shape == (0, len(v.schema))
+    assert v.score_events(np.zeros((0, len(v.schema))))["total"].shape == (0,)

@@ -164,6 +164,26 @@ class Verifier:
         positions ``(N, K, 3)``, orientations ``(N, K, 3, 3)`` or ``(N, K, 4)`` (w, x, y, z),
         joints ``(N, J)``, contacts ``(N, P)`` with ``contact_pairs``; ``K = len(entities)``.
         """
+    def goal_batch(
+        self,
+        s0: State,
+        positions: Optional[FloatArray] = None,
+        orientations: Optional[FloatArray] = None,
+        joints: Optional[FloatArray] = None,
+        contacts: Optional[npt.NDArray[Any]] = None,
+        *,
+        base: Optional[State] = None,
+        entities: Optional[Sequence[str]] = None,
+        joint_names: Optional[Sequence[str]] = None,
+        contact_pairs: Optional[Sequence[Tuple[str, str]]] = None,
+    ) -> "Goal":
+        """The goal alone (the compiled program) on N candidates; arguments as score_batch."""
+
+class Goal(TypedDict):
+    value: F64
+    """1.0 true, 0.0 false, 0.5 unknown."""
+    margin: F64
+    """NaN where unknown."""
 
 class Report:
     """What ``check`` found in one log, with per-frame data."""
