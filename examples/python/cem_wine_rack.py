@@ -179,49 +179,45 @@ def main():
     draws = [propose(rng, mean, [0.05] * 3, a.candidates) for _ in range(a.iterations)]
     kw = dict(entities=["wine_bottle_1", "robot0_eef"], contact_pairs=[("wine_bottle_1", "wine_rack_1")])
 
-    def best(f):
-        f()
-        ts = []
+    def best(one):
+        """``one(k)`` handles iteration k's 300 candidates. Each iteration is timed on its own,
+        ``repeat`` times: the decision's best time is the sum over iterations of each one's
+        best wall time (short calls are seldom preempted, so this is what a quiet core gives),
+        and beside it the sum of the median CPU times of this thread (the scoring runs on the
+        calling thread with the GIL released)."""
+        walls = [[] for _ in draws]
+        cpus = [[] for _ in draws]
+        for k in range(len(draws)):
+            one(k)
         for _ in range(a.repeat):
-            t = time.perf_counter()
-            f()
-            ts.append(time.perf_counter() - t)
-        return min(ts), float(np.median(ts))
+            for k in range(len(draws)):
+                t, c = time.perf_counter(), time.thread_time()
+                one(k)
+                cpus[k].append(time.thread_time() - c)
+                walls[k].append(time.perf_counter() - t)
+        return sum(map(min, walls)), sum(float(np.median(c)) for c in cpus)
 
-    def evwm_decision():
-        for p, c in draws:
-            v.score_batch(s0, positions=p, contacts=c, **kw)
-
-    timings["evwm score_batch"] = best(evwm_decision)
-
-    def evwm_goal():
-        for p, c in draws:
-            v.goal_batch(s0, positions=p, contacts=c, **kw)
-
-    timings["evwm goal_batch"] = best(evwm_goal)
-
+    timings["evwm score_batch"] = best(lambda k: v.score_batch(s0, positions=draws[k][0], contacts=draws[k][1], **kw))
+    timings["evwm goal_batch"] = best(lambda k: v.goal_batch(s0, positions=draws[k][0], contacts=draws[k][1], **kw))
     libero_draws = [libero_states(p, c) for p, c in draws]
-
-    def libero_decision():
-        for states in libero_draws:
-            libero_check(states)
-
-    timings["LIBERO check_success"] = best(libero_decision)
+    timings["LIBERO check_success"] = best(lambda k: libero_check(libero_draws[k]))
     plain_draws = [(p[:, 0].tolist(), c[:, 0].tolist()) for p, c in draws]
 
-    def plain_decision():
-        for ps, cs in plain_draws:
-            for p, c in zip(ps, cs):
-                on_plain(p, c)
+    def plain(k):
+        ps, cs = plain_draws[k]
+        for p, c in zip(ps, cs):
+            on_plain(p, c)
 
-    timings["plain-float On"] = best(plain_decision)
+    timings["plain-float On"] = best(plain)
 
     print(f"\ntiming: {a.iterations} iterations x {a.candidates} candidates = {it_n} states, "
-          f"best (median) of {a.repeat}")
-    full, goal = timings["evwm score_batch"][0], timings["evwm goal_batch"][0]
-    for k, (lo, med) in timings.items():
-        ratio = "" if k.startswith("evwm") else f"  ({lo / goal:.0f}x goal_batch, {lo / full:.1f}x score_batch)"
-        print(f"  {k:<26} {lo * 1e3:8.3f} ms ({med * 1e3:.3f}) = {lo / it_n * 1e6:7.3f} us/state{ratio}")
+          f"best wall (median CPU) of {a.repeat}, per iteration, summed")
+    full, goal = timings["evwm score_batch"], timings["evwm goal_batch"]
+    for k, (lo, cpu) in timings.items():
+        ratio = "" if k.startswith("evwm") else (
+            f"  ({lo / goal[0]:.0f}x ({cpu / goal[1]:.0f}x) goal_batch, "
+            f"{lo / full[0]:.1f}x ({cpu / full[1]:.1f}x) score_batch)")
+        print(f"  {k:<24} {lo * 1e3:8.3f} ms ({cpu * 1e3:.3f}) = {lo / it_n * 1e6:6.3f} us/state{ratio}")
 
 
 if __name__ == "__main__":
