@@ -273,3 +273,43 @@ fn contacts_from_geometry() {
     assert_eq!(s.shapes["b"], Shape::Sphere(0.5));
     assert_eq!(s.world_frame, "world");
 }
+
+fn drawer_checker() -> (evwm_compiler::Graph, String) {
+    let (domains, _) = evwm_stdlib::domain_set();
+    let spec = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/check/drawer_constraints.bddl");
+    let text = std::fs::read_to_string(spec).unwrap();
+    (evwm_compiler::compile(&text, &domains).graph.unwrap(), text)
+}
+
+/// Without contacts the bag's `in` atoms are unknown, and so is the goal; their margins are
+/// then null everywhere (JSON Lines, the final verdicts), never a number.
+#[test]
+fn unknown_verdicts_have_no_margin() {
+    let (g, text) = drawer_checker();
+    let c = Checker::new(&g, &text, CheckOptions::default());
+    let mut lines = Vec::new();
+    let r = c.check_ros2(
+        &data("drawer.mcap"),
+        "bag",
+        &scene(),
+        Clock::Topic("/joint_states".into()),
+        false,
+        &mut |f| f.write_jsonl(&mut lines),
+    );
+    let mut unknown = 0;
+    for line in String::from_utf8(lines).unwrap().lines() {
+        let v: Value = serde_json::from_str(line).unwrap();
+        let vs = std::iter::once(&v["goal"]).chain(v["atoms"].as_object().unwrap().values());
+        for x in vs {
+            if x["value"].is_null() {
+                unknown += 1;
+                assert!(x["margin"].is_null(), "{line}");
+            }
+        }
+    }
+    assert!(unknown > 0);
+    assert_eq!(r.goal.last.value, None);
+    assert_eq!(r.goal.last.margin, None);
+    let table = evwm_logs::check::render::log_table(&r, "spec");
+    assert!(!table.contains("unknown (margin"), "{table}");
+}

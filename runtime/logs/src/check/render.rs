@@ -21,8 +21,12 @@ fn margin(m: Option<f64>) -> String {
     }
 }
 
+/// `true (margin 0.0100)`; an unknown verdict has no margin.
 fn verdict(v: &Verdict) -> String {
-    format!("{} (margin {})", value(v.value), margin(v.margin))
+    match v.value {
+        None => value(None).into(),
+        Some(_) => format!("{} (margin {})", value(v.value), margin(v.margin)),
+    }
 }
 
 /// One character per cell: `#` true, `.` false, `?` unknown, `+` mixed.

@@ -26,7 +26,8 @@ pub enum Outcome {
 }
 
 /// A verdict and margin as reports write them: `value` true/false/null (unknown), `margin` a
-/// finite number or null.
+/// finite number, or null when the verdict is unknown or the margin is not finite (a margin is
+/// a signed distance to a decision that was made: positive iff true).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Verdict {
     pub value: Option<bool>,
@@ -37,7 +38,7 @@ impl From<Eval> for Verdict {
     fn from(e: Eval) -> Verdict {
         Verdict {
             value: e.truth.known(),
-            margin: e.margin.is_finite().then_some(e.margin),
+            margin: known_margin(e),
         }
     }
 }
@@ -84,6 +85,11 @@ impl FrameView<'_> {
         }
         out.extend_from_slice(b"}}\n");
     }
+}
+
+/// The margin of a known verdict, if finite (unknown verdicts have none).
+pub(crate) fn known_margin(e: Eval) -> Option<f64> {
+    (e.truth != Truth::Unknown).then_some(e.margin).and_then(finite)
 }
 
 pub(crate) fn finite(x: f64) -> Option<f64> {
@@ -206,7 +212,7 @@ pub struct Track {
     pub frames_true: u64,
     pub frames_false: u64,
     pub frames_unknown: u64,
-    /// Smallest and largest finite margins.
+    /// Smallest and largest finite margins of the frames with a known verdict.
     pub min_margin: Option<f64>,
     pub max_margin: Option<f64>,
     pub timeline: Timeline,
@@ -255,7 +261,7 @@ impl Track {
                 self.stayed_true = false;
             }
         }
-        if e.margin.is_finite() {
+        if e.truth != Truth::Unknown && e.margin.is_finite() {
             self.min_margin = Some(self.min_margin.map_or(e.margin, |m| m.min(e.margin)));
             self.max_margin = Some(self.max_margin.map_or(e.margin, |m| m.max(e.margin)));
         }

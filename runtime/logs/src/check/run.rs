@@ -2,7 +2,7 @@
 //! interpreter (atoms, the goal DAG, subgoals, constraint operands, labels) and, at the end,
 //! makes the [`LogReport`].
 
-use super::report::finite;
+use super::report::known_margin;
 use super::*;
 use crate::log::project::StateFrame;
 use crate::log::Decoded;
@@ -202,7 +202,7 @@ impl<'c, 'g> Run<'c, 'g> {
                             label: key.clone(),
                             expected: want.known(),
                             got: got.truth.known(),
-                            margin: finite(got.margin),
+                            margin: known_margin(got),
                         });
                     }
                 }
