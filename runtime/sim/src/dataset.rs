@@ -4,16 +4,21 @@
 //!
 //! Episode `i` uses seed `seed + i`, so a dataset is the same whatever the number of threads.
 //!
-//! On disk (`Dataset::write`): `DIR/dataset.json` (format `evwm.dataset/1`: task, episodes,
-//! steps, dims, seeds, policy), `DIR/proprio.f32` (episodes × (steps+1) × proprio_dim),
+//! On disk (`Dataset::write`): `DIR/dataset.json` (format `evwm.dataset/2`: task, episodes,
+//! steps, dims, seeds, policy, the scene record), `DIR/proprio.f32` (episodes × (steps+1) × proprio_dim),
 //! `DIR/actions.f32` (episodes × steps × action_dim), `DIR/obs.u8` (episodes × (steps+1) × 64 ×
 //! 64 × 3, when images were asked for; the task's first view, top-down) and `DIR/obs_<view>.u8`
-//! for each further view (the tabletop's `front`), all row-major little-endian. When the caller judged the
+//! for each further view (the tabletop's `front`), all row-major little-endian, and every
+//! frame's world state: `DIR/states.jsonl` (one `evwm.frame/1` record per line, episode after
+//! episode) with `DIR/states.idx` (each episode's byte offset; [`read`] says how). [`read`]
+//! reads it all back, episode by episode. When the caller judged the
 //! episodes ([`Dataset::success`], the `evwm dataset` command does, with the compiled goal on
 //! each episode's last frame), `dataset.json` lists the verdicts too.
 //!
 //! Images need not be held in memory (2000 × 101 frames are 2.5 GB): with `keep_images` off,
 //! each episode's images go to the callback only, and [`ObsFile`] writes them at their offset.
+
+pub mod read;
 
 use super::policy::PolicyKind;
 use super::render::Image;
@@ -48,6 +53,12 @@ pub struct Dataset {
     /// The task's camera views; `images` holds the first, `view_images` (when held) the others.
     pub views: Vec<String>,
     pub view_images: Vec<Vec<u8>>,
+    /// Every frame's `evwm.frame/1` record, one JSON line each, episodes in order.
+    pub states: Vec<u8>,
+    /// Byte offset of each episode's first line in `states`, and `states.len()` last.
+    pub state_offsets: Vec<u64>,
+    /// The scene record every episode shares.
+    pub scene: Option<evwm_stdlib::state::Scene>,
     /// Per episode, in episode order: whether the spec's goal held at its last frame, and how
     /// that was judged (e.g. "goal at the last frame, profile libero"); set by the caller.
     pub success: Option<(String, Vec<bool>)>,
@@ -60,6 +71,8 @@ pub struct Collected {
     pub images: Vec<u8>,
     /// The other views' images ([`Env::views`] after the first), each laid out as `images`.
     pub views: Vec<Vec<u8>>,
+    /// The episode's frames as `states.jsonl` lines.
+    pub states: Vec<u8>,
     pub episode: Option<Episode>,
     /// The episode's last frame (what a verdict on the episode's end reads).
     pub last: evwm_stdlib::state::Frame,
@@ -107,6 +120,7 @@ pub fn collect_one(env: &mut dyn Env, c: &Collect, i: usize, keep: bool) -> Coll
         actions: ep.actions.iter().flatten().map(|&x| x as f32).collect(),
         images,
         views: if c.images { views } else { Vec::new() },
+        states: read::frames_jsonl(&ep.frames),
         last: ep.frames.last().cloned().unwrap_or_default(),
         episode: keep.then_some(ep),
     }
@@ -157,6 +171,8 @@ pub fn collect(
         action_dim: probe.action_dim(),
         images: (c.images && c.keep_images).then(Vec::new),
         views: probe.views().iter().map(|v| v.to_string()).collect(),
+        scene: Some(probe.scene()),
+        state_offsets: vec![0],
         ..Dataset::default()
     };
     if c.images && c.keep_images {
@@ -165,6 +181,8 @@ pub fn collect(
     for r in parts {
         d.proprio.extend_from_slice(&r.proprio);
         d.actions.extend_from_slice(&r.actions);
+        d.states.extend_from_slice(&r.states);
+        d.state_offsets.push(d.states.len() as u64);
         if let Some(im) = d.images.as_mut() {
             im.extend_from_slice(&r.images);
         }
@@ -192,7 +210,7 @@ impl Dataset {
     /// The `dataset.json` description.
     pub fn describe(&self, policy: &str, images: bool) -> serde_json::Value {
         serde_json::json!({
-            "format": "evwm.dataset/1",
+            "format": "evwm.dataset/2",
             "task": self.task,
             "episodes": self.episodes,
             "steps": self.steps,
@@ -207,6 +225,8 @@ impl Dataset {
                 "shape": [self.episodes, self.steps + 1, 64, 64, 3],
                 "dtype": "u8",
             })).collect::<Vec<_>>()),
+"states": {"file": "states.jsonl", "index": "states.idx", "records": "evwm.frame/1", "frames_per_episode": self.steps + 1},
+            "scene": self.scene,
             "success": self.success.as_ref().map(|(how, v)| serde_json::json!({
                 "judged_by": how,
                 "count": v.iter().filter(|&&x| x).count(),
@@ -226,6 +246,9 @@ impl Dataset {
         std::fs::create_dir_all(dir)?;
         std::fs::write(dir.join("proprio.f32"), f32_bytes(&self.proprio))?;
         std::fs::write(dir.join("actions.f32"), f32_bytes(&self.actions))?;
+        std::fs::write(dir.join("states.jsonl"), &self.states)?;
+        let idx: Vec<u8> = self.state_offsets.iter().flat_map(|o| o.to_le_bytes()).collect();
+        std::fs::write(dir.join("states.idx"), idx)?;
         if let Some(im) = &self.images {
             std::fs::write(dir.join("obs.u8"), im)?;
             for (k, v) in self.view_images.iter().enumerate() {
