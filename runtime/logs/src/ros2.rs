@@ -20,7 +20,7 @@ use crate::log::{LogError, MAX_RECORD};
 use evwm_stdlib::state::{Frame, Pose, Record, Scene};
 use nalgebra::Isometry3;
 use std::cell::Cell;
-use std::collections::{BTreeMap, HashMap, VecDeque};
+use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet, VecDeque};
 use std::io::{BufReader, Read};
 use std::path::Path;
 use std::rc::Rc;
@@ -60,9 +60,63 @@ fn default_world() -> String {
     "world".into()
 }
 
+/// The keys of a scene file, and of a shape.
+pub const SCENE_KEYS: &[&str] = &[
+    "world_frame",
+    "frames",
+    "joints",
+    "scene",
+    "shapes",
+    "contact_tolerance",
+];
+const SHAPE_KEYS: &[&str] = &["box", "sphere"];
+
+/// `unknown key `frmaes` (did you mean `frames`?)`, or the known keys when none is close.
+fn unknown_key(place: &str, key: &str, known: &[&str]) -> String {
+    match evwm_compiler::diag::suggest(key, known.iter().copied()) {
+        Some(k) => format!("unknown key `{key}`{place} (did you mean `{k}`?)"),
+        None => format!(
+            "unknown key `{key}`{place} (the keys are {})",
+            known
+                .iter()
+                .map(|k| format!("`{k}`"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    }
+}
+
 impl Ros2Scene {
+    /// Parse a scene file. A key the format does not have (at the top level or in a shape)
+    /// is an error naming it and the nearest known key: a misspelt `frames` or `shapes` would
+    /// otherwise be ignored and leave every atom unknown or every contact absent.
     pub fn from_json(text: &str) -> Result<Ros2Scene, String> {
-        serde_json::from_str(text).map_err(|e| format!("bad ROS 2 scene file: {e}"))
+        let bad = |e: serde_json::Error| format!("bad ROS 2 scene file: {e}");
+        let v: serde_json::Value = serde_json::from_str(text).map_err(bad)?;
+        if let Some(top) = v.as_object() {
+            for k in top.keys() {
+                if !SCENE_KEYS.contains(&k.as_str()) {
+                    return Err(format!(
+                        "bad ROS 2 scene file: {}",
+                        unknown_key("", k, SCENE_KEYS)
+                    ));
+                }
+            }
+            if let Some(shapes) = top.get("shapes").and_then(|s| s.as_object()) {
+                for (entity, shape) in shapes {
+                    for k in shape.as_object().into_iter().flat_map(|o| o.keys()) {
+                        if !SHAPE_KEYS.contains(&k.as_str()) {
+                            let place = format!(" in the shape of `{entity}`");
+                            return Err(format!(
+                                "bad ROS 2 scene file: {}",
+                                unknown_key(&place, k, SHAPE_KEYS)
+                            ));
+                        }
+                    }
+                }
+            }
+        }
+        serde_json::from_str(text).map_err(bad)
     }
 }
 
@@ -233,6 +287,10 @@ pub struct Ros2Reader {
     /// An error found while frames were still pending: delivered after them.
     error: Option<LogError>,
     done: bool,
+    /// Every topic with a message so far.
+    topics: BTreeSet<String>,
+    /// Every tf frame id published as a child so far (on `/tf` or `/tf_static`).
+    published: HashSet<String>,
 }
 
 impl Ros2Reader {
@@ -280,7 +338,19 @@ impl Ros2Reader {
             shapes: None,
             error: None,
             done: false,
+            topics: BTreeSet::new(),
+            published: HashSet::new(),
         }
+    }
+
+    /// The mapped entities whose tf frame id the bag has not published (so far: call it after
+    /// the last record), with that id; the world frame counts as published.
+    pub fn unpublished(&self) -> Vec<(String, String)> {
+        self.frames
+            .iter()
+            .filter(|(_, id)| *id != self.world && !self.published.contains(id))
+            .cloned()
+            .collect()
     }
 
     /// Decide contacts from the scene's shapes: every pair of shaped entities is in contact
@@ -301,6 +371,13 @@ impl Ros2Reader {
             frames_read: 0,
             message: format!("cannot open {}: {e}", path.display()),
         })?;
+        if f.metadata().is_ok_and(|m| m.len() == 0) {
+            return Err(LogError {
+                offset: 0,
+                frames_read: 0,
+                message: "the log is empty (0 bytes)".into(),
+            });
+        }
         Ok(Ros2Reader::new(f, scene, clock))
     }
 
@@ -414,6 +491,23 @@ impl Iterator for Ros2Reader {
             let msg = match self.reader.next() {
                 None => {
                     self.done = true;
+                    if let Clock::Topic(topic) = &self.clock {
+                        if !self.topics.contains(topic) {
+                            let has = if self.topics.is_empty() {
+                                "it has no messages".to_string()
+                            } else {
+                                let t: Vec<&str> = self.topics.iter().map(|t| t.as_str()).collect();
+                                format!("its topics are {}", t.join(", "))
+                            };
+                            self.error = Some(LogError {
+                                offset: self.consumed.get(),
+                                frames_read: self.emitted,
+                                message: format!(
+                                    "--clock {topic}: the bag has no messages on `{topic}`; {has}"
+                                ),
+                            });
+                        }
+                    }
                     // Rate clock: the ticks up to the last message see everything.
                     if self.t0.is_some() {
                         while self.tick_time(self.ticks) <= self.last_t + 1e-9 {
@@ -428,6 +522,9 @@ impl Iterator for Ros2Reader {
                 Some(Err(e)) => return self.fail(format!("corrupt or truncated MCAP: {e}")),
                 Some(Ok(m)) => m,
             };
+            if !self.topics.contains(&msg.channel.topic) {
+                self.topics.insert(msg.channel.topic.clone());
+            }
             let Some(schema) = msg.channel.schema.as_ref() else {
                 continue;
             };
@@ -465,6 +562,9 @@ impl Iterator for Ros2Reader {
                     &mut self.tf
                 };
                 for s in tfs {
+                    if !self.published.contains(&s.child) {
+                        self.published.insert(s.child.clone());
+                    }
                     map.insert(s.child, (s.parent, s.transform));
                 }
             } else if is_js {

@@ -214,6 +214,12 @@ pub fn run(args: Args, color: bool) -> u8 {
                     return EXIT_USAGE;
                 }
             };
+            if args.contacts_from_geometry && scene.shapes.is_empty() {
+                eprintln!(
+                    "warning: --contacts-from-geometry: `{}` gives no entity a shape (`shapes`), so no two entities are ever in contact",
+                    p.display()
+                );
+            }
             let clock = match (&args.clock, args.rate) {
                 (Some(t), _) => evwm_logs::ros2::Clock::Topic(t.clone()),
                 (None, Some(hz)) if hz.is_finite() && hz > 0.0 && hz <= 1e6 => {

@@ -177,17 +177,35 @@ impl<'g> Checker<'g> {
         contacts_from_geometry: bool,
         on_frame: &mut dyn FnMut(&FrameView),
     ) -> LogReport {
-        let mut r = match crate::ros2::Ros2Reader::open(path, scene, clock) {
-            Ok(reader) if contacts_from_geometry => self.check_records(
-                name,
-                None,
-                reader.with_contacts_from_geometry(scene),
-                on_frame,
-            ),
-            Ok(reader) => self.check_records(name, None, reader, on_frame),
+        let mut reader = match crate::ros2::Ros2Reader::open(path, scene, clock) {
+            Ok(reader) if contacts_from_geometry => reader.with_contacts_from_geometry(scene),
+            Ok(reader) => reader,
             Err(e) => return self.check_records(name, None, std::iter::once(Err(e)), on_frame),
         };
+        let mut r = self.check_records(name, None, reader.by_ref(), on_frame);
         r.format = Some("ros2");
+        // Mapping mistakes leave atoms unknown on every frame: name each once.
+        let mut args: Vec<&str> = Vec::new();
+        for (_, atom) in self.graph.atoms.iter() {
+            for &e in &atom.args {
+                let n = self.graph.entities[e].name.as_str();
+                if !args.contains(&n) {
+                    args.push(n);
+                }
+            }
+        }
+        for n in args {
+            if !scene.frames.contains_key(n) {
+                r.warnings.push(format!(
+                    "`{n}` is not in the scene file's `frames`: atoms that need its pose are unknown"
+                ));
+            }
+        }
+        for (entity, id) in reader.unpublished() {
+            r.warnings.push(format!(
+                "`{entity}` is mapped to tf frame `{id}`, which the bag never publishes: atoms that need its pose are unknown"
+            ));
+        }
         r.notes.push(if contacts_from_geometry {
             "ROS 2 log: contacts from the scene file's shapes (entities without one are never in contact)".into()
         } else {

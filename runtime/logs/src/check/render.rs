@@ -152,7 +152,7 @@ pub fn log_table(r: &LogReport, spec_origin: &str) -> String {
     for e in &r.explain {
         s.push_str(&explain(e, spec_origin));
     }
-    for n in &r.notes {
+    for n in r.warnings.iter().chain(&r.notes) {
         let _ = writeln!(s, "  note: {n}");
     }
     s

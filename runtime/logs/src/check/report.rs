@@ -89,7 +89,9 @@ impl FrameView<'_> {
 
 /// The margin of a known verdict, if finite (unknown verdicts have none).
 pub(crate) fn known_margin(e: Eval) -> Option<f64> {
-    (e.truth != Truth::Unknown).then_some(e.margin).and_then(finite)
+    (e.truth != Truth::Unknown)
+        .then_some(e.margin)
+        .and_then(finite)
 }
 
 pub(crate) fn finite(x: f64) -> Option<f64> {
@@ -398,6 +400,11 @@ pub struct LogReport {
     pub labels: Option<LabelReport>,
     pub explain: Vec<Explain>,
     pub notes: Vec<String>,
+    /// Likely mistakes in the input that leave verdicts unknown (e.g. a ROS 2 scene file's
+    /// mapping naming a tf frame the bag never publishes), each once. Left out of the JSON
+    /// when empty.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
 }
 
 impl LogReport {

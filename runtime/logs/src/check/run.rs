@@ -284,6 +284,7 @@ impl<'c, 'g> Run<'c, 'g> {
             labels: self.labels.take(),
             explain: std::mem::take(&mut self.explain),
             notes: std::mem::take(&mut self.notes),
+            warnings: Vec::new(),
         };
         if let Some(n) = c.opts.explain {
             if self.frames > 0 && !report.explain.iter().any(|e| e.frame == n) {
