@@ -218,7 +218,7 @@ fn mcap_cut_at_many_offsets() {
                     assert_eq!(r.goal.timeline.frames, r.frames);
                 }
             }
-            // An empty prefix reads as an empty JSON Lines file: no frames, an error outcome.
+            // (An empty prefix is an error too: "the log is empty".)
             None => {
                 assert_eq!(cut, 0);
                 assert_eq!(r.frames, 0);
@@ -251,8 +251,12 @@ fn jsonl_cut_at_many_offsets() {
         assert!(same_trace(&trace, &full_trace));
         // Frames: every complete line after the scene line.
         let complete = line_ends.iter().filter(|&&e| e <= cut).count();
-        let at_boundary = cut == 0 || line_ends.contains(&cut);
-        if at_boundary {
+        let at_boundary = line_ends.contains(&cut);
+        if cut == 0 {
+            // An empty file is an error of its own.
+            let e = r.error.as_ref().expect("cut 0");
+            assert!(e.message.contains("empty"), "{}", e.message);
+        } else if at_boundary {
             assert!(r.error.is_none(), "cut {cut}");
             assert_eq!(r.frames as usize, complete.saturating_sub(1));
         } else {
@@ -367,7 +371,9 @@ fn wrong_schemas_and_empty_files() {
     // Empty file and garbage.
     let (r, _) = check_bytes(&c, Vec::new());
     assert_eq!((r.frames, r.outcome), (0, Outcome::Error));
-    assert!(r.notes.iter().any(|n| n.contains("no frames")));
+    let e = r.error.as_ref().expect("an empty file is an error");
+    assert_eq!((e.offset, e.frames_read), (0, 0));
+    assert!(e.message.contains("empty"), "{}", e.message);
     let (r, _) = check_bytes(&c, b"\x00\x01garbage".to_vec());
     assert_eq!(r.error.unwrap().offset, 0);
     // A file that does not exist.

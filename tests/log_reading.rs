@@ -20,7 +20,13 @@ fn logs() -> Vec<PathBuf> {
 }
 
 fn read_bytes(bytes: Vec<u8>) -> Result<Episode, Box<evwm_logs::log::PartialRead>> {
-    let reader = LogReader::new(std::io::Cursor::new(bytes)).expect("a reader");
+    // An empty input is an error from the start ("the log is empty").
+    let reader = LogReader::new(std::io::Cursor::new(bytes)).map_err(|error| {
+        Box::new(evwm_logs::log::PartialRead {
+            error,
+            episode: Episode::default(),
+        })
+    })?;
     collect(reader)
 }
 
@@ -161,8 +167,11 @@ fn truncated_jsonl_reports_the_bad_line() {
     let e = read_bytes(b"\x00\x01not json\n".to_vec()).unwrap_err();
     assert_eq!(e.error.offset, 0);
     assert_eq!(e.error.frames_read, 0);
-    // Empty input is an empty episode.
-    assert_eq!(read_bytes(Vec::new()).unwrap(), Episode::default());
+    // Empty input is an error: it is neither format, whatever the file is called.
+    let e = read_bytes(Vec::new()).unwrap_err();
+    assert_eq!((e.error.offset, e.error.frames_read), (0, 0));
+    assert!(e.error.message.contains("empty"), "{}", e.error.message);
+    assert_eq!(e.episode, Episode::default());
 }
 
 /// Other tools write lz4 or uncompressed chunks: rewrite a fixture episode that way and read it.

@@ -248,6 +248,7 @@ impl RawRecord {
 
 impl LogReader {
     /// Read from any source; the format is detected from the first bytes (MCAP magic or not).
+    /// An empty source is an error (it is neither format, whatever its name says).
     pub fn new(source: impl Read + 'static) -> Result<LogReader, LogError> {
         let mut source: Box<dyn BufRead> = Box::new(BufReader::with_capacity(1 << 16, source));
         let head = source.fill_buf().map_err(|e| LogError {
@@ -255,6 +256,13 @@ impl LogReader {
             frames_read: 0,
             message: format!("cannot read: {e}"),
         })?;
+        if head.is_empty() {
+            return Err(LogError {
+                offset: 0,
+                frames_read: 0,
+                message: "the log is empty (0 bytes)".into(),
+            });
+        }
         let format = if head.starts_with(MCAP_MAGIC) {
             Format::Mcap
         } else {
