@@ -1,0 +1,161 @@
+//! The spec-bound world model end to end on tiny PointMaze datasets: collect (format
+//! evwm.dataset/2), train, overfit, save, reload, refuse what does not fit, retrain the heads
+//! for another spec, evaluate.
+
+use evwm_learn::data::TaskBinding;
+use evwm_learn::dynamics::RolloutWorkspace;
+use evwm_learn::eval::{evaluate, rollout_svg, EvalOptions};
+use evwm_learn::spec_model::SpecModel;
+use evwm_learn::train::{train, train_heads_only, TrainConfig};
+use evwm_sim::dataset::{collect, Collect};
+use evwm_sim::policy::PolicyKind;
+use std::path::Path;
+
+const POINTMAZE: &str = include_str!("../../../specs/navigation/pointmaze_umaze.bddl");
+const WALL: &str = include_str!("../../../specs/navigation/wall_single.bddl");
+
+fn binding(text: &str) -> TaskBinding {
+    let (domains, _) = evwm_stdlib::domain_set();
+    TaskBinding::from_spec(text, &domains, evwm_verify::Profile::Libero).unwrap()
+}
+
+/// The same scene with another goal: another event schema.
+fn corridor_spec() -> String {
+    POINTMAZE
+        .replace("(problem pointmaze_umaze)", "(problem pointmaze_corridor)")
+        .replace("(:goal\n    (at point_mass_1 goal_1))", "(:goal\n    (in point_mass_1 maze_1_left_corridor))")
+}
+
+fn write_dataset(dir: &Path, text: &str, episodes: usize, steps: usize, seed: u64) {
+    let b = binding(text);
+    let task = evwm_sim::TaskSpec::from_graph(b.verifier.graph(), evwm_sim::EnvOptions::default()).unwrap();
+    let c = Collect {
+        episodes,
+        steps,
+        seed,
+        policy: PolicyKind::Random,
+        images: true,
+        keep_images: true,
+        jobs: 2,
+    };
+    let make = || task.build();
+    let d = collect(&make, &c, false, &|_, _| {});
+    d.write(dir, "random", false).unwrap();
+}
+
+fn tiny_config() -> TrainConfig {
+    TrainConfig {
+        latent_dim: 8,
+        encoder_samples: 256,
+        hidden: vec![48],
+        head_hidden: vec![48],
+        state_hidden: vec![32],
+        rollout_horizon: 2,
+        hmax: 2,
+        epochs: 40,
+        head_epochs: 60,
+        batch: 32,
+        head_batch: 64,
+        lr: 3e-3,
+        head_lr: 3e-3,
+        threads: 1,
+        ..TrainConfig::default()
+    }
+}
+
+#[test]
+fn train_overfit_reload_refuse_retrain_evaluate() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("train");
+    write_dataset(&data, POINTMAZE, 6, 40, 100);
+    let cfg = tiny_config();
+
+    // same seed, same file
+    let (m, report) = train(binding(POINTMAZE), &data, &cfg, 7, &mut |_| {}).unwrap();
+    let (m2, _) = train(binding(POINTMAZE), &data, &cfg, 7, &mut |_| {}).unwrap();
+    assert!(m.to_param_set().to_bytes() == m2.to_param_set().to_bytes(), "same seed, different model");
+    // it overfits the tiny set
+    assert!(report.dynamics_loss.1 < 0.5 * report.dynamics_loss.0, "{report:?}");
+    assert!(report.head_loss.1 < 0.5 * report.head_loss.0, "{report:?}");
+    let path = dir.path().join("m.safetensors");
+    m.save(&path).unwrap();
+    let loaded = SpecModel::load(&path).unwrap();
+    assert!(loaded.to_param_set().to_bytes() == m.to_param_set().to_bytes(), "round trip changed the model");
+    assert!(loaded.heads_valid);
+    assert_eq!(loaded.meta.problem, "pointmaze_umaze");
+    let report = evaluate(&loaded, &data, EvalOptions { horizon: 1, curve_horizon: 3 }, &mut |_| {}).unwrap();
+    assert_eq!(report["schema"], "evwm.model-eval/1");
+    let auc = report["channels"]["success"]["auc"].as_f64().unwrap();
+    assert!(auc > 0.9, "training-set success AUC {auc}");
+    assert!(report["channels"]["dist(point_mass_1, goal_1)"]["mae"].as_f64().is_some());
+    assert!(rollout_svg(&report, "t").unwrap().starts_with("<svg"));
+
+    // the planner's path: encode, roll out B candidates, predict events, score them
+    let reader = evwm_sim::dataset::read::DatasetReader::open(&data).unwrap();
+    let ep = reader.episode(0).unwrap();
+    let (k, fs) = (loaded.history(), loaded.frameskip());
+    let idx: Vec<usize> = (0..k).map(|j| j * fs).collect();
+    let img_len = reader.meta().views[0].image_len();
+    let imgs: Vec<u8> = idx.iter().flat_map(|&f| ep.images[f * img_len..(f + 1) * img_len].to_vec()).collect();
+    let hist = loaded.encode(&imgs, &[], k);
+    let (b, h) = (5, 2);
+    let acts = vec![0.3f32; b * h * loaded.action_dim()];
+    let preds = loaded.rollout(&hist, &acts, b, h, &mut RolloutWorkspace::default());
+    let now = &hist[(k - 1) * loaded.state_dim()..];
+    let goal = loaded.goal_from_frame(&ep.frames[0]);
+    let ev = loaded.predict_events(now, &preds, &acts, b, h, h, &goal).unwrap();
+    assert_eq!(ev.lanes, b);
+    assert_eq!(ev.channels, loaded.binding.verifier.schema().len());
+    let scores = loaded.score_events(&ev);
+    assert!(scores.iter().all(|s| s.total.is_finite()));
+    let states = loaded.decode_states(&preds[..loaded.state_dim()], 1, &goal);
+    let s0 = loaded.decode_states(now, 1, &goal);
+    let labels = loaded.binding.verifier.labels(&s0[0], &states[0]);
+    assert!(labels.iter().any(|v| v.is_finite()));
+
+    // another scene is refused, naming both
+    let e = SpecModel::load_for(&path, binding(WALL), true).unwrap_err();
+    assert!(e.message.contains("scene") && e.message.contains("pointmaze"), "{e}");
+    // another schema: refused, unless the state head is accepted
+    let corridor = corridor_spec();
+    let e = SpecModel::load_for(&path, binding(&corridor), false).unwrap_err();
+    assert!(e.message.contains("event schema"), "{e}");
+    let sh = SpecModel::load_for(&path, binding(&corridor), true).unwrap();
+    assert!(!sh.heads_valid);
+    assert!(sh.predict_events(now, &preds, &acts, b, h, h, &goal).is_err());
+    let r = evaluate(&sh, &data, EvalOptions { horizon: 1, curve_horizon: 2 }, &mut |_| {}).unwrap();
+    assert!(r["state_head"]["channels"]["success"]["accuracy"].as_f64().is_some());
+    // --heads-only retrains the heads for the new schema
+    let (re, _) = train_heads_only(sh, binding(&corridor), &data, &cfg, 7, &mut |_| {}).unwrap();
+    let p2 = dir.path().join("corridor.safetensors");
+    re.save(&p2).unwrap();
+    let again = SpecModel::load(&p2).unwrap();
+    assert!(again.heads_valid);
+    assert_eq!(again.meta.problem, "pointmaze_corridor");
+    assert_eq!(again.model.dynamics, loaded.model.dynamics);
+
+    // bad model files name the file
+    let bytes = std::fs::read(&path).unwrap();
+    let cut = dir.path().join("cut.safetensors");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let e = SpecModel::load(&cut).unwrap_err();
+    assert!(e.to_string().contains("cut.safetensors"), "{e}");
+    let mut set = loaded.to_param_set();
+    let name = set.tensors.keys().find(|k| k.starts_with("dynamics.mlp")).unwrap().clone();
+    set.tensors.get_mut(&name).unwrap().data[0] = f32::NAN;
+    let nan = dir.path().join("nan.safetensors");
+    set.save(&nan).unwrap();
+    let e = SpecModel::load(&nan).unwrap_err();
+    assert!(e.to_string().contains("nan.safetensors"), "{e}");
+
+    // bad datasets name the file
+    let obs = data.join("obs.u8");
+    let len = std::fs::metadata(&obs).unwrap().len();
+    std::fs::OpenOptions::new().write(true).open(&obs).unwrap().set_len(len - 10).unwrap();
+    let e = evaluate(&loaded, &data, EvalOptions { horizon: 1, curve_horizon: 2 }, &mut |_| {}).unwrap_err();
+    assert!(e.0.contains("obs.u8") && e.0.contains("truncated"), "{e}");
+    let wall = dir.path().join("wall");
+    write_dataset(&wall, WALL, 1, 12, 0);
+    let e = evaluate(&loaded, &wall, EvalOptions { horizon: 1, curve_horizon: 2 }, &mut |_| {}).unwrap_err();
+    assert!(e.0.contains("dataset.json") && e.0.contains("scene"), "{e}");
+}
