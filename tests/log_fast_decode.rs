@@ -614,8 +614,8 @@ fn indexed_and_linear_reads_agree() {
     let (scene, frames) = fixture_frames(1200);
     let with = write_mcap(&scene, &frames, 32 << 10, true);
     let without = write_mcap(&scene, &frames, 32 << 10, false);
-    let p_with = file(&dir, "with.mcap", &with);
-    let p_without = file(&dir, "without.mcap", &without);
+    let p_with = file(dir, "with.mcap", &with);
+    let p_without = file(dir, "without.mcap", &without);
     let plan = indexed::plan(&std::fs::File::open(&p_with).unwrap()).expect("a summary");
     assert!(plan.chunks.len() > 20, "{} chunks", plan.chunks.len());
     assert!(indexed::plan(&std::fs::File::open(&p_without).unwrap()).is_none());
@@ -645,7 +645,7 @@ fn indexed_and_linear_reads_agree() {
     assert_eq!(read_all(LogReader::open(&ours).unwrap()).0, a);
 
     // Without its footer the file is read linearly, up to the break.
-    let cut = file(&dir, "cut.mcap", &with[..with.len() - 1]);
+    let cut = file(dir, "cut.mcap", &with[..with.len() - 1]);
     let r = LogReader::open(&cut).unwrap();
     assert!(!r.is_indexed());
     let (rc, ec, nc) = read_all(r);
@@ -702,7 +702,7 @@ fn indexed_and_linear_reads_agree() {
     cases.push(plain);
     let mut differ = 0;
     for (k, bytes) in cases.iter().enumerate() {
-        let p = file(&dir, &format!("case{k}.mcap"), bytes);
+        let p = file(dir, &format!("case{k}.mcap"), bytes);
         let (Ok(a), Ok(b)) = (LogReader::open(&p), LogReader::open_linear(&p)) else {
             continue;
         };

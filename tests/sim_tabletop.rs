@@ -668,7 +668,7 @@ fn tabletop_datasets_hold_both_views() {
     collect(&make, &c, false, &|i, r| obs.write(i, &r.views[0]).unwrap());
     drop(obs);
     assert!(std::fs::read(dir.join("obs_front.u8")).unwrap() == held.view_images[0]);
-    held.write(&dir, "expert", true).unwrap();
+    held.write(dir, "expert", true).unwrap();
     let doc: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("dataset.json")).unwrap()).unwrap();
     assert_eq!(doc["views"][1]["file"], "obs_front.u8");
