@@ -77,7 +77,7 @@ fn main() {
     };
     println!("step  dist(goal)  progress  success  score");
     for step in 1..=60 {
-        let a = policy.act(env.as_ref());
+        let a = policy.act(env.as_mut());
         let frame = env.step(&a);
         let ev = verifier.labels(&s0, &verifier.state(&frame));
         if step % 5 == 0 {

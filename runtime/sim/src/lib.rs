@@ -18,6 +18,7 @@
 
 pub mod dataset;
 pub mod physics;
+pub mod plan;
 pub mod pointmaze;
 pub mod policy;
 pub mod render;
@@ -30,10 +31,15 @@ use evwm_compiler::graph::{EntityKind, Graph};
 use evwm_stdlib::state::{Frame, Pose, Scene, SceneEntity, SceneKind};
 use render::Image;
 
-/// A simulated task: static configuration; the episode's state is passed in explicitly.
+/// A simulated task's dynamics: static configuration; the episode's state is passed in
+/// explicitly. The scripted expert ([`Scripted`]) and the cameras ([`Render`]) are separate
+/// traits, as rapier keeps its pipeline, its sets and its debug renderer apart.
 pub trait Task: Send + Sync {
-    /// Everything that changes during an episode.
-    type State: Send;
+    /// Everything that changes during an episode. `Clone` copies the whole episode state (a
+    /// physics task's rapier sets and pipeline state included): a clone stepped with the same
+    /// actions stays bit-identical to the original (`tests/sim_clone.rs`), which is what skill
+    /// planning, CEM oracles and PPO branch from.
+    type State: Send + Clone;
     /// A short name (`pointmaze`, `wall_single`).
     fn name(&self) -> &str;
     /// Length of an action vector. Actions are clipped to [−1, 1] per component; non-finite
@@ -54,16 +60,54 @@ pub trait Task: Send + Sync {
     fn frame(&self, state: &Self::State) -> Frame;
     /// The proprioceptive state (PointMaze: x, y, vx, vy; Wall-Single: x, y).
     fn proprio(&self, state: &Self::State) -> Vec<f64>;
-    /// The scripted expert's action (a feedback controller on the true state), noise-free.
-    fn expert(&self, state: &Self::State) -> Vec<f64>;
+    /// The episode length this task's episodes get when none is asked for (environment
+    /// steps; for tasks with a skill plan, what the plan needs).
+    fn default_steps(&self) -> usize;
+    /// The expert's default action noise (standard deviation per action component).
+    fn default_noise(&self) -> f64 {
+        0.1
+    }
+}
+
+/// The scripted expert of a task: the one controller that reads the true (privileged) state.
+/// Its per-episode memory (the skill plan, the current skill, retries) is [`Scripted::Expert`],
+/// started from the state after reset.
+pub trait Scripted: Task {
+    type Expert: Send + Clone;
+    /// Plan from the start state (`seed`: the episode's planning stream, for sampled skill
+    /// parameters).
+    fn expert(&self, state: &Self::State, seed: u64) -> Self::Expert;
+    /// The expert's next action, noise-free (privileged: reads `state`).
+    fn expert_act(&self, expert: &mut Self::Expert, state: &Self::State) -> Vec<f64>;
+    /// The skill running now (what the log records per frame), if the expert runs skills.
+    fn skill(&self, expert: &Self::Expert) -> Option<String> {
+        let _ = expert;
+        None
+    }
+    /// Re-plans so far (each with the step it happened at and why).
+    fn retries(&self, expert: &Self::Expert) -> Vec<plan::Retry> {
+        let _ = expert;
+        Vec::new()
+    }
+    /// The skill plan for the episode of `seed`, from its start state, before executing (what
+    /// `evwm run --explain-plan` prints); an error names the goal atom that cannot be planned
+    /// and why. Tasks without skill plans return an empty plan.
+    fn plan(&self, seed: u64) -> Result<plan::Plan, plan::PlanError> {
+        let _ = seed;
+        Ok(plan::Plan::default())
+    }
+}
+
+/// A task's cameras.
+pub trait Render: Task {
     /// Draw the observation image (top-down) into `img`.
     fn render(&self, state: &Self::State, img: &mut Image);
-    /// The camera views this task renders ([`Task::render_view`]); the first is
-    /// [`Task::render`]'s top-down view.
+    /// The camera views this task renders ([`Render::render_view`]); the first is
+    /// [`Render::render`]'s top-down view.
     fn views(&self) -> &'static [&'static str] {
         &["top"]
     }
-    /// Draw view `view` (an index into [`Task::views`]) into `img`.
+    /// Draw view `view` (an index into [`Render::views`]) into `img`.
     fn render_view(&self, state: &Self::State, view: usize, img: &mut Image) {
         let _ = view;
         self.render(state, img);
@@ -81,24 +125,43 @@ pub trait Env: Send {
     /// One step; returns the frame after it, carrying the action applied (clipped).
     fn step(&mut self, action: &[f64]) -> Frame;
     fn proprio(&self) -> Vec<f64>;
-    fn expert(&self) -> Vec<f64>;
+    /// [`Task::default_steps`].
+    fn default_steps(&self) -> usize;
+    /// [`Task::default_noise`].
+    fn default_noise(&self) -> f64;
+    /// **Privileged**: the scripted expert's action, read from the true state (only
+    /// [`policy::ScriptedExpert`] calls it; a [`policy::Policy`] sees observations only).
+    fn expert_action(&mut self) -> Vec<f64>;
+    /// The expert's current skill ([`Scripted::skill`]).
+    fn skill(&self) -> Option<String>;
+    /// The expert's re-plans this episode ([`Scripted::retries`]).
+    fn retries(&self) -> Vec<plan::Retry>;
+    /// The skill plan for `seed`'s episode ([`Scripted::plan`]).
+    fn plan(&self, seed: u64) -> Result<plan::Plan, plan::PlanError>;
     fn render(&self, img: &mut Image);
     fn views(&self) -> &'static [&'static str];
     fn render_view(&self, view: usize, img: &mut Image);
+    /// A copy of this environment with its current episode (state, expert memory, step
+    /// count): stepping both with the same actions gives the same frames, bit for bit.
+    fn fork(&self) -> Box<dyn Env>;
 }
 
 /// A task with its current episode.
-pub struct Sim<T: Task> {
-    pub task: T,
+pub struct Sim<T: Task + Scripted> {
+    pub task: std::sync::Arc<T>,
     pub state: Option<T::State>,
+    expert: Option<T::Expert>,
+    seed: u64,
     step: u64,
 }
 
-impl<T: Task> Sim<T> {
+impl<T: Task + Scripted> Sim<T> {
     pub fn new(task: T) -> Self {
         Sim {
-            task,
+            task: std::sync::Arc::new(task),
             state: None,
+            expert: None,
+            seed: 0,
             step: 0,
         }
     }
@@ -123,7 +186,7 @@ pub fn clip_action(a: &[f64], n: usize) -> Vec<f64> {
         .collect()
 }
 
-impl<T: Task> Env for Sim<T> {
+impl<T: Task + Scripted + Render + 'static> Env for Sim<T> {
     fn name(&self) -> &str {
         self.task.name()
     }
@@ -138,6 +201,8 @@ impl<T: Task> Env for Sim<T> {
     }
     fn reset(&mut self, seed: u64) -> Frame {
         self.state = Some(self.task.reset(seed));
+        self.expert = None;
+        self.seed = seed;
         self.step = 0;
         self.current()
     }
@@ -159,11 +224,31 @@ impl<T: Task> Env for Sim<T> {
             .as_ref()
             .map_or_else(Vec::new, |s| self.task.proprio(s))
     }
-    fn expert(&self) -> Vec<f64> {
-        self.state.as_ref().map_or_else(
-            || vec![0.0; self.task.action_dim()],
-            |s| self.task.expert(s),
-        )
+    fn default_steps(&self) -> usize {
+        self.task.default_steps()
+    }
+    fn default_noise(&self) -> f64 {
+        self.task.default_noise()
+    }
+    fn expert_action(&mut self) -> Vec<f64> {
+        let Some(s) = self.state.as_ref() else {
+            return vec![0.0; self.task.action_dim()];
+        };
+        let task = &self.task;
+        let seed = rng::derive(self.seed, 3);
+        let e = self.expert.get_or_insert_with(|| task.expert(s, seed));
+        task.expert_act(e, s)
+    }
+    fn skill(&self) -> Option<String> {
+        self.expert.as_ref().and_then(|e| self.task.skill(e))
+    }
+    fn retries(&self) -> Vec<plan::Retry> {
+        self.expert
+            .as_ref()
+            .map_or_else(Vec::new, |e| self.task.retries(e))
+    }
+    fn plan(&self, seed: u64) -> Result<plan::Plan, plan::PlanError> {
+        self.task.plan(seed)
     }
     fn render(&self, img: &mut Image) {
         if let Some(s) = &self.state {
@@ -177,6 +262,15 @@ impl<T: Task> Env for Sim<T> {
         if let Some(s) = &self.state {
             self.task.render_view(s, view, img);
         }
+    }
+    fn fork(&self) -> Box<dyn Env> {
+        Box::new(Sim {
+            task: self.task.clone(),
+            state: self.state.clone(),
+            expert: self.expert.clone(),
+            seed: self.seed,
+            step: self.step,
+        })
     }
 }
 
@@ -209,6 +303,141 @@ pub struct NavNames {
     pub fixture: String,
     /// Region sites declared on the fixture: (name, [xmin, ymin, xmax, ymax]).
     pub regions: Vec<(String, [f64; 4])>,
+    /// What the expert navigates to, compiled from the spec's goal (or why it cannot).
+    pub goal_plan: Result<NavGoal, plan::PlanError>,
+}
+
+/// A navigation goal the expert reaches by waypoints: the goal marker, or a box (the
+/// intersection of the goal's regions), with the literals it achieves.
+#[derive(Clone, Debug, PartialEq)]
+pub enum NavGoal {
+    Marker { literal: String },
+    Region { literals: Vec<String>, rect: [f64; 4] },
+}
+
+impl NavGoal {
+    /// The point the expert heads for: the marker, or the centre of the largest part of the
+    /// goal box inside `free` (the task's free space as rectangles); None when the box holds
+    /// no free space.
+    pub fn target(&self, marker: [f64; 2], free: &[[f64; 4]]) -> Option<[f64; 2]> {
+        match self {
+            NavGoal::Marker { .. } => Some(marker),
+            NavGoal::Region { rect, .. } => {
+                let mut best: Option<([f64; 2], f64)> = None;
+                for f in free {
+                    let r = [
+                        rect[0].max(f[0]),
+                        rect[1].max(f[1]),
+                        rect[2].min(f[2]),
+                        rect[3].min(f[3]),
+                    ];
+                    let area = (r[2] - r[0]) * (r[3] - r[1]);
+                    if r[2] >= r[0] && r[3] >= r[1] && best.is_none_or(|(_, a)| area > a) {
+                        best = Some(([(r[0] + r[2]) / 2.0, (r[1] + r[3]) / 2.0], area));
+                    }
+                }
+                best.map(|(p, _)| p)
+            }
+        }
+    }
+    /// The one-line plan.
+    pub fn plan(&self, budget: usize) -> plan::Plan {
+        let (skill, target) = match self {
+            NavGoal::Marker { literal } => ("navigate(goal marker)".to_string(), literal.clone()),
+            NavGoal::Region { literals, rect } => (
+                format!(
+                    "navigate(box x {:.2}..{:.2}, y {:.2}..{:.2})",
+                    rect[0], rect[2], rect[1], rect[3]
+                ),
+                literals.join(" "),
+            ),
+        };
+        plan::Plan {
+            steps: vec![plan::PlanStep {
+                skill,
+                target,
+                pre: vec![],
+                budget,
+            }],
+            branch: (0, 1),
+            ..plan::Plan::default()
+        }
+    }
+}
+
+/// Compile a navigation goal: every branch of its normal form is a conjunction of
+/// `(at agent marker)` and `(in agent region)` literals; the first branch with a non-empty
+/// region intersection is taken.
+fn nav_goal(g: &Graph, agent: &str, goal: &str, regions: &[(String, [f64; 4])]) -> Result<NavGoal, plan::PlanError> {
+    let branches = plan::goal_branches(g)?;
+    let mut first_err = None;
+    'branch: for b in &branches {
+        let mut marker = None;
+        let mut rect: Option<[f64; 4]> = None;
+        let mut lits = Vec::new();
+        for l in b {
+            let text = l.to_string();
+            let err = |reason: &str| plan::PlanError {
+                atom: text.clone(),
+                reason: reason.to_string(),
+            };
+            if !l.positive {
+                first_err.get_or_insert(err(
+                    "navigation skills reach places; no skill keeps the agent out of one",
+                ));
+                continue 'branch;
+            }
+            match (l.predicate.as_str(), l.args.as_slice()) {
+                ("at", [a, m]) if a == agent && m == goal => marker = Some(text.clone()),
+                ("in", [a, r]) if a == agent => {
+                    let Some((_, box_)) = regions.iter().find(|(n, _)| n == r) else {
+                        first_err.get_or_insert(err("the region has no `:ranges` box"));
+                        continue 'branch;
+                    };
+                    let cur = rect.unwrap_or(*box_);
+                    let next = [
+                        cur[0].max(box_[0]),
+                        cur[1].max(box_[1]),
+                        cur[2].min(box_[2]),
+                        cur[3].min(box_[3]),
+                    ];
+                    if next[0] > next[2] || next[1] > next[3] {
+                        first_err.get_or_insert(err(
+                            "contradictory: its region does not overlap the goal's other regions",
+                        ));
+                        continue 'branch;
+                    }
+                    rect = Some(next);
+                    lits.push(text.clone());
+                }
+                _ => {
+                    first_err.get_or_insert(err(&format!(
+                        "no navigation skill achieves `{}`: the skills are `(at {agent} {goal})`                          and `(in {agent} <region>)`",
+                        l.predicate
+                    )));
+                    continue 'branch;
+                }
+            }
+        }
+        return Ok(match (marker, rect) {
+            (Some(m), _) => NavGoal::Marker { literal: m },
+            (m, Some(r)) => {
+                lits.extend(m);
+                NavGoal::Region {
+                    literals: lits,
+                    rect: r,
+                }
+            }
+            (None, None) => NavGoal::Region {
+                literals: vec![],
+                rect: [f64::NEG_INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::INFINITY],
+            },
+        });
+    }
+    Err(first_err.unwrap_or(plan::PlanError {
+        atom: "(goal)".into(),
+        reason: "no branch of the goal can be planned".into(),
+    }))
 }
 
 impl NavNames {
@@ -231,16 +460,18 @@ impl NavNames {
         let fixture = find(&format!("`{fixture_type}` fixture"), &|e| {
             e.kind == EntityKind::Fixture && e.has_type(fixture_type)
         })?;
-        let regions = ents
+        let regions: Vec<(String, [f64; 4])> = ents
             .iter()
             .filter(|e| e.kind == EntityKind::Region)
             .filter_map(|e| Some((e.name.clone(), *e.region.as_ref()?.ranges.first()?)))
             .collect();
+        let goal_plan = nav_goal(g, &agent, &goal, &regions);
         Ok(NavNames {
             agent,
             goal,
             fixture,
             regions,
+            goal_plan,
         })
     }
 
@@ -376,12 +607,36 @@ pub struct Episode {
     pub proprio: Vec<Vec<f64>>,
     /// The action of each step (clipped), `steps` of them.
     pub actions: Vec<Vec<f64>>,
+    /// The expert's skill at each frame (the skill whose action led to it; frame 0 and frames
+    /// of policies without skills: `None`). Written to MCAP as the `/evwm/skill` channel
+    /// ([`Episode::skill_messages`]).
+    pub skills: Vec<Option<String>>,
+    /// The expert's re-plans (step and reason).
+    pub retries: Vec<plan::Retry>,
+}
+
+impl Episode {
+    /// The skill channel's messages: one JSON object per frame where the skill changes,
+    /// `{"t": .., "frame": .., "skill": ..}` (`skill` null when none runs), for an
+    /// `/evwm/skill` MCAP channel beside `/evwm/frame`.
+    pub fn skill_messages(&self) -> Vec<(f64, String)> {
+        let mut out = Vec::new();
+        let mut last: Option<&Option<String>> = None;
+        for (f, sk) in self.frames.iter().zip(&self.skills) {
+            if last != Some(sk) {
+                let v = serde_json::json!({"t": f.t, "frame": f.frame, "skill": sk});
+                out.push((f.t, v.to_string()));
+                last = Some(sk);
+            }
+        }
+        out
+    }
 }
 
 /// Run `policy` for `steps` steps from `reset(seed)`.
 pub fn run_episode(
     env: &mut dyn Env,
-    policy: &mut dyn policy::Policy,
+    policy: &mut policy::Agent,
     seed: u64,
     steps: usize,
 ) -> Episode {
@@ -391,13 +646,17 @@ pub fn run_episode(
     };
     ep.frames.push(env.reset(seed));
     ep.proprio.push(env.proprio());
+    ep.skills.push(None);
     policy.reset(policy::policy_seed(seed));
     for _ in 0..steps {
         let a = policy.act(env);
+        let skill = env.skill();
         let f = env.step(&a);
         ep.actions.push(f.action.clone().unwrap_or_default());
         ep.frames.push(f);
         ep.proprio.push(env.proprio());
+        ep.skills.push(skill);
     }
+    ep.retries = env.retries();
     ep
 }

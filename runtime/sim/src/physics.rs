@@ -13,6 +13,35 @@ pub struct Physics {
     names: Vec<String>,
 }
 
+/// A copy of the whole world — bodies, colliders, joints, islands, the broad and narrow
+/// phases (with their contact caches and warm-start impulses) and the CCD solver — with fresh
+/// pipelines, which hold only per-step workspace. rapier's `PhysicsWorld` is not `Clone`, but
+/// every part of its state is, and it is built to be snapshotted: a clone stepped with the same
+/// inputs stays bit-identical to the original (tested for every task in `tests/sim_clone.rs`).
+impl Clone for Physics {
+    fn clone(&self) -> Physics {
+        let w = &self.world;
+        Physics {
+            world: PhysicsWorld {
+                gravity: w.gravity,
+                integration_parameters: w.integration_parameters,
+                physics_pipeline: PhysicsPipeline::new(),
+                collision_pipeline: CollisionPipeline::new(),
+                islands: w.islands.clone(),
+                broad_phase: w.broad_phase.clone(),
+                narrow_phase: w.narrow_phase.clone(),
+                bodies: w.bodies.clone(),
+                colliders: w.colliders.clone(),
+                impulse_joints: w.impulse_joints.clone(),
+                multibody_joints: w.multibody_joints.clone(),
+                soft_bodies: w.soft_bodies.clone(),
+                ccd_solver: w.ccd_solver.clone(),
+            },
+            names: self.names.clone(),
+        }
+    }
+}
+
 impl Physics {
     /// An empty world with this step (seconds) and gravity (m/s²).
     pub fn new(dt: f64, gravity: [f64; 3]) -> Physics {
@@ -113,6 +142,31 @@ impl Physics {
         out
     }
 
+    /// The deepest penetration among active contacts between different bodies (metres, ≥ 0),
+    /// with the two entities: what a physical-sanity check bounds.
+    pub fn max_penetration(&self) -> (f64, Option<[String; 2]>) {
+        let mut worst = (0.0f64, None);
+        for pair in self.world.contact_pairs() {
+            if !pair.has_any_active_contact() {
+                continue;
+            }
+            let parent = |c| self.world.colliders.get(c).and_then(|c| c.parent());
+            if parent(pair.collider1) == parent(pair.collider2) {
+                continue;
+            }
+            for m in pair.manifolds() {
+                for q in &m.points {
+                    let d = -(q.dist as f64);
+                    if d > worst.0 {
+                        let n = |c| self.entity_of(c).unwrap_or("?").to_string();
+                        worst = (d, Some([n(pair.collider1), n(pair.collider2)]));
+                    }
+                }
+            }
+        }
+        worst
+    }
+
     /// Whether some collider of `body` touches something.
     pub fn touching(&self, body: RigidBodyHandle) -> bool {
         let Some(b) = self.world.bodies.get(body) else {
@@ -178,6 +232,21 @@ impl Physics {
         if let Some(b) = self.world.bodies.get_mut(body) {
             b.set_linvel(v(lin), true);
             b.set_angvel(v(ang), true);
+        }
+    }
+
+    /// Put a body at a pose (position, unit quaternion w, x, y, z) at rest (zero velocities),
+    /// waking it: what a planner does to a cloned world to try a placement.
+    pub fn set_pose(&mut self, body: RigidBodyHandle, pos: [f64; 3], quat_wxyz: [f64; 4]) {
+        let q = quat_wxyz;
+        let pose = rapier3d::math::Pose::from_parts(
+            Vector::new(pos[0] as f32, pos[1] as f32, pos[2] as f32),
+            Rotation::from_xyzw(q[1] as f32, q[2] as f32, q[3] as f32, q[0] as f32),
+        );
+        if let Some(b) = self.world.bodies.get_mut(body) {
+            b.set_position(pose, true);
+            b.set_linvel(Vector::ZERO, true);
+            b.set_angvel(Vector::ZERO, true);
         }
     }
 

@@ -22,7 +22,7 @@
 use super::physics::Physics;
 use super::render::{palette, Image, View};
 use super::rng::{derive, Rng};
-use super::{GoalMode, NavNames, Task};
+use super::{plan, GoalMode, NavNames, Render, Scripted, Task};
 use evwm_stdlib::state::{Frame, Scene};
 use rapier3d::prelude::*;
 
@@ -75,6 +75,7 @@ pub struct PointMaze {
 }
 
 /// One episode: the rapier world, the ball, the goal.
+#[derive(Clone)]
 pub struct MazeState {
     physics: Physics,
     ball: RigidBodyHandle,
@@ -272,14 +273,59 @@ impl Task for PointMaze {
         let (p, v) = (s.position(), s.velocity());
         vec![p[0], p[1], v[0], v[1]]
     }
-    fn expert(&self, s: &MazeState) -> Vec<f64> {
+    fn default_steps(&self) -> usize {
+        match &self.names.goal_plan {
+            Ok(super::NavGoal::Region { .. }) => 150,
+            _ => 100,
+        }
+    }
+}
+
+impl PointMaze {
+    /// Where the expert heads: the goal marker, or the goal region's free part.
+    pub fn target(&self, s: &MazeState) -> [f64; 2] {
+        match &self.names.goal_plan {
+            Ok(g) => g.target(s.goal, &PIECES).unwrap_or(s.goal),
+            Err(_) => s.position(),
+        }
+    }
+}
+
+/// The expert: waypoints through the U to [`PointMaze::target`], PD feedback (privileged:
+/// position and velocity from the true state; stateless).
+impl Scripted for PointMaze {
+    type Expert = ();
+    fn expert(&self, _: &MazeState, _: u64) {}
+    fn expert_act(&self, _: &mut (), s: &MazeState) -> Vec<f64> {
         let (p, v) = (s.position(), s.velocity());
-        let w = waypoint(p, s.goal);
+        let w = waypoint(p, self.target(s));
         let (kp, kd) = (EXPERT_KP, EXPERT_KD);
         (0..2)
             .map(|i| (kp * (w[i] - p[i]) - kd * v[i]).clamp(-1.0, 1.0))
             .collect()
     }
+    fn skill(&self, _: &()) -> Option<String> {
+        Some("navigate".into())
+    }
+    fn plan(&self, _seed: u64) -> Result<plan::Plan, plan::PlanError> {
+        let g = self.names.goal_plan.clone()?;
+        if let super::NavGoal::Region { literals, rect } = &g {
+            if g.target([0.0; 2], &PIECES).is_none() {
+                return plan::refuse(
+                    literals.join(" "),
+                    format!(
+                        "the region (x {:.2}..{:.2}, y {:.2}..{:.2}) holds no free space of the maze: \
+                         outside the ball's reach",
+                        rect[0], rect[2], rect[1], rect[3]
+                    ),
+                );
+            }
+        }
+        Ok(g.plan(self.default_steps()))
+    }
+}
+
+impl Render for PointMaze {
     fn render(&self, s: &MazeState, img: &mut Image) {
         img.fill(palette::FLOOR);
         for r in WALLS {

@@ -1,13 +1,35 @@
-//! Policies that drive an [`Env`]: the scripted expert (the task's feedback controller plus
-//! seeded Gaussian action noise) and uniform random actions. Each draws only from its own seed.
+//! What drives an [`Env`]. A [`Policy`] sees what a robot would: an [`Observation`]
+//! (proprioception and the action size) — never the true state. The task's scripted expert is
+//! the one controller that reads privileged state, and it says so: [`ScriptedExpert`] calls
+//! [`Env::expert_action`] explicitly. [`Agent`] is either, as the CLI and the collectors drive
+//! them; each draws only from its own seed.
 
 use super::rng::{derive, Rng};
 use super::Env;
 
-/// A policy: reset with a seed at the start of each episode, then asked for one action a step.
+/// What a policy is shown each step.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Observation {
+    /// [`Env::proprio`].
+    pub proprio: Vec<f64>,
+    /// [`Env::action_dim`].
+    pub action_dim: usize,
+}
+
+impl Observation {
+    pub fn of(env: &dyn Env) -> Observation {
+        Observation {
+            proprio: env.proprio(),
+            action_dim: env.action_dim(),
+        }
+    }
+}
+
+/// A policy: reset with a seed at the start of each episode, then asked for one action a step
+/// from an observation.
 pub trait Policy: Send {
     fn reset(&mut self, seed: u64);
-    fn act(&mut self, env: &dyn Env) -> Vec<f64>;
+    fn act(&mut self, obs: &Observation) -> Vec<f64>;
 }
 
 /// The policy seed of an episode seed (a separate stream from the task's).
@@ -16,26 +38,25 @@ pub fn policy_seed(episode_seed: u64) -> u64 {
 }
 
 /// The task's scripted controller, plus N(0, noise²) per action component (then clipped).
-pub struct Expert {
+/// **Privileged**: it reads the true state through [`Env::expert_action`].
+pub struct ScriptedExpert {
     pub noise: f64,
     rng: Rng,
 }
 
-impl Expert {
-    pub fn new(noise: f64) -> Expert {
-        Expert {
+impl ScriptedExpert {
+    pub fn new(noise: f64) -> ScriptedExpert {
+        ScriptedExpert {
             noise: if noise.is_finite() { noise.abs() } else { 0.0 },
             rng: Rng::new(0),
         }
     }
-}
-
-impl Policy for Expert {
-    fn reset(&mut self, seed: u64) {
+    pub fn reset(&mut self, seed: u64) {
         self.rng = Rng::new(seed);
     }
-    fn act(&mut self, env: &dyn Env) -> Vec<f64> {
-        let mut a = env.expert();
+    /// The expert's action on `env`'s true state, with noise.
+    pub fn act(&mut self, env: &mut dyn Env) -> Vec<f64> {
+        let mut a = env.expert_action();
         if self.noise > 0.0 {
             for x in &mut a {
                 *x = (*x + self.noise * self.rng.normal()).clamp(-1.0, 1.0);
@@ -66,10 +87,32 @@ impl Policy for Random {
     fn reset(&mut self, seed: u64) {
         self.rng = Rng::new(seed);
     }
-    fn act(&mut self, env: &dyn Env) -> Vec<f64> {
-        (0..env.action_dim())
+    fn act(&mut self, obs: &Observation) -> Vec<f64> {
+        (0..obs.action_dim)
             .map(|_| self.rng.uniform(-1.0, 1.0))
             .collect()
+    }
+}
+
+/// What drives an episode: the scripted expert (privileged) or a policy (observations only).
+pub enum Agent {
+    Expert(ScriptedExpert),
+    Policy(Box<dyn Policy>),
+}
+
+impl Agent {
+    pub fn reset(&mut self, seed: u64) {
+        match self {
+            Agent::Expert(e) => e.reset(seed),
+            Agent::Policy(p) => p.reset(seed),
+        }
+    }
+    /// One action: the expert reads the true state; a policy gets [`Observation::of`] only.
+    pub fn act(&mut self, env: &mut dyn Env) -> Vec<f64> {
+        match self {
+            Agent::Expert(e) => e.act(env),
+            Agent::Policy(p) => p.act(&Observation::of(env)),
+        }
     }
 }
 
@@ -81,10 +124,10 @@ pub enum PolicyKind {
 }
 
 impl PolicyKind {
-    pub fn build(self) -> Box<dyn Policy> {
-        match self {
-            PolicyKind::Expert { noise } => Box::new(Expert::new(noise)),
-            PolicyKind::Random => Box::new(Random::new()),
-        }
+    pub fn build(self) -> Box<Agent> {
+        Box::new(match self {
+            PolicyKind::Expert { noise } => Agent::Expert(ScriptedExpert::new(noise)),
+            PolicyKind::Random => Agent::Policy(Box::new(Random::new())),
+        })
     }
 }

@@ -29,7 +29,7 @@
 use super::physics::Physics;
 use super::render::{palette, Image, View};
 use super::rng::{derive, Rng};
-use super::{SimError, Task};
+use super::{Render, Scripted, SimError, Task};
 use evwm_compiler::graph::{EntityKind, Graph};
 use evwm_stdlib::state::{Frame, Pose, Scene, SceneEntity, SceneKind};
 use rapier3d::prelude::*;
@@ -146,6 +146,7 @@ pub struct Rope {
 }
 
 /// One episode: the rapier world, the links, the pusher, the goal points.
+#[derive(Clone)]
 pub struct RopeState {
     physics: Physics,
     links: Vec<RigidBodyHandle>,
@@ -461,9 +462,27 @@ impl Task for Rope {
     fn proprio(&self, s: &RopeState) -> Vec<f64> {
         s.points().iter().flat_map(|p| [p[0], p[1]]).collect()
     }
-    fn expert(&self, s: &RopeState) -> Vec<f64> {
+    fn default_steps(&self) -> usize {
+        40
+    }
+    fn default_noise(&self) -> f64 {
+        0.02
+    }
+}
+
+/// The greedy stroke expert (privileged: the reset's link-to-point correspondence; stateless).
+impl Scripted for Rope {
+    type Expert = ();
+    fn expert(&self, _: &RopeState, _: u64) {}
+    fn expert_act(&self, _: &mut (), s: &RopeState) -> Vec<f64> {
         expert_action(&s.points(), &s.goal)
     }
+    fn skill(&self, _: &()) -> Option<String> {
+        Some("push_stroke".into())
+    }
+}
+
+impl Render for Rope {
     fn render(&self, s: &RopeState, img: &mut Image) {
         img.fill(palette::FLOOR);
         for g in &s.goal {

@@ -14,7 +14,7 @@
 
 use super::render::{palette, Image, View};
 use super::rng::{derive, Rng};
-use super::{NavNames, Task};
+use super::{plan, NavGoal, NavNames, Render, Scripted, Task};
 use evwm_stdlib::state::{Frame, Scene};
 
 pub const BORDER_LO: f64 = 4.0;
@@ -132,6 +132,16 @@ fn sample_room(rng: &mut Rng, side: i32) -> [f64; 2] {
 /// The expert's waypoint: the goal in the same room, else the door.
 pub fn waypoint(p: [f64; 2], goal: [f64; 2]) -> [f64; 2] {
     let (ra, rg) = (room(p), room(goal));
+    if rg == 0 {
+        // A goal in the doorway: straight there from the doorway, else from the approach
+        // point of the agent's room once aligned with the door.
+        if ra == 0 {
+            return goal;
+        }
+        let approach = [if ra < 0 { WALL_LO - 3.0 } else { WALL_HI + 3.0 }, DOOR_Y];
+        let aligned = (p[1] - DOOR_Y).abs() < 1.0 && (p[0] - approach[0]) * f64::from(ra) < 1.5;
+        return if aligned { goal } else { approach };
+    }
     if ra == rg && ra != 0 {
         return goal;
     }
@@ -204,12 +214,56 @@ impl Task for WallSingle {
     fn proprio(&self, s: &WallState) -> Vec<f64> {
         s.pos.to_vec()
     }
-    fn expert(&self, s: &WallState) -> Vec<f64> {
-        let w = waypoint(s.pos, s.goal);
+    fn default_steps(&self) -> usize {
+        60
+    }
+}
+
+/// Free space of the agent's position: the two rooms and the doorway.
+pub const FREE: [[f64; 4]; 3] = [
+    [BORDER_LO + PUSH_BACK, BORDER_LO + PUSH_BACK, WALL_LO - PUSH_BACK, BORDER_HI - PUSH_BACK],
+    [WALL_HI + PUSH_BACK, BORDER_LO + PUSH_BACK, BORDER_HI - PUSH_BACK, BORDER_HI - PUSH_BACK],
+    [WALL_LO, DOOR_LO + PUSH_BACK, WALL_HI, DOOR_HI - PUSH_BACK],
+];
+
+impl WallSingle {
+    /// Where the expert heads: the goal marker, or the goal region's free part.
+    pub fn target(&self, s: &WallState) -> [f64; 2] {
+        match &self.names.goal_plan {
+            Ok(g) => g.target(s.goal, &FREE).unwrap_or(s.goal),
+            Err(_) => s.pos,
+        }
+    }
+}
+
+/// The expert: waypoints through the door to [`WallSingle::target`] (privileged; stateless).
+impl Scripted for WallSingle {
+    type Expert = ();
+    fn expert(&self, _: &WallState, _: u64) {}
+    fn expert_act(&self, _: &mut (), s: &WallState) -> Vec<f64> {
+        let w = waypoint(s.pos, self.target(s));
         (0..2)
             .map(|i| ((w[i] - s.pos[i]) / SCALE).clamp(-1.0, 1.0))
             .collect()
     }
+    fn skill(&self, _: &()) -> Option<String> {
+        Some("navigate".into())
+    }
+    fn plan(&self, _seed: u64) -> Result<plan::Plan, plan::PlanError> {
+        let g = self.names.goal_plan.clone()?;
+        if let NavGoal::Region { literals, .. } = &g {
+            if g.target([0.0; 2], &FREE).is_none() {
+                return plan::refuse(
+                    literals.join(" "),
+                    "the region holds no free space of the arena: outside the agent's reach",
+                );
+            }
+        }
+        Ok(g.plan(self.default_steps()))
+    }
+}
+
+impl Render for WallSingle {
     fn render(&self, s: &WallState, img: &mut Image) {
         img.fill(palette::FLOOR);
         let walls = [

@@ -9,7 +9,7 @@ use evwm_logs::record::LogInfo;
 use evwm_sim::dataset::{collect, Collect, ObsFile};
 use evwm_sim::policy::PolicyKind;
 use evwm_sim::render::Image;
-use evwm_sim::{env_for_spec, EnvOptions, GoalMode, TaskSpec};
+use evwm_sim::{env_for_spec, Env, EnvOptions, GoalMode, TaskSpec};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
@@ -22,7 +22,8 @@ pub const DEFAULT_SPEC: (&str, &str) = (
 
 #[derive(Clone, Copy, PartialEq, ValueEnum)]
 enum PolicyArg {
-    /// The task's scripted controller (waypoints and PD feedback) with `--noise`.
+    /// The task's scripted expert with `--noise`: the skill plan compiled from the spec's goal
+    /// (tabletop, navigation), or the rope's stroke controller. It reads the true state.
     Expert,
     /// Uniform random actions in [-1, 1].
     Random,
@@ -50,15 +51,16 @@ pub struct Common {
     #[arg(long, value_enum, default_value_t = PolicyArg::Expert)]
     policy: PolicyArg,
     /// Expert action noise: standard deviation of Gaussian noise added per action component
-    /// (default: 0.1; 0.02 for the rope, whose actions span the table).
+    /// (default: the task's, 0.1; 0.02 for the rope, whose actions span the table).
     #[arg(long, value_name = "SIGMA")]
     noise: Option<f64>,
     /// Goal sampler of the navigation tasks (PointMaze, Wall-Single; default: dataset). Other
     /// tasks take their goal from the spec, and refuse the flag.
     #[arg(long, value_enum)]
     goal: Option<GoalArg>,
-    /// Environment steps per episode (default: 100 for PointMaze, 60 for Wall-Single, 40
-    /// strokes for the rope, 150 for the tabletop).
+    /// Environment steps per episode (default: the task's — what the tabletop's skill plan
+    /// needs, 100 for PointMaze (150 for a region goal), 60 for Wall-Single, 40 strokes for the
+    /// rope).
     #[arg(long, value_name = "N")]
     steps: Option<usize>,
     #[command(flatten)]
@@ -90,6 +92,10 @@ pub struct RunArgs {
     /// Print only the verdict line and the totals.
     #[arg(long, short)]
     quiet: bool,
+    /// Print the expert's skill plan for this seed (each skill, the goal atom it achieves, its
+    /// preconditions and budget) and the planning time, and exit without running.
+    #[arg(long)]
+    explain_plan: bool,
     /// Report format.
     #[arg(long, value_enum, default_value_t = OutFormat::Table)]
     format: OutFormat,
@@ -158,13 +164,12 @@ fn compile(src: &Source, judge: &JudgeArgs, color: bool) -> Option<evwm_compiler
 
 impl Common {
     /// `--noise`, or the task's default.
-    fn noise(&self, task: &str) -> f64 {
-        self.noise
-            .unwrap_or(if task == "rope" { 0.02 } else { 0.1 })
+    fn noise(&self, env: &dyn Env) -> f64 {
+        self.noise.unwrap_or_else(|| env.default_noise())
     }
-    fn policy(&self, task: &str) -> Result<PolicyKind, String> {
-        self.check_goal(task)?;
-        let noise = self.noise(task);
+    fn policy(&self, env: &dyn Env) -> Result<PolicyKind, String> {
+        self.check_goal(env.name())?;
+        let noise = self.noise(env);
         if !(noise.is_finite() && noise >= 0.0) {
             return Err(format!(
                 "error: --noise {noise}: a noise level is a non-negative number"
@@ -175,9 +180,9 @@ impl Common {
             PolicyArg::Random => PolicyKind::Random,
         })
     }
-    fn policy_name(&self, task: &str) -> String {
+    fn policy_name(&self, env: &dyn Env) -> String {
         match self.policy {
-            PolicyArg::Expert => format!("expert (noise {})", self.noise(task)),
+            PolicyArg::Expert => format!("expert (noise {})", self.noise(env)),
             PolicyArg::Random => "random".into(),
         }
     }
@@ -199,13 +204,18 @@ impl Common {
             _ => Ok(()),
         }
     }
-    fn steps(&self, task: &str) -> Result<usize, String> {
-        let n = self.steps.unwrap_or(match task {
-            "wall_single" => 60,
-            "rope" => 40,
-            "tabletop" => 150,
-            _ => 100,
-        });
+    /// The expert's plan must exist: a goal no skill plan reaches is refused before running,
+    /// naming the atom and the reason.
+    fn check_plan(&self, env: &dyn Env, origin: &str, seed: u64) -> Result<(), String> {
+        if self.policy != PolicyArg::Expert {
+            return Ok(());
+        }
+        env.plan(seed)
+            .map(drop)
+            .map_err(|e| format!("error: `{origin}`: the expert {e}"))
+    }
+    fn steps(&self, env: &dyn Env) -> Result<usize, String> {
+        let n = self.steps.unwrap_or_else(|| env.default_steps());
         if n == 0 || n > 1_000_000 {
             return Err(format!("error: --steps {n}: give 1 to 1000000 steps"));
         }
@@ -237,14 +247,40 @@ pub fn run(args: RunArgs, color: bool) -> u8 {
             return EXIT_USAGE;
         }
     };
-    let policy = match args.common.policy(env.name()) {
+    let policy = match args.common.policy(env.as_ref()) {
         Ok(p) => p,
         Err(e) => {
             eprintln!("{e}");
             return EXIT_USAGE;
         }
     };
-    let steps = match args.common.steps(env.name()) {
+    if args.explain_plan {
+        return match env.plan(args.seed) {
+            Ok(plan) => {
+                println!(
+                    "plan for `{}` ({}, seed {}): {} skill{}, {} steps, planned in {:.3} s",
+                    src.origin,
+                    env.name(),
+                    args.seed,
+                    plan.steps.len(),
+                    if plan.steps.len() == 1 { "" } else { "s" },
+                    plan.steps_needed().max(usize::from(plan.steps.is_empty())),
+                    plan.seconds
+                );
+                print!("{}", plan.explain());
+                EXIT_OK
+            }
+            Err(e) => {
+                eprintln!("error: `{}`: the expert {e}", src.origin);
+                EXIT_USAGE
+            }
+        };
+    }
+    if let Err(e) = args.common.check_plan(env.as_ref(), &src.origin, args.seed) {
+        eprintln!("{e}");
+        return EXIT_USAGE;
+    }
+    let steps = match args.common.steps(env.as_ref()) {
         Ok(n) => n,
         Err(e) => {
             eprintln!("{e}");
@@ -267,7 +303,7 @@ pub fn run(args: RunArgs, color: bool) -> u8 {
         source: Some(format!(
             "evwm run ({}, {}, seed {})",
             env.name(),
-            args.common.policy_name(env.name()),
+            args.common.policy_name(env.as_ref()),
             args.seed
         )),
         spec: Some((
@@ -301,15 +337,19 @@ pub fn run(args: RunArgs, color: bool) -> u8 {
             return EXIT_USAGE;
         }
     }
-    let ran = format!(
+    let mut ran = format!(
         "ran {} from `{}`: policy {}, seed {}, {steps} steps ({:.2} s) -> {}",
         env.name(),
         src.origin,
-        args.common.policy_name(env.name()),
+        args.common.policy_name(env.as_ref()),
         args.seed,
         ep.frames.last().map_or(0.0, |f| f.t),
         args.out.display()
     );
+    // The expert's re-plans, each with the step it happened at and why.
+    for r in &ep.retries {
+        ran.push_str(&format!("\n  expert retry at step {}: {}", r.step, r.why));
+    }
     let json = args.format == OutFormat::Json;
     if json {
         eprintln!("{ran}");
@@ -373,15 +413,19 @@ pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
         }
     };
     let probe = task.build();
-    let policy = match args.common.policy(probe.name()) {
+    let policy = match args.common.policy(probe.as_ref()) {
         Ok(p) => p,
         Err(e) => {
             eprintln!("{e}");
             return EXIT_USAGE;
         }
     };
-    let policy_name = args.common.policy_name(probe.name());
-    let steps = match args.common.steps(probe.name()) {
+    if let Err(e) = args.common.check_plan(probe.as_ref(), &src.origin, args.seed) {
+        eprintln!("{e}");
+        return EXIT_USAGE;
+    }
+    let policy_name = args.common.policy_name(probe.as_ref());
+    let steps = match args.common.steps(probe.as_ref()) {
         Ok(n) => n,
         Err(e) => {
             eprintln!("{e}");

@@ -1,5 +1,9 @@
-//! The scripted experts of the LIBERO-goal tabletop: one stateless controller per goal, each
-//! deciding its phase from the current state (docs/SIM.md lists what each does).
+//! The tabletop's skill controllers: one stateless feedback controller per skill
+//! ([`super::skills::Skill`]), parameterised by the atom's arguments (which object, which place,
+//! which drawer) and by the parameters the planner sampled (the placement offset), each deciding
+//! its phase from the current state. **Privileged**: they read the true state (object poses,
+//! joint values, what the grasp holds), as a scripted expert may. docs/SIM.md lists what each
+//! does; `skills.rs` composes them into plans.
 
 use super::*;
 
@@ -7,32 +11,6 @@ use super::*;
 /// gripper carries it at.
 pub const NECK_GRASP: f64 = 0.24;
 pub const SAFE_Z: f64 = 1.62;
-
-/// The goals that have a scripted expert.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum ExpertGoal {
-    /// `(On wine_bottle rack_top_region)`: the object index of the bottle.
-    BottleOnRack(usize),
-    /// `(On wine_bottle cabinet_top_side)`.
-    BottleOnCabinet(usize),
-    /// `(On akita_black_bowl plate)`: the bowl's and the plate's object indices.
-    BowlOnPlate(usize, usize),
-    /// `(On akita_black_bowl flat_stove_cook_region)`: the bowl's object index.
-    BowlOnStove(usize),
-    /// `(On akita_black_bowl wooden_cabinet_top_side)`: the bowl's object index.
-    BowlOnCabinet(usize),
-    /// `(On cream_cheese akita_black_bowl)`: the cream cheese's and the bowl's indices.
-    CheeseInBowl(usize, usize),
-    /// `(Open wooden_cabinet_<level>_region)`: the drawer (0 bottom, 1 middle, 2 top).
-    OpenDrawer(usize),
-    /// `(In akita_black_bowl wooden_cabinet_<level>_region)`: open that drawer, then put the
-    /// bowl (object index) in it.
-    BowlInDrawer(usize, usize),
-    /// `(Turnon flat_stove)`: turn the knob.
-    TurnOnStove,
-    /// `(On plate <table zone>)`: push the plate (object index) into the zone's rectangle.
-    PlateToZone(usize, [f64; 4]),
-}
 
 /// The drawer expert's grip, in the cabinet's frame relative to the drawer's level: the
 /// gripper's origin `HANDLE_OUT` in front of the cabinet's centre line (the fingers then
@@ -46,10 +24,19 @@ pub const HANDLE_DZ: f64 = -0.02;
 pub const DRAWER_PULL: f64 = -0.158;
 pub const DRAWER_DONE: f64 = -0.15;
 pub const DRAWER_OK: f64 = -0.143;
+/// Closing pushes to [`DRAWER_PUSH`] (the joint's stop is at 0.01), lets go past
+/// [`CLOSE_DONE`] and counts the drawer as closed past [`CLOSE_OK`] (LIBERO: q > 0).
+pub const DRAWER_PUSH: f64 = 0.012;
+pub const CLOSE_DONE: f64 = 0.006;
+pub const CLOSE_OK: f64 = 0.003;
 /// The knob expert turns the knob to [`KNOB_TURN`] rad and lets go past [`KNOB_DONE`]
 /// (LIBERO's turn-on test is q ≥ 0.5).
 pub const KNOB_TURN: f64 = 1.2;
 pub const KNOB_DONE: f64 = 1.0;
+/// Turning it off: towards [`KNOB_OFF_TURN`] (past the joint's stop at −0.005), letting go
+/// below [`KNOB_OFF_DONE`].
+pub const KNOB_OFF_TURN: f64 = -0.05;
+pub const KNOB_OFF_DONE: f64 = -0.002;
 /// The gripper's origin holds the knob this high over the knob's base.
 const KNOB_GRIP_Z: f64 = 0.015;
 /// The pushing expert: the gripper's origin over the table while pushing (fingertips 4 mm
@@ -64,122 +51,33 @@ pub const BOWL_GRIP: f64 = 0.04;
 pub const BOWL_WALL_R: f64 = 0.051;
 pub const BOWL_CARRY_Z: f64 = 1.1;
 
+use super::skills::Place;
+
 impl Tabletop {
-    /// The scripted expert's action for the spec's goal (holds still, gripper as it is, for a
-    /// goal with no expert).
-    pub(super) fn expert_action(&self, s: &TabletopState) -> Vec<f64> {
-        match self.expert_goal() {
-            Some(g @ (ExpertGoal::BottleOnRack(_) | ExpertGoal::BottleOnCabinet(_))) => {
-                self.bottle_expert(s, g)
-            }
-            Some(ExpertGoal::OpenDrawer(k)) => self.drawer_expert(s, k),
-            Some(ExpertGoal::TurnOnStove) => self.knob_expert(s),
-            Some(ExpertGoal::PlateToZone(p, rect)) => self.push_expert(s, p, rect),
-            Some(g @ ExpertGoal::BowlInDrawer(b, k)) => {
-                // The drawer first (pulling it, and backing off from its handle after letting
-                // go); the bowl once the drawer is open and the gripper is clear of the handle.
-                let q = s.drawer_q()[k];
-                let at_handle = norm(sub(s.eef().p, self.handle_grip(s, k, q))) < 0.05;
-                let drawer = match s.held() {
-                    Some(Held::Drawer(_)) => true,
-                    Some(Held::Object(i)) if i == b => false,
-                    _ => q >= DRAWER_OK || at_handle,
-                };
-                if drawer {
-                    self.drawer_expert(s, k)
-                } else {
-                    self.bowl_expert(s, g)
-                }
-            }
-            Some(g) => self.bowl_expert(s, g),
-            None => {
-                let g = if s.grasp.is_some() { 1.0 } else { -1.0 };
-                vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.0, g]
-            }
-        }
-    }
-
-    /// Which scripted expert the spec's goal calls for (None: the goal has none, and the
-    /// expert holds still). The first goal atom under the top-level `And` that one of the
-    /// experts knows decides.
-    pub fn expert_goal(&self) -> Option<ExpertGoal> {
-        let sp = &self.spec;
-        let obj = |name: &str| sp.objects.iter().position(|o| o.name == name);
-        let cat = |i: usize| sp.objects[i].category.as_str();
-        let site = |name: &str| sp.sites.iter().find(|s| s.name == name);
-        let drawer = |name: &str| match site(name).map(|s| &s.kind) {
-            Some(SiteKind::Fixture {
-                parent,
-                drawer: Some(k),
-                ..
-            }) if *parent == sp.cabinet.0 => Some(*k),
-            _ => None,
-        };
-        for (pred, args) in &sp.goal_atoms {
-            let [a, rest @ ..] = args.as_slice() else {
-                continue;
-            };
-            let b = rest.first().map(String::as_str).unwrap_or("");
-            let found = match (pred.as_str(), obj(a), rest.len()) {
-                ("open", None, 0) => drawer(a).map(ExpertGoal::OpenDrawer),
-                ("turnon", None, 0) if *a == sp.stove.0 => Some(ExpertGoal::TurnOnStove),
-                ("in", Some(i), 1) if cat(i) == "akita_black_bowl" => {
-                    drawer(b).map(|k| ExpertGoal::BowlInDrawer(i, k))
-                }
-                ("on", Some(i), 1) => match (cat(i), obj(b)) {
-                    ("akita_black_bowl", Some(j)) if cat(j) == "plate" => {
-                        Some(ExpertGoal::BowlOnPlate(i, j))
-                    }
-                    ("cream_cheese", Some(j)) if cat(j) == "akita_black_bowl" => {
-                        Some(ExpertGoal::CheeseInBowl(i, j))
-                    }
-                    ("akita_black_bowl", None) if b == format!("{}_cook_region", sp.stove.0) => {
-                        Some(ExpertGoal::BowlOnStove(i))
-                    }
-                    ("akita_black_bowl", None) if b == format!("{}_top_side", sp.cabinet.0) => {
-                        Some(ExpertGoal::BowlOnCabinet(i))
-                    }
-                    ("wine_bottle", None) if b == format!("{}_top_region", sp.rack.0) => {
-                        Some(ExpertGoal::BottleOnRack(i))
-                    }
-                    ("wine_bottle", None) if b == format!("{}_top_side", sp.cabinet.0) => {
-                        Some(ExpertGoal::BottleOnCabinet(i))
-                    }
-                    ("plate", None) => match site(b).map(|s| &s.kind) {
-                        Some(SiteKind::Zone(rect)) => Some(ExpertGoal::PlateToZone(i, *rect)),
-                        _ => None,
-                    },
-                    _ => None,
-                },
-                _ => None,
-            };
-            if found.is_some() {
-                return found;
-            }
-        }
-        None
-    }
-
     /// Where the bottle's base goes (`lift` metres back from its resting place: the expert
     /// releases there), the gripper's goal orientation, and the direction it comes in from.
-    /// The rack: in the tilted site's frame, against the stop, its side on the back plate,
-    /// coming in along the region's normal. The cabinet: upright on the top side's centre,
-    /// coming down from above.
-    fn place_target(&self, s: &TabletopState, goal: ExpertGoal, lift: f64) -> (Iso, Q, V3) {
-        let (site, local) = match goal {
-            ExpertGoal::BottleOnRack(_) => (
-                s.iso(s.rack)
-                    .mul(&fixture_site("wine_rack", "top_region").0),
+    /// The rack's tilted region: in the site's frame, against the stop, its side on the back
+    /// plate, coming in along the region's normal. A flat place: upright on the place's surface
+    /// point, coming down from above.
+    pub(super) fn place_target(
+        &self,
+        s: &TabletopState,
+        place: &Place,
+        off: [f64; 2],
+        lift: f64,
+    ) -> (Iso, Q, V3) {
+        let (site, local) = match self.rack_site(place) {
+            Some(site) => (
+                s.iso(s.rack).mul(&site),
                 Iso::new(
-                    [0.0, 0.005 - 2.0 * lift, BOTTLE[0] + 0.003 + 0.5 * lift],
+                    [off[0], 0.005 - 2.0 * lift, BOTTLE[0] + 0.003 + 0.5 * lift],
                     qexp([PI / 2.0, 0.0, 0.0]),
                 ),
             ),
-            _ => (
-                s.iso(s.cabinet)
-                    .mul(&fixture_site("wooden_cabinet", "top_side").0),
-                Iso::at([0.0, 0.0, 0.0015 + lift]),
-            ),
+            None => {
+                let p = self.surface(s, place, off);
+                (Iso::at(p), Iso::at([0.0, 0.0, lift]))
+            }
         };
         let base = site.mul(&local);
         let axis = qrot(base.q, [0.0, 0.0, 1.0]);
@@ -192,14 +90,16 @@ impl Tabletop {
     /// orientation, lower it to 10 cm out along the target's normal, come in along the normal,
     /// release just short of the resting place, and back off along the bottle's axis.
     /// Stateless: every phase is decided from the current state.
-    fn bottle_expert(&self, s: &TabletopState, goal: ExpertGoal) -> Vec<f64> {
-        let b = match goal {
-            ExpertGoal::BottleOnRack(b) | ExpertGoal::BottleOnCabinet(b) => b,
-            _ => return self.bowl_expert(s, goal),
-        };
+    pub(super) fn bottle_expert(
+        &self,
+        s: &TabletopState,
+        b: usize,
+        place: &Place,
+        off: [f64; 2],
+    ) -> Vec<f64> {
         let eef = s.eef();
         let bottle = s.object(b);
-        let (rest, _, _) = self.place_target(s, goal, 0.0);
+        let (rest, _, _) = self.place_target(s, place, off, 0.0);
         let axis = qrot(bottle.q, [0.0, 0.0, 1.0]);
         let rest_axis = qrot(rest.q, [0.0, 0.0, 1.0]);
         let aligned = axis[0] * rest_axis[0] + axis[1] * rest_axis[1] + axis[2] * rest_axis[2];
@@ -207,7 +107,7 @@ impl Tabletop {
         // Fingers closing along world x, so they stay clear of the rack beside the bottle.
         let grip = yaw(PI / 2.0);
         let (target, rot, close) = if s.held() == Some(Held::Object(b)) {
-            let (drop, q_star, normal) = self.place_target(s, goal, 0.012);
+            let (drop, q_star, normal) = self.place_target(s, place, off, 0.012);
             let q_star = qmul(q_star, grip);
             // The grasp holds the bottle as it closed on it, a few degrees off the gripper's
             // axis: turn the gripper so that the bottle itself ends up along the rest axis.
@@ -255,49 +155,63 @@ impl Tabletop {
         servo_action(s, target, rot, close)
     }
 
-    /// Where the bowl's base rests at the goal (`lift` metres above it: the expert releases
-    /// there): the plate's top centre, the centre of the stove's cook region on its top, the
-    /// centre of the cabinet's top side.
-    fn bowl_target(&self, s: &TabletopState, goal: ExpertGoal, lift: f64) -> V3 {
-        match goal {
-            ExpertGoal::BowlOnPlate(_, plate) => {
-                let p = s.object(plate).p;
-                [p[0], p[1], p[2] + 0.008 + 0.001 + lift]
+    /// The point an object's bottom rests on at `place` (1 mm of clearance included), with
+    /// the planner's offset `off` (world x, y) from the place's centre: a plate's top or a
+    /// bowl's base plate (its centre), the stove's top at the cook region's centre, the
+    /// cabinet's top side, an open drawer's tray 1 cm in front of its centre (the part out of
+    /// the cabinet is 14 cm deep, the bowl 11 cm wide), a table zone's centre, a table point.
+    pub(super) fn surface(&self, s: &TabletopState, place: &Place, off: [f64; 2]) -> V3 {
+        let p = match place {
+            Place::OnObject(j) => {
+                let p = s.object(*j).p;
+                let top = match self.spec.objects[*j].category.as_str() {
+                    "cream_cheese" => 0.012,
+                    _ => 0.008,
+                };
+                [p[0], p[1], p[2] + top + 0.001]
             }
-            ExpertGoal::BowlOnStove(_) => {
-                // The cook region's centre on the stove's top (10 mm over its origin).
-                let site = s
-                    .iso(s.stove)
-                    .mul(&fixture_site("flat_stove", "cook_region").0);
-                [
-                    site.p[0],
-                    site.p[1],
-                    s.iso(s.stove).p[2] + 0.01 + 0.001 + lift,
-                ]
+            Place::Site(i) => {
+                let site = &self.spec.sites[*i];
+                match &site.kind {
+                    SiteKind::Zone(r) => [(r[0] + r[2]) / 2.0, (r[1] + r[3]) / 2.0, TABLE_TOP + 0.001],
+                    SiteKind::Fixture { parent, local, .. } => {
+                        if *parent == self.spec.stove.0 {
+                            let st = s.iso(s.stove);
+                            let c = st.mul(local).p;
+                            [c[0], c[1], st.p[2] + 0.01 + 0.001]
+                        } else if *parent == self.spec.cabinet.0 {
+                            let c = s.iso(s.cabinet).mul(local).p;
+                            [c[0], c[1], c[2] + 0.0015]
+                        } else {
+                            s.iso(s.rack).mul(local).p
+                        }
+                    }
+                }
             }
-            ExpertGoal::BowlOnCabinet(_) => {
-                let site = s
-                    .iso(s.cabinet)
-                    .mul(&fixture_site("wooden_cabinet", "top_side").0);
-                [site.p[0], site.p[1], site.p[2] + 0.0015 + lift]
-            }
-            ExpertGoal::BowlInDrawer(_, k) => {
-                // On the open drawer's bottom, 1 cm in front of its centre (the part of the
-                // tray out of the cabinet is 14 cm deep, the bowl 11 cm wide).
-                let q = s.drawer_q()[k];
+            Place::Drawer(k) => {
+                let q = s.drawer_q()[*k];
                 s.cabinet_pose.apply([
                     CAB_C[0],
                     CAB_C[1] + q - 0.01,
-                    LEVELS[k].1 - 0.027 + 0.001 + lift,
+                    LEVELS[*k].1 - 0.027 + 0.001,
                 ])
             }
-            ExpertGoal::CheeseInBowl(_, bowl) => {
-                // The box's centre 12 mm (its half-height) over the bowl's base plate.
-                let p = s.object(bowl).p;
-                [p[0], p[1], p[2] + 0.008 + 0.012 + 0.001 + lift]
-            }
-            _ => s.eef().p,
-        }
+            Place::Table(x, y) => [*x, *y, TABLE_TOP + 0.001],
+            Place::Away => { let p = s.eef().p; [p[0], p[1], TABLE_TOP + 0.001] }
+        };
+        [p[0] + off[0], p[1] + off[1], p[2]]
+    }
+
+    /// Where the grasped object's origin rests at `place` (`lift` metres above): the surface
+    /// point plus the height of the object's origin over its bottom.
+    pub(super) fn rest_point(&self, s: &TabletopState, obj: usize, place: &Place, off: [f64; 2], lift: f64) -> V3 {
+        let base = match self.spec.objects[obj].category.as_str() {
+            "cream_cheese" => 0.012,
+            "plate" => 0.008,
+            _ => 0.0,
+        };
+        let p = self.surface(s, place, off);
+        [p[0], p[1], p[2] + base + lift]
     }
 
     /// The bowl experts: grasp the bowl's wall nearest world +x from above (the palm then lies
@@ -307,23 +221,28 @@ impl Tabletop {
     /// the target, come straight down once within 2 cm of it sideways, release 12 mm
     /// short of it, open fully and back off upwards. Stateless, as the bottle experts. The
     /// cream cheese goes the same way into the bowl, grasped across its 4 cm width.
-    fn bowl_expert(&self, s: &TabletopState, goal: ExpertGoal) -> Vec<f64> {
-        let (ExpertGoal::BowlOnPlate(b, _)
-        | ExpertGoal::BowlOnStove(b)
-        | ExpertGoal::BowlOnCabinet(b)
-        | ExpertGoal::BowlInDrawer(b, _)
-        | ExpertGoal::CheeseInBowl(b, _)) = goal
-        else {
-            return vec![0.0; 7];
-        };
-        if let ExpertGoal::BowlInDrawer(_, k) = goal {
-            if let Some(a) = self.bowl_under_drawer(s, b, k) {
-                return a;
+    pub(super) fn bowl_expert(
+        &self,
+        s: &TabletopState,
+        b: usize,
+        place: &Place,
+        off: [f64; 2],
+    ) -> Vec<f64> {
+        let cheese = self.spec.objects[b].category == "cream_cheese";
+        if !cheese {
+            // An open drawer may hang over the bowl (the top drawer, pulled out, covers where
+            // LIBERO puts the bowl).
+            for k in 0..LEVELS.len() {
+                if s.drawer_q()[k] < -0.05 {
+                    if let Some(a) = self.bowl_under_drawer(s, b, k) {
+                        return a;
+                    }
+                }
             }
         }
         let eef = s.eef();
         let bowl = s.object(b);
-        let rest = self.bowl_target(s, goal, 0.0);
+        let rest = self.rest_point(s, b, place, off, 0.0);
         let up = qrot(bowl.q, [0.0, 0.0, 1.0]);
         let xy_rest = dist_xy(bowl.p, rest);
         let dz = bowl.p[2] - rest[2];
@@ -335,7 +254,7 @@ impl Tabletop {
         let (target, rot, close) = if s.held() == Some(Held::Object(b)) {
             let q_star = level(eef.q);
             let rel = eef.inverse().mul(&bowl);
-            let drop = self.bowl_target(s, goal, 0.012);
+            let drop = self.rest_point(s, b, place, off, 0.012);
             let want = sub(drop, qrot(q_star, rel.p));
             let rot_err = norm(qlog(qmul(q_star, qconj(eef.q))));
             let xy = dist_xy(want, eef.p);
@@ -361,7 +280,7 @@ impl Tabletop {
                 [eef.p[0], eef.p[1], rest[2] + 0.3]
             };
             (t, level(eef.q), false)
-        } else if let ExpertGoal::CheeseInBowl(..) = goal {
+        } else if cheese {
             // Across the box's 4 cm width (its local y), fingertips 2 mm under its centre.
             let f = qrot(bowl.q, [1.0, 0.0, 0.0]);
             let psi = f[1].atan2(f[0]);
@@ -462,7 +381,7 @@ impl Tabletop {
     }
 
     /// Where the gripper's origin holds drawer `k`'s handle when the drawer is at `q`.
-    fn handle_grip(&self, s: &TabletopState, k: usize, q: f64) -> V3 {
+    pub(super) fn handle_grip(&self, s: &TabletopState, k: usize, q: f64) -> V3 {
         // The top drawer has no handle above it but the cabinet's top panel: the palm passes
         // over that, level with the handle.
         let dz = if k + 1 == LEVELS.len() {
@@ -479,7 +398,18 @@ impl Tabletop {
     /// ends (the grasp constraint holds the drawer), pull it out 2 cm per step to
     /// [`DRAWER_PULL`], let go past [`DRAWER_DONE`], and back off: out along the axis, then
     /// up. Stateless, as the others; a drawer left short of [`DRAWER_OK`] is grasped again.
-    fn drawer_expert(&self, s: &TabletopState, k: usize) -> Vec<f64> {
+    pub(super) fn drawer_expert(&self, s: &TabletopState, k: usize, open: bool) -> Vec<f64> {
+        // Opening pulls to DRAWER_PULL and lets go past DRAWER_DONE; closing pushes to
+        // DRAWER_PUSH and lets go past CLOSE_DONE (LIBERO's closed test is q > 0).
+        let released = |q: f64| if open { q < DRAWER_DONE } else { q > CLOSE_DONE };
+        let done = |q: f64| if open { q < DRAWER_OK } else { q > CLOSE_OK };
+        let next = |q: f64| {
+            if open {
+                (q - 0.02).max(DRAWER_PULL)
+            } else {
+                (q + 0.02).min(DRAWER_PUSH)
+            }
+        };
         let cab = s.cabinet_pose;
         let q = s.drawer_q()[k];
         let out = qrot(cab.q, [0.0, -1.0, 0.0]);
@@ -492,12 +422,12 @@ impl Tabletop {
         let (lat, up) = (dot(rel, across).abs(), rel[2].abs());
         let closing = s.finger < FINGER_OPEN - 0.0005;
         let (target, close) = if s.held() == Some(Held::Drawer(k)) {
-            if q < DRAWER_DONE {
+            if released(q) {
                 (eef.p, false)
             } else {
-                (self.handle_grip(s, k, (q - 0.02).max(DRAWER_PULL)), true)
+                (self.handle_grip(s, k, next(q)), true)
             }
-        } else if q < DRAWER_OK {
+        } else if done(q) {
             if closing && along < 0.03 {
                 (eef.p, false)
             } else if along < 0.07 {
@@ -531,7 +461,14 @@ impl Tabletop {
     /// The stove expert: over the knob's axis, down until the fingers are level with the
     /// knob, close on it (the grasp constraint holds it), turn the gripper about the axis to
     /// [`KNOB_TURN`], let go past [`KNOB_DONE`] and lift away.
-    fn knob_expert(&self, s: &TabletopState) -> Vec<f64> {
+    pub(super) fn knob_expert(&self, s: &TabletopState, on: bool) -> Vec<f64> {
+        // On: turn to KNOB_TURN, let go past KNOB_DONE; off: turn to KNOB_OFF_TURN (past
+        // the joint's stop), let go below KNOB_OFF_DONE (LIBERO's off test is q < 0).
+        let (turn, released) = if on {
+            (KNOB_TURN, s.knob_q() > KNOB_DONE)
+        } else {
+            (KNOB_OFF_TURN, s.knob_q() < KNOB_OFF_DONE)
+        };
         let stove = s.stove_pose;
         let axis = stove.apply(KNOB_LOCAL);
         let at = add(axis, [0.0, 0.0, KNOB_GRIP_Z]);
@@ -540,13 +477,13 @@ impl Tabletop {
         let level = yaw(yaw_of(eef.q));
         let xy = dist_xy(at, eef.p);
         let (target, rot, close) = if s.held() == Some(Held::Knob) {
-            if q > KNOB_DONE {
+            if released {
                 (eef.p, level, false)
             } else {
                 // Turn about the axis by what is left (the action scales it to a step).
-                (at, yaw(yaw_of(eef.q) + (KNOB_TURN - q)), true)
+                (at, yaw(yaw_of(eef.q) + (turn - q)), true)
             }
-        } else if q > KNOB_DONE {
+        } else if released {
             if s.finger < FINGER_OPEN - 0.002 && eef.p[2] < at[2] + 0.03 {
                 (eef.p, level, false)
             } else {
@@ -569,10 +506,15 @@ impl Tabletop {
     /// plate with both fingertips on its rim (the plate nests between them) and moves on along
     /// the line to the waypoint; off the line it lifts, goes round and comes down behind it
     /// again. Done inside the zone with a centimetre to spare: it lifts away.
-    fn push_expert(&self, s: &TabletopState, plate: usize, rect: [f64; 4]) -> Vec<f64> {
+    pub(super) fn push_expert(
+        &self,
+        s: &TabletopState,
+        plate: usize,
+        centre: [f64; 2],
+        rect: [f64; 4],
+    ) -> Vec<f64> {
         let eef = s.eef();
         let p = s.object(plate).p;
-        let centre = [(rect[0] + rect[2]) / 2.0, (rect[1] + rect[3]) / 2.0];
         let inside = p[0] > rect[0] + 0.01
             && p[0] < rect[2] - 0.01
             && p[1] > rect[1] + 0.01

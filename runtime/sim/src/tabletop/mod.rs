@@ -43,7 +43,7 @@
 use super::physics::Physics;
 use super::render::{palette, Image, View};
 use super::rng::{derive, Rng};
-use super::{SimError, Task};
+use super::{Render, SimError, Task};
 use evwm_compiler::graph::{EntityKind, Graph, Node};
 use evwm_stdlib::kernels::table;
 use evwm_stdlib::state::{Frame, Pose, Scene, SceneEntity, SceneKind};
@@ -51,8 +51,10 @@ use rapier3d::prelude::*;
 use std::f64::consts::PI;
 
 pub mod expert;
+pub mod skills;
 pub mod spec;
 pub use expert::*;
+pub use skills::*;
 pub use spec::*;
 
 /// Height of the table top (m).
@@ -108,90 +110,84 @@ const CAB_TOP: f64 = 0.2215;
 const RACK_SITE: [f64; 3] = [0.0, -0.08003, 0.21745];
 const RACK_TILT: f64 = -1.091_383; // atan2(−0.887011, 0.461749)
 
-// ---- small f64 rigid-motion helpers (quaternions w, x, y, z) ----
+// ---- f64 rigid motions: nalgebra's `UnitQuaternion` and `Isometry3` (re-exported by rapier) ----
+
+pub use rapier3d::na;
+use na::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 
 pub type V3 = [f64; 3];
-pub type Q = [f64; 4];
+/// A rotation (nalgebra's unit quaternion).
+pub type Q = UnitQuaternion<f64>;
 
+fn v3(a: V3) -> Vector3<f64> {
+    Vector3::new(a[0], a[1], a[2])
+}
+fn arr(v: Vector3<f64>) -> V3 {
+    [v.x, v.y, v.z]
+}
 fn add(a: V3, b: V3) -> V3 {
-    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+    arr(v3(a) + v3(b))
 }
 fn sub(a: V3, b: V3) -> V3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+    arr(v3(a) - v3(b))
 }
 fn scale(a: V3, s: f64) -> V3 {
-    [a[0] * s, a[1] * s, a[2] * s]
+    arr(v3(a) * s)
 }
 fn norm(a: V3) -> f64 {
-    (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
+    v3(a).norm()
 }
 fn qmul(a: Q, b: Q) -> Q {
-    [
-        a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
-        a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
-        a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
-        a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0],
-    ]
+    a * b
 }
 fn qconj(q: Q) -> Q {
-    [q[0], -q[1], -q[2], -q[3]]
-}
-fn qnormalize(q: Q) -> Q {
-    let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
-    if n > 0.0 && n.is_finite() {
-        [q[0] / n, q[1] / n, q[2] / n, q[3] / n]
-    } else {
-        [1.0, 0.0, 0.0, 0.0]
-    }
+    q.inverse()
 }
 /// Rotation by a scaled axis (axis · angle).
 pub fn qexp(w: V3) -> Q {
-    let a = norm(w);
-    if a < 1e-12 {
-        return [1.0, 0.0, 0.0, 0.0];
-    }
-    let s = (a / 2.0).sin() / a;
-    [(a / 2.0).cos(), w[0] * s, w[1] * s, w[2] * s]
+    UnitQuaternion::from_scaled_axis(v3(w))
 }
 /// The scaled axis of a rotation (shortest way).
 pub fn qlog(q: Q) -> V3 {
-    let q = if q[0] < 0.0 {
-        [-q[0], -q[1], -q[2], -q[3]]
-    } else {
-        q
-    };
-    let v = [q[1], q[2], q[3]];
-    let s = norm(v);
-    if s < 1e-12 {
-        return [0.0; 3];
-    }
-    let a = 2.0 * s.atan2(q[0]);
-    scale(v, a / s)
+    arr(q.scaled_axis())
 }
 fn qrot(q: Q, v: V3) -> V3 {
-    let p = qmul(qmul(q, [0.0, v[0], v[1], v[2]]), qconj(q));
-    [p[1], p[2], p[3]]
+    arr(q * v3(v))
 }
 fn yaw(a: f64) -> Q {
-    qexp([0.0, 0.0, a])
+    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), a)
+}
+/// A rotation's quaternion as w, x, y, z.
+pub fn wxyz(q: &Q) -> [f64; 4] {
+    [q.w, q.i, q.j, q.k]
+}
+/// A unit quaternion from w, x, y, z (normalised; identity when degenerate).
+pub fn from_wxyz(q: [f64; 4]) -> Q {
+    let u = Quaternion::new(q[0], q[1], q[2], q[3]);
+    if u.norm() > 0.0 && u.norm().is_finite() {
+        UnitQuaternion::from_quaternion(u)
+    } else {
+        UnitQuaternion::identity()
+    }
 }
 /// Row-major rotation matrix (frame to world).
 fn qmat(q: Q) -> [f64; 9] {
-    let [w, x, y, z] = q;
+    let m = q.to_rotation_matrix();
+    let m = m.matrix();
     [
-        1.0 - 2.0 * (y * y + z * z),
-        2.0 * (x * y - w * z),
-        2.0 * (x * z + w * y),
-        2.0 * (x * y + w * z),
-        1.0 - 2.0 * (x * x + z * z),
-        2.0 * (y * z - w * x),
-        2.0 * (x * z - w * y),
-        2.0 * (y * z + w * x),
-        1.0 - 2.0 * (x * x + y * y),
+        m[(0, 0)],
+        m[(0, 1)],
+        m[(0, 2)],
+        m[(1, 0)],
+        m[(1, 1)],
+        m[(1, 2)],
+        m[(2, 0)],
+        m[(2, 1)],
+        m[(2, 2)],
     ]
 }
 
-/// A rigid transform in f64.
+/// A rigid transform in f64: position and rotation, composed as nalgebra's `Isometry3`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Iso {
     pub p: V3,
@@ -199,33 +195,38 @@ pub struct Iso {
 }
 
 impl Iso {
-    pub const ID: Iso = Iso {
-        p: [0.0; 3],
-        q: [1.0, 0.0, 0.0, 0.0],
-    };
+    pub fn id() -> Iso {
+        Iso::new([0.0; 3], UnitQuaternion::identity())
+    }
     pub fn new(p: V3, q: Q) -> Iso {
         Iso { p, q }
     }
     pub fn at(p: V3) -> Iso {
-        Iso::new(p, Iso::ID.q)
+        Iso::new(p, UnitQuaternion::identity())
+    }
+    pub fn isometry(&self) -> Isometry3<f64> {
+        Isometry3::from_parts(Translation3::new(self.p[0], self.p[1], self.p[2]), self.q)
+    }
+    pub fn from_isometry(i: Isometry3<f64>) -> Iso {
+        Iso::new(arr(i.translation.vector), i.rotation)
     }
     pub fn mul(&self, o: &Iso) -> Iso {
-        Iso::new(add(self.p, qrot(self.q, o.p)), qmul(self.q, o.q))
+        Iso::from_isometry(self.isometry() * o.isometry())
     }
     pub fn inverse(&self) -> Iso {
-        let qi = qconj(self.q);
-        Iso::new(scale(qrot(qi, self.p), -1.0), qi)
+        Iso::from_isometry(self.isometry().inverse())
     }
     pub fn apply(&self, v: V3) -> V3 {
-        add(self.p, qrot(self.q, v))
+        let p = self.isometry() * na::Point3::new(v[0], v[1], v[2]);
+        [p.x, p.y, p.z]
     }
     fn from_pose(p: &Pose) -> Iso {
-        Iso::new(p.pos, p.quat_wxyz.unwrap_or([1.0, 0.0, 0.0, 0.0]))
+        Iso::new(p.pos, from_wxyz(p.quat_wxyz.unwrap_or([1.0, 0.0, 0.0, 0.0])))
     }
     fn body_pose(&self) -> Pose {
         Pose {
             pos: self.p,
-            quat_wxyz: Some(self.q),
+            quat_wxyz: Some(wxyz(&self.q)),
             rot: None,
         }
     }
@@ -244,10 +245,10 @@ fn rv(v: V3) -> Vector {
     Vector::new(v[0] as f32, v[1] as f32, v[2] as f32)
 }
 fn rpose(i: &Iso) -> rapier3d::math::Pose {
-    let q = qnormalize(i.q);
+    let q = i.q;
     rapier3d::math::Pose::from_parts(
         rv(i.p),
-        Rotation::from_xyzw(q[1] as f32, q[2] as f32, q[3] as f32, q[0] as f32),
+        Rotation::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32),
     )
 }
 fn cuboid(half: V3, at: Iso) -> ColliderBuilder {
@@ -274,17 +275,7 @@ fn segment_distance(p: V3, a: V3, b: V3) -> f64 {
 
 /// The shortest rotation taking unit vector `a` to unit vector `b`.
 fn rotation_between(a: V3, b: V3) -> Q {
-    let c = [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ];
-    let s = norm(c);
-    let d = a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-    if s < 1e-12 {
-        return Iso::ID.q;
-    }
-    qexp(scale(c, s.atan2(d) / s))
+    UnitQuaternion::rotation_between(&v3(a), &v3(b)).unwrap_or_else(UnitQuaternion::identity)
 }
 
 /// What the grasp constraint holds: an object (index in spec order), a drawer (0 bottom,
@@ -329,9 +320,13 @@ const OBJECT_COLOURS: [[u8; 3]; 4] = [
 /// The LIBERO-goal tabletop task.
 pub struct Tabletop {
     spec: TabletopSpec,
+    /// The compiled goal's verifier, for the skills' pre/postconditions and the planner's
+    /// scores.
+    judge: skills::Judge,
 }
 
 /// One episode: the rapier world and the handles the frames need.
+#[derive(Clone)]
 pub struct TabletopState {
     pub physics: Physics,
     objects: Vec<RigidBodyHandle>,
@@ -390,7 +385,7 @@ fn object_shape(cat: &str) -> (Vec<ColliderBuilder>, f64) {
             (v, 0.0)
         }
         "plate" => (vec![fr(zcyl(0.008, 0.07, [0.0; 3]), 800.0)], 0.008),
-        _ => (vec![fr(cuboid([0.03, 0.02, 0.012], Iso::ID), 500.0)], 0.012),
+        _ => (vec![fr(cuboid([0.03, 0.02, 0.012], Iso::id()), 500.0)], 0.012),
     }
 }
 
@@ -400,7 +395,12 @@ fn fixed_body(at: &Iso) -> RigidBodyBuilder {
 
 impl Tabletop {
     pub fn new(spec: TabletopSpec) -> Tabletop {
-        Tabletop { spec }
+        let mut t = Tabletop {
+            judge: skills::Judge::empty(),
+            spec,
+        };
+        t.judge = skills::Judge::new(t.spec.graph.0, &t.scene());
+        t
     }
     pub fn spec(&self) -> &TabletopSpec {
         &self.spec
@@ -664,7 +664,7 @@ fn half_turn(a: f64) -> f64 {
 }
 
 fn dot(a: V3, b: V3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+    v3(a).dot(&v3(b))
 }
 
 fn finger_local(side: f64, half_gap: f64) -> Iso {
@@ -678,7 +678,7 @@ fn finger_collider(side: f64, half_gap: f64) -> ColliderBuilder {
 
 impl TabletopState {
     fn iso(&self, b: RigidBodyHandle) -> Iso {
-        self.physics.pose(b).map_or(Iso::ID, |p| Iso::from_pose(&p))
+        self.physics.pose(b).map_or(Iso::id(), |p| Iso::from_pose(&p))
     }
     /// The gripper's pose.
     pub fn eef(&self) -> Iso {
@@ -686,7 +686,7 @@ impl TabletopState {
     }
     /// The pose of object `i` (spec order).
     pub fn object(&self, i: usize) -> Iso {
-        self.objects.get(i).map_or(Iso::ID, |&b| self.iso(b))
+        self.objects.get(i).map_or(Iso::id(), |&b| self.iso(b))
     }
     /// Half the finger gap (m).
     pub fn finger_gap(&self) -> f64 {
@@ -722,7 +722,7 @@ impl TabletopState {
     /// The knob angle (rad).
     pub fn knob_q(&self) -> f64 {
         let rel = self.stove_pose.inverse().mul(&self.iso(self.knob)).q;
-        2.0 * rel[3].atan2(rel[0])
+        2.0 * rel.k.atan2(rel.w)
     }
     /// The gripper's goal pose (where the servo is taking it).
     pub fn goal(&self) -> Iso {
@@ -758,7 +758,7 @@ impl TabletopState {
         for (k, side) in [(0, 1.0), (1, -1.0)] {
             let at = finger_local(side, half_gap);
             self.physics
-                .set_collider_offset(self.fingers[k], at.p, at.q);
+                .set_collider_offset(self.fingers[k], at.p, wxyz(&at.q));
         }
     }
 
@@ -885,7 +885,7 @@ impl Task for Tabletop {
         if d > GOAL_LEASH {
             gp = add(now.p, scale(off, GOAL_LEASH / d));
         }
-        let gq = qnormalize(qmul(qexp(scale([g(3), g(4), g(5)], ROT_SCALE)), s.goal.q));
+        let gq = qmul(qexp(scale([g(3), g(4), g(5)], ROT_SCALE)), s.goal.q);
         s.goal = Iso::new(gp, gq);
         let close = g(6) > 0.0;
         if !close {
@@ -901,7 +901,7 @@ impl Task for Tabletop {
                     let rel = s.eef().inverse().mul(&s.iso(body));
                     let j = FixedJointBuilder::new()
                         .local_frame1(rpose(&rel))
-                        .local_frame2(rpose(&Iso::ID))
+                        .local_frame2(rpose(&Iso::id()))
                         .contacts_enabled(false);
                     let h = s.physics.world.insert_impulse_joint(s.gripper, body, j);
                     s.grasp = Some((held, h));
@@ -963,12 +963,15 @@ impl Task for Tabletop {
     fn proprio(&self, s: &TabletopState) -> Vec<f64> {
         let e = s.eef();
         vec![
-            e.p[0], e.p[1], e.p[2], e.q[0], e.q[1], e.q[2], e.q[3], s.finger,
+            e.p[0], e.p[1], e.p[2], e.q.w, e.q.i, e.q.j, e.q.k, s.finger,
         ]
     }
-    fn expert(&self, s: &TabletopState) -> Vec<f64> {
-        self.expert_action(s)
+    fn default_steps(&self) -> usize {
+        self.default_steps_from_plan()
     }
+}
+
+impl Render for Tabletop {
     fn views(&self) -> &'static [&'static str] {
         &["top", "front"]
     }

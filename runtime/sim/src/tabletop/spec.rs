@@ -43,6 +43,21 @@ pub struct ObjectSpec {
     pub place: Placement,
 }
 
+/// The compiled spec a tabletop keeps (compared by identity).
+#[derive(Clone, Copy)]
+pub struct SpecGraph(pub &'static Graph);
+
+impl PartialEq for SpecGraph {
+    fn eq(&self, o: &SpecGraph) -> bool {
+        std::ptr::eq(self.0, o.0)
+    }
+}
+impl std::fmt::Debug for SpecGraph {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        write!(f, "SpecGraph({})", self.0.problem)
+    }
+}
+
 /// Initial joint ranges from `:init` (joint name, [lo, hi]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct TabletopSpec {
@@ -54,9 +69,11 @@ pub struct TabletopSpec {
     pub objects: Vec<ObjectSpec>,
     pub sites: Vec<SiteSpec>,
     pub joint_init: Vec<(String, [f64; 2])>,
-    /// The goal's atoms under its top-level `And` (lower-case predicate, argument names), for
-    /// choosing an expert.
-    pub goal_atoms: Vec<(String, Vec<String>)>,
+    /// The compiled spec (kept for the verifier the skills and the planner consult; shared,
+    /// never freed: one per spec a process simulates).
+    pub graph: SpecGraph,
+    /// The goal as a disjunction of conjunctions of literals (or why it has none).
+    pub goal: Result<Vec<Vec<crate::plan::Literal>>, crate::plan::PlanError>,
 }
 
 fn err<T>(s: impl Into<String>) -> Result<T, SimError> {
@@ -141,6 +158,20 @@ impl TabletopSpec {
                     place.push((x.name.clone(), Placement { rect, yaw }));
                 }
                 (p @ ("open" | "close" | "turnon" | "turnoff"), [x]) => {
+                    // A drawer's region (`wooden_cabinet_1_top_region`) sets that drawer only.
+                    let drawer_region = x.region.as_ref().and_then(|r| {
+                        let level = r.local_name.strip_suffix("_region")?;
+                        LEVELS.iter().any(|(l, _)| *l == level).then(|| (r.target.clone(), level.to_string()))
+                    });
+                    if let Some((target, level)) = drawer_region {
+                        let range = match p {
+                            "open" => [-0.16, -0.14],
+                            "close" => [0.0, 0.005],
+                            _ => return err(format!("init literal {text}: not settable on this scene")),
+                        };
+                        joint_init.push((format!("{target}_{level}_level"), range));
+                        continue;
+                    }
                     let cat = x.category.as_deref().unwrap_or("");
                     let range = match (cat, p) {
                         ("wooden_cabinet", "open") => [-0.16, -0.14],
@@ -244,21 +275,11 @@ impl TabletopSpec {
                 },
             });
         }
-        let mut goal_atoms = Vec::new();
-        let mut stack = vec![g.goal];
-        while let Some(n) = stack.pop() {
-            match &g.nodes[n] {
-                Node::Atom { atom } => {
-                    let a = &g.atoms[*atom];
-                    let args = a.args.iter().map(|&e| g.entities[e].name.clone()).collect();
-                    goal_atoms.push((a.predicate.to_lowercase(), args));
-                }
-                Node::And { args } => stack.extend(args.iter().rev().copied()),
-                _ => {}
-            }
-        }
+        let graph = SpecGraph(Box::leak(Box::new(g.clone())));
+        let goal = crate::plan::goal_branches(g);
         Ok(TabletopSpec {
-            goal_atoms,
+            graph,
+            goal,
             problem: g.problem.clone(),
             table: table_name,
             cabinet,
