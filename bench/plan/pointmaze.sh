@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# The PointMaze planning tables from a clean checkout, in one command (from the repository root):
+#   bash bench/plan/pointmaze.sh          # data, three model seeds, bench/plan/pointmaze.toml
+#   bash bench/plan/pointmaze.sh wf       # the same models, bench/plan/pointmaze_wf.toml
+# Every step is skipped when its output exists, so an interrupted run resumes.
+# EPISODES (default 400) random-action trajectories of 100 steps (the paper: 2000 x 100).
+set -euo pipefail
+OUT=target/bench-plan/pointmaze
+SPEC=specs/navigation/pointmaze_umaze.bddl
+EPISODES=${EPISODES:-400}
+cargo build --release -p evwm-cli
+EVWM=${CARGO_TARGET_DIR:-target}/release/evwm
+mkdir -p "$OUT"
+if [ ! -f "$OUT/data/dataset.json" ]; then
+  "$EVWM" dataset "$SPEC" --policy random --goal random-state --episodes "$EPISODES" --steps 100 --images -o "$OUT/data"
+fi
+for s in 0 1 2; do
+  if [ ! -f "$OUT/model_s$s.safetensors" ]; then
+    "$EVWM" train "$SPEC" --data "$OUT/data" -o "$OUT/model_s$s.safetensors" --seed "$s" --config bench/plan/pointmaze_train.json
+  fi
+done
+case "${1:-main}" in
+  wf) "$EVWM" bench-plan bench/plan/pointmaze_wf.toml -o "$OUT/table_wf" ;;
+  *) "$EVWM" bench-plan bench/plan/pointmaze.toml -o "$OUT/table" ;;
+esac

@@ -1,0 +1,640 @@
+//! `evwm bench-plan CONFIG.toml -o DIR`: a whole planning table — rows (planner and its
+//! settings) × goal sources × model seeds × episodes — run in parallel (rayon), resumable
+//! (each finished episode is a file under `DIR/episodes/`; a rerun skips them), summarised
+//! as `DIR/results.json`, `DIR/results.md` (95% Wilson intervals for rates over the pooled
+//! episodes, the seed-to-seed spread beside them, percentile-bootstrap intervals for mean
+//! distances) and `DIR/success_vs_budget.svg` (success when the budget ends at each
+//! replanning boundary).
+//!
+//! Episodes use DINO-WM's evaluation seeds 99·n + 1. A config error (an unknown key, a wrong
+//! type, an impossible value) is reported with the file, the line and the nearest known key.
+
+use super::plan::{run_episode, setup, GoalArg, PlannerArg, Settings};
+use super::{JudgeArgs, EXIT_OK, EXIT_USAGE};
+use evwm_learn::plan::bench::{bootstrap_mean, mean_std, wilson};
+use evwm_learn::plan::cem::{Archive, CemConfig};
+use evwm_learn::plan::gate::Gate;
+use rayon::prelude::*;
+use std::collections::BTreeMap;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The bench configuration (bench/plan/*.toml).
+    #[arg(value_name = "CONFIG.toml")]
+    config: PathBuf,
+    /// Output directory (resumed when it holds episodes of the same configuration).
+    #[arg(short, long, value_name = "DIR")]
+    out: PathBuf,
+    /// Parallel episodes (default: the config's `jobs`, else all CPUs).
+    #[arg(long, value_name = "N")]
+    jobs: Option<usize>,
+    #[command(flatten)]
+    judge: JudgeArgs,
+}
+
+const TOP_KEYS: &[&str] = &[
+    "title", "spec", "models", "goals", "episodes", "budget", "jobs", "cem", "row", "paper_note",
+];
+const CEM_KEYS: &[&str] = &["samples", "elites", "iterations", "horizon", "sigma0"];
+const ROW_KEYS: &[&str] = &[
+    "name", "planner", "w_f", "alpha", "archive", "episodes", "gate_margin", "gate_max_u", "paper",
+];
+const PAPER_KEYS: &[&str] = &["dataset", "random-state", "dataset_distance", "random-state_distance"];
+
+/// A config error: where and what.
+#[derive(Debug)]
+pub struct ConfigError {
+    pub file: String,
+    pub line: usize,
+    pub message: String,
+}
+
+impl std::fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        write!(f, "{}:{}: {}", self.file, self.line, self.message)
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct Row {
+    pub name: String,
+    pub planner: PlannerArg,
+    pub w_f: f64,
+    pub alpha: Option<f64>,
+    pub archive: Option<Archive>,
+    pub episodes: Option<usize>,
+    pub gate: Gate,
+    /// The paper's numbers by goal source (rates) and `<goal>_distance`.
+    pub paper: BTreeMap<String, f64>,
+}
+
+#[derive(Clone, Debug)]
+pub struct Config {
+    pub title: String,
+    pub spec: PathBuf,
+    pub models: Vec<PathBuf>,
+    pub goals: Vec<GoalArg>,
+    pub episodes: usize,
+    pub budget: usize,
+    pub jobs: Option<usize>,
+    pub cem: CemConfig,
+    pub rows: Vec<Row>,
+    pub paper_note: String,
+}
+
+fn line_of(text: &str, offset: usize) -> usize {
+    text[..offset.min(text.len())].matches('\n').count() + 1
+}
+
+fn nearest<'a>(key: &str, known: &[&'a str]) -> Option<&'a str> {
+    known
+        .iter()
+        .map(|k| (strsim::jaro_winkler(key, k), *k))
+        .filter(|(s, _)| *s > 0.7)
+        .max_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, k)| k)
+}
+
+/// Parses and validates a config (`file` names it in errors; relative paths are resolved
+/// against `base`).
+pub fn parse_config(text: &str, file: &str, base: &Path) -> Result<Config, ConfigError> {
+    let err = |span: Option<std::ops::Range<usize>>, message: String| ConfigError {
+        file: file.to_string(),
+        line: span.map_or(1, |s| line_of(text, s.start)),
+        message,
+    };
+    let doc: toml::Spanned<toml::Table> =
+        toml::from_str(text).map_err(|e| err(e.span(), e.message().to_string()))?;
+    // spans of keys: re-parse with the document API for positions
+    let de = toml::de::DeTable::parse(text).map_err(|e| err(e.span(), e.message().to_string()))?;
+    let key_span = |path: &[&str]| -> Option<std::ops::Range<usize>> {
+        let mut t = de.get_ref();
+        let mut span = None;
+        for (i, p) in path.iter().enumerate() {
+            let (k, v) = t.get_key_value(*p)?;
+            span = Some(k.span());
+            if i + 1 < path.len() {
+                match v.get_ref() {
+                    toml::de::DeValue::Table(tt) => t = tt,
+                    _ => return span,
+                }
+            }
+        }
+        span
+    };
+    let check_keys = |table: &toml::Table, known: &[&str], path: &[&str], what: &str, row_span: Option<std::ops::Range<usize>>| -> Result<(), ConfigError> {
+        for k in table.keys() {
+            if !known.contains(&k.as_str()) {
+                let mut p = path.to_vec();
+                p.push(k);
+                let span = key_span(&p).or(row_span.clone());
+                let hint = nearest(k, known).map_or(String::new(), |n| format!("; did you mean `{n}`?"));
+                return Err(err(span, format!("unknown key `{k}` in {what}{hint} (known: {})", known.join(", "))));
+            }
+        }
+        Ok(())
+    };
+    let root = doc.get_ref();
+    check_keys(root, TOP_KEYS, &[], "the configuration", None)?;
+    let ty = |path: &[&str], want: &str| {
+        err(key_span(path), format!("`{}` must be {want}", path.join(".")))
+    };
+    let get_str = |t: &toml::Table, k: &str, path: &[&str]| -> Result<Option<String>, ConfigError> {
+        match t.get(k) {
+            None => Ok(None),
+            Some(toml::Value::String(s)) => Ok(Some(s.clone())),
+            Some(_) => Err(ty(path, "a string")),
+        }
+    };
+    let get_num = |t: &toml::Table, k: &str, path: &[&str]| -> Result<Option<f64>, ConfigError> {
+        match t.get(k) {
+            None => Ok(None),
+            Some(toml::Value::Float(x)) => Ok(Some(*x)),
+            Some(toml::Value::Integer(i)) => Ok(Some(*i as f64)),
+            Some(_) => Err(ty(path, "a number")),
+        }
+    };
+    let get_count = |t: &toml::Table, k: &str, path: &[&str], min: i64| -> Result<Option<usize>, ConfigError> {
+        match t.get(k) {
+            None => Ok(None),
+            Some(toml::Value::Integer(i)) if *i >= min => Ok(Some(*i as usize)),
+            Some(toml::Value::Integer(i)) => Err(err(key_span(path), format!("`{}` is {i}; it must be at least {min}", path.join(".")))),
+            Some(_) => Err(ty(path, "a whole number")),
+        }
+    };
+    let spec = get_str(root, "spec", &["spec"])?
+        .ok_or_else(|| err(None, "the configuration needs `spec` (the task spec file)".into()))?;
+    let models = match root.get("models") {
+        Some(toml::Value::Array(a)) if !a.is_empty() => a
+            .iter()
+            .map(|v| v.as_str().map(|s| base.join(s)).ok_or_else(|| ty(&["models"], "a list of model file names")))
+            .collect::<Result<Vec<_>, _>>()?,
+        Some(toml::Value::Array(_)) => return Err(err(key_span(&["models"]), "`models` is empty: name at least one model file".into())),
+        Some(_) => return Err(ty(&["models"], "a list of model file names")),
+        None => return Err(err(None, "the configuration needs `models` (one model file per training seed)".into())),
+    };
+    let goals = match root.get("goals") {
+        None => vec![GoalArg::Dataset, GoalArg::RandomState],
+        Some(toml::Value::Array(a)) => a
+            .iter()
+            .map(|v| match v.as_str() {
+                Some("dataset") => Ok(GoalArg::Dataset),
+                Some("random-state") => Ok(GoalArg::RandomState),
+                Some(s) => Err(err(key_span(&["goals"]), format!(
+                    "unknown goal source `{s}`{}; known: dataset, random-state",
+                    nearest(s, &["dataset", "random-state"]).map_or(String::new(), |n| format!(" (did you mean `{n}`?)"))
+                ))),
+                None => Err(ty(&["goals"], "a list of strings")),
+            })
+            .collect::<Result<Vec<_>, _>>()?,
+        Some(_) => return Err(ty(&["goals"], "a list of strings")),
+    };
+    let mut cem = CemConfig::default();
+    if let Some(v) = root.get("cem") {
+        let Some(t) = v.as_table() else { return Err(ty(&["cem"], "a table")) };
+        check_keys(t, CEM_KEYS, &["cem"], "[cem]", key_span(&["cem"]))?;
+        if let Some(n) = get_count(t, "samples", &["cem", "samples"], 1)? { cem.samples = n; }
+        if let Some(n) = get_count(t, "elites", &["cem", "elites"], 1)? { cem.elites = n; }
+        if let Some(n) = get_count(t, "iterations", &["cem", "iterations"], 1)? { cem.iterations = n; }
+        if let Some(n) = get_count(t, "horizon", &["cem", "horizon"], 1)? { cem.horizon = n; }
+        if let Some(x) = get_num(t, "sigma0", &["cem", "sigma0"])? {
+            if x <= 0.0 {
+                return Err(err(key_span(&["cem", "sigma0"]), format!("`cem.sigma0` is {x}; it must be positive")));
+            }
+            cem.sigma0 = x as f32;
+        }
+        if cem.elites > cem.samples {
+            return Err(err(key_span(&["cem", "elites"]), format!(
+                "`cem.elites` ({}) is more than `cem.samples` ({})", cem.elites, cem.samples)));
+        }
+    }
+    let rows_v = match root.get("row") {
+        Some(toml::Value::Array(a)) if !a.is_empty() => a,
+        Some(_) => return Err(ty(&["row"], "an array of [[row]] tables")),
+        None => return Err(err(None, "the configuration needs at least one [[row]]".into())),
+    };
+    // spans of each [[row]]: the key spans inside the document API's array
+    let row_spans: Vec<Option<std::ops::Range<usize>>> = match de.get_ref().get("row").map(|v| v.get_ref()) {
+        Some(toml::de::DeValue::Array(a)) => a.iter().map(|v| Some(v.span())).collect(),
+        _ => vec![],
+    };
+    let mut rows = Vec::new();
+    for (i, rv) in rows_v.iter().enumerate() {
+        let span = row_spans.get(i).cloned().flatten();
+        let rerr = |m: String| err(span.clone(), format!("[[row]] {}: {m}", i + 1));
+        let Some(t) = rv.as_table() else { return Err(rerr("must be a table".into())) };
+        for k in t.keys() {
+            if !ROW_KEYS.contains(&k.as_str()) {
+                let ks = match de.get_ref().get("row").map(|v| v.get_ref()) {
+                    Some(toml::de::DeValue::Array(a)) => a.get(i).and_then(|r| match r.get_ref() {
+                        toml::de::DeValue::Table(tt) => tt.get_key_value(k.as_str()).map(|(kk, _)| kk.span()),
+                        _ => None,
+                    }),
+                    _ => None,
+                };
+                let hint = nearest(k, ROW_KEYS).map_or(String::new(), |n| format!("; did you mean `{n}`?"));
+                return Err(err(ks.or(span.clone()), format!(
+                    "[[row]] {}: unknown key `{k}`{hint} (known: {})", i + 1, ROW_KEYS.join(", "))));
+            }
+        }
+        let planner_name = get_str(t, "planner", &["row"])?.ok_or_else(|| rerr("needs `planner`".into()))?;
+        let planner = PlannerArg::from_name(&planner_name).ok_or_else(|| {
+            let names = ["feature", "evwm", "hybrid", "oracle"];
+            rerr(format!(
+                "unknown planner `{planner_name}`{}; known: {}",
+                nearest(&planner_name, &names).map_or(String::new(), |n| format!(" (did you mean `{n}`?)")),
+                names.join(", ")
+            ))
+        })?;
+        let num = |k: &str| -> Result<Option<f64>, ConfigError> {
+            match t.get(k) {
+                None => Ok(None),
+                Some(toml::Value::Float(x)) => Ok(Some(*x)),
+                Some(toml::Value::Integer(x)) => Ok(Some(*x as f64)),
+                Some(_) => Err(rerr(format!("`{k}` must be a number"))),
+            }
+        };
+        let w_f = num("w_f")?.unwrap_or(10.0);
+        if w_f < 0.0 {
+            return Err(rerr(format!("`w_f` is {w_f}; it must be at least 0")));
+        }
+        let archive = match t.get("archive") {
+            None => None,
+            Some(toml::Value::Array(a)) if a.len() == 2 && a.iter().all(|x| x.as_integer().is_some_and(|i| i >= 1)) => Some(Archive {
+                early: a[0].as_integer().unwrap_or(1) as usize,
+                keep: a[1].as_integer().unwrap_or(1) as usize,
+            }),
+            Some(_) => return Err(rerr("`archive` must be [EARLY, KEEP], two whole numbers ≥ 1".into())),
+        };
+        if let Some(a) = archive {
+            if a.early > cem.iterations {
+                return Err(rerr(format!("`archive` keeps the first {} iterations of {}", a.early, cem.iterations)));
+            }
+        }
+        let episodes = match t.get("episodes") {
+            None => None,
+            Some(toml::Value::Integer(n)) if *n >= 1 => Some(*n as usize),
+            Some(_) => return Err(rerr("`episodes` must be a whole number ≥ 1".into())),
+        };
+        let mut paper = BTreeMap::new();
+        if let Some(p) = t.get("paper") {
+            let Some(pt) = p.as_table() else { return Err(rerr("`paper` must be a table".into())) };
+            for (k, v) in pt {
+                if !PAPER_KEYS.contains(&k.as_str()) {
+                    let hint = nearest(k, PAPER_KEYS).map_or(String::new(), |n| format!("; did you mean `{n}`?"));
+                    return Err(rerr(format!("unknown key `paper.{k}`{hint}")));
+                }
+                let x = v.as_float().or(v.as_integer().map(|i| i as f64)).ok_or_else(|| rerr(format!("`paper.{k}` must be a number")))?;
+                paper.insert(k.clone(), x);
+            }
+        }
+        rows.push(Row {
+            name: get_str(t, "name", &["row"])?.unwrap_or_else(|| planner.name().to_string()),
+            planner,
+            w_f,
+            alpha: num("alpha")?,
+            archive,
+            episodes,
+            gate: Gate {
+                margin: num("gate_margin")?.unwrap_or(0.05),
+                max_uncertainty: num("gate_max_u")?.unwrap_or(0.2),
+            },
+            paper,
+        });
+    }
+    Ok(Config {
+        title: get_str(root, "title", &["title"])?.unwrap_or_else(|| "planning".into()),
+        spec: base.join(spec),
+        models,
+        goals,
+        episodes: get_count(root, "episodes", &["episodes"], 1)?.unwrap_or(50),
+        budget: get_count(root, "budget", &["budget"], 1)?.unwrap_or(250),
+        jobs: get_count(root, "jobs", &["jobs"], 1)?,
+        cem,
+        rows,
+        paper_note: get_str(root, "paper_note", &["paper_note"])?.unwrap_or_default(),
+    })
+}
+
+/// DINO-WM's evaluation seed of episode n.
+pub fn eval_seed(n: usize) -> u64 {
+    99 * n as u64 + 1
+}
+
+fn cell_name(row: usize, goal: GoalArg, model: usize, n: usize) -> String {
+    format!("r{row}_{}_m{model}_e{n:03}.json", goal.name())
+}
+
+pub fn run(args: Args, color: bool) -> u8 {
+    match run_inner(args, color) {
+        Ok(()) => EXIT_OK,
+        Err(e) => {
+            eprintln!("error: {e}");
+            EXIT_USAGE
+        }
+    }
+}
+
+fn run_inner(args: Args, color: bool) -> Result<(), String> {
+    let text = std::fs::read_to_string(&args.config)
+        .map_err(|e| format!("cannot read `{}`: {e}", args.config.display()))?;
+    // paths in the config are relative to the working directory (the repository root)
+    let cfg = parse_config(&text, &args.config.display().to_string(), Path::new("."))
+        .map_err(|e| e.to_string())?;
+    let eps_dir = args.out.join("episodes");
+    std::fs::create_dir_all(&eps_dir).map_err(|e| format!("cannot create `{}`: {e}", eps_dir.display()))?;
+    // a resumed directory must hold the same configuration
+    let cfg_copy = args.out.join("config.toml");
+    match std::fs::read_to_string(&cfg_copy) {
+        Ok(old) if old != text => {
+            return Err(format!(
+                "`{}` holds the results of another configuration (its config.toml differs): use another -o",
+                args.out.display()
+            ))
+        }
+        Ok(_) => {}
+        Err(_) => std::fs::write(&cfg_copy, &text).map_err(|e| format!("cannot write `{}`: {e}", cfg_copy.display()))?,
+    }
+    // every model and goal source validated before any planning
+    let mut setups = BTreeMap::new();
+    for (mi, m) in cfg.models.iter().enumerate() {
+        for &g in &cfg.goals {
+            let s = setup(&cfg.spec, m, g, &args.judge, color)?;
+            setups.insert((mi, g.name()), s);
+        }
+    }
+    let mut cells = Vec::new();
+    for (ri, row) in cfg.rows.iter().enumerate() {
+        for &g in &cfg.goals {
+            for mi in 0..cfg.models.len() {
+                for n in 0..row.episodes.unwrap_or(cfg.episodes) {
+                    cells.push((ri, g, mi, n));
+                }
+            }
+        }
+    }
+    let todo: Vec<_> = cells
+        .iter()
+        .copied()
+        .filter(|&(r, g, m, n)| !eps_dir.join(cell_name(r, g, m, n)).exists())
+        .collect();
+    let jobs = args.jobs.or(cfg.jobs).unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs)
+        .build()
+        .map_err(|e| format!("thread pool: {e}"))?;
+    eprintln!(
+        "{}: {} episodes ({} already in `{}`), {} at a time",
+        cfg.title,
+        cells.len(),
+        cells.len() - todo.len(),
+        args.out.display(),
+        jobs
+    );
+    let bar = std::io::stderr().is_terminal().then(|| {
+        let b = indicatif::ProgressBar::new(todo.len() as u64);
+        if let Ok(s) = indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} {msg} (eta {eta})") {
+            b.set_style(s.progress_chars("=> "));
+        }
+        b
+    });
+    let done = AtomicUsize::new(0);
+    let started = Instant::now();
+    let failures: Vec<String> = pool.install(|| {
+        todo.par_iter()
+            .filter_map(|&(ri, g, mi, n)| {
+                let row = &cfg.rows[ri];
+                let s = &setups[&(mi, g.name())];
+                let settings = Settings {
+                    planner: row.planner,
+                    cem: cfg.cem.clone(),
+                    w_f: row.w_f,
+                    alpha: row.alpha,
+                    budget: cfg.budget,
+                    execute: cfg.cem.horizon,
+                    archive: row.archive,
+                    gate: row.gate,
+                };
+                evwm_learn::nn::set_threads(1);
+                let res = run_episode(s, &settings, eval_seed(n));
+                let k = done.fetch_add(1, Ordering::Relaxed) + 1;
+                if let Some(b) = &bar {
+                    b.set_position(k as u64);
+                } else if k % 10 == 0 || k == todo.len() {
+                    eprintln!("  {k}/{} episodes ({:.0} s)", todo.len(), started.elapsed().as_secs_f64());
+                }
+                match res {
+                    Ok(r) => {
+                        let mut doc = r.to_json();
+                        doc["row"] = ri.into();
+                        doc["goal"] = g.name().into();
+                        doc["model"] = mi.into();
+                        doc["n"] = n.into();
+                        doc["boundaries"] = r.boundaries.clone().into();
+                        let path = eps_dir.join(cell_name(ri, g, mi, n));
+                        let tmp = path.with_extension("tmp");
+                        let ok = std::fs::write(&tmp, doc.to_string()).and_then(|_| std::fs::rename(&tmp, &path));
+                        ok.err().map(|e| format!("{}: {e}", path.display()))
+                    }
+                    Err(e) => Some(format!("row {ri} goal {} model {mi} episode {n}: {e}", g.name())),
+                }
+            })
+            .collect()
+    });
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
+    if let Some(f) = failures.first() {
+        return Err(format!("{} episodes failed; the first: {f}", failures.len()));
+    }
+    let wall = started.elapsed().as_secs_f64();
+    summarise(&cfg, &cells, &eps_dir, &args.out, wall)
+}
+
+/// Reads every episode file and writes results.json, results.md and the SVG.
+fn summarise(
+    cfg: &Config,
+    cells: &[(usize, GoalArg, usize, usize)],
+    eps_dir: &Path,
+    out: &Path,
+    wall: f64,
+) -> Result<(), String> {
+    let mut groups: BTreeMap<(usize, &'static str), Vec<serde_json::Value>> = BTreeMap::new();
+    for &(r, g, m, n) in cells {
+        let p = eps_dir.join(cell_name(r, g, m, n));
+        let t = std::fs::read_to_string(&p).map_err(|e| format!("{}: {e}", p.display()))?;
+        let v: serde_json::Value = serde_json::from_str(&t).map_err(|e| format!("{}: {e}", p.display()))?;
+        groups.entry((r, g.name())).or_default().push(v);
+    }
+    let mut rows_json = Vec::new();
+    let mut md = format!(
+        "# {}\n\n{} model seeds × episodes (seeds 99·n + 1), budget {} env steps, CEM {}×{} (top {}), {} iterations, horizon {}.\n\
+         Success = the compiled goal at the end of the budget (headline); DINO-WM's any-boundary rule beside it.\n\
+         95% Wilson intervals over the pooled episodes; ± = the seed-to-seed standard deviation of the per-model rates; distances: mean with a 95% bootstrap interval.\n\n\
+         | method | goal | episodes | success [95% CI] | ± seeds | any-boundary | mean distance [95% CI] | paper success | paper distance | plan s/replan | verifier share |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|\n",
+        cfg.title,
+        cfg.models.len(),
+        cfg.budget,
+        cfg.cem.samples,
+        cfg.cem.horizon,
+        cfg.cem.elites,
+        cfg.cem.iterations,
+        cfg.cem.horizon
+    );
+    let mut curves = Vec::new();
+    for ((r, g), eps) in &groups {
+        let row = &cfg.rows[*r];
+        let n = eps.len();
+        let b = |v: &serde_json::Value, k: &str| v.get(k).and_then(|x| x.as_bool()).unwrap_or(false);
+        let k = eps.iter().filter(|v| b(v, "success")).count();
+        let ka = eps.iter().filter(|v| b(v, "success_any_boundary")).count();
+        let (lo, hi) = wilson(k, n);
+        let per_model: Vec<f64> = (0..cfg.models.len())
+            .map(|m| {
+                let e: Vec<_> = eps.iter().filter(|v| v["model"].as_u64() == Some(m as u64)).collect();
+                e.iter().filter(|v| b(v, "success")).count() as f64 / e.len().max(1) as f64
+            })
+            .collect();
+        let (_, spread) = mean_std(&per_model);
+        let d: Vec<f64> = eps.iter().filter_map(|v| v["final_distance"].as_f64()).collect();
+        let (dm, dlo, dhi) = bootstrap_mean(&d, 2000, 12);
+        let plan_s: f64 = eps.iter().filter_map(|v| v["plan_seconds"].as_f64()).sum::<f64>();
+        let score_s: f64 = eps.iter().filter_map(|v| v["scoring_seconds"].as_f64()).sum::<f64>();
+        let replans: f64 = eps.iter().filter_map(|v| v["replans"].as_f64()).sum::<f64>();
+        let paper_s = row.paper.get(*g).map_or("—".to_string(), |x| format!("{x:.2}"));
+        let paper_d = row.paper.get(&format!("{g}_distance")).map_or("—".to_string(), |x| format!("{x:.3}"));
+        md.push_str(&format!(
+            "| {} | {g} | {n} | {:.2} [{lo:.2}, {hi:.2}] | {spread:.2} | {:.2} | {dm:.3} [{dlo:.3}, {dhi:.3}] | {paper_s} | {paper_d} | {:.2} | {:.1}% |\n",
+            row.name,
+            k as f64 / n.max(1) as f64,
+            ka as f64 / n.max(1) as f64,
+            plan_s / replans.max(1.0),
+            100.0 * score_s / plan_s.max(1e-12),
+        ));
+        // success if the budget ended at boundary j
+        let nb = eps.iter().filter_map(|v| v["boundaries"].as_array().map(|a| a.len())).max().unwrap_or(0);
+        let curve: Vec<(f64, f64)> = (0..nb)
+            .map(|j| {
+                let s = eps
+                    .iter()
+                    .filter(|v| v["boundaries"].as_array().and_then(|a| a.get(j).or(a.last())).and_then(|x| x.as_bool()).unwrap_or(false))
+                    .count();
+                (((j + 1) * cfg.cem.horizon * 5).min(cfg.budget) as f64, s as f64 / n.max(1) as f64)
+            })
+            .collect();
+        curves.push((format!("{} / {g}", row.name), curve.clone()));
+        rows_json.push(serde_json::json!({
+            "row": row.name, "planner": row.planner.name(), "w_f": row.w_f, "goal": g,
+            "episodes": n, "success": k, "rate": k as f64 / n.max(1) as f64, "wilson95": [lo, hi],
+            "per_model_rates": per_model, "seed_spread": spread,
+            "success_any_boundary": ka, "mean_distance": dm, "distance_bootstrap95": [dlo, dhi],
+            "paper": row.paper, "plan_seconds_per_replan": plan_s / replans.max(1.0),
+            "verifier_share": score_s / plan_s.max(1e-12), "success_vs_budget": curve,
+        }));
+    }
+    md.push_str(&format!("\nWall time of this run: {wall:.0} s (resumed episodes excluded).\n"));
+    if !cfg.paper_note.is_empty() {
+        md.push_str(&format!("\n{}\n", cfg.paper_note));
+    }
+    let doc = serde_json::json!({"format": "evwm.bench-plan/1", "title": cfg.title, "wall_seconds": wall, "rows": rows_json});
+    let w = |name: &str, s: String| std::fs::write(out.join(name), s).map_err(|e| format!("cannot write `{}`: {e}", out.join(name).display()));
+    w("results.json", serde_json::to_string_pretty(&doc).unwrap_or_default())?;
+    w("results.md", md.clone())?;
+    w("success_vs_budget.svg", svg(&cfg.title, &curves, cfg.budget)?)?;
+    print!("{md}");
+    println!("wrote {}/results.json, results.md, success_vs_budget.svg", out.display());
+    Ok(())
+}
+
+/// Success against budget, one line per row and goal source (plotters' SVG backend).
+fn svg(title: &str, curves: &[(String, Vec<(f64, f64)>)], budget: usize) -> Result<String, String> {
+    use plotters::prelude::*;
+    let mut s = String::new();
+    {
+        let root = SVGBackend::with_string(&mut s, (720, 440)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(format!("{title}: success vs budget"), ("sans-serif", 18))
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(44)
+            .build_cartesian_2d(0f64..budget as f64, 0f64..1.02f64)
+            .map_err(|e| e.to_string())?;
+        chart
+            .configure_mesh()
+            .x_desc("environment steps")
+            .y_desc("success rate")
+            .draw()
+            .map_err(|e| e.to_string())?;
+        for (i, (name, pts)) in curves.iter().enumerate() {
+            let c = Palette99::pick(i).to_rgba();
+            chart
+                .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))
+                .map_err(|e| e.to_string())?
+                .label(name.clone())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2)));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::LowerRight)
+            .draw()
+            .map_err(|e| e.to_string())?;
+        root.present().map_err(|e| e.to_string())?;
+    }
+    Ok(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(t: &str) -> Result<Config, ConfigError> {
+        parse_config(t, "bench.toml", Path::new("."))
+    }
+
+    const OK: &str = "spec = \"s.bddl\"\nmodels = [\"m.safetensors\"]\n[cem]\nsamples = 30\nelites = 3\n[[row]]\nplanner = \"feature\"\n[[row]]\nplanner = \"evwm\"\nw_f = 10\n";
+
+    #[test]
+    fn a_valid_config_parses() {
+        let c = parse(OK).unwrap();
+        assert_eq!(c.rows.len(), 2);
+        assert_eq!(c.cem.samples, 30);
+        assert_eq!(c.rows[1].w_f, 10.0);
+        assert_eq!(c.goals.len(), 2);
+    }
+
+    #[test]
+    fn errors_name_the_file_the_line_and_the_nearest_key() {
+        let e = parse(&OK.replace("elites = 3", "elites = 3\nsamles = 4")).unwrap_err();
+        assert_eq!((e.file.as_str(), e.line), ("bench.toml", 6), "{e}");
+        assert!(e.message.contains("`samles`") && e.message.contains("did you mean `samples`"), "{e}");
+        let e = parse(&OK.replace("w_f = 10", "wf = 10")).unwrap_err();
+        assert_eq!(e.line, 10, "{e}");
+        assert!(e.message.contains("did you mean `w_f`"), "{e}");
+        let e = parse(&OK.replace("samples = 30", "samples = \"30\"")).unwrap_err();
+        assert_eq!(e.line, 4, "{e}");
+        assert!(e.message.contains("whole number"), "{e}");
+        let e = parse(&OK.replace("elites = 3", "elites = 300")).unwrap_err();
+        assert!(e.message.contains("more than"), "{e}");
+        let e = parse(&OK.replace("\"feature\"", "\"featur\"")).unwrap_err();
+        assert!(e.message.contains("did you mean `feature`"), "{e}");
+        let e = parse("spec = \"s\"\nmodels = [\"m\"]\n[[row]]\nplanner = \"evwm\"\nw_f = -1\n").unwrap_err();
+        assert!(e.message.contains("at least 0"), "{e}");
+        let e = parse("spec = \n").unwrap_err();
+        assert_eq!(e.line, 1, "{e}");
+        let e = parse(&format!("modle = 1\n{OK}")).unwrap_err();
+        assert!(e.message.contains("did you mean `models`"), "{e}");
+    }
+
+    #[test]
+    fn eval_seeds_are_dino_wms() {
+        assert_eq!((eval_seed(0), eval_seed(1), eval_seed(49)), (1, 100, 4852));
+    }
+}
