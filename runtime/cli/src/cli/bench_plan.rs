@@ -93,8 +93,11 @@ fn line_of(text: &str, offset: usize) -> usize {
 fn nearest<'a>(key: &str, known: &[&'a str]) -> Option<&'a str> {
     known
         .iter()
-        .map(|k| (strsim::jaro_winkler(key, k), *k))
-        .filter(|(s, _)| *s > 0.7)
+        .map(|k| {
+            let s = strsim::jaro_winkler(key, k).max(strsim::normalized_damerau_levenshtein(key, k));
+            (s, *k)
+        })
+        .filter(|(s, _)| *s >= 0.6)
         .max_by(|a, b| a.0.total_cmp(&b.0))
         .map(|(_, k)| k)
 }
