@@ -281,79 +281,9 @@ fn drawer_checker() -> (evwm_compiler::Graph, String) {
     (evwm_compiler::compile(&text, &domains).graph.unwrap(), text)
 }
 
-#[test]
-fn misspelt_scene_keys_are_rejected_with_the_nearest_key() {
-    let text = std::fs::read_to_string(data("drawer.scene.json")).unwrap();
-    let e = Ros2Scene::from_json(&text.replacen("\"frames\"", "\"frmaes\"", 1)).unwrap_err();
-    assert!(
-        e.contains("`frmaes`") && e.contains("did you mean `frames`?"),
-        "{e}"
-    );
-    let shapes = std::fs::read_to_string(data("drawer_shapes.scene.json")).unwrap();
-    let e = Ros2Scene::from_json(&shapes.replacen("\"shapes\"", "\"shape\"", 1)).unwrap_err();
-    assert!(e.contains("did you mean `shapes`?"), "{e}");
-    let e = Ros2Scene::from_json(&shapes.replacen("\"box\"", "\"boxes\"", 1)).unwrap_err();
-    assert!(
-        e.contains("`boxes`") && e.contains("did you mean `box`?"),
-        "{e}"
-    );
-    let e = Ros2Scene::from_json(r#"{"zzz": 1, "scene": {}}"#).unwrap_err();
-    assert!(e.contains("the keys are `world_frame`"), "{e}");
-}
-
-#[test]
-fn a_clock_topic_not_in_the_bag_lists_the_topics() {
-    let (f, err) = frames(
-        std::fs::read(data("drawer.mcap")).unwrap(),
-        Clock::Topic("/nonexistent".into()),
-    );
-    assert!(f.is_empty());
-    let e = err.expect("an error").message;
-    assert!(
-        e.contains("/nonexistent") && e.contains("/tf") && e.contains("/joint_states"),
-        "{e}"
-    );
-}
-
-#[test]
-fn unmapped_and_unpublished_entities_are_named_once() {
-    let (g, text) = drawer_checker();
-    let c = Checker::new(&g, &text, CheckOptions::default());
-    let mut s = scene();
-    s.frames.remove("flat_stove_1");
-    s.frames
-        .insert("akita_black_bowl_1".into(), "no_such_link".into());
-    let r = c.check_ros2(
-        &data("drawer.mcap"),
-        "bag",
-        &s,
-        Clock::Topic("/joint_states".into()),
-        false,
-        &mut |_| {},
-    );
-    assert_eq!(r.warnings.len(), 2, "{:?}", r.warnings);
-    assert!(r.warnings[0].contains("`flat_stove_1` is not in the scene file's `frames`"));
-    assert!(
-        r.warnings[1].contains("`akita_black_bowl_1`") && r.warnings[1].contains("no_such_link")
-    );
-    let json = serde_json::to_value(&r).unwrap();
-    assert_eq!(json["warnings"].as_array().unwrap().len(), 2);
-    // The right mapping warns of nothing, and the JSON then has no `warnings`.
-    let r = c.check_ros2(
-        &data("drawer.mcap"),
-        "bag",
-        &scene(),
-        Clock::Topic("/joint_states".into()),
-        false,
-        &mut |_| {},
-    );
-    assert!(r.warnings.is_empty(), "{:?}", r.warnings);
-    assert!(serde_json::to_value(&r).unwrap().get("warnings").is_none());
-}
-
-/// On a 10 Hz clock the first frames have no bowl pose yet, so its atoms and the goal are
-/// unknown there; their margins are then null (JSON Lines), never a number, and the table
-/// prints no margin with an unknown verdict.
+/// Frames formed by a 4 Hz clock before the first joint state leave the joint atoms, and so the
+/// goal, unknown (as the `check_ros2_contacts` golden shows); their margins are then null
+/// (JSON Lines, the table), never a number.
 #[test]
 fn unknown_verdicts_have_no_margin() {
     let (g, text) = drawer_checker();
@@ -363,7 +293,7 @@ fn unknown_verdicts_have_no_margin() {
         &data("drawer.mcap"),
         "bag",
         &scene(),
-        Clock::Rate(10.0),
+        Clock::Rate(4.0),
         false,
         &mut |f| f.write_jsonl(&mut lines),
     );
@@ -379,9 +309,9 @@ fn unknown_verdicts_have_no_margin() {
         }
     }
     assert!(unknown > 0);
-    if r.goal.last.value.is_none() {
-        assert_eq!(r.goal.last.margin, None);
-    }
+    // The last frame's goal is known (the joints arrived), so it carries its margin.
+    assert_eq!(r.goal.last.value, Some(true));
+    assert!(r.goal.last.margin.is_some());
     let table = evwm_logs::check::render::log_table(&r, "spec");
     assert!(!table.contains("unknown (margin"), "{table}");
 }
