@@ -4,7 +4,7 @@
 //! columns: for every slot one column per position axis, nine per orientation entry and one
 //! "known" column each; one column per joint; one boolean column per contact pair that any lane
 //! records. Lane `i` of the batch is one [`WorldState`] (`StateBatch::lane` gives it back), and
-//! [`eval_atom_batch`] gives, for every lane, exactly what [`crate::kernels::eval_atom`] gives
+//! [`crate::registry::eval_atom_batch`] gives, for every lane, exactly what [`crate::registry::eval_atom`] gives
 //! on that lane's state: the dispatch on roles, profile and contact requirements is done once per
 //! atom, and the per-lane arithmetic is the scalar kernels' own functions
 //! ([`crate::kernels::geom`], [`crate::kernels::joints`], [`crate::kernels::events`]).
@@ -395,29 +395,6 @@ fn put(out_t: &mut [Truth], out_m: &mut [f64], i: usize, e: Eval) {
     out_m[i] = e.margin;
 }
 
-/// One atom over every lane of `batch`: `out_t[i]`, `out_m[i]` are what
-/// [`crate::kernels::eval_atom`] gives on lane `i`. Event predicates are unknown here (see
-/// [`eval_event_batch`]). The output slices must be `batch.len()` long.
-pub fn eval_atom_batch(
-    layout: &Layout,
-    batch: &StateBatch,
-    profile: Profile,
-    prim: Primitive,
-    args: &[Slot],
-    out_t: &mut [Truth],
-    out_m: &mut [f64],
-) {
-    let n = batch.len();
-    let (out_t, out_m) = (&mut out_t[..n], &mut out_m[..n]);
-    if args
-        .iter()
-        .any(|&a| a as usize >= layout.len() || a as usize >= batch.slots())
-    {
-        return fill(out_t, out_m, Eval::UNKNOWN);
-    }
-    (prim.def().batch)(layout, batch, profile, prim, args, out_t, out_m)
-}
-
 // The batch kernels the registry's rows name (`crate::registry::PRIMITIVES`), one per
 // primitive, each lane's verdict the scalar kernel's. They share one signature, so the arity
 // is matched here: a wrong one gives unknown, as on one state.
@@ -547,23 +524,6 @@ pub(crate) fn contact_kernel(
     let c = batch.contact_view(a, b);
     for i in 0..batch.len() {
         put(out_t, out_m, i, geom::contact_term(c.get(i)));
-    }
-}
-
-pub(crate) fn joint_kernel(
-    layout: &Layout,
-    batch: &StateBatch,
-    _: Profile,
-    prim: Primitive,
-    args: &[Slot],
-    out_t: &mut [Truth],
-    out_m: &mut [f64],
-) {
-    match (args, prim.def().channels) {
-        (&[x], crate::registry::Channels::Articulation(which)) => {
-            joints_batch(layout, batch, x, which, out_t, out_m)
-        }
-        _ => fill(out_t, out_m, Eval::UNKNOWN),
     }
 }
 
@@ -718,7 +678,7 @@ fn in_batch(
     }
 }
 
-fn joints_batch(
+pub(crate) fn joints_batch(
     layout: &Layout,
     batch: &StateBatch,
     x: Slot,

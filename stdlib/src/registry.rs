@@ -9,31 +9,9 @@
 //! predicate the layout registers resolves to [`Primitive::Symbolic`] with its slot.
 
 use crate::batch::{self, StateBatch};
+pub use crate::kernels::Primitive;
 use crate::kernels::{geom, joints, shape, symbolic, up_atom, Eval, Profile, Truth};
-use crate::world::{DomainKind, Layout, PredSlot, Slot, WorldState};
-
-/// A predicate resolved to its kernel.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum Primitive {
-    On,
-    In,
-    Open,
-    Close,
-    TurnOn,
-    TurnOff,
-    Up,
-    InContact,
-    /// Navigation: the agent within the goal radius of the goal.
-    At,
-    /// Deformable: the Chamfer distance between an object's parts and a target's parts below
-    /// `tau_chamfer`.
-    ShapeMatches,
-    /// Event predicates that compare with the episode's first state (`moved`, `lifted`) or need
-    /// the labeler's thresholds (`near`): not defined on one state, always unknown here.
-    Event,
-    /// Read from `facts`.
-    Symbolic(PredSlot),
-}
+use crate::world::{DomainKind, Layout, Slot, WorldState};
 
 /// A primitive's verdict and margin on one state (`prim` is the row's own primitive, or the
 /// symbolic predicate with its slot).
@@ -111,7 +89,7 @@ pub const PRIMITIVES: &[PrimitiveDef] = &[
         P::Open,
         Some(1),
         joint,
-        batch::joint_kernel,
+        joint_batch,
         C::Articulation(J::Open),
     ),
     row(
@@ -119,7 +97,7 @@ pub const PRIMITIVES: &[PrimitiveDef] = &[
         P::Close,
         Some(1),
         joint,
-        batch::joint_kernel,
+        joint_batch,
         C::Articulation(J::Close),
     ),
     row(
@@ -127,7 +105,7 @@ pub const PRIMITIVES: &[PrimitiveDef] = &[
         P::TurnOn,
         Some(1),
         joint,
-        batch::joint_kernel,
+        joint_batch,
         C::Articulation(J::TurnOn),
     ),
     row(
@@ -135,7 +113,7 @@ pub const PRIMITIVES: &[PrimitiveDef] = &[
         P::TurnOff,
         Some(1),
         joint,
-        batch::joint_kernel,
+        joint_batch,
         C::Articulation(J::TurnOff),
     ),
     row("up", P::Up, Some(1), up, batch::up_kernel, C::Lift),
@@ -217,6 +195,46 @@ impl Primitive {
     }
 }
 
+/// Evaluate one atom with its row's scalar kernel. A wrong arity or a slot outside `layout`
+/// gives unknown.
+pub fn eval_atom(
+    layout: &Layout,
+    st: &WorldState,
+    profile: Profile,
+    prim: Primitive,
+    args: &[Slot],
+) -> Eval {
+    if args.iter().any(|&a| a as usize >= layout.len()) {
+        return Eval::UNKNOWN;
+    }
+    (prim.def().scalar)(layout, st, profile, prim, args)
+}
+
+/// One atom over every lane of `batch` with its row's batch kernel: `out_t[i]`, `out_m[i]` are
+/// what [`eval_atom`] gives on lane `i`. Event predicates are unknown here (see
+/// [`batch::eval_event_batch`]). The output slices must be `batch.len()` long.
+pub fn eval_atom_batch(
+    layout: &Layout,
+    batch: &StateBatch,
+    profile: Profile,
+    prim: Primitive,
+    args: &[Slot],
+    out_t: &mut [Truth],
+    out_m: &mut [f64],
+) {
+    let n = batch.len();
+    let (out_t, out_m) = (&mut out_t[..n], &mut out_m[..n]);
+    if args
+        .iter()
+        .any(|&a| a as usize >= layout.len() || a as usize >= batch.slots())
+    {
+        out_t.fill(Truth::Unknown);
+        out_m.fill(f64::NAN);
+        return;
+    }
+    (prim.def().batch)(layout, batch, profile, prim, args, out_t, out_m)
+}
+
 fn on(l: &Layout, st: &WorldState, p: Profile, _: Primitive, args: &[Slot]) -> Eval {
     match *args {
         [a, b] => geom::on(l, st, p, a, b),
@@ -273,6 +291,25 @@ fn joint(l: &Layout, st: &WorldState, _: Profile, prim: Primitive, args: &[Slot]
     match (args, prim.def().channels) {
         (&[x], Channels::Articulation(which)) => joints::articulated(l, st, x, which),
         _ => Eval::UNKNOWN,
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn joint_batch(
+    l: &Layout,
+    b: &StateBatch,
+    _: Profile,
+    prim: Primitive,
+    args: &[Slot],
+    out_t: &mut [Truth],
+    out_m: &mut [f64],
+) {
+    match (args, prim.def().channels) {
+        (&[x], Channels::Articulation(which)) => batch::joints_batch(l, b, x, which, out_t, out_m),
+        _ => {
+            out_t.fill(Truth::Unknown);
+            out_m.fill(f64::NAN);
+        }
     }
 }
 

@@ -34,7 +34,8 @@
 use evwm_compiler::ast::QuantKind;
 use evwm_compiler::graph::{AtomId, Graph, Node, NodeId};
 use evwm_stdlib::kernels::events::{eval_event, EventPred, Thresholds};
-use evwm_stdlib::kernels::{eval_atom, Eval, Primitive, Profile, Truth};
+use evwm_stdlib::kernels::{Eval, Primitive, Profile, Truth};
+use evwm_stdlib::registry::eval_atom;
 use evwm_stdlib::state::{Frame, Scene};
 use evwm_stdlib::world::{Layout, Slot, WorldState};
 use std::fmt;

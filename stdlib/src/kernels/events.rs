@@ -1,7 +1,7 @@
 //! Event kernels: predicates defined on a pair of states (s₀, s_t) and the labeler's thresholds.
 //!
 //! `moved`, `lifted` and `near` are declared in `robosuite.bddl` and resolve to
-//! [`super::Primitive::Event`]; on one state they are unknown ([`super::eval_atom`]). Given the
+//! [`super::Primitive::Event`]; on one state they are unknown ([`crate::registry::eval_atom`]). Given the
 //! episode's first state s₀ and the thresholds of the spec's `(:verifier ...)` section
 //! ([`Thresholds`]) they are:
 //!

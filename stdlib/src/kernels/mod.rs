@@ -141,23 +141,31 @@ impl Profile {
     }
 }
 
-pub use crate::registry::Primitive;
 /// The threshold table moved to the crate root ([`crate::table`]); this path is kept for callers.
 pub use crate::table;
 
-/// Evaluate one atom with its registry row's scalar kernel ([`crate::registry`]). A wrong arity
-/// or a slot outside `layout` gives unknown.
-pub fn eval_atom(
-    layout: &Layout,
-    st: &WorldState,
-    profile: Profile,
-    prim: Primitive,
-    args: &[Slot],
-) -> Eval {
-    if args.iter().any(|&a| a as usize >= layout.len()) {
-        return Eval::UNKNOWN;
-    }
-    (prim.def().scalar)(layout, st, profile, prim, args)
+/// A predicate resolved to its kernel: its row in [`crate::registry::PRIMITIVES`] (resolution,
+/// evaluation and the dispatch on one state or a batch live there).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Primitive {
+    On,
+    In,
+    Open,
+    Close,
+    TurnOn,
+    TurnOff,
+    Up,
+    InContact,
+    /// Navigation: the agent within the goal radius of the goal.
+    At,
+    /// Deformable: the Chamfer distance between an object's parts and a target's parts below
+    /// `tau_chamfer`.
+    ShapeMatches,
+    /// Event predicates that compare with the episode's first state (`moved`, `lifted`) or need
+    /// the labeler's thresholds (`near`): not defined on one state, always unknown here.
+    Event,
+    /// Read from `facts`.
+    Symbolic(PredSlot),
 }
 
 /// `Up(a)` on a state: a body's height.
@@ -183,6 +191,7 @@ pub fn symbolic(st: &WorldState, pred: PredSlot, args: &[Slot]) -> Eval {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::registry::eval_atom;
     use crate::state::{Frame, Pose, Scene, SceneEntity, SceneKind};
 
     fn ent(kind: SceneKind, category: Option<&str>) -> SceneEntity {
