@@ -108,7 +108,7 @@ impl Analysis {
             Self::build(text.clone(), domains, decode_error, domain_source)
         });
         std::panic::catch_unwind(run).unwrap_or_else(|panic| {
-            let msg = crate::server::panic_message(&*panic);
+            let msg = panic_message(&*panic);
             Analysis {
                 lines: LineIndex::new(&text),
                 tree: SyntaxTree::default(),
@@ -442,4 +442,12 @@ pub fn symbol_type(model: &DomainModel, types: &[String]) -> Option<String> {
         .iter()
         .find(|t| model.ancestors_of(t).iter().any(|a| a == "symbol"))
         .cloned()
+}
+
+/// The text of a caught panic (a request's or the compiler's).
+pub fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
+    p.downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| p.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "a panic".to_string())
 }

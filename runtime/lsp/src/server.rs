@@ -3,7 +3,7 @@
 //! debounce) and its diagnostics are published. Each request and notification runs under
 //! `catch_unwind`: a panic becomes an error response (or a log message) and the loop goes on.
 
-use crate::analysis::Analysis;
+use crate::analysis::{panic_message, Analysis};
 use crate::domains::{self, Domains, StdlibUris};
 use crate::features;
 use crate::Config;
@@ -165,13 +165,6 @@ pub fn run(conn: &Connection, config: Config) -> Result<(), Error> {
     }
     // The client went away (end of input): nothing is left to do.
     Ok(())
-}
-
-pub fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
-    p.downcast_ref::<&str>()
-        .map(|s| s.to_string())
-        .or_else(|| p.downcast_ref::<String>().cloned())
-        .unwrap_or_else(|| "a panic".to_string())
 }
 
 fn invalid(e: impl std::fmt::Display) -> ResponseError {
