@@ -138,7 +138,14 @@ pub struct TabletopExpert {
     retries: Vec<Retry>,
     rng: Rng,
     error: Option<PlanError>,
+    /// Consecutive steps the literal being worked on (or, once the plan is done, some goal
+    /// literal) has been false: contact-based atoms flicker for a step or two, and only a
+    /// literal false for [`FALSE_STEPS`] steps counts as failed.
+    false_for: usize,
 }
+
+/// Steps a literal must stay false before a re-plan.
+pub const FALSE_STEPS: usize = 10;
 
 impl Skill {
     /// The name the plan and the log show.
@@ -741,12 +748,11 @@ impl Tabletop {
     }
 
     fn replan(&self, e: &mut TabletopExpert, s: &TabletopState, why: String) {
+        e.false_for = 0;
         if e.retries.len() >= MAX_RETRIES {
-            e.cur = e.steps.len();
-            e.error = Some(PlanError {
-                atom: "(goal)".into(),
-                reason: format!("gave up after {MAX_RETRIES} retries: {why}"),
-            });
+            // No more re-plans: the current skill's controller (stateless, it recovers from
+            // slips by itself) goes on.
+            e.t = 0;
             return;
         }
         e.retries.push(Retry { step: e.step, why });
@@ -783,6 +789,7 @@ impl Scripted for Tabletop {
             retries: vec![],
             rng: Rng::new(seed),
             error,
+            false_for: 0,
         }
     }
     fn expert_act(&self, e: &mut TabletopExpert, s: &TabletopState) -> Vec<f64> {
@@ -795,8 +802,13 @@ impl Scripted for Tabletop {
                 let f = self.frame(s);
                 let m = self.judge.margins(&f, &e.goal);
                 let Some(k) = m.iter().position(|&x| x <= 0.0) else {
+                    e.false_for = 0;
                     return self.hold(s);
                 };
+                e.false_for += 1;
+                if e.false_for < FALSE_STEPS || e.retries.len() >= MAX_RETRIES {
+                    return self.hold(s);
+                }
                 let why = format!("{} is false once the plan is done", e.goal[k]);
                 self.replan(e, s, why);
                 if e.steps.is_empty() {
@@ -811,12 +823,15 @@ impl Scripted for Tabletop {
                 e.rng = rng;
                 e.t = 0;
             }
-            if self.judge.holds(&self.frame(s), &st.target) && self.released(s, &st) {
+            let holds = self.judge.holds(&self.frame(s), &st.target);
+            if holds && self.released(s, &st) {
                 e.cur += 1;
                 e.params = None;
+                e.false_for = 0;
                 continue;
             }
-            if e.t > st.budget {
+            e.false_for = if holds { 0 } else { e.false_for + 1 };
+            if e.t > st.budget && e.false_for >= FALSE_STEPS {
                 let why = format!(
                     "{} did not achieve {} within {} steps",
                     st.skill.name(&self.spec),
