@@ -142,6 +142,10 @@ pub struct TabletopExpert {
     /// literal) has been false: contact-based atoms flicker for a step or two, and only a
     /// literal false for [`FALSE_STEPS`] steps counts as failed.
     false_for: usize,
+    /// The last finished skill and its parameters: once the plan is done its controller keeps
+    /// running (it backs off, and takes hold again when its own test fails: a drawer that
+    /// crept back is pulled again).
+    last: Option<(Step, Params)>,
 }
 
 /// Steps a literal must stay false before a re-plan.
@@ -768,6 +772,7 @@ impl Tabletop {
         }
         e.cur = 0;
         e.params = None;
+        e.last = None;
         e.t = 0;
     }
 }
@@ -790,6 +795,7 @@ impl Scripted for Tabletop {
             rng: Rng::new(seed),
             error,
             false_for: 0,
+            last: None,
         }
     }
     fn expert_act(&self, e: &mut TabletopExpert, s: &TabletopState) -> Vec<f64> {
@@ -801,13 +807,17 @@ impl Scripted for Tabletop {
             if e.cur >= e.steps.len() {
                 let f = self.frame(s);
                 let m = self.judge.margins(&f, &e.goal);
+                let idle = |e: &TabletopExpert| match &e.last {
+                    Some((st, p)) => self.control(s, st, p),
+                    None => self.hold(s),
+                };
                 let Some(k) = m.iter().position(|&x| x <= 0.0) else {
                     e.false_for = 0;
-                    return self.hold(s);
+                    return idle(e);
                 };
                 e.false_for += 1;
                 if e.false_for < FALSE_STEPS || e.retries.len() >= MAX_RETRIES {
-                    return self.hold(s);
+                    return idle(e);
                 }
                 let why = format!("{} is false once the plan is done", e.goal[k]);
                 self.replan(e, s, why);
@@ -826,7 +836,7 @@ impl Scripted for Tabletop {
             let holds = self.judge.holds(&self.frame(s), &st.target);
             if holds && self.released(s, &st) {
                 e.cur += 1;
-                e.params = None;
+                e.last = e.params.take().map(|p| (st.clone(), p));
                 e.false_for = 0;
                 continue;
             }
