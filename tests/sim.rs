@@ -128,7 +128,7 @@ fn pointmaze_physics_stays_in_free_space() {
         p.reset(seed);
         for _ in 0..200 {
             // Full force along a diagonal often pins the ball to a wall.
-            let a = p.act(&env);
+            let a = p.act(&mut env);
             let f = env.step(&[a[0].signum(), a[1]]);
             let s = env.proprio();
             assert!(
@@ -281,4 +281,72 @@ fn streamed_observations_equal_the_in_memory_ones() {
     assert!(streamed.images.is_none());
     drop(obs);
     assert!(std::fs::read(&path).unwrap() == held.images.unwrap());
+}
+
+/// States that clone: for every task, an episode forked mid-way (`Env::fork`: the rapier sets,
+/// the pipeline state and the expert's memory) and stepped with the same actions as the
+/// original stays bit-identical to it for 200 steps.
+#[test]
+fn forked_episodes_stay_bit_identical_for_every_task() {
+    let specs = [
+        "specs/navigation/pointmaze_umaze.bddl",
+        "specs/navigation/wall_single.bddl",
+        "specs/rope/push_rope.bddl",
+        "specs/libero_goal/open_the_top_drawer_and_put_the_bowl_inside.bddl",
+    ];
+    for file in specs {
+        let text = std::fs::read_to_string(evwm_tests::repo().join(file)).unwrap();
+        let g = evwm_compiler::compile(&text, &evwm_tests::stdlib())
+            .graph
+            .unwrap();
+        let mut a = env_for_spec(&g, EnvOptions::default()).unwrap();
+        a.reset(5);
+        let mut p = PolicyKind::Expert { noise: 0.1 }.build();
+        p.reset(11);
+        for _ in 0..20 {
+            let act = p.act(a.as_mut());
+            a.step(&act);
+        }
+        let mut b = a.fork();
+        let steps = if a.name() == "rope" { 60 } else { 200 };
+        for k in 0..steps {
+            // The expert's own actions (its plan and memory were forked too), plus noise.
+            let act = p.act(a.as_mut());
+            // The fork's expert memory advances in step (its action is the original's, noise-free).
+            let _ = b.expert_action();
+            let fa = a.step(&act);
+            let fb = b.step(&act);
+            assert!(
+                serde_json::to_string(&fa).unwrap() == serde_json::to_string(&fb).unwrap(),
+                "{file}: step {k}: the fork diverged"
+            );
+            assert_eq!(a.proprio(), b.proprio(), "{file}: step {k}");
+        }
+    }
+}
+
+/// Navigation goals as regions: PointMaze's goal a corridor of the maze, Wall-Single's the
+/// other room, reached by waypoints through the free space.
+#[test]
+fn navigation_region_goals_are_reached() {
+    for (file, steps) in [
+        ("specs/goals/pointmaze_reach_the_left_corridor.bddl", 0),
+        ("specs/goals/wall_reach_the_right_room.bddl", 0),
+    ] {
+        let text = std::fs::read_to_string(evwm_tests::repo().join(file)).unwrap();
+        let g = evwm_compiler::compile(&text, &evwm_tests::stdlib())
+            .graph
+            .unwrap();
+        let mut env = env_for_spec(&g, EnvOptions::default()).unwrap();
+        assert!(env.plan(0).is_ok());
+        let n = if steps == 0 { env.default_steps() } else { steps };
+        let judge = evwm_verify::eval::Interpreter::new(&g, Some(&env.scene()));
+        let mut ok = 0;
+        for seed in 0..10 {
+            let ep = sim::run_episode(env.as_mut(), PolicyKind::Expert { noise: 0.1 }.build().as_mut(), seed, n);
+            let e = judge.goal(&judge.state(ep.frames.last().unwrap()), evwm_stdlib::Profile::Libero);
+            ok += usize::from(e.truth == evwm_stdlib::Truth::True);
+        }
+        assert!(ok >= 9, "{file}: {ok}/10");
+    }
 }

@@ -8,7 +8,7 @@ use evwm_logs::check::{CheckOptions, Checker};
 use evwm_sim::policy::PolicyKind;
 use evwm_sim::render::{palette, Image};
 use evwm_sim::rope::{self, Rope, RopeNames};
-use evwm_sim::{self as sim, env_for_spec, EnvOptions, Task, TaskSpec};
+use evwm_sim::{self as sim, env_for_spec, EnvOptions, Render, Scripted, Task, TaskSpec};
 use evwm_stdlib::kernels::shape::chamfer;
 use evwm_stdlib::state::SceneKind;
 use evwm_tests::{record_mcap, temp_dir};
@@ -271,7 +271,7 @@ fn the_renderer_draws_rope_and_goal_deterministically() {
     };
     assert!(count(&a, palette::AGENT) > 20, "rope not drawn");
     assert!(count(&a, palette::GOAL) > 10, "goal not drawn");
-    let e = t.expert(&s);
+    let e = t.expert_act(&mut (), &s);
     t.step(&mut s, &e);
     assert!(draw(&s) != a, "a stroke changed nothing in the image");
 }

@@ -7,7 +7,7 @@ use evwm_logs::check::{CheckOptions, Checker};
 use evwm_logs::record::LogInfo;
 use evwm_sim::policy::PolicyKind;
 use evwm_sim::tabletop::{Held, Tabletop, TabletopSpec, TabletopState, EEF, POS_SCALE};
-use evwm_sim::{self as sim, Env, Sim, Task};
+use evwm_sim::{self as sim, Env, Render, Scripted, Sim, Task};
 use evwm_stdlib::{Profile, Truth};
 use evwm_verify::eval::Interpreter;
 
@@ -48,7 +48,7 @@ fn towards(s: &TabletopState, p: [f64; 3], close: bool) -> Vec<f64> {
 fn turned(s: &TabletopState, p: [f64; 3], close: bool) -> Vec<f64> {
     let mut a = towards(s, p, close);
     let q = s.eef().q;
-    let yaw = 2.0 * q[3].atan2(q[0]);
+    let yaw = 2.0 * q.k.atan2(q.w);
     a[5] = ((std::f64::consts::FRAC_PI_2 - yaw) / 0.5).clamp(-1.0, 1.0);
     a
 }
@@ -75,7 +75,7 @@ fn objects_rest_on_the_table_without_drifting() {
                 a.p,
                 b.p
             );
-            let dot: f64 = (0..4).map(|k| a.q[k] * b.q[k]).sum();
+            let dot: f64 = a.q.coords.dot(&b.q.coords);
             assert!(dot.abs() > 0.9999, "seed {seed}: {} turned", o.name);
             assert!(a.p[2] > 0.89 && a.p[2] < 0.93, "{} at {:?}", o.name, a.p);
         }
@@ -319,6 +319,7 @@ fn successes(
         .to_string_lossy();
     let t = Tabletop::new(TabletopSpec::from_graph(&g).unwrap());
     let mut env = Sim::new(t);
+    let steps = if steps == 0 { env.default_steps() } else { steps };
     let tmp = evwm_tests::temp_dir("sim-tabletop");
     let dir = tmp.path();
     let checker = Checker::new(&g, &text, CheckOptions::default());
@@ -358,7 +359,7 @@ fn successes(
 /// judged by the compiled goal on the recorded log read back from disk.
 #[test]
 fn the_wine_rack_expert_reaches_the_goal() {
-    let (ok, failed) = successes(WINE_RACK, PolicyKind::Expert { noise: 0.1 }, 0..10, 150);
+    let (ok, failed) = successes(WINE_RACK, PolicyKind::Expert { noise: 0.1 }, 0..10, 0);
     assert!(ok >= 9, "{ok}/10 (failed seeds {failed:?})");
 }
 
@@ -373,7 +374,7 @@ const CABINET_TOP: &str = "specs/libero_goal/put_the_wine_bottle_on_top_of_the_c
 /// The same expert, placing the bottle upright on the cabinet's top side.
 #[test]
 fn the_cabinet_top_expert_reaches_the_goal() {
-    let (ok, failed) = successes(CABINET_TOP, PolicyKind::Expert { noise: 0.1 }, 0..10, 150);
+    let (ok, failed) = successes(CABINET_TOP, PolicyKind::Expert { noise: 0.1 }, 0..10, 0);
     assert!(ok >= 9, "{ok}/10 (failed seeds {failed:?})");
     let (ok, _) = successes(CABINET_TOP, PolicyKind::Random, 0..3, 150);
     assert_eq!(ok, 0);
@@ -385,7 +386,7 @@ const BOWL_PLATE: &str = "specs/libero_goal/put_the_bowl_on_the_plate.bddl";
 /// (LIBERO's On to an object: above it, in contact, centres within 3 cm).
 #[test]
 fn the_bowl_on_the_plate_expert_reaches_the_goal() {
-    let (ok, failed) = successes(BOWL_PLATE, PolicyKind::Expert { noise: 0.1 }, 0..10, 150);
+    let (ok, failed) = successes(BOWL_PLATE, PolicyKind::Expert { noise: 0.1 }, 0..10, 0);
     assert!(ok >= 9, "{ok}/10 (failed seeds {failed:?})");
     let (ok, _) = successes(BOWL_PLATE, PolicyKind::Random, 0..3, 150);
     assert_eq!(ok, 0);
@@ -397,7 +398,7 @@ const BOWL_STOVE: &str = "specs/libero_goal/put_the_bowl_on_the_stove.bddl";
 /// site: inside its box, up to 10 cm above it, touching the stove).
 #[test]
 fn the_bowl_on_the_stove_expert_reaches_the_goal() {
-    let (ok, failed) = successes(BOWL_STOVE, PolicyKind::Expert { noise: 0.1 }, 0..10, 150);
+    let (ok, failed) = successes(BOWL_STOVE, PolicyKind::Expert { noise: 0.1 }, 0..10, 0);
     assert!(ok >= 9, "{ok}/10 (failed seeds {failed:?})");
     let (ok, _) = successes(BOWL_STOVE, PolicyKind::Random, 0..3, 150);
     assert_eq!(ok, 0);
@@ -408,7 +409,7 @@ const BOWL_CABINET: &str = "specs/libero_goal/put_the_bowl_on_top_of_the_cabinet
 /// The same bowl expert, carrying the bowl higher and setting it down on the cabinet's top side.
 #[test]
 fn the_bowl_on_the_cabinet_expert_reaches_the_goal() {
-    let (ok, failed) = successes(BOWL_CABINET, PolicyKind::Expert { noise: 0.1 }, 0..10, 150);
+    let (ok, failed) = successes(BOWL_CABINET, PolicyKind::Expert { noise: 0.1 }, 0..10, 0);
     assert!(ok >= 9, "{ok}/10 (failed seeds {failed:?})");
     let (ok, _) = successes(BOWL_CABINET, PolicyKind::Random, 0..3, 150);
     assert_eq!(ok, 0);
@@ -420,7 +421,7 @@ const CHEESE_BOWL: &str = "specs/libero_goal/put_the_cream_cheese_in_the_bowl.bd
 /// (LIBERO's goal is `(On cream_cheese_1 akita_black_bowl_1)`).
 #[test]
 fn the_cream_cheese_in_the_bowl_expert_reaches_the_goal() {
-    let (ok, failed) = successes(CHEESE_BOWL, PolicyKind::Expert { noise: 0.1 }, 0..10, 150);
+    let (ok, failed) = successes(CHEESE_BOWL, PolicyKind::Expert { noise: 0.1 }, 0..10, 0);
     assert!(ok >= 9, "{ok}/10 (failed seeds {failed:?})");
     let (ok, _) = successes(CHEESE_BOWL, PolicyKind::Random, 0..3, 150);
     assert_eq!(ok, 0);
@@ -441,7 +442,7 @@ fn the_gripper_pulls_a_drawer_open() {
     let act = |s: &TabletopState, p: [f64; 3], close: bool| {
         let mut a = towards(s, p, close);
         let q = s.eef().q;
-        let yaw = 2.0 * q[3].atan2(q[0]);
+        let yaw = 2.0 * q.k.atan2(q.w);
         a[5] = ((std::f64::consts::FRAC_PI_2 - yaw) / 0.5).clamp(-1.0, 1.0);
         a
     };
@@ -523,7 +524,7 @@ const PLATE_PUSH: &str = "specs/libero_goal/push_the_plate_to_the_front_of_the_s
 /// not an object) and pulls it past LIBERO's open threshold; random actions do not open it.
 #[test]
 fn the_middle_drawer_expert_opens_it() {
-    let (ok, failed) = successes(MIDDLE_DRAWER, PolicyKind::Expert { noise: 0.1 }, 0..10, 150);
+    let (ok, failed) = successes(MIDDLE_DRAWER, PolicyKind::Expert { noise: 0.1 }, 0..10, 0);
     assert!(ok >= 9, "{ok}/10 (failed seeds {failed:?})");
     let (ok, _) = successes(MIDDLE_DRAWER, PolicyKind::Random, 0..3, 150);
     assert_eq!(ok, 0);
@@ -547,7 +548,7 @@ fn the_top_drawer_expert_puts_the_bowl_inside() {
 /// The stove expert closes on the knob and turns it past LIBERO's turn-on test (q ≥ 0.5).
 #[test]
 fn the_stove_expert_turns_the_knob_on() {
-    let (ok, failed) = successes(STOVE_ON, PolicyKind::Expert { noise: 0.1 }, 0..10, 150);
+    let (ok, failed) = successes(STOVE_ON, PolicyKind::Expert { noise: 0.1 }, 0..10, 0);
     assert!(ok >= 9, "{ok}/10 (failed seeds {failed:?})");
     let (ok, _) = successes(STOVE_ON, PolicyKind::Random, 0..3, 150);
     assert_eq!(ok, 0);
@@ -557,7 +558,7 @@ fn the_stove_expert_turns_the_knob_on() {
 /// the plate's height stays on the table all episode.
 #[test]
 fn the_push_expert_pushes_the_plate_to_the_stove_front() {
-    let (ok, failed) = successes(PLATE_PUSH, PolicyKind::Expert { noise: 0.1 }, 0..10, 150);
+    let (ok, failed) = successes(PLATE_PUSH, PolicyKind::Expert { noise: 0.1 }, 0..10, 0);
     assert!(ok >= 9, "{ok}/10 (failed seeds {failed:?})");
     let (ok, _) = successes(PLATE_PUSH, PolicyKind::Random, 0..3, 150);
     assert_eq!(ok, 0);
@@ -565,9 +566,10 @@ fn the_push_expert_pushes_the_plate_to_the_stove_front() {
     let t = Tabletop::new(TabletopSpec::from_graph(&g).unwrap());
     let plate = index(&t, "plate_1");
     let mut s = t.reset(4);
+    let mut e = t.expert(&s, 4);
     let z0 = s.object(plate).p[2];
     for _ in 0..150 {
-        let a = t.expert(&s);
+        let a = t.expert_act(&mut e, &s);
         t.step(&mut s, &a);
         assert!(
             (s.object(plate).p[2] - z0).abs() < 0.005,
@@ -621,8 +623,9 @@ fn the_front_view_shows_the_gripper_and_the_drawers() {
     let mut s = t.reset(0);
     let mut img0 = Image::observation();
     t.render_view(&s, 1, &mut img0);
+    let mut e = t.expert(&s, 0);
     for _ in 0..60 {
-        let a = t.expert(&s);
+        let a = t.expert_act(&mut e, &s);
         t.step(&mut s, &a);
     }
     assert!(s.drawer_q()[1] < -0.14);
@@ -668,8 +671,187 @@ fn tabletop_datasets_hold_both_views() {
     collect(&make, &c, false, &|i, r| obs.write(i, &r.views[0]).unwrap());
     drop(obs);
     assert!(std::fs::read(dir.join("obs_front.u8")).unwrap() == held.view_images[0]);
-    held.write(dir, "expert", true).unwrap();
+    held.write(&dir, "expert", true).unwrap();
     let doc: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("dataset.json")).unwrap()).unwrap();
     assert_eq!(doc["views"][1]["file"], "obs_front.u8");
+}
+
+// ---- skills and the goal compiler (runtime/sim/src/tabletop/skills.rs) ----
+
+/// A libero_goal scene with another goal (the push spec declares every zone).
+fn with_goal(goal: &str, init_extra: &str) -> (String, evwm_compiler::graph::Graph) {
+    let text = std::fs::read_to_string(evwm_tests::repo().join(PLATE_PUSH)).unwrap();
+    let text = text.replace("(And (On plate_1 main_table_stove_front_region))", goal).replace(
+        "    (On wine_rack_1 main_table_wine_rack_region))",
+        &format!("    (On wine_rack_1 main_table_wine_rack_region){init_extra})"),
+    );
+    let out = evwm_compiler::compile(&text, &evwm_tests::stdlib());
+    (text, out.graph.expect("spec compiles"))
+}
+
+fn plan_of(goal: &str, init_extra: &str) -> Result<sim::plan::Plan, sim::plan::PlanError> {
+    let (_, g) = with_goal(goal, init_extra);
+    let t = Tabletop::new(TabletopSpec::from_graph(&g).unwrap());
+    t.plan(0)
+}
+
+fn skills(p: &sim::plan::Plan) -> Vec<String> {
+    p.steps.iter().map(|s| s.skill.clone()).collect()
+}
+
+/// Multi-atom goals are ordered by preconditions: the support before the supported, the
+/// drawer open before the bowl goes in, the lower drawer before the one above it.
+#[test]
+fn plans_order_skills_by_their_preconditions() {
+    let p = plan_of(
+        "(And (On cream_cheese_1 akita_black_bowl_1) (On akita_black_bowl_1 plate_1))",
+        "",
+    )
+    .unwrap();
+    assert_eq!(
+        skills(&p),
+        ["pick_place(akita_black_bowl_1 -> plate_1)", "pick_place(cream_cheese_1 -> akita_black_bowl_1)"]
+    );
+    let p = plan_of("(In akita_black_bowl_1 wooden_cabinet_1_middle_region)", "").unwrap();
+    assert_eq!(
+        skills(&p),
+        ["open_drawer(wooden_cabinet_1_middle)", "pick_place(akita_black_bowl_1 -> wooden_cabinet_1_middle_drawer)"]
+    );
+    let p = plan_of(
+        "(And (Open wooden_cabinet_1_top_region) (Open wooden_cabinet_1_middle_region))",
+        "",
+    )
+    .unwrap();
+    assert_eq!(
+        skills(&p),
+        ["open_drawer(wooden_cabinet_1_middle)", "open_drawer(wooden_cabinet_1_top)"]
+    );
+    // A precondition false at the start gets its own skill: the top drawer starts open and
+    // hangs over the middle one.
+    let p = plan_of(
+        "(In akita_black_bowl_1 wooden_cabinet_1_middle_region)",
+        "\n    (Open wooden_cabinet_1_top_region)",
+    )
+    .unwrap();
+    assert_eq!(skills(&p)[0], "close_drawer(wooden_cabinet_1_top)", "{}", p.explain());
+    assert!(p.steps_needed() > 300, "three skills get the steps they need");
+}
+
+/// Goals no skill plan reaches are refused before running, naming the atom and the reason.
+#[test]
+fn unplannable_goals_are_refused_with_the_atom_and_the_reason() {
+    let cases = [
+        ("(On plate_1 wooden_cabinet_1_top_side)", "(on plate_1 wooden_cabinet_1_top_side)", "lifts the plate"),
+        (
+            "(And (On akita_black_bowl_1 plate_1) (Not (On akita_black_bowl_1 plate_1)))",
+            "(on akita_black_bowl_1 plate_1)",
+            "contradictory",
+        ),
+        (
+            "(And (Open wooden_cabinet_1_top_region) (Close wooden_cabinet_1_top_region))",
+            "(open wooden_cabinet_1_top_region)",
+            "contradictory",
+        ),
+        (
+            "(And (On akita_black_bowl_1 flat_stove_1_cook_region) (On akita_black_bowl_1 wooden_cabinet_1_top_side))",
+            "(on akita_black_bowl_1 flat_stove_1_cook_region)",
+            "one object, two places",
+        ),
+        ("(Up akita_black_bowl_1)", "(up akita_black_bowl_1)", "no skill achieves `up`"),
+        ("(On akita_black_bowl_1 wine_rack_1_top_region)", "(on akita_black_bowl_1 wine_rack_1_top_region)", "only the wine bottle"),
+    ];
+    for (goal, atom, why) in cases {
+        let e = plan_of(goal, "").expect_err(goal);
+        assert_eq!(e.atom, atom, "{goal}: {e}");
+        assert!(e.reason.contains(why), "{goal}: {e}");
+    }
+}
+
+/// A `Not` goal whose atom holds at reset gets a plan that undoes it (and reaches it); one
+/// already satisfied gets the empty plan and stays satisfied.
+#[test]
+fn not_goals_true_at_reset_are_undone_and_satisfied_ones_need_nothing() {
+    let p = plan_of("(Not (On plate_1 main_table_plate_region))", "").unwrap();
+    assert_eq!(skills(&p), ["push(plate_1 -> a free table point)"]);
+    let p = plan_of("(Not (On plate_1 main_table_stove_front_region))", "").unwrap();
+    assert!(p.steps.is_empty() && p.satisfied.len() == 1, "{}", p.explain());
+    for goal in [
+        "(Not (On plate_1 main_table_plate_region))",
+        "(Not (On plate_1 main_table_stove_front_region))",
+    ] {
+        let (text, g) = with_goal(goal, "");
+        let t = Tabletop::new(TabletopSpec::from_graph(&g).unwrap());
+        let mut env = Sim::new(t);
+        let steps = env.default_steps();
+        let ep = sim::run_episode(&mut env, PolicyKind::Expert { noise: 0.1 }.build().as_mut(), 1, steps);
+        let judge = Interpreter::new(&g, Some(&ep.scene));
+        let last = judge.goal(&judge.state(ep.frames.last().unwrap()), Profile::Libero);
+        assert_eq!(last.truth, Truth::True, "{goal}: {last:?} {}", text.len());
+    }
+}
+
+/// Skill pre/postconditions judged on cloned states: the bowl-in-drawer skill's
+/// precondition (the drawer open) is false at reset; the drawer skill, run on a clone, makes
+/// its postcondition true there while the original is untouched.
+#[test]
+fn skill_conditions_on_cloned_states() {
+    let (_, g) = with_goal("(In akita_black_bowl_1 wooden_cabinet_1_top_region)", "");
+    let t = Tabletop::new(TabletopSpec::from_graph(&g).unwrap());
+    let s = t.reset(2);
+    let plan = t.plan(2).unwrap();
+    assert_eq!(plan.steps[1].pre[0], "(open wooden_cabinet_1_top_region)", "{}", plan.explain());
+    let judge = Interpreter::new(&g, Some(&t.scene()));
+    let open = |s: &TabletopState| {
+        judge
+            .atom_text(&judge.state(&t.frame(s)), Profile::Libero, "(open wooden_cabinet_1_top_region)")
+            .unwrap()
+            .truth
+    };
+    assert_eq!(open(&s), Truth::False);
+    let mut c = s.clone();
+    let mut e = t.expert(&c, 7);
+    for _ in 0..110 {
+        let a = t.expert_act(&mut e, &c);
+        t.step(&mut c, &a);
+    }
+    assert_eq!(open(&c), Truth::True, "the drawer skill's postcondition on the clone");
+    assert_eq!(open(&s), Truth::False, "the original is untouched");
+    assert_eq!(t.frame(&s), t.frame(&t.reset(2)));
+}
+
+/// Every skill leaves the world physically sane: over whole plans (pick-and-place of each
+/// object kind, drawers, the knob, a push), no contact penetrates deeper than 5 mm and no
+/// object goes through the table or the cabinet.
+#[test]
+fn every_skill_leaves_the_world_physically_sane() {
+    for (goal, init) in [
+        (
+            "(And (On wine_bottle_1 wine_rack_1_top_region) (On akita_black_bowl_1 flat_stove_1_cook_region) (Open wooden_cabinet_1_middle_region))",
+            "",
+        ),
+        ("(And (On cream_cheese_1 plate_1) (Turnon flat_stove_1))", ""),
+        ("(Not (On plate_1 main_table_plate_region))", ""),
+        ("(Close wooden_cabinet_1_top_region)", "\n    (Open wooden_cabinet_1_top_region)"),
+    ] {
+        let (_, g) = with_goal(goal, init);
+        let t = Tabletop::new(TabletopSpec::from_graph(&g).unwrap());
+        let mut s = t.reset(3);
+        let mut e = t.expert(&s, 3);
+        let steps = t.default_steps();
+        let mut worst = (0.0, None);
+        for _ in 0..steps {
+            let a = t.expert_act(&mut e, &s);
+            t.step(&mut s, &a);
+            let p = s.physics.max_penetration();
+            if p.0 > worst.0 {
+                worst = p;
+            }
+            for (i, o) in t.spec().objects.iter().enumerate() {
+                let z = s.object(i).p[2];
+                assert!(z > 0.89, "{goal}: {} at z {z} (through the table)", o.name);
+            }
+        }
+        assert!(worst.0 < 0.005, "{goal}: penetration {:.4} m between {:?}", worst.0, worst.1);
+    }
 }
