@@ -380,11 +380,14 @@ fn run_inner(args: Args, color: bool) -> Result<(), String> {
             }
         }
     }
-    let todo: Vec<_> = cells
+    let mut todo: Vec<_> = cells
         .iter()
         .copied()
         .filter(|&(r, g, m, n)| !eps_dir.join(cell_name(r, g, m, n)).exists())
         .collect();
+    // episode-major, so that an interrupted run has every row, goal and model equally far
+    let gi = |g: GoalArg| cfg.goals.iter().position(|x| *x == g).unwrap_or(0);
+    todo.sort_by_key(|&(r, g, m, n)| (n, m, gi(g), r));
     let jobs = args.jobs.or(cfg.jobs).unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)
