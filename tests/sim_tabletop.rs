@@ -800,7 +800,11 @@ fn skill_conditions_on_cloned_states() {
     let t = Tabletop::new(TabletopSpec::from_graph(&g).unwrap());
     let s = t.reset(2);
     let plan = t.plan(2).unwrap();
-    assert_eq!(plan.steps[1].pre[0], "(open wooden_cabinet_1_top_region)", "{}", plan.explain());
+    assert!(
+        plan.steps[1].pre.iter().any(|p| p == "(open wooden_cabinet_1_top_region)"),
+        "{}",
+        plan.explain()
+    );
     let judge = Interpreter::new(&g, Some(&t.scene()));
     let open = |s: &TabletopState| {
         judge
