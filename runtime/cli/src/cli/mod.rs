@@ -5,6 +5,7 @@ mod compile;
 mod fmt;
 mod label;
 mod lsp;
+mod ppo;
 mod record;
 mod run;
 
@@ -63,6 +64,8 @@ enum Command {
     /// Serve the Language Server Protocol over stdio: diagnostics as you type, hover,
     /// definitions, completion and formatting for task files.
     Lsp(lsp::Args),
+    /// Residual PPO proposals around demonstration windows: `ppo train`, `ppo eval`.
+    Ppo(ppo::Args),
 }
 
 pub fn main() -> ExitCode {
@@ -86,6 +89,7 @@ pub fn main() -> ExitCode {
         Command::Run(a) => run::run(a, color),
         Command::Dataset(a) => run::dataset(a, color),
         Command::Label(a) => label::run(a, color),
+        Command::Ppo(a) => ppo::run(a, color),
         Command::Lsp(a) => lsp::run(a),
     };
     ExitCode::from(code)
