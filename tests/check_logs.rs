@@ -514,11 +514,16 @@ fn long_logs_keep_bounded_timelines_and_draw_svg() {
         strip,
         format!("{}{}{}", ".".repeat(16), "#".repeat(16), ".".repeat(18))
     );
+    // The bins keep each bin's time span and margin range for the SVG.
+    assert_eq!(open.timeline.times.len(), open.timeline.bins.len());
+    assert_eq!(open.timeline.margins.len(), open.timeline.bins.len());
     let svg = evwm_logs::check::render::timeline_svg(&[r]);
     assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
     assert!(svg.contains("(open wooden_cabinet_1_top_region)"));
-    // Runs of equal bins are one rectangle each: the drawer row has three.
-    assert!(svg.contains("<title>frames 1600..3199</title>"), "{svg}");
+    // A labelled time axis and margin axis on every panel, and the zero line in red.
+    assert!(svg.contains("t (s)") && svg.contains("margin"), "{svg}");
+    assert!(svg.contains("#FF0000"), "the zero line");
+    assert!(!svg.contains("could not draw"), "{svg}");
 }
 
 #[test]

@@ -314,4 +314,7 @@ fn unknown_verdicts_have_no_margin() {
     assert!(r.goal.last.margin.is_some());
     let table = evwm_logs::check::render::log_table(&r, "spec");
     assert!(!table.contains("unknown (margin"), "{table}");
+    // The SVG timeline shades the unknown spans.
+    let svg = evwm_logs::check::render::timeline_svg(std::slice::from_ref(&r));
+    assert!(svg.contains("#D9B300"), "unknown spans shaded: {svg}");
 }

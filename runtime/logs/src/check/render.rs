@@ -340,82 +340,142 @@ fn xml(s: &str) -> String {
         .replace('"', "&quot;")
 }
 
-/// A per-atom timeline of every log as one SVG document (no fonts or scripts needed): one row
-/// for the goal and one per atom, time running left to right over the log's frames; green true,
-/// grey false, yellow unknown, orange a bin holding more than one value.
+/// A per-atom timeline of every log as one SVG document, drawn with plotters: for each log, a
+/// panel for the goal and one per atom, with the log's time on a labelled axis, the margin over
+/// time (the least and greatest margin of each bin of frames, and the line through their
+/// middles), the zero line (the decision boundary) marked, and the spans where the verdict is
+/// unknown shaded. A near miss shows as a line that approaches zero from below.
 pub fn timeline_svg(reports: &[LogReport]) -> String {
-    const LABEL_W: f64 = 430.0;
-    const STRIP_W: f64 = 640.0;
-    const ROW_H: f64 = 16.0;
-    const GAP: f64 = 10.0;
-    let rows: usize = reports.iter().map(|r| r.atoms.len() + 2).sum();
-    let height = rows as f64 * ROW_H + reports.len() as f64 * GAP + 30.0;
-    let width = LABEL_W + STRIP_W + 20.0;
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" viewBox="0 0 {width} {height}" font-family="monospace" font-size="11">"#
-    );
-    let _ = writeln!(
-        s,
-        r##"<text x="4" y="14">evwm check timeline: <tspan fill="#2e9d4c">true</tspan> <tspan fill="#9a9a9a">false</tspan> <tspan fill="#d9b300">unknown</tspan> <tspan fill="#e07b00">mixed</tspan></text>"##
-    );
-    let mut y = 24.0;
-    for r in reports {
-        let _ = writeln!(
-            s,
-            r#"<text x="4" y="{:.1}" font-weight="bold">{} ({} frames, t {}..{} s)</text>"#,
-            y + 12.0,
-            xml(&r.log),
-            r.frames,
-            time(r.t_first),
-            time(r.t_last)
+    let mut buf = String::new();
+    if let Err(e) = draw_timelines(&mut buf, reports) {
+        // Plotting never fails on data (every range is made finite and non-empty first); if
+        // the backend does, say so in the picture rather than writing nothing.
+        buf = format!(
+            "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"640\" height=\"40\"><text x=\"4\" y=\"20\">evwm check timeline: could not draw: {}</text></svg>\n",
+            xml(&e)
         );
-        y += ROW_H;
+    }
+    buf
+}
+
+/// One panel's height and the plot's width, in pixels.
+const PANEL_H: u32 = 120;
+const PLOT_W: u32 = 960;
+const LOG_TITLE_H: u32 = 28;
+
+fn draw_timelines(buf: &mut String, reports: &[LogReport]) -> Result<(), String> {
+    use plotters::prelude::*;
+    let err = |e: &dyn std::fmt::Display| e.to_string();
+    let panels: u32 = reports.iter().map(|r| r.atoms.len() as u32 + 1).sum();
+    let height = (panels * PANEL_H + reports.len() as u32 * LOG_TITLE_H).max(40);
+    let root = SVGBackend::with_string(buf, (PLOT_W, height)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(&e))?;
+    let mut rest = root;
+    for r in reports {
+        let n = r.atoms.len() as u32 + 1;
+        let (log_area, below) = rest.split_vertically(LOG_TITLE_H + n * PANEL_H);
+        rest = below;
+        let (title, body) = log_area.split_vertically(LOG_TITLE_H);
+        title
+            .draw(&Text::new(
+                format!(
+                    "{}: {} frames, t {}..{} s (shaded: unknown; red: margin 0)",
+                    r.log,
+                    r.frames,
+                    time(r.t_first),
+                    time(r.t_last)
+                ),
+                (6, 8),
+                ("sans-serif", 14).into_font(),
+            ))
+            .map_err(|e| err(&e))?;
         let tracks = std::iter::once(("(goal)", &r.goal))
             .chain(r.atoms.iter().map(|a| (a.atom.as_str(), &a.track)));
-        for (name, t) in tracks {
-            let _ = writeln!(
-                s,
-                r#"<text x="12" y="{:.1}">{}</text>"#,
-                y + 11.0,
-                xml(name)
-            );
-            let tl = &t.timeline;
-            if tl.frames > 0 {
-                let per = STRIP_W / tl.frames as f64;
-                // Runs of equal bins become one rectangle.
-                let mut i = 0;
-                while i < tl.bins.len() {
-                    let m = tl.bins[i];
-                    let mut j = i + 1;
-                    while j < tl.bins.len() && tl.bins[j] == m {
-                        j += 1;
-                    }
-                    let a = i as u64 * tl.frames_per_bin;
-                    let b = (j as u64 * tl.frames_per_bin).min(tl.frames);
-                    let colour = match m {
-                        Timeline::TRUE => "#2e9d4c",
-                        Timeline::FALSE => "#9a9a9a",
-                        Timeline::UNKNOWN => "#d9b300",
-                        _ => "#e07b00",
-                    };
-                    let _ = writeln!(
-                        s,
-                        r#"<rect x="{:.2}" y="{:.1}" width="{:.2}" height="{:.1}" fill="{colour}"><title>frames {a}..{}</title></rect>"#,
-                        LABEL_W + a as f64 * per,
-                        y + 2.0,
-                        ((b - a) as f64 * per).max(0.5),
-                        ROW_H - 4.0,
-                        b.saturating_sub(1)
-                    );
-                    i = j;
-                }
-            }
-            y += ROW_H;
+        let areas = body.split_evenly((n as usize, 1));
+        for ((name, track), area) in tracks.zip(areas.iter()) {
+            draw_track(area, name, &track.timeline, r.t_first, r.t_last)?;
         }
-        y += GAP;
     }
-    s.push_str("</svg>\n");
-    s
+    rest.present().map_err(|e| err(&e))?;
+    Ok(())
+}
+
+fn draw_track<DB: plotters::prelude::DrawingBackend>(
+    area: &plotters::prelude::DrawingArea<DB, plotters::coord::Shift>,
+    name: &str,
+    tl: &Timeline,
+    t_first: Option<f64>,
+    t_last: Option<f64>,
+) -> Result<(), String> {
+    use plotters::prelude::*;
+    let err = |e: &dyn std::fmt::Display| e.to_string();
+    let (t0, mut t1) = (t_first.unwrap_or(0.0), t_last.unwrap_or(0.0));
+    if !(t1 > t0) {
+        t1 = t0 + 1.0;
+    }
+    let (mut lo, mut hi) = (0.0f64, 0.0f64);
+    for m in tl.margins.iter().flatten() {
+        lo = lo.min(m[0]);
+        hi = hi.max(m[1]);
+    }
+    let pad = ((hi - lo) * 0.1).max(1e-3);
+    let (lo, hi) = (lo - pad, hi + pad);
+    let mut chart = ChartBuilder::on(area)
+        .caption(name, ("monospace", 12))
+        .margin_left(6)
+        .margin_right(16)
+        .x_label_area_size(30)
+        .y_label_area_size(64)
+        .build_cartesian_2d(t0..t1, lo..hi)
+        .map_err(|e| err(&e))?;
+    chart
+        .configure_mesh()
+        .x_desc("t (s)")
+        .y_desc("margin")
+        .x_labels(10)
+        .y_labels(4)
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(|e| err(&e))?;
+    // Unknown spans, shaded across the panel.
+    let unknown = RGBColor(217, 179, 0).mix(0.25).filled();
+    chart
+        .draw_series(
+            tl.bins
+                .iter()
+                .zip(&tl.times)
+                .filter(|(&b, _)| b & Timeline::UNKNOWN != 0)
+                .map(|(_, t)| Rectangle::new([(t[0], lo), (t[1].max(t[0]), hi)], unknown)),
+        )
+        .map_err(|e| err(&e))?;
+    // The decision boundary.
+    chart
+        .draw_series(LineSeries::new([(t0, 0.0), (t1, 0.0)], RED.stroke_width(1)))
+        .map_err(|e| err(&e))?;
+    // Each bin's margin range, and the line through the middles of consecutive known bins.
+    let band = RGBColor(70, 110, 200).mix(0.35).filled();
+    chart
+        .draw_series(tl.times.iter().zip(&tl.margins).filter_map(|(t, m)| {
+            m.map(|m| Rectangle::new([(t[0], m[0]), (t[1].max(t[0]), m[1])], band))
+        }))
+        .map_err(|e| err(&e))?;
+    let mut run: Vec<(f64, f64)> = Vec::new();
+    let line = RGBColor(40, 80, 170).stroke_width(2);
+    for (t, m) in tl.times.iter().zip(&tl.margins) {
+        match m {
+            Some(m) => run.push(((t[0] + t[1]) / 2.0, (m[0] + m[1]) / 2.0)),
+            None if !run.is_empty() => {
+                chart
+                    .draw_series(LineSeries::new(std::mem::take(&mut run), line))
+                    .map_err(|e| err(&e))?;
+            }
+            None => {}
+        }
+    }
+    if !run.is_empty() {
+        chart
+            .draw_series(LineSeries::new(run, line))
+            .map_err(|e| err(&e))?;
+    }
+    Ok(())
 }

@@ -106,6 +106,11 @@ pub struct Timeline {
     pub frames: u64,
     pub frames_per_bin: u64,
     pub bins: Vec<u8>,
+    /// Per bin: the log times of its first and last frame.
+    pub times: Vec<[f64; 2]>,
+    /// Per bin: the least and greatest margin of its frames with a known verdict (`None` when
+    /// every frame of the bin is unknown or has no finite margin).
+    pub margins: Vec<Option<[f64; 2]>>,
 }
 
 impl Timeline {
@@ -118,10 +123,13 @@ impl Timeline {
             frames: 0,
             frames_per_bin: 1,
             bins: Vec::new(),
+            times: Vec::new(),
+            margins: Vec::new(),
         }
     }
 
-    pub(crate) fn push(&mut self, t: Truth) {
+    /// One frame at log time `time`: its verdict and, when the verdict is known, its margin.
+    pub(crate) fn push(&mut self, t: Truth, time: f64, margin: Option<f64>) {
         let mut idx = (self.frames / self.frames_per_bin) as usize;
         if idx >= TIMELINE_BINS {
             self.bins = self
@@ -129,13 +137,28 @@ impl Timeline {
                 .chunks(2)
                 .map(|c| c.iter().fold(0, |a, b| a | b))
                 .collect();
+            self.times = self
+                .times
+                .chunks(2)
+                .map(|c| [c[0][0], c[c.len() - 1][1]])
+                .collect();
+            self.margins = self
+                .margins
+                .chunks(2)
+                .map(|c| c.iter().fold(None, |a, &b| merge_range(a, b)))
+                .collect();
             self.frames_per_bin *= 2;
             idx = (self.frames / self.frames_per_bin) as usize;
         }
         if idx >= self.bins.len() {
             self.bins.resize(idx + 1, 0);
+            self.times.resize(idx + 1, [time, time]);
+            self.margins.resize(idx + 1, None);
         }
         self.bins[idx] |= Self::bit(t);
+        self.times[idx][1] = time;
+        let m = margin.filter(|m| m.is_finite() && t != Truth::Unknown);
+        self.margins[idx] = merge_range(self.margins[idx], m.map(|m| [m, m]));
         self.frames += 1;
     }
 
@@ -187,7 +210,16 @@ impl Timeline {
     }
 }
 
-/// Serialized compactly: `{"frames", "frames_per_bin", "bins": "##..+"}`.
+fn merge_range(a: Option<[f64; 2]>, b: Option<[f64; 2]>) -> Option<[f64; 2]> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some([a[0].min(b[0]), a[1].max(b[1])]),
+        (a, None) => a,
+        (None, b) => b,
+    }
+}
+
+/// Serialized compactly: `{"frames", "frames_per_bin", "bins": "##..+"}` (the per-bin times and
+/// margins are for the SVG timeline and are not serialized).
 impl Serialize for Timeline {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         use serde::ser::SerializeStruct;
@@ -268,7 +300,7 @@ impl Track {
             self.max_margin = Some(self.max_margin.map_or(e.margin, |m| m.max(e.margin)));
         }
         self.last = e.into();
-        self.timeline.push(e.truth);
+        self.timeline.push(e.truth, at.t, Some(e.margin));
     }
 
     /// The last verdict as a truth value.
