@@ -101,7 +101,8 @@ struct TrainArgs {
     /// Initial σ of the residual.
     #[arg(long, default_value_t = 0.1)]
     init_std: f32,
-    #[arg(long, default_value_t = 3e-3)]
+    /// AdamW's learning rate (3e-3 degraded the wine-rack policy at 2 560 windows; docs/PPO.md).
+    #[arg(long, default_value_t = 3e-4)]
     lr: f32,
     #[arg(long, default_value_t = 0.2)]
     clip: f32,
