@@ -12,6 +12,15 @@
 //!   With `whiten`, `s = 1/√(λ + ε)` gives each feature unit variance on the fitting set.
 //!   Each direction's sign is fixed (its largest-magnitude entry positive), so a refit on
 //!   the same frames gives the same bits.
+//!   With `blur_sigma` σ > 0 (and the frames' `image_shape`), the PCA is fitted on the frames
+//!   blurred by a separable Gaussian of σ pixels per channel (zero padding, kernel radius
+//!   ⌈3σ⌉), `B`; since `B` is linear and symmetric, `V (B x − B μ) = (V B)(x − μ)`, so the
+//!   stored `P = V B` (each direction blurred) encodes raw frames: still one linear map, and
+//!   nothing changes for a reader of the file. Why: a small moving blob (PointMaze's ball,
+//!   ~10 pixels) has a nearly flat covariance spectrum, so the top directions of the raw
+//!   frames are an arbitrary mix of many equally strong ones; blurring makes the spectrum
+//!   fall with frequency, so the top directions become the smooth, low-frequency ones that
+//!   say where the blob is (`tests/encoder_probe.rs` measures it).
 //! - **Random projection** (`random_projection`): `P` is Gaussian with entries `N(0, 1/D)`
 //!   from a seed (the control; `μ` is the frames' mean when fitted, else 0).
 //!
@@ -42,6 +51,8 @@ pub trait Encoder {
 pub enum LinearKind {
     Pca {
         whiten: bool,
+        /// σ of the Gaussian blur the directions were fitted under (0: none).
+        blur_sigma: f32,
         /// Variance of the fitting frames along each direction (`σᵢ²/(n−1)`).
         explained_variance: Vec<f32>,
         /// Total variance of the fitting frames (for the fraction explained).
@@ -76,6 +87,15 @@ pub struct PcaConfig {
     /// Fit on at most this many frames, drawn without replacement from the seed.
     pub max_samples: usize,
     pub seed: u64,
+}
+
+/// The Gaussian blur a PCA is fitted under ([`LinearEncoder::fit_pca_blurred`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Blur {
+    /// σ in pixels (0: none).
+    pub sigma: f32,
+    /// `(height, width, channels)` of the HWC frames.
+    pub shape: (usize, usize, usize),
 }
 
 impl Default for PcaConfig {
@@ -117,6 +137,54 @@ impl std::fmt::Display for FitError {
 
 impl std::error::Error for FitError {}
 
+/// Blurs HWC images in place by a separable Gaussian of `sigma` pixels (zero padding; the
+/// kernel is normalised over its full support, so the operator is symmetric).
+pub fn gaussian_blur(img: &mut [f32], shape: (usize, usize, usize), sigma: f32) {
+    let (h, w, c) = shape;
+    let n = h * w * c;
+    assert_eq!(img.len() % n.max(1), 0, "gaussian_blur: not whole images");
+    if sigma <= 0.0 || n == 0 {
+        return;
+    }
+    let r = (3.0 * sigma).ceil() as isize;
+    let mut k: Vec<f32> = (-r..=r).map(|i| (-0.5 * (i as f32 / sigma).powi(2)).exp()).collect();
+    let sum: f32 = k.iter().sum();
+    k.iter_mut().for_each(|v| *v /= sum);
+    let mut tmp = vec![0f32; n];
+    for im in img.chunks_mut(n) {
+        // along x (width)
+        for y in 0..h {
+            for x in 0..w {
+                for ch in 0..c {
+                    let mut acc = 0f32;
+                    for (t, kv) in k.iter().enumerate() {
+                        let xx = x as isize + t as isize - r;
+                        if xx >= 0 && (xx as usize) < w {
+                            acc += kv * im[(y * w + xx as usize) * c + ch];
+                        }
+                    }
+                    tmp[(y * w + x) * c + ch] = acc;
+                }
+            }
+        }
+        // along y (height)
+        for y in 0..h {
+            for x in 0..w {
+                for ch in 0..c {
+                    let mut acc = 0f32;
+                    for (t, kv) in k.iter().enumerate() {
+                        let yy = y as isize + t as isize - r;
+                        if yy >= 0 && (yy as usize) < h {
+                            acc += kv * tmp[(yy as usize * w + x) * c + ch];
+                        }
+                    }
+                    im[(y * w + x) * c + ch] = acc;
+                }
+            }
+        }
+    }
+}
+
 fn orthonormal_columns(m: MatRef<'_, f32>) -> faer::Mat<f32> {
     m.qr().compute_thin_Q()
 }
@@ -154,6 +222,18 @@ impl LinearEncoder {
         n: usize,
         input_dim: usize,
         cfg: &PcaConfig,
+    ) -> Result<LinearEncoder, FitError> {
+        Self::fit_pca_blurred(pixels, n, input_dim, cfg, None)
+    }
+
+    /// [`fit_pca`](Self::fit_pca) on the frames blurred by `blur` (the module docs say how
+    /// the blur is folded into the stored directions); `None` or σ = 0 is plain PCA.
+    pub fn fit_pca_blurred(
+        pixels: &[f32],
+        n: usize,
+        input_dim: usize,
+        cfg: &PcaConfig,
+        blur: Option<Blur>,
     ) -> Result<LinearEncoder, FitError> {
         if input_dim == 0 || pixels.len() != n * input_dim {
             return Err(FitError::BadInput(format!(
@@ -195,6 +275,23 @@ impl LinearEncoder {
                 total += (row[j] as f64).powi(2);
             }
         }
+        let blur = match blur {
+            Some(b) if b.sigma > 0.0 => {
+                if b.shape.0 * b.shape.1 * b.shape.2 != dd {
+                    return Err(FitError::BadInput(format!(
+                        "a blur over {:?} images is not {dd} values per frame",
+                        b.shape
+                    )));
+                }
+                Some(b)
+            }
+            _ => None,
+        };
+        if let Some(b) = blur {
+            // B(x − μ); the variances below are the blurred frames'.
+            gaussian_blur(x.data_mut(), b.shape, b.sigma);
+            total = x.data().iter().map(|v| (*v as f64).powi(2)).sum();
+        }
         let total_variance = (total / (m - 1) as f64) as f32;
         let l = (k + cfg.oversample).min(m).min(dd);
         // Range finder: Y = X Ω, Q = orth(Y), then power iterations.
@@ -233,6 +330,10 @@ impl LinearEncoder {
             let sv = s[c] as f64;
             explained_variance.push((sv * sv / (m - 1) as f64) as f32);
         }
+        if let Some(b) = blur {
+            // P = V B (B symmetric): the directions applied to raw frames.
+            gaussian_blur(components.data_mut(), b.shape, b.sigma);
+        }
         let scale = if cfg.whiten {
             let eps = 1e-6 * explained_variance[0].max(f32::MIN_POSITIVE);
             explained_variance
@@ -245,6 +346,7 @@ impl LinearEncoder {
         Ok(LinearEncoder::build(
             LinearKind::Pca {
                 whiten: cfg.whiten,
+                blur_sigma: blur.map_or(0.0, |b| b.sigma),
                 explained_variance,
                 total_variance,
             },
@@ -340,11 +442,15 @@ impl Component for LinearEncoder {
         match &self.kind {
             LinearKind::Pca {
                 whiten,
+                blur_sigma,
                 total_variance,
                 ..
             } => {
                 v["kind"] = "pca".into();
                 v["whiten"] = (*whiten).into();
+                if *blur_sigma > 0.0 {
+                    v["blur_sigma"] = (*blur_sigma as f64).into();
+                }
                 v["total_variance"] = (*total_variance as f64).into();
             }
             LinearKind::RandomProjection { seed } => {
@@ -389,6 +495,10 @@ impl Component for LinearEncoder {
                     .get("whiten")
                     .and_then(|w| w.as_bool())
                     .ok_or_else(|| ld.metadata_error("encoder: `whiten` missing"))?,
+                blur_sigma: desc
+                    .get("blur_sigma")
+                    .and_then(|b| b.as_f64())
+                    .unwrap_or(0.0) as f32,
                 explained_variance: ld
                     .tensor(&format!("{prefix}.explained_variance"), &[d])?
                     .data

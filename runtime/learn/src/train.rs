@@ -20,7 +20,7 @@ use crate::data::{
     EpisodeArrays, InputMode, StateSpec, TaskBinding,
 };
 use crate::dynamics::{Dynamics, DynamicsConfig, DynamicsTrainer, RolloutWorkspace, Windows};
-use crate::encoder::{Encoder, LinearEncoder, PcaConfig};
+use crate::encoder::{Blur, Encoder, LinearEncoder, PcaConfig};
 use crate::heads::{Channel, ChannelKind, EventHead, EventHeadConfig, EventHeadTrainer, InputBlock};
 use crate::model::WorldModel;
 use crate::nn::{Activation, AdamWConfig, Matrix};
@@ -36,6 +36,8 @@ pub struct TrainConfig {
     pub encoder: String,
     pub latent_dim: usize,
     pub whiten: bool,
+    /// σ (pixels) of the Gaussian blur the PCA is fitted under (0: none); see `encoder`.
+    pub blur: f32,
     /// Frames the encoder is fitted on (a seeded subsample).
     pub encoder_samples: usize,
     pub frameskip: usize,
@@ -69,6 +71,7 @@ impl Default for TrainConfig {
             encoder: "pca".into(),
             latent_dim: 32,
             whiten: true,
+            blur: 0.0,
             encoder_samples: 2048,
             frameskip: 5,
             history: 3,
@@ -115,6 +118,7 @@ impl TrainConfig {
             "encoder": self.encoder,
             "latent_dim": self.latent_dim,
             "whiten": self.whiten,
+            "blur": f32_json(self.blur),
             "encoder_samples": self.encoder_samples,
             "frameskip": self.frameskip,
             "history": self.history,
@@ -156,6 +160,7 @@ impl TrainConfig {
                 }
                 "latent_dim" => c.latent_dim = uz()?,
                 "whiten" => c.whiten = x.as_bool().ok_or_else(bad)?,
+                "blur" => c.blur = fl().and_then(|b| if b >= 0.0 { Ok(b) } else { Err(bad()) })?,
                 "encoder_samples" => c.encoder_samples = uz()?,
                 "frameskip" => c.frameskip = uz()?,
                 "history" => c.history = uz()?,
@@ -591,7 +596,11 @@ pub fn train(
                 max_samples: n,
                 seed: derive_seed(seed, 2),
             };
-            LinearEncoder::fit_pca(&pixels, n, image_dim, &pca)
+            let blur = meta.views.first().map(|v| Blur {
+                sigma: cfg.blur,
+                shape: (v.height, v.width, v.channels),
+            });
+            LinearEncoder::fit_pca_blurred(&pixels, n, image_dim, &pca, blur)
                 .map_err(|e| DataError(format!("`{}`: fitting the encoder: {e}", data.display())))?
         }
     } else {
