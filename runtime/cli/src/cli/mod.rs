@@ -1,13 +1,17 @@
 //! Argument parsing and the subcommands.
 
+mod bench_plan;
 mod check;
 mod compile;
+mod eval_model;
 mod fmt;
 mod label;
 mod lsp;
+mod plan;
 mod ppo;
 mod record;
 mod run;
+mod train;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use std::io::IsTerminal;
@@ -59,13 +63,22 @@ enum Command {
     Run(run::RunArgs),
     /// Collect many simulated episodes (states, actions, optional images and MCAP logs).
     Dataset(run::DatasetArgs),
-    /// Print the verifier's event vector and score terms on every frame of recorded logs.
-    Label(label::Args),
     /// Serve the Language Server Protocol over stdio: diagnostics as you type, hover,
     /// definitions, completion and formatting for task files.
     Lsp(lsp::Args),
+    /// Print the verifier's event vector and score terms on every frame of recorded logs.
+    Label(label::Args),
     /// Residual PPO proposals around demonstration windows: `ppo train`, `ppo eval`.
     Ppo(ppo::Args),
+    /// Plan one simulated episode in a learned model's feature space (feature, EV-WM, hybrid or
+    /// oracle CEM), record it and check it with the compiled verifier.
+    Plan(plan::Args),
+    /// Run a planning table from a TOML config: planners × goals × model seeds × episodes.
+    BenchPlan(bench_plan::Args),
+    /// Train a world model (encoder, feature dynamics, the spec's event heads) on a dataset.
+    Train(train::Args),
+    /// Evaluate a trained world model on held-out episodes (AUC / MAE per event channel).
+    EvalModel(eval_model::Args),
 }
 
 pub fn main() -> ExitCode {
@@ -88,9 +101,13 @@ pub fn main() -> ExitCode {
         Command::Record(a) => record::run(a),
         Command::Run(a) => run::run(a, color),
         Command::Dataset(a) => run::dataset(a, color),
+        Command::Lsp(a) => lsp::run(a),
         Command::Label(a) => label::run(a, color),
         Command::Ppo(a) => ppo::run(a, color),
-        Command::Lsp(a) => lsp::run(a),
+        Command::Plan(a) => plan::run(a, color),
+        Command::BenchPlan(a) => bench_plan::run(a, color),
+        Command::Train(a) => train::run(a, color),
+        Command::EvalModel(a) => eval_model::run(a, color),
     };
     ExitCode::from(code)
 }
