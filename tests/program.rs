@@ -471,8 +471,13 @@ fn random_rope_specs_agree() {
                 if a.predicate == "shape_matches" {
                     let prim = evwm_stdlib::Primitive::resolve(&layout, &a.predicate).unwrap();
                     let args: Vec<u32> = a.args.iter().map(|&e| layout.graph_slot(e)).collect();
-                    let e =
-                        evwm_stdlib::registry::eval_atom(&layout, &st, Profile::Libero, prim, &args);
+                    let e = evwm_stdlib::registry::eval_atom(
+                        &layout,
+                        &st,
+                        Profile::Libero,
+                        prim,
+                        &args,
+                    );
                     tally[e.truth as usize] += 1;
                 }
             }

@@ -339,12 +339,24 @@ fn navigation_region_goals_are_reached() {
             .unwrap();
         let mut env = env_for_spec(&g, EnvOptions::default()).unwrap();
         assert!(env.plan(0).is_ok());
-        let n = if steps == 0 { env.default_steps() } else { steps };
+        let n = if steps == 0 {
+            env.default_steps()
+        } else {
+            steps
+        };
         let judge = evwm_verify::eval::Interpreter::new(&g, Some(&env.scene()));
         let mut ok = 0;
         for seed in 0..10 {
-            let ep = sim::run_episode(env.as_mut(), PolicyKind::Expert { noise: 0.1 }.build().as_mut(), seed, n);
-            let e = judge.goal(&judge.state(ep.frames.last().unwrap()), evwm_stdlib::Profile::Libero);
+            let ep = sim::run_episode(
+                env.as_mut(),
+                PolicyKind::Expert { noise: 0.1 }.build().as_mut(),
+                seed,
+                n,
+            );
+            let e = judge.goal(
+                &judge.state(ep.frames.last().unwrap()),
+                evwm_stdlib::Profile::Libero,
+            );
             ok += usize::from(e.truth == evwm_stdlib::Truth::True);
         }
         assert!(ok >= 9, "{file}: {ok}/10");

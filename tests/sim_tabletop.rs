@@ -319,7 +319,11 @@ fn successes(
         .to_string_lossy();
     let t = Tabletop::new(TabletopSpec::from_graph(&g).unwrap());
     let mut env = Sim::new(t);
-    let steps = if steps == 0 { env.default_steps() } else { steps };
+    let steps = if steps == 0 {
+        env.default_steps()
+    } else {
+        steps
+    };
     let tmp = evwm_tests::temp_dir("sim-tabletop");
     let dir = tmp.path();
     let checker = Checker::new(&g, &text, CheckOptions::default());
@@ -682,10 +686,12 @@ fn tabletop_datasets_hold_both_views() {
 /// A libero_goal scene with another goal (the push spec declares every zone).
 fn with_goal(goal: &str, init_extra: &str) -> (String, evwm_compiler::graph::Graph) {
     let text = std::fs::read_to_string(evwm_tests::repo().join(PLATE_PUSH)).unwrap();
-    let text = text.replace("(And (On plate_1 main_table_stove_front_region))", goal).replace(
-        "    (On wine_rack_1 main_table_wine_rack_region))",
-        &format!("    (On wine_rack_1 main_table_wine_rack_region){init_extra})"),
-    );
+    let text = text
+        .replace("(And (On plate_1 main_table_stove_front_region))", goal)
+        .replace(
+            "    (On wine_rack_1 main_table_wine_rack_region))",
+            &format!("    (On wine_rack_1 main_table_wine_rack_region){init_extra})"),
+        );
     let out = evwm_compiler::compile(&text, &evwm_tests::stdlib());
     (text, out.graph.expect("spec compiles"))
 }
@@ -711,12 +717,18 @@ fn plans_order_skills_by_their_preconditions() {
     .unwrap();
     assert_eq!(
         skills(&p),
-        ["pick_place(akita_black_bowl_1 -> plate_1)", "pick_place(cream_cheese_1 -> akita_black_bowl_1)"]
+        [
+            "pick_place(akita_black_bowl_1 -> plate_1)",
+            "pick_place(cream_cheese_1 -> akita_black_bowl_1)"
+        ]
     );
     let p = plan_of("(In akita_black_bowl_1 wooden_cabinet_1_middle_region)", "").unwrap();
     assert_eq!(
         skills(&p),
-        ["open_drawer(wooden_cabinet_1_middle)", "pick_place(akita_black_bowl_1 -> wooden_cabinet_1_middle_drawer)"]
+        [
+            "open_drawer(wooden_cabinet_1_middle)",
+            "pick_place(akita_black_bowl_1 -> wooden_cabinet_1_middle_drawer)"
+        ]
     );
     let p = plan_of(
         "(And (Open wooden_cabinet_1_top_region) (Open wooden_cabinet_1_middle_region))",
@@ -725,7 +737,10 @@ fn plans_order_skills_by_their_preconditions() {
     .unwrap();
     assert_eq!(
         skills(&p),
-        ["open_drawer(wooden_cabinet_1_middle)", "open_drawer(wooden_cabinet_1_top)"]
+        [
+            "open_drawer(wooden_cabinet_1_middle)",
+            "open_drawer(wooden_cabinet_1_top)"
+        ]
     );
     // A precondition false at the start gets its own skill: the top drawer starts open and
     // hangs over the middle one.
@@ -734,8 +749,16 @@ fn plans_order_skills_by_their_preconditions() {
         "\n    (Open wooden_cabinet_1_top_region)",
     )
     .unwrap();
-    assert_eq!(skills(&p)[0], "close_drawer(wooden_cabinet_1_top)", "{}", p.explain());
-    assert!(p.steps_needed() > 300, "three skills get the steps they need");
+    assert_eq!(
+        skills(&p)[0],
+        "close_drawer(wooden_cabinet_1_top)",
+        "{}",
+        p.explain()
+    );
+    assert!(
+        p.steps_needed() > 300,
+        "three skills get the steps they need"
+    );
 }
 
 /// Goals no skill plan reaches are refused before running, naming the atom and the reason.
@@ -775,7 +798,11 @@ fn not_goals_true_at_reset_are_undone_and_satisfied_ones_need_nothing() {
     let p = plan_of("(Not (On plate_1 main_table_plate_region))", "").unwrap();
     assert_eq!(skills(&p), ["push(plate_1 -> a free table point)"]);
     let p = plan_of("(Not (On plate_1 main_table_stove_front_region))", "").unwrap();
-    assert!(p.steps.is_empty() && p.satisfied.len() == 1, "{}", p.explain());
+    assert!(
+        p.steps.is_empty() && p.satisfied.len() == 1,
+        "{}",
+        p.explain()
+    );
     for goal in [
         "(Not (On plate_1 main_table_plate_region))",
         "(Not (On plate_1 main_table_stove_front_region))",
@@ -784,7 +811,12 @@ fn not_goals_true_at_reset_are_undone_and_satisfied_ones_need_nothing() {
         let t = Tabletop::new(TabletopSpec::from_graph(&g).unwrap());
         let mut env = Sim::new(t);
         let steps = env.default_steps();
-        let ep = sim::run_episode(&mut env, PolicyKind::Expert { noise: 0.1 }.build().as_mut(), 1, steps);
+        let ep = sim::run_episode(
+            &mut env,
+            PolicyKind::Expert { noise: 0.1 }.build().as_mut(),
+            1,
+            steps,
+        );
         let judge = Interpreter::new(&g, Some(&ep.scene));
         let last = judge.goal(&judge.state(ep.frames.last().unwrap()), Profile::Libero);
         assert_eq!(last.truth, Truth::True, "{goal}: {last:?} {}", text.len());
@@ -801,14 +833,21 @@ fn skill_conditions_on_cloned_states() {
     let s = t.reset(2);
     let plan = t.plan(2).unwrap();
     assert!(
-        plan.steps[1].pre.iter().any(|p| p == "(open wooden_cabinet_1_top_region)"),
+        plan.steps[1]
+            .pre
+            .iter()
+            .any(|p| p == "(open wooden_cabinet_1_top_region)"),
         "{}",
         plan.explain()
     );
     let judge = Interpreter::new(&g, Some(&t.scene()));
     let open = |s: &TabletopState| {
         judge
-            .atom_text(&judge.state(&t.frame(s)), Profile::Libero, "(open wooden_cabinet_1_top_region)")
+            .atom_text(
+                &judge.state(&t.frame(s)),
+                Profile::Libero,
+                "(open wooden_cabinet_1_top_region)",
+            )
             .unwrap()
             .truth
     };
@@ -819,7 +858,11 @@ fn skill_conditions_on_cloned_states() {
         let a = t.expert_act(&mut e, &c);
         t.step(&mut c, &a);
     }
-    assert_eq!(open(&c), Truth::True, "the drawer skill's postcondition on the clone");
+    assert_eq!(
+        open(&c),
+        Truth::True,
+        "the drawer skill's postcondition on the clone"
+    );
     assert_eq!(open(&s), Truth::False, "the original is untouched");
     assert_eq!(t.frame(&s), t.frame(&t.reset(2)));
 }

@@ -61,7 +61,11 @@ fn diagnostics_over_stdio() {
     }
     drop(stdin);
     let out = child.wait_with_output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let msgs = messages(&out.stdout);
     let diags = msgs
         .iter()
@@ -74,8 +78,16 @@ fn diagnostics_over_stdio() {
         .position(|l| l.contains("wine_botle_1"))
         .unwrap();
     assert_eq!(d["range"]["start"]["line"], line as u64);
-    let col = text.lines().nth(line).unwrap().find("wine_botle_1").unwrap();
+    let col = text
+        .lines()
+        .nth(line)
+        .unwrap()
+        .find("wine_botle_1")
+        .unwrap();
     assert_eq!(d["range"]["start"]["character"], col as u64);
-    assert_eq!(d["range"]["end"]["character"], (col + "wine_botle_1".len()) as u64);
+    assert_eq!(
+        d["range"]["end"]["character"],
+        (col + "wine_botle_1".len()) as u64
+    );
     assert!(msgs.iter().any(|m| m["id"] == 2), "shutdown answered");
 }

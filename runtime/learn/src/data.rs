@@ -109,7 +109,9 @@ impl TaskBinding {
 
     /// Index of the `success` channel among the head channels.
     pub fn success_head_channel(&self) -> Option<usize> {
-        self.head_channels().iter().position(|c| c.name == "success")
+        self.head_channels()
+            .iter()
+            .position(|c| c.name == "success")
     }
 
     pub fn scene_signature(&self) -> serde_json::Value {
@@ -183,9 +185,10 @@ impl Quantity {
         if let Some(j) = s.strip_prefix("joint.") {
             return Some(Quantity::Joint { name: j.into() });
         }
-        let (entity, rest) = s.rsplit_once(".pos.").map(|(e, r)| (e, ("pos", r))).or_else(|| {
-            s.rsplit_once(".rot.").map(|(e, r)| (e, ("rot", r)))
-        })?;
+        let (entity, rest) = s
+            .rsplit_once(".pos.")
+            .map(|(e, r)| (e, ("pos", r)))
+            .or_else(|| s.rsplit_once(".rot.").map(|(e, r)| (e, ("rot", r))))?;
         match rest {
             ("pos", a) => Some(Quantity::Pos {
                 entity: entity.into(),
@@ -255,7 +258,9 @@ impl StateSpec {
             for ep in episodes {
                 let mut first: Option<f64> = None;
                 for st in ep {
-                    let Some(v) = q.read(layout, st) else { continue 'q };
+                    let Some(v) = q.read(layout, st) else {
+                        continue 'q;
+                    };
                     if !v.is_finite() {
                         continue 'q;
                     }
@@ -503,7 +508,10 @@ pub fn open_dataset(
         )));
     }
     if m.steps == 0 {
-        return Err(DataError(format!("`{}`: episodes of 0 steps", json.display())));
+        return Err(DataError(format!(
+            "`{}`: episodes of 0 steps",
+            json.display()
+        )));
     }
     Ok(reader)
 }
@@ -534,8 +542,15 @@ pub fn sample_frames(
         if cur.as_ref().map(|c| c.0) != Some(e) {
             cur = Some((e, reader.images(e, 0)?));
         }
-        let imgs = &cur.as_ref().map(|c| &c.1).ok_or(DataError("unreachable".into()))?;
-        out.extend(imgs[f * len..(f + 1) * len].iter().map(|&p| p as f32 / 255.0));
+        let imgs = &cur
+            .as_ref()
+            .map(|c| &c.1)
+            .ok_or(DataError("unreachable".into()))?;
+        out.extend(
+            imgs[f * len..(f + 1) * len]
+                .iter()
+                .map(|&p| p as f32 / 255.0),
+        );
     }
     Ok((out, want))
 }
@@ -650,7 +665,14 @@ pub fn finish_quantities(eps: &mut [EpisodeArrays], spec: &StateSpec, layout: &L
 
 /// Model step `j`'s action from frame `t`: environment actions `t + j·F .. t + (j+1)·F`
 /// concatenated (zeros past the episode's end).
-pub fn model_action(actions: &[f32], a: usize, t: usize, j: usize, frameskip: usize, out: &mut Vec<f32>) {
+pub fn model_action(
+    actions: &[f32],
+    a: usize,
+    t: usize,
+    j: usize,
+    frameskip: usize,
+    out: &mut Vec<f32>,
+) {
     for s in 0..frameskip {
         let i = t + j * frameskip + s;
         match actions.get(i * a..(i + 1) * a) {

@@ -124,12 +124,21 @@ pub fn evaluate(
     let (s, fs, k) = (model.state_dim(), model.meta.frameskip, model.history());
     let a_env = model.meta.env_action_dim;
     let a = model.action_dim();
-    let cut = Cut { frameskip: fs, hmax: hm };
+    let cut = Cut {
+        frameskip: fs,
+        hmax: hm,
+    };
     let enc = model.meta.input.uses_images().then_some(model.encoder());
     let n_eps = meta.episodes;
-    let mut eps: Vec<EpisodeArrays> = read_episodes(&reader, binding, enc, model.meta.input, cut, 0..n_eps, &mut |e| {
-        progress(0.6 * (e + 1) as f64 / n_eps as f64)
-    })?;
+    let mut eps: Vec<EpisodeArrays> = read_episodes(
+        &reader,
+        binding,
+        enc,
+        model.meta.input,
+        cut,
+        0..n_eps,
+        &mut |e| progress(0.6 * (e + 1) as f64 / n_eps as f64),
+    )?;
     let layout = binding.verifier.layout();
     finish_quantities(&mut eps, &model.state_spec, layout);
 
@@ -192,7 +201,10 @@ pub fn evaluate(
             xe.row_mut(r).copy_from_slice(&true_row);
         }
         let pred = if model.heads_valid {
-            Some((model.model.heads.predict(&x), model.model.heads.predict(&xe)))
+            Some((
+                model.model.heads.predict(&x),
+                model.model.heads.predict(&xe),
+            ))
         } else {
             None
         };
@@ -208,7 +220,9 @@ pub fn evaluate(
         }
         for (r, p) in chunk.iter().enumerate() {
             let ep = &eps[p.episode];
-            let Some(lab) = ep.label(p.t, h, hm, c) else { continue };
+            let Some(lab) = ep.label(p.t, h, hm, c) else {
+                continue;
+            };
             let start_lab = ep.label(p.t, 0, hm, c);
             if let Some((pr, pe)) = &pred {
                 for (j, ch) in channels.iter().enumerate() {
@@ -311,7 +325,12 @@ pub fn evaluate(
 
     // rollout error against horizon
     let std = &model.model.dynamics.state_norm.std;
-    let mut curve = (vec![0f64; hc], vec![0f64; hc], vec![0f64; hc], vec![0usize; hc]);
+    let mut curve = (
+        vec![0f64; hc],
+        vec![0f64; hc],
+        vec![0f64; hc],
+        vec![0usize; hc],
+    );
     for (i, p) in st.iter().enumerate() {
         let ep = &eps[p.episode];
         let n = ep.frames(s);
@@ -340,10 +359,14 @@ pub fn evaluate(
         }
     }
     let norm = |v: &[f64]| -> Vec<serde_json::Value> {
-        v.iter().zip(&curve.3).map(|(x, &n)| round(x / n.max(1) as f64)).collect()
+        v.iter()
+            .zip(&curve.3)
+            .map(|(x, &n)| round(x / n.max(1) as f64))
+            .collect()
     };
     progress(1.0);
-    let success_auc = |acc: &Acc| auc(&acc.scores, &acc.labels).map_or(serde_json::Value::Null, round);
+    let success_auc =
+        |acc: &Acc| auc(&acc.scores, &acc.labels).map_or(serde_json::Value::Null, round);
     Ok(serde_json::json!({
         "schema": SCHEMA,
         "problem": model.meta.problem,
@@ -403,11 +426,21 @@ pub fn rollout_svg(report: &serde_json::Value, title: &str) -> Result<String, St
     };
     let lines = [
         ("model", series("model"), RGBColor(31, 119, 180)),
-        ("copy last frame", series("copy_last"), RGBColor(255, 127, 14)),
-        ("linear extrapolation", series("linear"), RGBColor(44, 160, 44)),
+        (
+            "copy last frame",
+            series("copy_last"),
+            RGBColor(255, 127, 14),
+        ),
+        (
+            "linear extrapolation",
+            series("linear"),
+            RGBColor(44, 160, 44),
+        ),
     ];
     let all: Vec<f64> = lines.iter().flat_map(|l| l.1.iter().map(|p| p.1)).collect();
-    let (lo, hi) = all.iter().fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+    let (lo, hi) = all
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
     if all.is_empty() {
         return Err("no finite rollout errors to plot".into());
     }
@@ -434,7 +467,9 @@ pub fn rollout_svg(report: &serde_json::Value, title: &str) -> Result<String, St
                 .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
                 .map_err(|e| e.to_string())?
                 .label(name)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
+                });
             chart
                 .draw_series(pts.iter().map(|&p| Circle::new(p, 3, color.filled())))
                 .map_err(|e| e.to_string())?;

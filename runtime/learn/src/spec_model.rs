@@ -174,12 +174,13 @@ impl SpecModel {
     pub fn load(path: &Path) -> Result<SpecModel, ModelError> {
         let (model, state_head, state_spec, meta) = read_parts(path)?;
         let (domains, _) = evwm_stdlib::domain_set();
-        let binding = TaskBinding::from_spec(&meta.spec_text, &domains, meta.profile).map_err(|e| {
-            ModelError {
-                path: path.into(),
-                message: format!("the spec stored in the model: {e}"),
-            }
-        })?;
+        let binding =
+            TaskBinding::from_spec(&meta.spec_text, &domains, meta.profile).map_err(|e| {
+                ModelError {
+                    path: path.into(),
+                    message: format!("the spec stored in the model: {e}"),
+                }
+            })?;
         let mut m = SpecModel {
             model,
             state_head,
@@ -512,11 +513,13 @@ fn read_parts(path: &Path) -> Result<Parts, ModelError> {
             .map(|v| v as usize)
             .ok_or_else(|| err(format!("metadata: `{k}` missing or not a whole number")))
     };
-    let profile = profile_from(&s("profile")?).ok_or_else(|| err("metadata: unknown profile".into()))?;
+    let profile =
+        profile_from(&s("profile")?).ok_or_else(|| err("metadata: unknown profile".into()))?;
     let input = InputMode::from_name(&s("input")?)
         .ok_or_else(|| err("metadata: unknown input mode".into()))?;
-    let state_spec = StateSpec::from_json(info.get("state_spec").unwrap_or(&serde_json::Value::Null))
-        .map_err(|e| err(format!("metadata: {e}")))?;
+    let state_spec =
+        StateSpec::from_json(info.get("state_spec").unwrap_or(&serde_json::Value::Null))
+            .map_err(|e| err(format!("metadata: {e}")))?;
     let desc = info
         .get("state_head")
         .cloned()
@@ -532,7 +535,11 @@ fn read_parts(path: &Path) -> Result<Parts, ModelError> {
         schema: info
             .get("schema")
             .and_then(|v| v.as_array())
-            .map(|a| a.iter().filter_map(|x| x.as_str().map(str::to_string)).collect())
+            .map(|a| {
+                a.iter()
+                    .filter_map(|x| x.as_str().map(str::to_string))
+                    .collect()
+            })
             .unwrap_or_default(),
         scene: info.get("scene").cloned().unwrap_or_default(),
         input,
@@ -544,7 +551,10 @@ fn read_parts(path: &Path) -> Result<Parts, ModelError> {
         seed: info.get("seed").and_then(|v| v.as_u64()).unwrap_or(0),
         training: info.get("training").cloned().unwrap_or_default(),
     };
-    let (s_dim, a_dim) = (model.dynamics.config.state_dim(), model.dynamics.config.action_dim);
+    let (s_dim, a_dim) = (
+        model.dynamics.config.state_dim(),
+        model.dynamics.config.action_dim,
+    );
     let g = state_spec.goal.len();
     let head_in = 2 * s_dim + g + a_dim + meta.hmax;
     if meta.frameskip == 0

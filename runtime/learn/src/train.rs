@@ -21,7 +21,9 @@ use crate::data::{
 };
 use crate::dynamics::{Dynamics, DynamicsConfig, DynamicsTrainer, RolloutWorkspace, Windows};
 use crate::encoder::{Blur, Encoder, LinearEncoder, PcaConfig};
-use crate::heads::{Channel, ChannelKind, EventHead, EventHeadConfig, EventHeadTrainer, InputBlock};
+use crate::heads::{
+    Channel, ChannelKind, EventHead, EventHeadConfig, EventHeadTrainer, InputBlock,
+};
 use crate::model::WorldModel;
 use crate::nn::{Activation, AdamWConfig, Matrix};
 use crate::rng::{derive_seed, Rng};
@@ -101,7 +103,9 @@ pub fn f32_json(x: f32) -> serde_json::Value {
     if !x.is_finite() {
         return serde_json::Value::Null;
     }
-    format!("{x}").parse::<f64>().map_or(serde_json::Value::Null, Into::into)
+    format!("{x}")
+        .parse::<f64>()
+        .map_or(serde_json::Value::Null, Into::into)
 }
 
 fn usizes(v: &serde_json::Value) -> Option<Vec<usize>> {
@@ -144,11 +148,18 @@ impl TrainConfig {
     /// Reads a configuration object over the defaults; unknown keys and bad values are errors.
     pub fn from_json(v: &serde_json::Value) -> Result<TrainConfig, String> {
         let mut c = TrainConfig::default();
-        let obj = v.as_object().ok_or("the configuration is not a JSON object")?;
+        let obj = v
+            .as_object()
+            .ok_or("the configuration is not a JSON object")?;
         for (k, x) in obj {
             let bad = || format!("`{k}`: {x} is not a valid value");
             let uz = || x.as_u64().map(|u| u as usize).ok_or_else(bad);
-            let fl = || x.as_f64().map(|f| f as f32).filter(|f| f.is_finite()).ok_or_else(bad);
+            let fl = || {
+                x.as_f64()
+                    .map(|f| f as f32)
+                    .filter(|f| f.is_finite())
+                    .ok_or_else(bad)
+            };
             match k.as_str() {
                 "input" => c.input = x.as_str().and_then(InputMode::from_name).ok_or_else(bad)?,
                 "encoder" => {
@@ -317,7 +328,13 @@ pub struct Start {
 }
 
 /// Every start with a full history and at least one model step of future.
-pub fn starts(eps: &[EpisodeArrays], s: usize, frameskip: usize, history: usize, min_h: usize) -> Vec<Start> {
+pub fn starts(
+    eps: &[EpisodeArrays],
+    s: usize,
+    frameskip: usize,
+    history: usize,
+    min_h: usize,
+) -> Vec<Start> {
     let mut out = Vec::new();
     for (e, ep) in eps.iter().enumerate() {
         let n = ep.frames(s);
@@ -378,7 +395,12 @@ fn head_samples(
     st: &[Start],
     a_env: usize,
 ) -> ((Matrix, Matrix, Matrix), (Matrix, Matrix, Matrix)) {
-    let (s, a, hm, fs) = (model.state_dim(), model.action_dim(), model.meta.hmax, model.meta.frameskip);
+    let (s, a, hm, fs) = (
+        model.state_dim(),
+        model.action_dim(),
+        model.meta.hmax,
+        model.meta.frameskip,
+    );
     let channels = model.model.heads.channels().to_vec();
     let c = channels.len();
     let q = model.state_spec.dynamic.len();
@@ -427,7 +449,10 @@ fn head_samples(
                 true,
             );
             xi.extend_from_slice(x.row(0));
-            let l = ep.label(p.t, h, hm, c).map(|l| l.to_vec()).unwrap_or_else(|| vec![f32::NAN; c]);
+            let l = ep
+                .label(p.t, h, hm, c)
+                .map(|l| l.to_vec())
+                .unwrap_or_else(|| vec![f32::NAN; c]);
             for (j, ch) in channels.iter().enumerate() {
                 let v = l[j];
                 let known = match ch.kind {
@@ -487,10 +512,21 @@ fn train_head(
         rng.shuffle(&mut idx);
         let mut sum = 0f64;
         for (b, chunk) in idx.chunks(batch).enumerate() {
-            let l = trainer.step(head, &select_rows(x, chunk), &select_rows(y, chunk), &select_rows(m, chunk));
+            let l = trainer.step(
+                head,
+                &select_rows(x, chunk),
+                &select_rows(y, chunk),
+                &select_rows(m, chunk),
+            );
             sum += l as f64;
             if b % 16 == 0 {
-                tr.report(phase, (ep as f64 + b as f64 / steps as f64) / epochs as f64, l, ep + 1, epochs);
+                tr.report(
+                    phase,
+                    (ep as f64 + b as f64 / steps as f64) / epochs as f64,
+                    l,
+                    ep + 1,
+                    epochs,
+                );
             }
         }
         last = (sum / steps as f64) as f32;
@@ -502,7 +538,12 @@ fn train_head(
     (first, last)
 }
 
-fn head_config(channels: Vec<Channel>, inputs: Vec<InputBlock>, hidden: &[usize], ensemble: usize) -> EventHeadConfig {
+fn head_config(
+    channels: Vec<Channel>,
+    inputs: Vec<InputBlock>,
+    hidden: &[usize],
+    ensemble: usize,
+) -> EventHeadConfig {
     EventHeadConfig {
         channels,
         inputs,
@@ -586,7 +627,12 @@ pub fn train(
         let (pixels, n) = sample_frames(&reader, cfg.encoder_samples, derive_seed(seed, 1))?;
         if cfg.encoder == "random" {
             let mean = LinearEncoder::frame_mean(&pixels, n, image_dim);
-            LinearEncoder::random_projection(image_dim, cfg.latent_dim, derive_seed(seed, 2), Some(mean))
+            LinearEncoder::random_projection(
+                image_dim,
+                cfg.latent_dim,
+                derive_seed(seed, 2),
+                Some(mean),
+            )
         } else {
             let pca = PcaConfig {
                 dim: cfg.latent_dim,
@@ -618,8 +664,10 @@ pub fn train(
     let enc = cfg.input.uses_images().then_some(&encoder);
     let mut eps = read_all(&reader, &binding, enc, cfg.input, cut, &mut tr)?;
     let layout = binding.verifier.layout().clone();
-    let worlds: Vec<Vec<evwm_stdlib::world::WorldState>> =
-        eps.iter_mut().map(|e| std::mem::take(&mut e.world)).collect();
+    let worlds: Vec<Vec<evwm_stdlib::world::WorldState>> = eps
+        .iter_mut()
+        .map(|e| std::mem::take(&mut e.world))
+        .collect();
     let state_spec = StateSpec::fit(&layout, &worlds);
     for (e, w) in eps.iter_mut().zip(worlds) {
         e.world = w;
@@ -631,8 +679,20 @@ pub fn train(
     // 3. the dynamics
     let t2 = std::time::Instant::now();
     tr.phase(0.15, 0.55);
-    let s = encoder.dim() + if cfg.input.uses_proprio() { meta.proprio_dim } else { 0 };
-    let windows = dynamics_windows(&eps, s, a_env, cfg.frameskip, cfg.history, cfg.rollout_horizon);
+    let s = encoder.dim()
+        + if cfg.input.uses_proprio() {
+            meta.proprio_dim
+        } else {
+            0
+        };
+    let windows = dynamics_windows(
+        &eps,
+        s,
+        a_env,
+        cfg.frameskip,
+        cfg.history,
+        cfg.rollout_horizon,
+    );
     if windows.is_empty() {
         return Err(DataError(format!(
             "`{}`: episodes of {} steps are too short for windows of {} + {} model steps of {} environment steps",
@@ -672,7 +732,13 @@ pub fn train(
             let l = dtr.step(&mut dynamics, &windows.select(chunk));
             sum += l.total as f64;
             if b % 16 == 0 {
-                tr.report("dynamics", (ep as f64 + b as f64 / steps as f64) / cfg.epochs as f64, l.total, ep + 1, cfg.epochs);
+                tr.report(
+                    "dynamics",
+                    (ep as f64 + b as f64 / steps as f64) / cfg.epochs as f64,
+                    l.total,
+                    ep + 1,
+                    cfg.epochs,
+                );
             }
         }
         let mean = (sum / steps as f64) as f32;
@@ -689,12 +755,21 @@ pub fn train(
     let a = a_env * cfg.frameskip;
     let channels = binding.head_channels();
     let heads = EventHead::new(
-        head_config(channels, event_inputs(s, g, a, cfg.hmax), &cfg.head_hidden, cfg.ensemble),
+        head_config(
+            channels,
+            event_inputs(s, g, a, cfg.hmax),
+            &cfg.head_hidden,
+            cfg.ensemble,
+        ),
         derive_seed(seed, 5),
     );
     let state_head = EventHead::new(
         head_config(
-            state_spec.dynamic.iter().map(|q| Channel::continuous(&q.name())).collect(),
+            state_spec
+                .dynamic
+                .iter()
+                .map(|q| Channel::continuous(&q.name()))
+                .collect(),
             vec![InputBlock::new("z", s), InputBlock::new("goal", g)],
             &cfg.state_hidden,
             1,
@@ -768,9 +843,19 @@ fn train_heads_on(
     report: &mut TrainReport,
     with_state_head: bool,
 ) {
-    let (s, fs, k, hm) = (model.state_dim(), model.meta.frameskip, model.history(), model.meta.hmax);
+    let (s, fs, k, hm) = (
+        model.state_dim(),
+        model.meta.frameskip,
+        model.history(),
+        model.meta.hmax,
+    );
     let a_env = model.meta.env_action_dim;
-    let st = subsample_starts(starts(eps, s, fs, k, 1), cfg.max_head_samples, hm, derive_seed(seed, 7));
+    let st = subsample_starts(
+        starts(eps, s, fs, k, 1),
+        cfg.max_head_samples,
+        hm,
+        derive_seed(seed, 7),
+    );
     let (ev, sd) = head_samples(model, eps, &st, a_env);
     report.head_samples = ev.0.rows();
     let opt = AdamWConfig {
@@ -778,13 +863,35 @@ fn train_heads_on(
         weight_decay: cfg.weight_decay,
         ..AdamWConfig::default()
     };
-    let (w0, w1) = if with_state_head { (0.70, 0.20) } else { (0.0, 1.0) };
+    let (w0, w1) = if with_state_head {
+        (0.70, 0.20)
+    } else {
+        (0.0, 1.0)
+    };
     tr.phase(w0, w1);
-    report.head_loss = train_head(&mut model.model.heads, &ev, cfg.head_epochs, cfg.head_batch, opt.clone(), derive_seed(seed, 8), tr, "heads");
+    report.head_loss = train_head(
+        &mut model.model.heads,
+        &ev,
+        cfg.head_epochs,
+        cfg.head_batch,
+        opt.clone(),
+        derive_seed(seed, 8),
+        tr,
+        "heads",
+    );
     if with_state_head {
         tr.phase(0.90, 0.10);
         if !model.state_spec.dynamic.is_empty() {
-            report.state_loss = train_head(&mut model.state_head, &sd, cfg.head_epochs, cfg.head_batch, opt, derive_seed(seed, 9), tr, "state head");
+            report.state_loss = train_head(
+                &mut model.state_head,
+                &sd,
+                cfg.head_epochs,
+                cfg.head_batch,
+                opt,
+                derive_seed(seed, 9),
+                tr,
+                "state head",
+            );
         }
     }
 }
@@ -823,16 +930,30 @@ pub fn train_heads_only(
         frameskip: model.meta.frameskip,
         hmax: model.meta.hmax,
     };
-    let enc = model.meta.input.uses_images().then_some(&model.model.encoder);
+    let enc = model
+        .meta
+        .input
+        .uses_images()
+        .then_some(&model.model.encoder);
     let mut eps = read_all(&reader, &binding, enc, model.meta.input, cut, &mut tr)?;
     let layout = binding.verifier.layout().clone();
     finish_quantities(&mut eps, &model.state_spec, &layout);
     report.episodes = eps.len();
-    let (s, g, a, hm) = (model.state_dim(), model.state_spec.goal.len(), model.action_dim(), model.meta.hmax);
+    let (s, g, a, hm) = (
+        model.state_dim(),
+        model.state_spec.goal.len(),
+        model.action_dim(),
+        model.meta.hmax,
+    );
     let mut cfg = cfg.clone();
     cfg.hmax = hm;
     model.model.heads = EventHead::new(
-        head_config(binding.head_channels(), event_inputs(s, g, a, hm), &cfg.head_hidden, cfg.ensemble),
+        head_config(
+            binding.head_channels(),
+            event_inputs(s, g, a, hm),
+            &cfg.head_hidden,
+            cfg.ensemble,
+        ),
         derive_seed(seed, 5),
     );
     model.meta.problem = binding.problem.clone();

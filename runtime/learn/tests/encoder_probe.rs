@@ -40,7 +40,11 @@ fn ridge_fit_predict(z: &[f32], y: &[[f32; 2]], d: usize, zt: &[f32]) -> Vec<[f6
     let mut a = vec![0f64; p * p];
     let mut b = vec![0f64; p * 2];
     for i in 0..n {
-        let row: Vec<f64> = z[i * d..(i + 1) * d].iter().map(|v| *v as f64).chain([1.0]).collect();
+        let row: Vec<f64> = z[i * d..(i + 1) * d]
+            .iter()
+            .map(|v| *v as f64)
+            .chain([1.0])
+            .collect();
         for r in 0..p {
             for c in 0..p {
                 a[r * p + c] += row[r] * row[c];
@@ -55,7 +59,9 @@ fn ridge_fit_predict(z: &[f32], y: &[[f32; 2]], d: usize, zt: &[f32]) -> Vec<[f6
     }
     // solve a w = b
     for col in 0..p {
-        let piv = (col..p).max_by(|&i, &j| a[i * p + col].abs().total_cmp(&a[j * p + col].abs())).unwrap();
+        let piv = (col..p)
+            .max_by(|&i, &j| a[i * p + col].abs().total_cmp(&a[j * p + col].abs()))
+            .unwrap();
         for c in 0..p {
             a.swap(col * p + c, piv * p + c);
         }
@@ -73,7 +79,9 @@ fn ridge_fit_predict(z: &[f32], y: &[[f32; 2]], d: usize, zt: &[f32]) -> Vec<[f6
             }
         }
     }
-    let w: Vec<[f64; 2]> = (0..p).map(|r| [b[r * 2] / a[r * p + r], b[r * 2 + 1] / a[r * p + r]]).collect();
+    let w: Vec<[f64; 2]> = (0..p)
+        .map(|r| [b[r * 2] / a[r * p + r], b[r * 2 + 1] / a[r * p + r]])
+        .collect();
     (0..zt.len() / d)
         .map(|i| {
             let mut o = [w[d][0], w[d][1]];
@@ -92,10 +100,24 @@ fn probe_mae(dim: usize, sigma: f32) -> f64 {
     let (fit, _) = frames(600, 1);
     let (tr, ytr) = frames(1500, 2);
     let (te, yte) = frames(500, 3);
-    let cfg = PcaConfig { dim, max_samples: 600, seed: 4, whiten: true, ..Default::default() };
-    let blur = Some(Blur { sigma, shape: (SIDE, SIDE, 3) });
+    let cfg = PcaConfig {
+        dim,
+        max_samples: 600,
+        seed: 4,
+        whiten: true,
+        ..Default::default()
+    };
+    let blur = Some(Blur {
+        sigma,
+        shape: (SIDE, SIDE, 3),
+    });
     let enc = LinearEncoder::fit_pca_blurred(&fit, 600, d_in, &cfg, blur).unwrap();
-    let p = ridge_fit_predict(&enc.encode_batch(&tr, 1500), &ytr, dim, &enc.encode_batch(&te, 500));
+    let p = ridge_fit_predict(
+        &enc.encode_batch(&tr, 1500),
+        &ytr,
+        dim,
+        &enc.encode_batch(&te, 500),
+    );
     p.iter()
         .zip(&yte)
         .map(|(p, y)| ((p[0] - y[0] as f64).abs() + (p[1] - y[1] as f64).abs()) / 2.0)
@@ -107,7 +129,9 @@ fn probe_mae(dim: usize, sigma: f32) -> f64 {
 fn blurred_pca_keeps_a_small_blobs_position() {
     let plain = probe_mae(16, 0.0);
     let blurred = probe_mae(16, 2.0);
-    eprintln!("16 PCA features, linear probe MAE (pixels): plain {plain:.2}, blur σ=2 {blurred:.2}");
+    eprintln!(
+        "16 PCA features, linear probe MAE (pixels): plain {plain:.2}, blur σ=2 {blurred:.2}"
+    );
     // predicting the mean would be ~7.5 px on this 32-pixel field
     assert!(blurred < 0.6 * plain, "plain {plain}, blurred {blurred}");
     assert!(blurred < 3.0, "{blurred}"); // measured: plain 6.53, blurred 2.43
@@ -118,19 +142,40 @@ fn the_blur_is_folded_into_one_linear_map() {
     // encode(x) = V·(B x − B μ) ⊙ s for the stored P = V B: check against blurring first.
     let (fit, _) = frames(200, 5);
     let d_in = SIDE * SIDE * 3;
-    let cfg = PcaConfig { dim: 8, max_samples: 200, seed: 6, whiten: false, ..Default::default() };
-    let b = Blur { sigma: 1.5, shape: (SIDE, SIDE, 3) };
+    let cfg = PcaConfig {
+        dim: 8,
+        max_samples: 200,
+        seed: 6,
+        whiten: false,
+        ..Default::default()
+    };
+    let b = Blur {
+        sigma: 1.5,
+        shape: (SIDE, SIDE, 3),
+    };
     let enc = LinearEncoder::fit_pca_blurred(&fit, 200, d_in, &cfg, Some(b)).unwrap();
     let (x, _) = frames(3, 7);
     let z = enc.encode_batch(&x, 3);
     // The raw fitting frames encoded by P = V B have, along each feature, the variance the
     // fit found for the blurred frames (same frames; up to the randomised range finder).
     let zf = enc.encode_batch(&fit, 200);
-    if let evwm_learn::encoder::LinearKind::Pca { explained_variance, blur_sigma, .. } = &enc.kind {
+    if let evwm_learn::encoder::LinearKind::Pca {
+        explained_variance,
+        blur_sigma,
+        ..
+    } = &enc.kind
+    {
         assert_eq!(*blur_sigma, 1.5);
         for c in 0..8 {
-            let var: f64 = (0..200).map(|i| (zf[i * 8 + c] as f64).powi(2)).sum::<f64>() / 199.0;
-            assert!((var / explained_variance[c] as f64 - 1.0).abs() < 5e-2, "{c}: {var} vs {}", explained_variance[c]);
+            let var: f64 = (0..200)
+                .map(|i| (zf[i * 8 + c] as f64).powi(2))
+                .sum::<f64>()
+                / 199.0;
+            assert!(
+                (var / explained_variance[c] as f64 - 1.0).abs() < 5e-2,
+                "{c}: {var} vs {}",
+                explained_variance[c]
+            );
         }
     } else {
         panic!("not PCA");

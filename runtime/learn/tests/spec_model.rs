@@ -23,12 +23,16 @@ fn binding(text: &str) -> TaskBinding {
 fn corridor_spec() -> String {
     POINTMAZE
         .replace("(problem pointmaze_umaze)", "(problem pointmaze_corridor)")
-        .replace("(:goal\n    (at point_mass_1 goal_1))", "(:goal\n    (in point_mass_1 maze_1_left_corridor))")
+        .replace(
+            "(:goal\n    (at point_mass_1 goal_1))",
+            "(:goal\n    (in point_mass_1 maze_1_left_corridor))",
+        )
 }
 
 fn write_dataset(dir: &Path, text: &str, episodes: usize, steps: usize, seed: u64) {
     let b = binding(text);
-    let task = evwm_sim::TaskSpec::from_graph(b.verifier.graph(), evwm_sim::EnvOptions::default()).unwrap();
+    let task = evwm_sim::TaskSpec::from_graph(b.verifier.graph(), evwm_sim::EnvOptions::default())
+        .unwrap();
     let c = Collect {
         episodes,
         steps,
@@ -73,21 +77,41 @@ fn train_overfit_reload_refuse_retrain_evaluate() {
     // same seed, same file
     let (m, report) = train(binding(POINTMAZE), &data, &cfg, 7, &mut |_| {}).unwrap();
     let (m2, _) = train(binding(POINTMAZE), &data, &cfg, 7, &mut |_| {}).unwrap();
-    assert!(m.to_param_set().to_bytes() == m2.to_param_set().to_bytes(), "same seed, different model");
+    assert!(
+        m.to_param_set().to_bytes() == m2.to_param_set().to_bytes(),
+        "same seed, different model"
+    );
     // it overfits the tiny set
-    assert!(report.dynamics_loss.1 < 0.5 * report.dynamics_loss.0, "{report:?}");
+    assert!(
+        report.dynamics_loss.1 < 0.5 * report.dynamics_loss.0,
+        "{report:?}"
+    );
     assert!(report.head_loss.1 < 0.5 * report.head_loss.0, "{report:?}");
     let path = dir.path().join("m.safetensors");
     m.save(&path).unwrap();
     let loaded = SpecModel::load(&path).unwrap();
-    assert!(loaded.to_param_set().to_bytes() == m.to_param_set().to_bytes(), "round trip changed the model");
+    assert!(
+        loaded.to_param_set().to_bytes() == m.to_param_set().to_bytes(),
+        "round trip changed the model"
+    );
     assert!(loaded.heads_valid);
     assert_eq!(loaded.meta.problem, "pointmaze_umaze");
-    let report = evaluate(&loaded, &data, EvalOptions { horizon: 1, curve_horizon: 3 }, &mut |_| {}).unwrap();
+    let report = evaluate(
+        &loaded,
+        &data,
+        EvalOptions {
+            horizon: 1,
+            curve_horizon: 3,
+        },
+        &mut |_| {},
+    )
+    .unwrap();
     assert_eq!(report["schema"], "evwm.model-eval/1");
     let auc = report["channels"]["success"]["auc"].as_f64().unwrap();
     assert!(auc > 0.9, "training-set success AUC {auc}");
-    assert!(report["channels"]["dist(point_mass_1, goal_1)"]["mae"].as_f64().is_some());
+    assert!(report["channels"]["dist(point_mass_1, goal_1)"]["mae"]
+        .as_f64()
+        .is_some());
     assert!(rollout_svg(&report, "t").unwrap().starts_with("<svg"));
 
     // the planner's path: encode, roll out B candidates, predict events, score them
@@ -96,14 +120,19 @@ fn train_overfit_reload_refuse_retrain_evaluate() {
     let (k, fs) = (loaded.history(), loaded.frameskip());
     let idx: Vec<usize> = (0..k).map(|j| j * fs).collect();
     let img_len = reader.meta().views[0].image_len();
-    let imgs: Vec<u8> = idx.iter().flat_map(|&f| ep.images[f * img_len..(f + 1) * img_len].to_vec()).collect();
+    let imgs: Vec<u8> = idx
+        .iter()
+        .flat_map(|&f| ep.images[f * img_len..(f + 1) * img_len].to_vec())
+        .collect();
     let hist = loaded.encode(&imgs, &[], k);
     let (b, h) = (5, 2);
     let acts = vec![0.3f32; b * h * loaded.action_dim()];
     let preds = loaded.rollout(&hist, &acts, b, h, &mut RolloutWorkspace::default());
     let now = &hist[(k - 1) * loaded.state_dim()..];
     let goal = loaded.goal_from_frame(&ep.frames[0]);
-    let ev = loaded.predict_events(now, &preds, &acts, b, h, h, &goal).unwrap();
+    let ev = loaded
+        .predict_events(now, &preds, &acts, b, h, h, &goal)
+        .unwrap();
     assert_eq!(ev.lanes, b);
     assert_eq!(ev.channels, loaded.binding.verifier.schema().len());
     let scores = loaded.score_events(&ev);
@@ -115,16 +144,32 @@ fn train_overfit_reload_refuse_retrain_evaluate() {
 
     // another scene is refused, naming both
     let e = SpecModel::load_for(&path, binding(WALL), true).unwrap_err();
-    assert!(e.message.contains("scene") && e.message.contains("pointmaze"), "{e}");
+    assert!(
+        e.message.contains("scene") && e.message.contains("pointmaze"),
+        "{e}"
+    );
     // another schema: refused, unless the state head is accepted
     let corridor = corridor_spec();
     let e = SpecModel::load_for(&path, binding(&corridor), false).unwrap_err();
     assert!(e.message.contains("event schema"), "{e}");
     let sh = SpecModel::load_for(&path, binding(&corridor), true).unwrap();
     assert!(!sh.heads_valid);
-    assert!(sh.predict_events(now, &preds, &acts, b, h, h, &goal).is_err());
-    let r = evaluate(&sh, &data, EvalOptions { horizon: 1, curve_horizon: 2 }, &mut |_| {}).unwrap();
-    assert!(r["state_head"]["channels"]["success"]["accuracy"].as_f64().is_some());
+    assert!(sh
+        .predict_events(now, &preds, &acts, b, h, h, &goal)
+        .is_err());
+    let r = evaluate(
+        &sh,
+        &data,
+        EvalOptions {
+            horizon: 1,
+            curve_horizon: 2,
+        },
+        &mut |_| {},
+    )
+    .unwrap();
+    assert!(r["state_head"]["channels"]["success"]["accuracy"]
+        .as_f64()
+        .is_some());
     // --heads-only retrains the heads for the new schema
     let (re, _) = train_heads_only(sh, binding(&corridor), &data, &cfg, 7, &mut |_| {}).unwrap();
     let p2 = dir.path().join("corridor.safetensors");
@@ -141,7 +186,12 @@ fn train_overfit_reload_refuse_retrain_evaluate() {
     let e = SpecModel::load(&cut).unwrap_err();
     assert!(e.to_string().contains("cut.safetensors"), "{e}");
     let mut set = loaded.to_param_set();
-    let name = set.tensors.keys().find(|k| k.starts_with("dynamics.mlp")).unwrap().clone();
+    let name = set
+        .tensors
+        .keys()
+        .find(|k| k.starts_with("dynamics.mlp"))
+        .unwrap()
+        .clone();
     set.tensors.get_mut(&name).unwrap().data[0] = f32::NAN;
     let nan = dir.path().join("nan.safetensors");
     set.save(&nan).unwrap();
@@ -151,11 +201,34 @@ fn train_overfit_reload_refuse_retrain_evaluate() {
     // bad datasets name the file
     let obs = data.join("obs.u8");
     let len = std::fs::metadata(&obs).unwrap().len();
-    std::fs::OpenOptions::new().write(true).open(&obs).unwrap().set_len(len - 10).unwrap();
-    let e = evaluate(&loaded, &data, EvalOptions { horizon: 1, curve_horizon: 2 }, &mut |_| {}).unwrap_err();
+    std::fs::OpenOptions::new()
+        .write(true)
+        .open(&obs)
+        .unwrap()
+        .set_len(len - 10)
+        .unwrap();
+    let e = evaluate(
+        &loaded,
+        &data,
+        EvalOptions {
+            horizon: 1,
+            curve_horizon: 2,
+        },
+        &mut |_| {},
+    )
+    .unwrap_err();
     assert!(e.0.contains("obs.u8") && e.0.contains("truncated"), "{e}");
     let wall = dir.path().join("wall");
     write_dataset(&wall, WALL, 1, 12, 0);
-    let e = evaluate(&loaded, &wall, EvalOptions { horizon: 1, curve_horizon: 2 }, &mut |_| {}).unwrap_err();
+    let e = evaluate(
+        &loaded,
+        &wall,
+        EvalOptions {
+            horizon: 1,
+            curve_horizon: 2,
+        },
+        &mut |_| {},
+    )
+    .unwrap_err();
     assert!(e.0.contains("dataset.json") && e.0.contains("scene"), "{e}");
 }

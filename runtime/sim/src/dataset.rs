@@ -225,7 +225,7 @@ impl Dataset {
                 "shape": [self.episodes, self.steps + 1, 64, 64, 3],
                 "dtype": "u8",
             })).collect::<Vec<_>>()),
-"states": {"file": "states.jsonl", "index": "states.idx", "records": "evwm.frame/1", "frames_per_episode": self.steps + 1},
+        "states": {"file": "states.jsonl", "index": "states.idx", "records": "evwm.frame/1", "frames_per_episode": self.steps + 1},
             "scene": self.scene,
             "success": self.success.as_ref().map(|(how, v)| serde_json::json!({
                 "judged_by": how,
@@ -247,7 +247,11 @@ impl Dataset {
         std::fs::write(dir.join("proprio.f32"), f32_bytes(&self.proprio))?;
         std::fs::write(dir.join("actions.f32"), f32_bytes(&self.actions))?;
         std::fs::write(dir.join("states.jsonl"), &self.states)?;
-        let idx: Vec<u8> = self.state_offsets.iter().flat_map(|o| o.to_le_bytes()).collect();
+        let idx: Vec<u8> = self
+            .state_offsets
+            .iter()
+            .flat_map(|o| o.to_le_bytes())
+            .collect();
         std::fs::write(dir.join("states.idx"), idx)?;
         if let Some(im) = &self.images {
             std::fs::write(dir.join("obs.u8"), im)?;

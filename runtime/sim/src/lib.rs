@@ -311,8 +311,13 @@ pub struct NavNames {
 /// intersection of the goal's regions), with the literals it achieves.
 #[derive(Clone, Debug, PartialEq)]
 pub enum NavGoal {
-    Marker { literal: String },
-    Region { literals: Vec<String>, rect: [f64; 4] },
+    Marker {
+        literal: String,
+    },
+    Region {
+        literals: Vec<String>,
+        rect: [f64; 4],
+    },
 }
 
 impl NavGoal {
@@ -368,7 +373,12 @@ impl NavGoal {
 /// Compile a navigation goal: every branch of its normal form is a conjunction of
 /// `(at agent marker)` and `(in agent region)` literals; the first branch with a non-empty
 /// region intersection is taken.
-fn nav_goal(g: &Graph, agent: &str, goal: &str, regions: &[(String, [f64; 4])]) -> Result<NavGoal, plan::PlanError> {
+fn nav_goal(
+    g: &Graph,
+    agent: &str,
+    goal: &str,
+    regions: &[(String, [f64; 4])],
+) -> Result<NavGoal, plan::PlanError> {
     let branches = plan::goal_branches(g)?;
     let mut first_err = None;
     'branch: for b in &branches {
@@ -430,7 +440,12 @@ fn nav_goal(g: &Graph, agent: &str, goal: &str, regions: &[(String, [f64; 4])]) 
             }
             (None, None) => NavGoal::Region {
                 literals: vec![],
-                rect: [f64::NEG_INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::INFINITY],
+                rect: [
+                    f64::NEG_INFINITY,
+                    f64::NEG_INFINITY,
+                    f64::INFINITY,
+                    f64::INFINITY,
+                ],
             },
         });
     }

@@ -221,8 +221,18 @@ impl Task for WallSingle {
 
 /// Free space of the agent's position: the two rooms and the doorway.
 pub const FREE: [[f64; 4]; 3] = [
-    [BORDER_LO + PUSH_BACK, BORDER_LO + PUSH_BACK, WALL_LO - PUSH_BACK, BORDER_HI - PUSH_BACK],
-    [WALL_HI + PUSH_BACK, BORDER_LO + PUSH_BACK, BORDER_HI - PUSH_BACK, BORDER_HI - PUSH_BACK],
+    [
+        BORDER_LO + PUSH_BACK,
+        BORDER_LO + PUSH_BACK,
+        WALL_LO - PUSH_BACK,
+        BORDER_HI - PUSH_BACK,
+    ],
+    [
+        WALL_HI + PUSH_BACK,
+        BORDER_LO + PUSH_BACK,
+        BORDER_HI - PUSH_BACK,
+        BORDER_HI - PUSH_BACK,
+    ],
     [WALL_LO, DOOR_LO + PUSH_BACK, WALL_HI, DOOR_HI - PUSH_BACK],
 ];
 

@@ -14,9 +14,9 @@ use crate::eval::{coverage, exactly};
 use evwm_compiler::graph::Graph;
 use evwm_compiler::lower::{Instr, Program, Reg, NO_CELL};
 use evwm_stdlib::batch::{eval_event_batch, StateBatch};
-use evwm_stdlib::registry::eval_atom_batch;
 use evwm_stdlib::kernels::events::{EventPred, Thresholds};
 use evwm_stdlib::kernels::{Eval, Primitive, Profile, Truth};
+use evwm_stdlib::registry::eval_atom_batch;
 use evwm_stdlib::world::{Layout, Slot, WorldState};
 
 /// The kernel of one `atom` instruction.

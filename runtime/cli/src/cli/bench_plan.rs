@@ -37,13 +37,35 @@ pub struct Args {
 }
 
 const TOP_KEYS: &[&str] = &[
-    "title", "spec", "models", "goals", "episodes", "budget", "jobs", "cem", "row", "paper_note",
+    "title",
+    "spec",
+    "models",
+    "goals",
+    "episodes",
+    "budget",
+    "jobs",
+    "cem",
+    "row",
+    "paper_note",
 ];
 const CEM_KEYS: &[&str] = &["samples", "elites", "iterations", "horizon", "sigma0"];
 const ROW_KEYS: &[&str] = &[
-    "name", "planner", "w_f", "alpha", "archive", "episodes", "gate_margin", "gate_max_u", "paper",
+    "name",
+    "planner",
+    "w_f",
+    "alpha",
+    "archive",
+    "episodes",
+    "gate_margin",
+    "gate_max_u",
+    "paper",
 ];
-const PAPER_KEYS: &[&str] = &["dataset", "random-state", "dataset_distance", "random-state_distance"];
+const PAPER_KEYS: &[&str] = &[
+    "dataset",
+    "random-state",
+    "dataset_distance",
+    "random-state_distance",
+];
 
 /// A config error: where and what.
 #[derive(Debug)]
@@ -94,7 +116,8 @@ fn nearest<'a>(key: &str, known: &[&'a str]) -> Option<&'a str> {
     known
         .iter()
         .map(|k| {
-            let s = strsim::jaro_winkler(key, k).max(strsim::normalized_damerau_levenshtein(key, k));
+            let s =
+                strsim::jaro_winkler(key, k).max(strsim::normalized_damerau_levenshtein(key, k));
             (s, *k)
         })
         .filter(|(s, _)| *s >= 0.6)
@@ -129,14 +152,26 @@ pub fn parse_config(text: &str, file: &str, base: &Path) -> Result<Config, Confi
         }
         span
     };
-    let check_keys = |table: &toml::Table, known: &[&str], path: &[&str], what: &str, row_span: Option<std::ops::Range<usize>>| -> Result<(), ConfigError> {
+    let check_keys = |table: &toml::Table,
+                      known: &[&str],
+                      path: &[&str],
+                      what: &str,
+                      row_span: Option<std::ops::Range<usize>>|
+     -> Result<(), ConfigError> {
         for k in table.keys() {
             if !known.contains(&k.as_str()) {
                 let mut p = path.to_vec();
                 p.push(k);
                 let span = key_span(&p).or(row_span.clone());
-                let hint = nearest(k, known).map_or(String::new(), |n| format!("; did you mean `{n}`?"));
-                return Err(err(span, format!("unknown key `{k}` in {what}{hint} (known: {})", known.join(", "))));
+                let hint =
+                    nearest(k, known).map_or(String::new(), |n| format!("; did you mean `{n}`?"));
+                return Err(err(
+                    span,
+                    format!(
+                        "unknown key `{k}` in {what}{hint} (known: {})",
+                        known.join(", ")
+                    ),
+                ));
             }
         }
         Ok(())
@@ -144,15 +179,19 @@ pub fn parse_config(text: &str, file: &str, base: &Path) -> Result<Config, Confi
     let root = doc.get_ref();
     check_keys(root, TOP_KEYS, &[], "the configuration", None)?;
     let ty = |path: &[&str], want: &str| {
-        err(key_span(path), format!("`{}` must be {want}", path.join(".")))
+        err(
+            key_span(path),
+            format!("`{}` must be {want}", path.join(".")),
+        )
     };
-    let get_str = |t: &toml::Table, k: &str, path: &[&str]| -> Result<Option<String>, ConfigError> {
-        match t.get(k) {
-            None => Ok(None),
-            Some(toml::Value::String(s)) => Ok(Some(s.clone())),
-            Some(_) => Err(ty(path, "a string")),
-        }
-    };
+    let get_str =
+        |t: &toml::Table, k: &str, path: &[&str]| -> Result<Option<String>, ConfigError> {
+            match t.get(k) {
+                None => Ok(None),
+                Some(toml::Value::String(s)) => Ok(Some(s.clone())),
+                Some(_) => Err(ty(path, "a string")),
+            }
+        };
     let get_num = |t: &toml::Table, k: &str, path: &[&str]| -> Result<Option<f64>, ConfigError> {
         match t.get(k) {
             None => Ok(None),
@@ -161,24 +200,46 @@ pub fn parse_config(text: &str, file: &str, base: &Path) -> Result<Config, Confi
             Some(_) => Err(ty(path, "a number")),
         }
     };
-    let get_count = |t: &toml::Table, k: &str, path: &[&str], min: i64| -> Result<Option<usize>, ConfigError> {
-        match t.get(k) {
-            None => Ok(None),
-            Some(toml::Value::Integer(i)) if *i >= min => Ok(Some(*i as usize)),
-            Some(toml::Value::Integer(i)) => Err(err(key_span(path), format!("`{}` is {i}; it must be at least {min}", path.join(".")))),
-            Some(_) => Err(ty(path, "a whole number")),
-        }
-    };
-    let spec = get_str(root, "spec", &["spec"])?
-        .ok_or_else(|| err(None, "the configuration needs `spec` (the task spec file)".into()))?;
+    let get_count =
+        |t: &toml::Table, k: &str, path: &[&str], min: i64| -> Result<Option<usize>, ConfigError> {
+            match t.get(k) {
+                None => Ok(None),
+                Some(toml::Value::Integer(i)) if *i >= min => Ok(Some(*i as usize)),
+                Some(toml::Value::Integer(i)) => Err(err(
+                    key_span(path),
+                    format!("`{}` is {i}; it must be at least {min}", path.join(".")),
+                )),
+                Some(_) => Err(ty(path, "a whole number")),
+            }
+        };
+    let spec = get_str(root, "spec", &["spec"])?.ok_or_else(|| {
+        err(
+            None,
+            "the configuration needs `spec` (the task spec file)".into(),
+        )
+    })?;
     let models = match root.get("models") {
         Some(toml::Value::Array(a)) if !a.is_empty() => a
             .iter()
-            .map(|v| v.as_str().map(|s| base.join(s)).ok_or_else(|| ty(&["models"], "a list of model file names")))
+            .map(|v| {
+                v.as_str()
+                    .map(|s| base.join(s))
+                    .ok_or_else(|| ty(&["models"], "a list of model file names"))
+            })
             .collect::<Result<Vec<_>, _>>()?,
-        Some(toml::Value::Array(_)) => return Err(err(key_span(&["models"]), "`models` is empty: name at least one model file".into())),
+        Some(toml::Value::Array(_)) => {
+            return Err(err(
+                key_span(&["models"]),
+                "`models` is empty: name at least one model file".into(),
+            ))
+        }
         Some(_) => return Err(ty(&["models"], "a list of model file names")),
-        None => return Err(err(None, "the configuration needs `models` (one model file per training seed)".into())),
+        None => {
+            return Err(err(
+                None,
+                "the configuration needs `models` (one model file per training seed)".into(),
+            ))
+        }
     };
     let goals = match root.get("goals") {
         None => vec![GoalArg::Dataset, GoalArg::RandomState],
@@ -187,10 +248,14 @@ pub fn parse_config(text: &str, file: &str, base: &Path) -> Result<Config, Confi
             .map(|v| match v.as_str() {
                 Some("dataset") => Ok(GoalArg::Dataset),
                 Some("random-state") => Ok(GoalArg::RandomState),
-                Some(s) => Err(err(key_span(&["goals"]), format!(
-                    "unknown goal source `{s}`{}; known: dataset, random-state",
-                    nearest(s, &["dataset", "random-state"]).map_or(String::new(), |n| format!(" (did you mean `{n}`?)"))
-                ))),
+                Some(s) => Err(err(
+                    key_span(&["goals"]),
+                    format!(
+                        "unknown goal source `{s}`{}; known: dataset, random-state",
+                        nearest(s, &["dataset", "random-state"])
+                            .map_or(String::new(), |n| format!(" (did you mean `{n}`?)"))
+                    ),
+                )),
                 None => Err(ty(&["goals"], "a list of strings")),
             })
             .collect::<Result<Vec<_>, _>>()?,
@@ -198,58 +263,95 @@ pub fn parse_config(text: &str, file: &str, base: &Path) -> Result<Config, Confi
     };
     let mut cem = CemConfig::default();
     if let Some(v) = root.get("cem") {
-        let Some(t) = v.as_table() else { return Err(ty(&["cem"], "a table")) };
+        let Some(t) = v.as_table() else {
+            return Err(ty(&["cem"], "a table"));
+        };
         check_keys(t, CEM_KEYS, &["cem"], "[cem]", key_span(&["cem"]))?;
-        if let Some(n) = get_count(t, "samples", &["cem", "samples"], 1)? { cem.samples = n; }
-        if let Some(n) = get_count(t, "elites", &["cem", "elites"], 1)? { cem.elites = n; }
-        if let Some(n) = get_count(t, "iterations", &["cem", "iterations"], 1)? { cem.iterations = n; }
-        if let Some(n) = get_count(t, "horizon", &["cem", "horizon"], 1)? { cem.horizon = n; }
+        if let Some(n) = get_count(t, "samples", &["cem", "samples"], 1)? {
+            cem.samples = n;
+        }
+        if let Some(n) = get_count(t, "elites", &["cem", "elites"], 1)? {
+            cem.elites = n;
+        }
+        if let Some(n) = get_count(t, "iterations", &["cem", "iterations"], 1)? {
+            cem.iterations = n;
+        }
+        if let Some(n) = get_count(t, "horizon", &["cem", "horizon"], 1)? {
+            cem.horizon = n;
+        }
         if let Some(x) = get_num(t, "sigma0", &["cem", "sigma0"])? {
             if x <= 0.0 {
-                return Err(err(key_span(&["cem", "sigma0"]), format!("`cem.sigma0` is {x}; it must be positive")));
+                return Err(err(
+                    key_span(&["cem", "sigma0"]),
+                    format!("`cem.sigma0` is {x}; it must be positive"),
+                ));
             }
             cem.sigma0 = x as f32;
         }
         if cem.elites > cem.samples {
-            return Err(err(key_span(&["cem", "elites"]), format!(
-                "`cem.elites` ({}) is more than `cem.samples` ({})", cem.elites, cem.samples)));
+            return Err(err(
+                key_span(&["cem", "elites"]),
+                format!(
+                    "`cem.elites` ({}) is more than `cem.samples` ({})",
+                    cem.elites, cem.samples
+                ),
+            ));
         }
     }
     let rows_v = match root.get("row") {
         Some(toml::Value::Array(a)) if !a.is_empty() => a,
         Some(_) => return Err(ty(&["row"], "an array of [[row]] tables")),
-        None => return Err(err(None, "the configuration needs at least one [[row]]".into())),
+        None => {
+            return Err(err(
+                None,
+                "the configuration needs at least one [[row]]".into(),
+            ))
+        }
     };
     // spans of each [[row]]: the key spans inside the document API's array
-    let row_spans: Vec<Option<std::ops::Range<usize>>> = match de.get_ref().get("row").map(|v| v.get_ref()) {
-        Some(toml::de::DeValue::Array(a)) => a.iter().map(|v| Some(v.span())).collect(),
-        _ => vec![],
-    };
+    let row_spans: Vec<Option<std::ops::Range<usize>>> =
+        match de.get_ref().get("row").map(|v| v.get_ref()) {
+            Some(toml::de::DeValue::Array(a)) => a.iter().map(|v| Some(v.span())).collect(),
+            _ => vec![],
+        };
     let mut rows = Vec::new();
     for (i, rv) in rows_v.iter().enumerate() {
         let span = row_spans.get(i).cloned().flatten();
         let rerr = |m: String| err(span.clone(), format!("[[row]] {}: {m}", i + 1));
-        let Some(t) = rv.as_table() else { return Err(rerr("must be a table".into())) };
+        let Some(t) = rv.as_table() else {
+            return Err(rerr("must be a table".into()));
+        };
         for k in t.keys() {
             if !ROW_KEYS.contains(&k.as_str()) {
                 let ks = match de.get_ref().get("row").map(|v| v.get_ref()) {
                     Some(toml::de::DeValue::Array(a)) => a.get(i).and_then(|r| match r.get_ref() {
-                        toml::de::DeValue::Table(tt) => tt.get_key_value(k.as_str()).map(|(kk, _)| kk.span()),
+                        toml::de::DeValue::Table(tt) => {
+                            tt.get_key_value(k.as_str()).map(|(kk, _)| kk.span())
+                        }
                         _ => None,
                     }),
                     _ => None,
                 };
-                let hint = nearest(k, ROW_KEYS).map_or(String::new(), |n| format!("; did you mean `{n}`?"));
-                return Err(err(ks.or(span.clone()), format!(
-                    "[[row]] {}: unknown key `{k}`{hint} (known: {})", i + 1, ROW_KEYS.join(", "))));
+                let hint = nearest(k, ROW_KEYS)
+                    .map_or(String::new(), |n| format!("; did you mean `{n}`?"));
+                return Err(err(
+                    ks.or(span.clone()),
+                    format!(
+                        "[[row]] {}: unknown key `{k}`{hint} (known: {})",
+                        i + 1,
+                        ROW_KEYS.join(", ")
+                    ),
+                ));
             }
         }
-        let planner_name = get_str(t, "planner", &["row"])?.ok_or_else(|| rerr("needs `planner`".into()))?;
+        let planner_name =
+            get_str(t, "planner", &["row"])?.ok_or_else(|| rerr("needs `planner`".into()))?;
         let planner = PlannerArg::from_name(&planner_name).ok_or_else(|| {
             let names = ["feature", "evwm", "hybrid", "oracle"];
             rerr(format!(
                 "unknown planner `{planner_name}`{}; known: {}",
-                nearest(&planner_name, &names).map_or(String::new(), |n| format!(" (did you mean `{n}`?)")),
+                nearest(&planner_name, &names)
+                    .map_or(String::new(), |n| format!(" (did you mean `{n}`?)")),
                 names.join(", ")
             ))
         })?;
@@ -267,15 +369,26 @@ pub fn parse_config(text: &str, file: &str, base: &Path) -> Result<Config, Confi
         }
         let archive = match t.get("archive") {
             None => None,
-            Some(toml::Value::Array(a)) if a.len() == 2 && a.iter().all(|x| x.as_integer().is_some_and(|i| i >= 1)) => Some(Archive {
-                early: a[0].as_integer().unwrap_or(1) as usize,
-                keep: a[1].as_integer().unwrap_or(1) as usize,
-            }),
-            Some(_) => return Err(rerr("`archive` must be [EARLY, KEEP], two whole numbers ≥ 1".into())),
+            Some(toml::Value::Array(a))
+                if a.len() == 2 && a.iter().all(|x| x.as_integer().is_some_and(|i| i >= 1)) =>
+            {
+                Some(Archive {
+                    early: a[0].as_integer().unwrap_or(1) as usize,
+                    keep: a[1].as_integer().unwrap_or(1) as usize,
+                })
+            }
+            Some(_) => {
+                return Err(rerr(
+                    "`archive` must be [EARLY, KEEP], two whole numbers ≥ 1".into(),
+                ))
+            }
         };
         if let Some(a) = archive {
             if a.early > cem.iterations {
-                return Err(rerr(format!("`archive` keeps the first {} iterations of {}", a.early, cem.iterations)));
+                return Err(rerr(format!(
+                    "`archive` keeps the first {} iterations of {}",
+                    a.early, cem.iterations
+                )));
             }
         }
         let episodes = match t.get("episodes") {
@@ -285,13 +398,19 @@ pub fn parse_config(text: &str, file: &str, base: &Path) -> Result<Config, Confi
         };
         let mut paper = BTreeMap::new();
         if let Some(p) = t.get("paper") {
-            let Some(pt) = p.as_table() else { return Err(rerr("`paper` must be a table".into())) };
+            let Some(pt) = p.as_table() else {
+                return Err(rerr("`paper` must be a table".into()));
+            };
             for (k, v) in pt {
                 if !PAPER_KEYS.contains(&k.as_str()) {
-                    let hint = nearest(k, PAPER_KEYS).map_or(String::new(), |n| format!("; did you mean `{n}`?"));
+                    let hint = nearest(k, PAPER_KEYS)
+                        .map_or(String::new(), |n| format!("; did you mean `{n}`?"));
                     return Err(rerr(format!("unknown key `paper.{k}`{hint}")));
                 }
-                let x = v.as_float().or(v.as_integer().map(|i| i as f64)).ok_or_else(|| rerr(format!("`paper.{k}` must be a number")))?;
+                let x = v
+                    .as_float()
+                    .or(v.as_integer().map(|i| i as f64))
+                    .ok_or_else(|| rerr(format!("`paper.{k}` must be a number")))?;
                 paper.insert(k.clone(), x);
             }
         }
@@ -349,7 +468,8 @@ fn run_inner(args: Args, color: bool) -> Result<(), String> {
     let cfg = parse_config(&text, &args.config.display().to_string(), Path::new("."))
         .map_err(|e| e.to_string())?;
     let eps_dir = args.out.join("episodes");
-    std::fs::create_dir_all(&eps_dir).map_err(|e| format!("cannot create `{}`: {e}", eps_dir.display()))?;
+    std::fs::create_dir_all(&eps_dir)
+        .map_err(|e| format!("cannot create `{}`: {e}", eps_dir.display()))?;
     // a resumed directory must hold the same configuration
     let cfg_copy = args.out.join("config.toml");
     match std::fs::read_to_string(&cfg_copy) {
@@ -388,7 +508,10 @@ fn run_inner(args: Args, color: bool) -> Result<(), String> {
     // episode-major, so that an interrupted run has every row, goal and model equally far
     let gi = |g: GoalArg| cfg.goals.iter().position(|x| *x == g).unwrap_or(0);
     todo.sort_by_key(|&(r, g, m, n)| (n, m, gi(g), r));
-    let jobs = args.jobs.or(cfg.jobs).unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let jobs = args
+        .jobs
+        .or(cfg.jobs)
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)
         .build()
@@ -403,7 +526,9 @@ fn run_inner(args: Args, color: bool) -> Result<(), String> {
     );
     let bar = std::io::stderr().is_terminal().then(|| {
         let b = indicatif::ProgressBar::new(todo.len() as u64);
-        if let Ok(s) = indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} {msg} (eta {eta})") {
+        if let Ok(s) = indicatif::ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} {msg} (eta {eta})",
+        ) {
             b.set_style(s.progress_chars("=> "));
         }
         b
@@ -431,7 +556,11 @@ fn run_inner(args: Args, color: bool) -> Result<(), String> {
                 if let Some(b) = &bar {
                     b.set_position(k as u64);
                 } else if k % 10 == 0 || k == todo.len() {
-                    eprintln!("  {k}/{} episodes ({:.0} s)", todo.len(), started.elapsed().as_secs_f64());
+                    eprintln!(
+                        "  {k}/{} episodes ({:.0} s)",
+                        todo.len(),
+                        started.elapsed().as_secs_f64()
+                    );
                 }
                 match res {
                     Ok(r) => {
@@ -443,10 +572,14 @@ fn run_inner(args: Args, color: bool) -> Result<(), String> {
                         doc["boundaries"] = r.boundaries.clone().into();
                         let path = eps_dir.join(cell_name(ri, g, mi, n));
                         let tmp = path.with_extension("tmp");
-                        let ok = std::fs::write(&tmp, doc.to_string()).and_then(|_| std::fs::rename(&tmp, &path));
+                        let ok = std::fs::write(&tmp, doc.to_string())
+                            .and_then(|_| std::fs::rename(&tmp, &path));
                         ok.err().map(|e| format!("{}: {e}", path.display()))
                     }
-                    Err(e) => Some(format!("row {ri} goal {} model {mi} episode {n}: {e}", g.name())),
+                    Err(e) => Some(format!(
+                        "row {ri} goal {} model {mi} episode {n}: {e}",
+                        g.name()
+                    )),
                 }
             })
             .collect()
@@ -455,7 +588,10 @@ fn run_inner(args: Args, color: bool) -> Result<(), String> {
         b.finish_and_clear();
     }
     if let Some(f) = failures.first() {
-        return Err(format!("{} episodes failed; the first: {f}", failures.len()));
+        return Err(format!(
+            "{} episodes failed; the first: {f}",
+            failures.len()
+        ));
     }
     let wall = started.elapsed().as_secs_f64();
     summarise(&cfg, &cells, &eps_dir, &args.out, wall)
@@ -473,7 +609,8 @@ fn summarise(
     for &(r, g, m, n) in cells {
         let p = eps_dir.join(cell_name(r, g, m, n));
         let t = std::fs::read_to_string(&p).map_err(|e| format!("{}: {e}", p.display()))?;
-        let v: serde_json::Value = serde_json::from_str(&t).map_err(|e| format!("{}: {e}", p.display()))?;
+        let v: serde_json::Value =
+            serde_json::from_str(&t).map_err(|e| format!("{}: {e}", p.display()))?;
         groups.entry((r, g.name())).or_default().push(v);
     }
     let mut rows_json = Vec::new();
@@ -496,24 +633,46 @@ fn summarise(
     for ((r, g), eps) in &groups {
         let row = &cfg.rows[*r];
         let n = eps.len();
-        let b = |v: &serde_json::Value, k: &str| v.get(k).and_then(|x| x.as_bool()).unwrap_or(false);
+        let b =
+            |v: &serde_json::Value, k: &str| v.get(k).and_then(|x| x.as_bool()).unwrap_or(false);
         let k = eps.iter().filter(|v| b(v, "success")).count();
         let ka = eps.iter().filter(|v| b(v, "success_any_boundary")).count();
         let (lo, hi) = wilson(k, n);
         let per_model: Vec<f64> = (0..cfg.models.len())
             .map(|m| {
-                let e: Vec<_> = eps.iter().filter(|v| v["model"].as_u64() == Some(m as u64)).collect();
+                let e: Vec<_> = eps
+                    .iter()
+                    .filter(|v| v["model"].as_u64() == Some(m as u64))
+                    .collect();
                 e.iter().filter(|v| b(v, "success")).count() as f64 / e.len().max(1) as f64
             })
             .collect();
         let (_, spread) = mean_std(&per_model);
-        let d: Vec<f64> = eps.iter().filter_map(|v| v["final_distance"].as_f64()).collect();
+        let d: Vec<f64> = eps
+            .iter()
+            .filter_map(|v| v["final_distance"].as_f64())
+            .collect();
         let (dm, dlo, dhi) = bootstrap_mean(&d, 2000, 12);
-        let plan_s: f64 = eps.iter().filter_map(|v| v["plan_seconds"].as_f64()).sum::<f64>();
-        let score_s: f64 = eps.iter().filter_map(|v| v["scoring_seconds"].as_f64()).sum::<f64>();
-        let replans: f64 = eps.iter().filter_map(|v| v["replans"].as_f64()).sum::<f64>();
-        let paper_s = row.paper.get(*g).map_or("—".to_string(), |x| format!("{x:.2}"));
-        let paper_d = row.paper.get(&format!("{g}_distance")).map_or("—".to_string(), |x| format!("{x:.3}"));
+        let plan_s: f64 = eps
+            .iter()
+            .filter_map(|v| v["plan_seconds"].as_f64())
+            .sum::<f64>();
+        let score_s: f64 = eps
+            .iter()
+            .filter_map(|v| v["scoring_seconds"].as_f64())
+            .sum::<f64>();
+        let replans: f64 = eps
+            .iter()
+            .filter_map(|v| v["replans"].as_f64())
+            .sum::<f64>();
+        let paper_s = row
+            .paper
+            .get(*g)
+            .map_or("—".to_string(), |x| format!("{x:.2}"));
+        let paper_d = row
+            .paper
+            .get(&format!("{g}_distance"))
+            .map_or("—".to_string(), |x| format!("{x:.3}"));
         md.push_str(&format!(
             "| {} | {g} | {n} | {:.2} [{lo:.2}, {hi:.2}] | {spread:.2} | {:.2} | {dm:.3} [{dlo:.3}, {dhi:.3}] | {paper_s} | {paper_d} | {:.2} | {:.1}% |\n",
             row.name,
@@ -523,14 +682,27 @@ fn summarise(
             100.0 * score_s / plan_s.max(1e-12),
         ));
         // success if the budget ended at boundary j
-        let nb = eps.iter().filter_map(|v| v["boundaries"].as_array().map(|a| a.len())).max().unwrap_or(0);
+        let nb = eps
+            .iter()
+            .filter_map(|v| v["boundaries"].as_array().map(|a| a.len()))
+            .max()
+            .unwrap_or(0);
         let curve: Vec<(f64, f64)> = (0..nb)
             .map(|j| {
                 let s = eps
                     .iter()
-                    .filter(|v| v["boundaries"].as_array().and_then(|a| a.get(j).or(a.last())).and_then(|x| x.as_bool()).unwrap_or(false))
+                    .filter(|v| {
+                        v["boundaries"]
+                            .as_array()
+                            .and_then(|a| a.get(j).or(a.last()))
+                            .and_then(|x| x.as_bool())
+                            .unwrap_or(false)
+                    })
                     .count();
-                (((j + 1) * cfg.cem.horizon * 5).min(cfg.budget) as f64, s as f64 / n.max(1) as f64)
+                (
+                    ((j + 1) * cfg.cem.horizon * 5).min(cfg.budget) as f64,
+                    s as f64 / n.max(1) as f64,
+                )
             })
             .collect();
         curves.push((format!("{} / {g}", row.name), curve.clone()));
@@ -543,17 +715,31 @@ fn summarise(
             "verifier_share": score_s / plan_s.max(1e-12), "success_vs_budget": curve,
         }));
     }
-    md.push_str(&format!("\nWall time of this run: {wall:.0} s (resumed episodes excluded).\n"));
+    md.push_str(&format!(
+        "\nWall time of this run: {wall:.0} s (resumed episodes excluded).\n"
+    ));
     if !cfg.paper_note.is_empty() {
         md.push_str(&format!("\n{}\n", cfg.paper_note));
     }
     let doc = serde_json::json!({"format": "evwm.bench-plan/1", "title": cfg.title, "wall_seconds": wall, "rows": rows_json});
-    let w = |name: &str, s: String| std::fs::write(out.join(name), s).map_err(|e| format!("cannot write `{}`: {e}", out.join(name).display()));
-    w("results.json", serde_json::to_string_pretty(&doc).unwrap_or_default())?;
+    let w = |name: &str, s: String| {
+        std::fs::write(out.join(name), s)
+            .map_err(|e| format!("cannot write `{}`: {e}", out.join(name).display()))
+    };
+    w(
+        "results.json",
+        serde_json::to_string_pretty(&doc).unwrap_or_default(),
+    )?;
     w("results.md", md.clone())?;
-    w("success_vs_budget.svg", svg(&cfg.title, &curves, cfg.budget)?)?;
+    w(
+        "success_vs_budget.svg",
+        svg(&cfg.title, &curves, cfg.budget)?,
+    )?;
     print!("{md}");
-    println!("wrote {}/results.json, results.md, success_vs_budget.svg", out.display());
+    println!(
+        "wrote {}/results.json, results.md, success_vs_budget.svg",
+        out.display()
+    );
     Ok(())
 }
 
@@ -583,7 +769,9 @@ fn svg(title: &str, curves: &[(String, Vec<(f64, f64)>)], budget: usize) -> Resu
                 .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))
                 .map_err(|e| e.to_string())?
                 .label(name.clone())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2))
+                });
         }
         chart
             .configure_series_labels()
@@ -620,7 +808,10 @@ mod tests {
     fn errors_name_the_file_the_line_and_the_nearest_key() {
         let e = parse(&OK.replace("elites = 3", "elites = 3\nsamles = 4")).unwrap_err();
         assert_eq!((e.file.as_str(), e.line), ("bench.toml", 6), "{e}");
-        assert!(e.message.contains("`samles`") && e.message.contains("did you mean `samples`"), "{e}");
+        assert!(
+            e.message.contains("`samles`") && e.message.contains("did you mean `samples`"),
+            "{e}"
+        );
         let e = parse(&OK.replace("w_f = 10", "wf = 10")).unwrap_err();
         assert_eq!(e.line, 10, "{e}");
         assert!(e.message.contains("did you mean `w_f`"), "{e}");
@@ -631,7 +822,8 @@ mod tests {
         assert!(e.message.contains("more than"), "{e}");
         let e = parse(&OK.replace("\"feature\"", "\"featur\"")).unwrap_err();
         assert!(e.message.contains("did you mean `feature`"), "{e}");
-        let e = parse("spec = \"s\"\nmodels = [\"m\"]\n[[row]]\nplanner = \"evwm\"\nw_f = -1\n").unwrap_err();
+        let e = parse("spec = \"s\"\nmodels = [\"m\"]\n[[row]]\nplanner = \"evwm\"\nw_f = -1\n")
+            .unwrap_err();
         assert!(e.message.contains("at least 0"), "{e}");
         let e = parse("spec = \n").unwrap_err();
         assert_eq!(e.line, 1, "{e}");

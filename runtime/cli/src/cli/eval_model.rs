@@ -74,7 +74,9 @@ fn run_inner(args: Args, color: bool) -> Result<(), String> {
         }
         let binding = TaskBinding::from_spec(&src.text, &domains, args.judge.profile.profile())
             .map_err(|e| format!("`{}`: {e}", src.origin))?;
-        model = model.rebind(&args.model, binding, true).map_err(|e| e.to_string())?;
+        model = model
+            .rebind(&args.model, binding, true)
+            .map_err(|e| e.to_string())?;
     }
     let opts = EvalOptions {
         horizon: args.horizon,
@@ -82,12 +84,19 @@ fn run_inner(args: Args, color: bool) -> Result<(), String> {
     };
     let report = evaluate(&model, &args.data, opts, &mut |_| {}).map_err(|e| e.to_string())?;
     if let Some(p) = &args.plot {
-        let title = format!("{}: feature rollout error ({} input)", model.meta.problem, model.meta.input.name());
+        let title = format!(
+            "{}: feature rollout error ({} input)",
+            model.meta.problem,
+            model.meta.input.name()
+        );
         let svg = rollout_svg(&report, &title)?;
         std::fs::write(p, svg).map_err(|e| format!("`{}`: cannot write: {e}", p.display()))?;
     }
     match args.format {
-        Format::Json => println!("{}", serde_json::to_string_pretty(&report).unwrap_or_default()),
+        Format::Json => println!(
+            "{}",
+            serde_json::to_string_pretty(&report).unwrap_or_default()
+        ),
         Format::Table => print!("{}", table(&report)),
     }
     Ok(())
@@ -104,7 +113,10 @@ fn table(r: &serde_json::Value) -> String {
         r["dataset"]["episodes"]
     );
     s.push_str(&format!("heads: {}\n", r["heads"].as_str().unwrap_or("")));
-    s.push_str(&format!("{:<40} {:>8} {:>8} {:>10}\n", "channel", "AUC", "MAE", "state head"));
+    s.push_str(&format!(
+        "{:<40} {:>8} {:>8} {:>10}\n",
+        "channel", "AUC", "MAE", "state head"
+    ));
     let state = &r["state_head"]["channels"];
     let names: Vec<String> = match state.as_object() {
         Some(o) => o.keys().cloned().collect(),
@@ -118,7 +130,13 @@ fn table(r: &serde_json::Value) -> String {
         } else {
             format!("acc {}", num(&sh["accuracy"]))
         };
-        s.push_str(&format!("{:<40} {:>8} {:>8} {:>10}\n", name, num(&c["auc"]), num(&c["mae"]), shv));
+        s.push_str(&format!(
+            "{:<40} {:>8} {:>8} {:>10}\n",
+            name,
+            num(&c["auc"]),
+            num(&c["mae"]),
+            shv
+        ));
     }
     s.push_str(&format!(
         "success AUC, goal false at the start: {} ({} windows)\n",

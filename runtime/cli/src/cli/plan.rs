@@ -27,13 +27,13 @@ use evwm_learn::plan::cem::{self, Archive, CemConfig, Init};
 use evwm_learn::plan::gate::{Candidates, Choice, Gate};
 use evwm_learn::plan::mpc::{self, Episode, MpcConfig};
 use evwm_learn::plan::objective::{FeatureGoal, Objective, ObjectiveKind};
-use evwm_learn::plan::{EventBatch, Evaluation, PlanWorld};
+use evwm_learn::plan::{Evaluation, EventBatch, PlanWorld};
 use evwm_learn::rng::{derive_seed, Rng};
 use evwm_learn::spec_model::SpecModel;
 use evwm_logs::check::{render, CheckOptions, Checker, Outcome};
 use evwm_logs::record::LogInfo;
 use evwm_sim::render::Image;
-use evwm_sim::{EnvOptions, Env, GoalMode, TaskSpec};
+use evwm_sim::{Env, EnvOptions, GoalMode, TaskSpec};
 use evwm_stdlib::state::Frame;
 use evwm_stdlib::world::WorldState;
 use evwm_verify::Verifier;
@@ -254,7 +254,8 @@ pub fn setup(
     judge: &JudgeArgs,
     color: bool,
 ) -> Result<Setup, String> {
-    let src = read_source(&spec.to_path_buf()).map_err(|e| e.trim_start_matches("error: ").to_string())?;
+    let src = read_source(&spec.to_path_buf())
+        .map_err(|e| e.trim_start_matches("error: ").to_string())?;
     let (domains, bad) = load_domains(&judge.domains, color)
         .map_err(|_| "cannot read a --domain file".to_string())?;
     if bad {
@@ -555,7 +556,11 @@ impl Episode for Run<'_> {
                 rec.best_cost = p.best_cost;
                 rec.seconds = t.elapsed().as_secs_f64();
                 self.plans.push(rec);
-                return if choice == Choice::Cem { p.actions } else { demo };
+                return if choice == Choice::Cem {
+                    p.actions
+                } else {
+                    demo
+                };
             }
             rec.score = obj.last_scores().first().copied().unwrap_or(f64::NAN);
             p
@@ -643,9 +648,17 @@ pub fn run_episode(setup: &Setup, settings: &Settings, seed: u64) -> Result<Epis
              distance channel to reach one by (plan with --planner evwm --w-f 0)"
                 .to_string()
         })?;
-        let pd = if m.meta.input.uses_proprio() { m.meta.proprio_dim } else { 0 };
+        let pd = if m.meta.input.uses_proprio() {
+            m.meta.proprio_dim
+        } else {
+            0
+        };
         let latent = m.state_dim() - pd;
-        let default_alpha = if setup.task_name() == "pointmaze" { 0.0 } else { 1.0 };
+        let default_alpha = if setup.task_name() == "pointmaze" {
+            0.0
+        } else {
+            1.0
+        };
         let alpha = settings
             .alpha
             .unwrap_or(if latent == 0 { 1.0 } else { default_alpha });
@@ -718,8 +731,14 @@ pub fn parse_archive(s: &str) -> Result<Archive, String> {
     let (e, k) = s
         .split_once(',')
         .ok_or_else(|| format!("--archive {s}: expected EARLY,KEEP (e.g. 10,50)"))?;
-    let early = e.trim().parse().map_err(|_| format!("--archive {s}: EARLY is not a whole number"))?;
-    let keep = k.trim().parse().map_err(|_| format!("--archive {s}: KEEP is not a whole number"))?;
+    let early = e
+        .trim()
+        .parse()
+        .map_err(|_| format!("--archive {s}: EARLY is not a whole number"))?;
+    let keep = k
+        .trim()
+        .parse()
+        .map_err(|_| format!("--archive {s}: KEEP is not a whole number"))?;
     Ok(Archive { early, keep })
 }
 
@@ -738,7 +757,9 @@ fn run_inner(args: Args, color: bool) -> Result<u8, String> {
         return Err("CEM needs samples ≥ elites ≥ 1 and a horizon ≥ 1".into());
     }
     if let Some(j) = args.jobs {
-        let _ = rayon::ThreadPoolBuilder::new().num_threads(j.max(1)).build_global();
+        let _ = rayon::ThreadPoolBuilder::new()
+            .num_threads(j.max(1))
+            .build_global();
     }
     let setup = setup(&args.spec, &args.model, args.goal, &args.judge, color)?;
     if args.horizon > setup.model.hmax() && args.planner != PlannerArg::Feature {
@@ -790,8 +811,13 @@ fn run_inner(args: Args, color: bool) -> Result<u8, String> {
     };
     let file = std::fs::File::create(&args.out)
         .map_err(|e| format!("cannot write `{}`: {e}", args.out.display()))?;
-    evwm_logs::record::write_episode(std::io::BufWriter::new(file), &info, &env.scene(), &r.frames)
-        .map_err(|e| format!("cannot write `{}`: {e}", args.out.display()))?;
+    evwm_logs::record::write_episode(
+        std::io::BufWriter::new(file),
+        &info,
+        &env.scene(),
+        &r.frames,
+    )
+    .map_err(|e| format!("cannot write `{}`: {e}", args.out.display()))?;
     let side = args.out.with_extension("plans.json");
     let doc = serde_json::json!({
         "format": "evwm.plans/1",
@@ -800,8 +826,11 @@ fn run_inner(args: Args, color: bool) -> Result<u8, String> {
         "episode": r.to_json(),
         "plans": r.plans.iter().map(PlanRecord::to_json).collect::<Vec<_>>(),
     });
-    std::fs::write(&side, serde_json::to_string_pretty(&doc).unwrap_or_default())
-        .map_err(|e| format!("cannot write `{}`: {e}", side.display()))?;
+    std::fs::write(
+        &side,
+        serde_json::to_string_pretty(&doc).unwrap_or_default(),
+    )
+    .map_err(|e| format!("cannot write `{}`: {e}", side.display()))?;
     let line = format!(
         "planned {} from `{}`: {} planner, {} goal, seed {}, {} steps in {} plans ({:.2} s, {:.2} s planning) -> {}",
         setup.task_name(),
@@ -827,7 +856,8 @@ fn run_inner(args: Args, color: bool) -> Result<u8, String> {
     if json {
         eprintln!("{line}");
         let mut out = doc;
-        out["check"] = evwm_logs::check::run_json(&setup.origin, &opts, std::slice::from_ref(&report));
+        out["check"] =
+            evwm_logs::check::run_json(&setup.origin, &opts, std::slice::from_ref(&report));
         println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());
     } else {
         println!("{line}");

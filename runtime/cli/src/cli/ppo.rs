@@ -145,7 +145,9 @@ struct Loaded {
 fn load(c: &Common, color: bool) -> Result<Loaded, u8> {
     if let Some(j) = c.jobs {
         // The global pool runs the windows; ignore a second initialisation.
-        let _ = rayon::ThreadPoolBuilder::new().num_threads(j.max(1)).build_global();
+        let _ = rayon::ThreadPoolBuilder::new()
+            .num_threads(j.max(1))
+            .build_global();
     }
     if let Some(m) = &c.model {
         if !m.exists() {
@@ -202,7 +204,10 @@ fn starts(w: &Windows, seeds: &[u64]) -> Result<Vec<StartState>, u8> {
         eprintln!("warning: no window for {e}");
     }
     if bad.len() > 5 {
-        eprintln!("warning: … and {} more seeds without a window", bad.len() - 5);
+        eprintln!(
+            "warning: … and {} more seeds without a window",
+            bad.len() - 5
+        );
     }
     if ok.is_empty() {
         eprintln!("error: no seed gave a start state");
@@ -326,7 +331,13 @@ fn run_train(a: TrainArgs, color: bool) -> u8 {
     let t_fit = Instant::now();
     let scorer = fit_scorer(&task, &labelled, 400, 16, a.seed);
     let (margin, gate) = match &scorer {
-        Some(s) => fit_gate(&task, &policy, s, c.k, evwm_learn::rng::derive_seed(a.seed, 9)),
+        Some(s) => fit_gate(
+            &task,
+            &policy,
+            s,
+            c.k,
+            evwm_learn::rng::derive_seed(a.seed, 9),
+        ),
         None => (f64::INFINITY, Vec::new()),
     };
     let fit_seconds = t_fit.elapsed().as_secs_f64();
@@ -375,7 +386,11 @@ fn run_train(a: TrainArgs, color: bool) -> u8 {
         return EXIT_USAGE;
     }
     if !curve.is_empty() {
-        match curve_svg(&curve, Some(demo_rate), &format!("PPO on {}", l.graph.problem)) {
+        match curve_svg(
+            &curve,
+            Some(demo_rate),
+            &format!("PPO on {}", l.graph.problem),
+        ) {
             Ok(svg) => {
                 let spath = sidecar(&a.out, ".curve.svg");
                 if let Err(e) = std::fs::write(&spath, svg) {
@@ -402,7 +417,11 @@ fn run_train(a: TrainArgs, color: bool) -> u8 {
             );
             println!(
                 "gate margin {} (fitted on {} training windows)",
-                if margin.is_finite() { format!("{margin:.3}") } else { "+inf (demonstration only)".into() },
+                if margin.is_finite() {
+                    format!("{margin:.3}")
+                } else {
+                    "+inf (demonstration only)".into()
+                },
                 gate.len()
             );
         }
@@ -437,7 +456,13 @@ fn run_eval(a: EvalArgs, color: bool) -> u8 {
         Err(code) => return code,
     };
     let start_seconds = t0.elapsed().as_secs_f64();
-    let want = Binding::new(&l.graph.problem, &l.text, w.action_dim, c.horizon, st[0].obs.len());
+    let want = Binding::new(
+        &l.graph.problem,
+        &l.text,
+        w.action_dim,
+        c.horizon,
+        st[0].obs.len(),
+    );
     let prop = match Proposer::load_for(&a.proposer, &want) {
         Ok(p) => p,
         Err(e) => {
@@ -468,16 +493,22 @@ fn run_eval(a: EvalArgs, color: bool) -> u8 {
             v["k"] = serde_json::json!(c.k);
             v["settle"] = serde_json::json!(c.settle);
             v["noise"] = serde_json::json!(noise);
-            v["margin"] = if prop.margin.is_finite() { serde_json::json!(prop.margin) } else { serde_json::Value::Null };
+            v["margin"] = if prop.margin.is_finite() {
+                serde_json::json!(prop.margin)
+            } else {
+                serde_json::Value::Null
+            };
             v["seeds"] = serde_json::json!([seeds.first(), seeds.last()]);
             v["start_states_seconds"] = serde_json::json!(start_seconds);
             v["eval_seconds"] = serde_json::json!(eval_seconds);
             v["per_window"] = serde_json::json!(out
                 .iter()
-                .map(|o| serde_json::json!({"seed": o.seed, "demo": [o.demo.0, o.demo.1],
+                .map(
+                    |o| serde_json::json!({"seed": o.seed, "demo": [o.demo.0, o.demo.1],
                     "top1": [o.top1.0, o.top1.1], "hybrid": [o.hybrid.0, o.hybrid.1],
                     "choice": format!("{:?}", o.choice).to_lowercase(),
-                    "oracle": [o.oracle.0, o.oracle.1]}))
+                    "oracle": [o.oracle.0, o.oracle.1]})
+                )
                 .collect::<Vec<_>>());
             println!("{v:#}");
         }
@@ -489,11 +520,22 @@ fn run_eval(a: EvalArgs, color: bool) -> u8 {
 fn print_table(s: &Summary, k: usize, settle: usize, secs: f64, start_secs: f64) {
     let n = s.windows;
     let pct = |x: usize| 100.0 * x as f64 / n.max(1) as f64;
-    println!("{:<34} {:>14} {:>14}", "row", "without tail", format!("with tail ({settle})"));
+    println!(
+        "{:<34} {:>14} {:>14}",
+        "row",
+        "without tail",
+        format!("with tail ({settle})")
+    );
     let row = |name: &str, p: (usize, usize)| {
         println!(
             "{:<34} {:>6}/{:<3} {:>3.0}% {:>6}/{:<3} {:>3.0}%",
-            name, p.0, n, pct(p.0), p.1, n, pct(p.1)
+            name,
+            p.0,
+            n,
+            pct(p.0),
+            p.1,
+            n,
+            pct(p.1)
         );
     };
     row("demonstration replay", s.demo);

@@ -420,7 +420,10 @@ pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
             return EXIT_USAGE;
         }
     };
-    if let Err(e) = args.common.check_plan(probe.as_ref(), &src.origin, args.seed) {
+    if let Err(e) = args
+        .common
+        .check_plan(probe.as_ref(), &src.origin, args.seed)
+    {
         eprintln!("{e}");
         return EXIT_USAGE;
     }

@@ -87,7 +87,8 @@ pub fn run(args: Args, color: bool) -> u8 {
 
 fn run_inner(args: Args, color: bool) -> Result<(), String> {
     let src = read_source(&args.spec).map_err(|e| e.trim_start_matches("error: ").to_string())?;
-    let (domains, bad) = load_domains(&args.judge.domains, color).map_err(|_| "cannot read a --domain file".to_string())?;
+    let (domains, bad) = load_domains(&args.judge.domains, color)
+        .map_err(|_| "cannot read a --domain file".to_string())?;
     if bad {
         return Err("a --domain file has errors".into());
     }
@@ -95,8 +96,10 @@ fn run_inner(args: Args, color: bool) -> Result<(), String> {
         .map_err(|e| format!("`{}`: {e}", src.origin))?;
     let mut cfg = match &args.config {
         Some(p) => {
-            let text = std::fs::read_to_string(p).map_err(|e| format!("`{}`: cannot read: {e}", p.display()))?;
-            let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| format!("`{}`: not JSON: {e}", p.display()))?;
+            let text = std::fs::read_to_string(p)
+                .map_err(|e| format!("`{}`: cannot read: {e}", p.display()))?;
+            let v: serde_json::Value = serde_json::from_str(&text)
+                .map_err(|e| format!("`{}`: not JSON: {e}", p.display()))?;
             TrainConfig::from_json(&v).map_err(|e| format!("`{}`: {e}", p.display()))?
         }
         None => TrainConfig::default(),
@@ -108,7 +111,10 @@ fn run_inner(args: Args, color: bool) -> Result<(), String> {
         cfg.threads = j.max(1);
     }
     if args.out.is_dir() {
-        return Err(format!("`{}` is a directory; -o names the model file", args.out.display()));
+        return Err(format!(
+            "`{}` is a directory; -o names the model file",
+            args.out.display()
+        ));
     }
     let b = bar();
     let started = std::time::Instant::now();
@@ -116,8 +122,17 @@ fn run_inner(args: Args, color: bool) -> Result<(), String> {
         let init = args.init.clone().unwrap_or_default();
         let m = SpecModel::load(&init).map_err(|e| e.to_string())?;
         // Another spec of the same scene is the point; another scene is refused.
-        let m = m.rebind(&init, binding.clone(), true).map_err(|e| e.to_string())?;
-        train_heads_only(m, binding, &args.data, &cfg, args.seed, &mut on_progress(&b))
+        let m = m
+            .rebind(&init, binding.clone(), true)
+            .map_err(|e| e.to_string())?;
+        train_heads_only(
+            m,
+            binding,
+            &args.data,
+            &cfg,
+            args.seed,
+            &mut on_progress(&b),
+        )
     } else {
         train(binding, &args.data, &cfg, args.seed, &mut on_progress(&b))
     }
@@ -138,7 +153,10 @@ fn run_inner(args: Args, color: bool) -> Result<(), String> {
     if !args.heads_only {
         println!(
             "dynamics loss {:.4} -> {:.4}; state head loss {:.4} -> {:.4}",
-            report.dynamics_loss.0, report.dynamics_loss.1, report.state_loss.0, report.state_loss.1
+            report.dynamics_loss.0,
+            report.dynamics_loss.1,
+            report.state_loss.0,
+            report.state_loss.1
         );
     }
     println!(

@@ -84,7 +84,10 @@ mod tests {
         let (lo, hi) = wilson(50, 50);
         assert!((lo - 0.92865).abs() < 1e-4 && hi == 1.0);
         let (lo, hi) = wilson(45, 50);
-        assert!((lo - 0.78641).abs() < 1e-4 && (hi - 0.95652).abs() < 1e-4, "{lo} {hi}");
+        assert!(
+            (lo - 0.78641).abs() < 1e-4 && (hi - 0.95652).abs() < 1e-4,
+            "{lo} {hi}"
+        );
         let (lo, hi) = wilson(0, 10);
         assert!(lo == 0.0 && (hi - 0.27753).abs() < 1e-4);
         assert_eq!(wilson(0, 0), (0.0, 1.0));
@@ -126,7 +129,10 @@ mod tests {
         let head = EventHead::new(
             EventHeadConfig {
                 channels,
-                inputs: vec![InputBlock::new("terminal", 68), InputBlock::new("current", 68)],
+                inputs: vec![
+                    InputBlock::new("terminal", 68),
+                    InputBlock::new("current", 68),
+                ],
                 hidden: vec![128, 128],
                 activation: Activation::Gelu,
                 layer_norm: false,
@@ -162,12 +168,23 @@ mod tests {
                     Objective::new(ObjectiveKind::EvWm { w_f: 10.0 }, Some(goal), Some(&v))
                         .unwrap();
                 let t = Instant::now();
-                let p = plan(&mut w, &mut obj, &CemConfig { seed: rep, ..Default::default() }, None);
+                let p = plan(
+                    &mut w,
+                    &mut obj,
+                    &CemConfig {
+                        seed: rep,
+                        ..Default::default()
+                    },
+                    None,
+                );
                 let el = t.elapsed().as_secs_f64();
                 assert_eq!(p.evaluated, 3001);
                 times.push(el);
                 shares.push(obj.scoring_time.as_secs_f64() / el);
-                parts.push((w.rollout_time.as_secs_f64() / el, w.head_time.as_secs_f64() / el));
+                parts.push((
+                    w.rollout_time.as_secs_f64() / el,
+                    w.head_time.as_secs_f64() / el,
+                ));
             }
             times.sort_by(|a, b| a.total_cmp(b));
             shares.sort_by(|a, b| a.total_cmp(b));

@@ -166,8 +166,16 @@ pub fn plan_with_archive(
     let k = cfg.elites.clamp(1, b);
     let zero = Init::zero(h, a, cfg.sigma0);
     let init = init.unwrap_or(&zero);
-    assert_eq!(init.mean.len(), n, "cem: init mean must be horizon × action_dim");
-    assert_eq!(init.sigma.len(), n, "cem: init sigma must be horizon × action_dim");
+    assert_eq!(
+        init.mean.len(),
+        n,
+        "cem: init mean must be horizon × action_dim"
+    );
+    assert_eq!(
+        init.sigma.len(),
+        n,
+        "cem: init sigma must be horizon × action_dim"
+    );
     let mut mu = init.mean.clone();
     let mut sigma = init.sigma.clone();
     let mut rng = Rng::new(cfg.seed);
@@ -202,7 +210,10 @@ pub fn plan_with_archive(
         let order = argsort(&costs);
         let elites = &order[..k];
         if costs[order[0]] < best.0 {
-            best = (costs[order[0]], actions[order[0] * n..(order[0] + 1) * n].to_vec());
+            best = (
+                costs[order[0]],
+                actions[order[0] * n..(order[0] + 1) * n].to_vec(),
+            );
         }
         if let Some(ar) = archive {
             if it < ar.early {
@@ -215,7 +226,11 @@ pub fn plan_with_archive(
         }
         // refit: elite mean and unbiased std
         for j in 0..n {
-            let m = elites.iter().map(|&e| actions[e * n + j] as f64).sum::<f64>() / k as f64;
+            let m = elites
+                .iter()
+                .map(|&e| actions[e * n + j] as f64)
+                .sum::<f64>()
+                / k as f64;
             let var = if k > 1 {
                 elites
                     .iter()
@@ -258,7 +273,11 @@ pub fn plan_with_archive(
         }
     };
     evaluated += cands.len();
-    let pick = if archive.is_some() { argsort(&vcosts)[0] } else { 0 };
+    let pick = if archive.is_some() {
+        argsort(&vcosts)[0]
+    } else {
+        0
+    };
     Plan {
         actions: cands[pick].clone(),
         cost: vcosts[pick],
@@ -340,7 +359,15 @@ mod tests {
         let run = |seed| {
             let mut w = Identity { a: 2, calls: 0 };
             let mut obj = quadratic(&target);
-            plan(&mut w, &mut obj, &CemConfig { seed, ..CemConfig::default() }, None)
+            plan(
+                &mut w,
+                &mut obj,
+                &CemConfig {
+                    seed,
+                    ..CemConfig::default()
+                },
+                None,
+            )
         };
         let (a, b, c) = (run(3), run(3), run(4));
         assert_eq!(a, b);
@@ -406,6 +433,9 @@ mod tests {
 
     #[test]
     fn argsort_is_total() {
-        assert_eq!(argsort(&[2.0, f64::NAN, 1.0, 1.0, f64::INFINITY]), vec![2, 3, 0, 4, 1]);
+        assert_eq!(
+            argsort(&[2.0, f64::NAN, 1.0, 1.0, f64::INFINITY]),
+            vec![2, 3, 0, 4, 1]
+        );
     }
 }

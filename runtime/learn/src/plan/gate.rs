@@ -52,7 +52,12 @@ impl Gate {
     }
 
     /// The window to execute: CEM's only when accepted.
-    pub fn select<'a>(&self, c: &Candidates, cem: &'a [f32], demo: &'a [f32]) -> (Choice, &'a [f32]) {
+    pub fn select<'a>(
+        &self,
+        c: &Candidates,
+        cem: &'a [f32],
+        demo: &'a [f32],
+    ) -> (Choice, &'a [f32]) {
         match self.decide(c) {
             Choice::Cem => (Choice::Cem, cem),
             Choice::Demo => (Choice::Demo, demo),

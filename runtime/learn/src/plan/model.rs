@@ -20,7 +20,7 @@
 //! schema's `uncertainty` channel, unless the head predicts it, is the ensemble
 //! disagreement U.
 
-use super::{EventBatch, Evaluation, PlanWorld};
+use super::{Evaluation, EventBatch, PlanWorld};
 use crate::dynamics::{Dynamics, RolloutWorkspace};
 use crate::heads::EventHead;
 use crate::nn::Matrix;
@@ -52,7 +52,11 @@ pub fn block_source(name: &str) -> Option<BlockSource> {
 #[derive(Clone, Debug, PartialEq)]
 pub enum ModelWorldError {
     UnknownBlock(String),
-    BlockSize { name: String, want: usize, have: usize },
+    BlockSize {
+        name: String,
+        want: usize,
+        have: usize,
+    },
     NoChannelInSchema(String),
 }
 
@@ -60,7 +64,10 @@ impl std::fmt::Display for ModelWorldError {
     fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
         match self {
             ModelWorldError::UnknownBlock(n) => {
-                write!(f, "the event head reads an input block `{n}` the planner cannot fill")
+                write!(
+                    f,
+                    "the event head reads an input block `{n}` the planner cannot fill"
+                )
             }
             ModelWorldError::BlockSize { name, want, have } => write!(
                 f,
@@ -126,9 +133,10 @@ impl<'m> ModelWorld<'m> {
                 channel_map.push(i);
             }
         }
-        let uncertainty = schema.iter().position(|s| s == "uncertainty").filter(|u| {
-            heads.is_some() && !channel_map.contains(u)
-        });
+        let uncertainty = schema
+            .iter()
+            .position(|s| s == "uncertainty")
+            .filter(|u| heads.is_some() && !channel_map.contains(u));
         Ok(ModelWorld {
             dynamics,
             heads,
@@ -153,7 +161,9 @@ impl<'m> ModelWorld<'m> {
     /// Checks that every block has the size the head declares (call after setting the
     /// history and goal).
     pub fn check_blocks(&self, h: usize) -> Result<(), ModelWorldError> {
-        let Some(head) = self.heads else { return Ok(()) };
+        let Some(head) = self.heads else {
+            return Ok(());
+        };
         let s = self.state_dim();
         let k = self.dynamics.config.history;
         for (b, src) in head.config.inputs.iter().zip(&self.sources) {

@@ -66,7 +66,11 @@ pub fn run(ep: &mut dyn Episode, cfg: &MpcConfig) -> MpcReport {
             break;
         }
     }
-    r.success = r.boundaries.last().copied().unwrap_or_else(|| ep.goal_holds());
+    r.success = r
+        .boundaries
+        .last()
+        .copied()
+        .unwrap_or_else(|| ep.goal_holds());
     r
 }
 
@@ -91,7 +95,14 @@ mod tests {
             assert_eq!(replan, self.plans);
             assert!(warm.is_empty(), "the whole plan is executed: no tail");
             self.plans += 1;
-            vec![if self.overshoot || self.x < 10.0 { 0.2 } else { 0.0 }; 5]
+            vec![
+                if self.overshoot || self.x < 10.0 {
+                    0.2
+                } else {
+                    0.0
+                };
+                5
+            ]
         }
         fn execute(&mut self, plan: &[f32], steps: usize, limit: usize) -> usize {
             let n = (steps * 5).min(limit);
@@ -134,7 +145,13 @@ mod tests {
             plans: 0,
             overshoot: false,
         };
-        let r = run(&mut ep, &MpcConfig { budget: 30, execute: 5 });
+        let r = run(
+            &mut ep,
+            &MpcConfig {
+                budget: 30,
+                execute: 5,
+            },
+        );
         assert_eq!((r.replans, r.env_steps), (2, 30));
     }
 }

@@ -13,7 +13,7 @@
 //! - **Verifier** alone: `J = −S` (the oracle's objective on true states; EV-WM with
 //!   `w_f = 0`).
 
-use super::{EventBatch, Evaluation};
+use super::{Evaluation, EventBatch};
 use std::time::{Duration, Instant};
 
 /// Scores event vectors: the verifier's total S per lane.

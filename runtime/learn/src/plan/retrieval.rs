@@ -39,11 +39,7 @@ impl Retrieval {
         let d = self.key_dim;
         let mut best: Option<(usize, f32)> = None;
         for (i, k) in self.keys.chunks_exact(d).enumerate() {
-            let dist: f32 = k
-                .iter()
-                .zip(z)
-                .map(|(a, b)| (a - b) * (a - b))
-                .sum();
+            let dist: f32 = k.iter().zip(z).map(|(a, b)| (a - b) * (a - b)).sum();
             if best.is_none_or(|(_, bd)| dist < bd) {
                 best = Some((i, dist));
             }

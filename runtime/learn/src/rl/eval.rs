@@ -25,7 +25,12 @@ use crate::rng::{derive_seed, Rng};
 use rayon::prelude::*;
 
 /// K residuals for one observation, ordered by log-likelihood (mean first).
-pub fn candidates(policy: &GaussianPolicy, obs: &[f32], k: usize, seed: u64) -> Vec<(Vec<f32>, f64)> {
+pub fn candidates(
+    policy: &GaussianPolicy,
+    obs: &[f32],
+    k: usize,
+    seed: u64,
+) -> Vec<(Vec<f32>, f64)> {
     let x = Matrix::from_vec(1, obs.len(), obs.to_vec());
     let mu = policy.mean(&x).into_vec();
     let ls = &policy.params.log_std;
@@ -132,7 +137,13 @@ pub fn fit_margin(samples: &[GateSample]) -> f64 {
     let success = |m: f64| {
         samples
             .iter()
-            .filter(|s| if s.advantage >= m { s.candidate_success } else { s.demo_success })
+            .filter(|s| {
+                if s.advantage >= m {
+                    s.candidate_success
+                } else {
+                    s.demo_success
+                }
+            })
             .count()
     };
     let mut best = (success(f64::INFINITY), f64::INFINITY);
@@ -154,7 +165,14 @@ pub enum Choice {
 }
 
 /// The hybrid's choice for one start.
-pub fn hybrid_choice(scorer: &RankedScorer, obs: &[f32], demo: &[f64], c0: &[f64], c1: Option<&[f64]>, margin: f64) -> (Choice, f64) {
+pub fn hybrid_choice(
+    scorer: &RankedScorer,
+    obs: &[f32],
+    demo: &[f64],
+    c0: &[f64],
+    c1: Option<&[f64]>,
+    margin: f64,
+) -> (Choice, f64) {
     let mut rows = vec![scorer_row(obs, demo), scorer_row(obs, c0)];
     if let Some(c1) = c1 {
         rows.push(scorer_row(obs, c1));
@@ -176,17 +194,39 @@ pub fn hybrid_choice(scorer: &RankedScorer, obs: &[f32], demo: &[f64], c0: &[f64
 }
 
 /// Fit the gate's margin on training starts: candidates drawn as at deployment.
-pub fn fit_gate(task: &dyn WindowTask, policy: &GaussianPolicy, scorer: &RankedScorer, k: usize, seed: u64) -> (f64, Vec<GateSample>) {
+pub fn fit_gate(
+    task: &dyn WindowTask,
+    policy: &GaussianPolicy,
+    scorer: &RankedScorer,
+    k: usize,
+    seed: u64,
+) -> (f64, Vec<GateSample>) {
     let b = policy.config.residual_bound;
     let samples: Vec<GateSample> = (0..task.len())
         .into_par_iter()
         .map(|i| {
-            let c = candidates(policy, task.obs(i), k.clamp(1, 2), derive_seed(seed, task.seed(i)));
+            let c = candidates(
+                policy,
+                task.obs(i),
+                k.clamp(1, 2),
+                derive_seed(seed, task.seed(i)),
+            );
             let demo = task.demo(i);
             let w0 = apply_residual(demo, &c[0].0, b);
             let w1 = c.get(1).map(|c| apply_residual(demo, &c.0, b));
-            let (choice, adv) = hybrid_choice(scorer, task.obs(i), demo, &w0, w1.as_deref(), f64::NEG_INFINITY);
-            let w = if choice == Choice::Second { w1.unwrap_or(w0) } else { w0 };
+            let (choice, adv) = hybrid_choice(
+                scorer,
+                task.obs(i),
+                demo,
+                &w0,
+                w1.as_deref(),
+                f64::NEG_INFINITY,
+            );
+            let w = if choice == Choice::Second {
+                w1.unwrap_or(w0)
+            } else {
+                w0
+            };
             GateSample {
                 advantage: adv,
                 candidate_success: task.run(i, &w).1 > 0.5,
@@ -225,11 +265,22 @@ pub fn evaluate(
         .map(|i| {
             let demo = task.demo(i);
             let c = candidates(policy, task.obs(i), k, derive_seed(seed, task.seed(i)));
-            let windows: Vec<Vec<f64>> = c.iter().map(|(d, _)| apply_residual(demo, d, b)).collect();
+            let windows: Vec<Vec<f64>> =
+                c.iter().map(|(d, _)| apply_residual(demo, d, b)).collect();
             let res: Vec<(bool, bool)> = windows.iter().map(|w| ok(task.run(i, w))).collect();
             let demo_r = ok(task.run(i, demo));
             let choice = match scorer {
-                Some(s) => hybrid_choice(s, task.obs(i), demo, &windows[0], windows.get(1).map(|w| &w[..]), margin).0,
+                Some(s) => {
+                    hybrid_choice(
+                        s,
+                        task.obs(i),
+                        demo,
+                        &windows[0],
+                        windows.get(1).map(|w| &w[..]),
+                        margin,
+                    )
+                    .0
+                }
                 None => Choice::Demo,
             };
             let hybrid = match choice {
@@ -263,7 +314,10 @@ pub struct Summary {
 
 pub fn summarise(out: &[WindowOutcome]) -> Summary {
     let c = |f: &dyn Fn(&WindowOutcome) -> (bool, bool)| {
-        (out.iter().filter(|o| f(o).0).count(), out.iter().filter(|o| f(o).1).count())
+        (
+            out.iter().filter(|o| f(o).0).count(),
+            out.iter().filter(|o| f(o).1).count(),
+        )
     };
     Summary {
         windows: out.len(),
@@ -304,9 +358,18 @@ mod tests {
 
     #[test]
     fn the_margin_is_fitted_conservatively() {
-        let s = |a, c, d| GateSample { advantage: a, candidate_success: c, demo_success: d };
+        let s = |a, c, d| GateSample {
+            advantage: a,
+            candidate_success: c,
+            demo_success: d,
+        };
         // Accepting above 0.5 gains one window; below that the candidate loses.
-        let w = [s(1.0, true, false), s(0.6, true, true), s(0.2, false, true), s(-1.0, false, true)];
+        let w = [
+            s(1.0, true, false),
+            s(0.6, true, true),
+            s(0.2, false, true),
+            s(-1.0, false, true),
+        ];
         assert_eq!(fit_margin(&w), 1.0);
         // Nothing to gain: the demonstration always.
         assert_eq!(fit_margin(&[s(0.3, false, true)]), f64::INFINITY);
@@ -317,7 +380,11 @@ mod tests {
     fn the_hybrid_evaluation_runs_end_to_end_on_a_toy_task() {
         let toy = Toy::new(12, 4, 2);
         let mut p = toy_policy(4, 2);
-        let cfg = TrainConfig { iterations: 12, samples_per_start: 8, ..TrainConfig::default() };
+        let cfg = TrainConfig {
+            iterations: 12,
+            samples_per_start: 8,
+            ..TrainConfig::default()
+        };
         let (_, lab) = train(&toy, &mut p, &cfg, 4, &mut |_| {}).unwrap();
         let scorer = fit_scorer(&toy, &lab, 200, 16, 1).expect("pairs");
         let (margin, gs) = fit_gate(&toy, &p, &scorer, 32, 7);

@@ -29,7 +29,13 @@ pub struct Binding {
 }
 
 impl Binding {
-    pub fn new(problem: &str, spec_text: &str, action_dim: usize, horizon: usize, obs_dim: usize) -> Binding {
+    pub fn new(
+        problem: &str,
+        spec_text: &str,
+        action_dim: usize,
+        horizon: usize,
+        obs_dim: usize,
+    ) -> Binding {
         let mut h: u64 = 0xcbf2_9ce4_8422_2325;
         for b in spec_text.bytes() {
             h ^= b as u64;
@@ -59,13 +65,22 @@ impl Binding {
             ));
         }
         if self.action_dim != want.action_dim {
-            d.push(format!("action size {}, not {}", self.action_dim, want.action_dim));
+            d.push(format!(
+                "action size {}, not {}",
+                self.action_dim, want.action_dim
+            ));
         }
         if self.horizon != want.horizon {
-            d.push(format!("window length {}, not {}", self.horizon, want.horizon));
+            d.push(format!(
+                "window length {}, not {}",
+                self.horizon, want.horizon
+            ));
         }
         if self.obs_dim != want.obs_dim {
-            d.push(format!("observation size {}, not {}", self.obs_dim, want.obs_dim));
+            d.push(format!(
+                "observation size {}, not {}",
+                self.obs_dim, want.obs_dim
+            ));
         }
         d
     }
@@ -87,18 +102,19 @@ pub struct Proposer {
 pub enum ProposerError {
     File(ModelFileError),
     /// Bound to something else: the file and what differs.
-    Mismatch { path: String, differences: Vec<String> },
+    Mismatch {
+        path: String,
+        differences: Vec<String>,
+    },
 }
 
 impl std::fmt::Display for ProposerError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             ProposerError::File(e) => write!(f, "{e}"),
-            ProposerError::Mismatch { path, differences } => write!(
-                f,
-                "`{path}` is a proposer for {}",
-                differences.join(", ")
-            ),
+            ProposerError::Mismatch { path, differences } => {
+                write!(f, "`{path}` is a proposer for {}", differences.join(", "))
+            }
         }
     }
 }
@@ -152,17 +168,27 @@ impl Proposer {
         if doc.get("format").and_then(|f| f.as_str()) != Some(FORMAT) {
             return Err(meta(format!("not a {FORMAT} file")));
         }
-        let b = doc.get("binding").ok_or_else(|| meta("no `binding`".into()))?;
+        let b = doc
+            .get("binding")
+            .ok_or_else(|| meta("no `binding`".into()))?;
         let s = |k: &str| b.get(k).and_then(|v| v.as_str()).map(String::from);
         let u = |k: &str| b.get(k).and_then(|v| v.as_u64()).map(|v| v as usize);
-        let binding = match (s("problem"), s("spec_hash"), u("action_dim"), u("horizon"), u("obs_dim")) {
-            (Some(problem), Some(spec_hash), Some(action_dim), Some(horizon), Some(obs_dim)) => Binding {
-                problem,
-                spec_hash,
-                action_dim,
-                horizon,
-                obs_dim,
-            },
+        let binding = match (
+            s("problem"),
+            s("spec_hash"),
+            u("action_dim"),
+            u("horizon"),
+            u("obs_dim"),
+        ) {
+            (Some(problem), Some(spec_hash), Some(action_dim), Some(horizon), Some(obs_dim)) => {
+                Binding {
+                    problem,
+                    spec_hash,
+                    action_dim,
+                    horizon,
+                    obs_dim,
+                }
+            }
             _ => return Err(meta("`binding` is incomplete".into())),
         };
         let config = PolicyConfig::from_json(doc.get("policy").unwrap_or(&serde_json::Value::Null))
@@ -177,7 +203,10 @@ impl Proposer {
             _ => None,
         };
         ld.finish()?;
-        let margin = doc.get("margin").and_then(|m| m.as_f64()).unwrap_or(f64::INFINITY);
+        let margin = doc
+            .get("margin")
+            .and_then(|m| m.as_f64())
+            .unwrap_or(f64::INFINITY);
         Ok(Proposer {
             binding,
             policy,
@@ -217,7 +246,11 @@ mod tests {
     fn proposer_files_round_trip_and_refuse_another_binding() {
         let toy = Toy::new(6, 2, 2);
         let mut p = toy_policy(2, 2);
-        let cfg = TrainConfig { iterations: 3, samples_per_start: 8, ..TrainConfig::default() };
+        let cfg = TrainConfig {
+            iterations: 3,
+            samples_per_start: 8,
+            ..TrainConfig::default()
+        };
         let (_, lab) = train(&toy, &mut p, &cfg, 3, &mut |_| {}).unwrap();
         let scorer = fit_scorer(&toy, &lab, 10, 4, 0);
         let binding = Binding::new("toy", "(define (problem toy))", 2, 2, 2);
@@ -228,14 +261,23 @@ mod tests {
             margin: 0.25,
             info: serde_json::json!({"note": "test"}),
         };
-        let path = std::env::temp_dir().join(format!("evwm-rl-proposer-{}.safetensors", std::process::id()));
+        let path = std::env::temp_dir().join(format!(
+            "evwm-rl-proposer-{}.safetensors",
+            std::process::id()
+        ));
         prop.save(&path).unwrap();
         assert_eq!(Proposer::load_for(&path, &binding).unwrap(), prop);
         let other = Binding::new("other", "(define (problem other))", 9, 2, 2);
         let e = Proposer::load_for(&path, &other).unwrap_err().to_string();
-        assert!(e.contains("spec `toy`, not `other`") && e.contains("action size 2, not 9"), "{e}");
+        assert!(
+            e.contains("spec `toy`, not `other`") && e.contains("action size 2, not 9"),
+            "{e}"
+        );
         // The demonstration-only gate survives the file (null margin).
-        let demo_only = Proposer { margin: f64::INFINITY, ..prop };
+        let demo_only = Proposer {
+            margin: f64::INFINITY,
+            ..prop
+        };
         demo_only.save(&path).unwrap();
         assert_eq!(Proposer::load(&path).unwrap().margin, f64::INFINITY);
         let _ = std::fs::remove_file(&path);

@@ -47,7 +47,9 @@ impl train::WindowTask for SimTask<'_, '_> {
         self.starts[i].seed
     }
     fn run(&self, i: usize, window: &[f64]) -> (f32, f32) {
-        let (a, b) = self.windows.execute_both(&self.starts[i], window, self.settle);
+        let (a, b) = self
+            .windows
+            .execute_both(&self.starts[i], window, self.settle);
         (f32::from(u8::from(a)), f32::from(u8::from(b)))
     }
 }

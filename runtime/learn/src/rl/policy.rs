@@ -72,7 +72,11 @@ impl PolicyConfig {
             .and_then(|h| h.as_array())
             .ok_or("policy: `hidden` missing")?
             .iter()
-            .map(|x| x.as_u64().map(|x| x as usize).ok_or("policy: `hidden` holds a non-number"))
+            .map(|x| {
+                x.as_u64()
+                    .map(|x| x as usize)
+                    .ok_or("policy: `hidden` holds a non-number")
+            })
             .collect::<Result<Vec<_>, _>>()?;
         Ok(PolicyConfig {
             obs_dim: u("obs_dim")?,
@@ -109,7 +113,11 @@ impl PolicyParams {
 impl Params for PolicyParams {
     fn named_tensors(&self) -> Vec<(String, Vec<usize>, &[f32])> {
         let mut out = prefixed("mean", self.mean.named_tensors());
-        out.push(("log_std".into(), vec![self.log_std.len()], &self.log_std[..]));
+        out.push((
+            "log_std".into(),
+            vec![self.log_std.len()],
+            &self.log_std[..],
+        ));
         out.extend(prefixed("value", self.value.named_tensors()));
         out
     }
@@ -172,7 +180,10 @@ impl GaussianPolicy {
         assert_eq!(d, self.config.obs_dim);
         for j in 0..d {
             let m = (0..n).map(|i| obs.get(i, j) as f64).sum::<f64>() / n.max(1) as f64;
-            let v = (0..n).map(|i| (obs.get(i, j) as f64 - m).powi(2)).sum::<f64>() / n.max(1) as f64;
+            let v = (0..n)
+                .map(|i| (obs.get(i, j) as f64 - m).powi(2))
+                .sum::<f64>()
+                / n.max(1) as f64;
             self.obs_mean[j] = m as f32;
             self.obs_std[j] = (v.sqrt() as f32).max(1e-6);
         }
@@ -181,7 +192,9 @@ impl GaussianPolicy {
     /// z-scored inputs.
     pub fn normalise(&self, obs: &Matrix) -> Matrix {
         let (n, d) = obs.shape();
-        Matrix::from_fn(n, d, |i, j| (obs.get(i, j) - self.obs_mean[j]) / self.obs_std[j])
+        Matrix::from_fn(n, d, |i, j| {
+            (obs.get(i, j) - self.obs_mean[j]) / self.obs_std[j]
+        })
     }
 
     /// μ(x) per row (n × H·A).
@@ -254,7 +267,13 @@ pub fn entropy(log_std: &[f32]) -> f64 {
 pub fn clip_residual(delta: &[f32], bound: f32) -> Vec<f32> {
     delta
         .iter()
-        .map(|d| if d.is_finite() { d.clamp(-bound, bound) } else { 0.0 })
+        .map(|d| {
+            if d.is_finite() {
+                d.clamp(-bound, bound)
+            } else {
+                0.0
+            }
+        })
         .collect()
 }
 
@@ -305,8 +324,16 @@ mod tests {
                 },
                 ls[i],
             );
-            assert!((gm - dm[i] as f64).abs() < 1e-3 * gm.abs().max(1.0), "dμ[{i}] {gm} vs {}", dm[i]);
-            assert!((gl - dl[i] as f64).abs() < 1e-3 * gl.abs().max(1.0), "dlogσ[{i}] {gl} vs {}", dl[i]);
+            assert!(
+                (gm - dm[i] as f64).abs() < 1e-3 * gm.abs().max(1.0),
+                "dμ[{i}] {gm} vs {}",
+                dm[i]
+            );
+            assert!(
+                (gl - dl[i] as f64).abs() < 1e-3 * gl.abs().max(1.0),
+                "dlogσ[{i}] {gl} vs {}",
+                dl[i]
+            );
         }
     }
 
@@ -330,7 +357,10 @@ mod tests {
 
     #[test]
     fn residuals_are_clipped_to_the_bound_and_the_action_box() {
-        assert_eq!(clip_residual(&[0.5, -0.9, f32::NAN, 0.1], 0.3), vec![0.3, -0.3, 0.0, 0.1]);
+        assert_eq!(
+            clip_residual(&[0.5, -0.9, f32::NAN, 0.1], 0.3),
+            vec![0.3, -0.3, 0.0, 0.1]
+        );
         let a = apply_residual(&[0.9, -0.9, 0.0], &[0.3, -0.3, f32::INFINITY], 0.5);
         assert_eq!(a, vec![1.0, -1.0, 0.0]);
     }

@@ -103,7 +103,11 @@ pub fn normalise_advantages(adv: &mut [f32]) {
     let v = adv.iter().map(|a| (*a as f64 - m).powi(2)).sum::<f64>() / n as f64;
     let s = v.sqrt();
     for a in adv.iter_mut() {
-        *a = if s > 1e-8 { ((*a as f64 - m) / s) as f32 } else { 0.0 };
+        *a = if s > 1e-8 {
+            ((*a as f64 - m) / s) as f32
+        } else {
+            0.0
+        };
     }
 }
 
@@ -171,7 +175,14 @@ pub fn loss_and_grad(
         // ∂(−s/m)/∂ log π = −ds·ρ/m.
         let g = -ds * ratio * inv;
         if g != 0.0 {
-            log_prob_grad(mu.row(i), ls, sample, g, d_mu.row_mut(i), &mut grads.log_std);
+            log_prob_grad(
+                mu.row(i),
+                ls,
+                sample,
+                g,
+                d_mu.row_mut(i),
+                &mut grads.log_std,
+            );
         }
         let e = v.get(i, 0) as f64 - r.reward[k] as f64;
         out.value_loss += e * e * inv;
@@ -183,8 +194,14 @@ pub fn loss_and_grad(
     }
     out.loss = -out.surrogate + cfg.value_coef as f64 * out.value_loss
         - cfg.entropy_coef as f64 * out.entropy;
-    policy.params.mean.backward(&mc, &d_mu, &mut grads.mean, None);
-    policy.params.value.backward(&vc, &d_v, &mut grads.value, None);
+    policy
+        .params
+        .mean
+        .backward(&mc, &d_mu, &mut grads.mean, None);
+    policy
+        .params
+        .value
+        .backward(&vc, &d_v, &mut grads.value, None);
     out
 }
 
@@ -226,7 +243,12 @@ impl Ppo {
     }
 
     /// `epochs` passes of minibatch steps over `r`.
-    pub fn update(&mut self, policy: &mut GaussianPolicy, r: &Rollouts, rng: &mut Rng) -> UpdateStats {
+    pub fn update(
+        &mut self,
+        policy: &mut GaussianPolicy,
+        r: &Rollouts,
+        rng: &mut Rng,
+    ) -> UpdateStats {
         let adv = self.advantages(r);
         let n = r.len();
         let mb = self.config.minibatch.max(1);
@@ -290,15 +312,18 @@ mod tests {
     fn surrogate_by_hand() {
         // (ratio, Â) → (value, ∂/∂ρ) with ε = 0.2.
         let cases = [
-            (1.1, 2.0, 2.2, 2.0),   // inside the clip range: ρÂ
-            (1.5, 1.0, 1.2, 0.0),   // Â > 0, ρ above 1+ε: clipped, no gradient
-            (0.5, 1.0, 0.5, 1.0),   // Â > 0, ρ below 1−ε: unclipped is smaller
-            (0.5, -1.0, -0.8, 0.0), // Â < 0, ρ below 1−ε: clipped
+            (1.1, 2.0, 2.2, 2.0),    // inside the clip range: ρÂ
+            (1.5, 1.0, 1.2, 0.0),    // Â > 0, ρ above 1+ε: clipped, no gradient
+            (0.5, 1.0, 0.5, 1.0),    // Â > 0, ρ below 1−ε: unclipped is smaller
+            (0.5, -1.0, -0.8, 0.0),  // Â < 0, ρ below 1−ε: clipped
             (1.5, -1.0, -1.5, -1.0), // Â < 0, ρ above 1+ε: unclipped is smaller
         ];
         for (r, a, v, g) in cases {
             let (sv, sg) = surrogate(r, a, 0.2);
-            assert!((sv - v).abs() < 1e-12 && (sg - g).abs() < 1e-12, "{r} {a}: {sv} {sg}");
+            assert!(
+                (sv - v).abs() < 1e-12 && (sg - g).abs() < 1e-12,
+                "{r} {a}: {sv} {sg}"
+            );
         }
     }
 
@@ -413,7 +438,11 @@ mod tests {
         let idx: Vec<usize> = (0..n).collect();
         let mut g = p.params.zeros_like();
         loss_and_grad(&p, &r, &adv, &idx, &c, &mut g);
-        let analytic: Vec<f32> = g.named_tensors().iter().flat_map(|t| t.2.to_vec()).collect();
+        let analytic: Vec<f32> = g
+            .named_tensors()
+            .iter()
+            .flat_map(|t| t.2.to_vec())
+            .collect();
         let eps = 1e-3f32;
         let mut k = 0;
         let total = analytic.len();
@@ -442,7 +471,10 @@ mod tests {
                 k += 1;
             }
         }
-        assert!(k == 0, "{k} of {total} parameters disagree with finite differences");
+        assert!(
+            k == 0,
+            "{k} of {total} parameters disagree with finite differences"
+        );
     }
 
     #[test]
@@ -488,8 +520,15 @@ mod tests {
         }
         let mu = p.mean(&obs);
         let (m0, m1) = (mu.get(0, 0), mu.get(0, 1));
-        assert!((m0 - target[0]).abs() < 0.05 && (m1 - target[1]).abs() < 0.05, "{m0} {m1}");
+        assert!(
+            (m0 - target[0]).abs() < 0.05 && (m1 - target[1]).abs() < 0.05,
+            "{m0} {m1}"
+        );
         // And the policy narrowed around it.
-        assert!(p.std().iter().all(|s| *s < (-1.0f32).exp()), "{:?}", p.std());
+        assert!(
+            p.std().iter().all(|s| *s < (-1.0f32).exp()),
+            "{:?}",
+            p.std()
+        );
     }
 }

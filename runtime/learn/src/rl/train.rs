@@ -112,7 +112,11 @@ impl std::fmt::Display for TrainError {
         if let Some((i, seed, k)) = self.window {
             write!(f, ", window {i} (seed {seed}, draw {k})")?;
         }
-        write!(f, ": {}; the policy of the last good iteration is kept", self.message)
+        write!(
+            f,
+            ": {}; the policy of the last good iteration is kept",
+            self.message
+        )
     }
 }
 impl std::error::Error for TrainError {}
@@ -176,7 +180,12 @@ pub fn train(
                     ));
                 }
                 let lp = log_prob(mu.row(i), &policy.params.log_std, &delta) as f32;
-                draws.push(Draw { start: i, k, delta, log_prob: lp });
+                draws.push(Draw {
+                    start: i,
+                    k,
+                    delta,
+                    log_prob: lp,
+                });
             }
         }
         let t0 = std::time::Instant::now();
@@ -224,7 +233,11 @@ pub fn train(
             .any(|t| t.2.iter().any(|v| !v.is_finite()))
         {
             *policy = before;
-            return Err(fail(None, "the update made a parameter non-finite".into(), &curve));
+            return Err(fail(
+                None,
+                "the update made a parameter non-finite".into(),
+                &curve,
+            ));
         }
         if it + keep >= cfg.iterations {
             for (d, (w, r)) in draws.iter().zip(windows.into_iter().zip(&rewards)) {
@@ -253,12 +266,19 @@ pub fn train(
 
 /// The training curve as SVG (plotters' SVG backend): success rate of the sampled windows per
 /// iteration, with the demonstration's rate as a dashed reference when given.
-pub fn curve_svg(curve: &[IterRecord], demo_rate: Option<f64>, title: &str) -> Result<String, String> {
+pub fn curve_svg(
+    curve: &[IterRecord],
+    demo_rate: Option<f64>,
+    title: &str,
+) -> Result<String, String> {
     use plotters::prelude::*;
     if curve.is_empty() {
         return Err("no iterations to plot".into());
     }
-    let pts: Vec<(f64, f64)> = curve.iter().map(|r| (r.iteration as f64, r.success)).collect();
+    let pts: Vec<(f64, f64)> = curve
+        .iter()
+        .map(|r| (r.iteration as f64, r.success))
+        .collect();
     let xmax = (curve.len() as f64 - 1.0).max(1.0);
     let mut svg = String::new();
     {
@@ -285,7 +305,12 @@ pub fn curve_svg(curve: &[IterRecord], demo_rate: Option<f64>, title: &str) -> R
         if let Some(d) = demo_rate {
             let c = RGBColor(255, 127, 14);
             chart
-                .draw_series(DashedLineSeries::new(vec![(0.0, d), (xmax, d)], 6, 4, c.stroke_width(2)))
+                .draw_series(DashedLineSeries::new(
+                    vec![(0.0, d), (xmax, d)],
+                    6,
+                    4,
+                    c.stroke_width(2),
+                ))
                 .map_err(|e| e.to_string())?
                 .label("demonstration replay")
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
@@ -320,7 +345,13 @@ pub(crate) mod tests {
     impl Toy {
         pub fn new(n: usize, h: usize, a: usize) -> Toy {
             let mut rng = Rng::new(5);
-            let mut t = Toy { obs: vec![], demo: vec![], target: vec![], h, a };
+            let mut t = Toy {
+                obs: vec![],
+                demo: vec![],
+                target: vec![],
+                h,
+                a,
+            };
             for _ in 0..n {
                 let o: Vec<f32> = (0..2).map(|_| rng.normal() as f32).collect();
                 // The target depends on the observation: 0.15 + 0.1·o0 per component.
@@ -379,7 +410,10 @@ pub(crate) mod tests {
         let cfg = TrainConfig {
             iterations: 25,
             samples_per_start: 8,
-            ppo: PpoConfig { lr: 3e-3, ..PpoConfig::default() },
+            ppo: PpoConfig {
+                lr: 3e-3,
+                ..PpoConfig::default()
+            },
             reward_with_tail: true,
             seed: 1,
         };
@@ -400,7 +434,11 @@ pub(crate) mod tests {
     fn a_non_finite_residual_stops_training_naming_the_window_and_keeps_the_policy() {
         let toy = Toy::new(4, 2, 2);
         let mut p = toy_policy(2, 2);
-        let cfg = TrainConfig { iterations: 3, samples_per_start: 2, ..TrainConfig::default() };
+        let cfg = TrainConfig {
+            iterations: 3,
+            samples_per_start: 2,
+            ..TrainConfig::default()
+        };
         // A NaN in the mean's output bias for component 1.
         let bias = &mut p.params.mean.layers.last_mut().unwrap().bias;
         bias[1] = f32::NAN;
@@ -408,7 +446,11 @@ pub(crate) mod tests {
         let e = train(&toy, &mut p, &cfg, 0, &mut |_| {}).unwrap_err();
         assert_eq!(e.iteration, 0);
         assert_eq!(e.window, Some((0, 100, 0)));
-        assert!(e.to_string().contains("iteration 0, window 0 (seed 100, draw 0)"), "{e}");
+        assert!(
+            e.to_string()
+                .contains("iteration 0, window 0 (seed 100, draw 0)"),
+            "{e}"
+        );
         assert!(format!("{:?}", p.params.log_std) == format!("{:?}", kept.params.log_std));
     }
 
@@ -439,7 +481,11 @@ pub(crate) mod tests {
     fn a_nan_reward_stops_training_naming_the_window() {
         let toy = NanReward(Toy::new(4, 2, 2));
         let mut p = toy_policy(2, 2);
-        let cfg = TrainConfig { iterations: 2, samples_per_start: 2, ..TrainConfig::default() };
+        let cfg = TrainConfig {
+            iterations: 2,
+            samples_per_start: 2,
+            ..TrainConfig::default()
+        };
         let kept = p.clone();
         let e = train(&toy, &mut p, &cfg, 0, &mut |_| {}).unwrap_err();
         assert_eq!((e.iteration, e.window), (0, Some((2, 102, 0))));
@@ -454,7 +500,10 @@ pub(crate) mod tests {
         let cfg = TrainConfig {
             iterations: 2,
             samples_per_start: 2,
-            ppo: PpoConfig { lr: f32::NAN, ..PpoConfig::default() },
+            ppo: PpoConfig {
+                lr: f32::NAN,
+                ..PpoConfig::default()
+            },
             ..TrainConfig::default()
         };
         let kept = p.clone();

@@ -71,9 +71,15 @@ pub struct Settle {
 
 impl Settle {
     pub const NONE: Settle = Settle { steps: 0, dz: 0.0 };
-    pub const PAPER: Settle = Settle { steps: 9, dz: -0.05 };
+    pub const PAPER: Settle = Settle {
+        steps: 9,
+        dz: -0.05,
+    };
     pub fn steps(n: usize) -> Settle {
-        Settle { steps: n, dz: -0.05 }
+        Settle {
+            steps: n,
+            dz: -0.05,
+        }
     }
     pub fn action(&self, action_dim: usize) -> Vec<f64> {
         let mut a = vec![0.0; action_dim];
@@ -148,7 +154,12 @@ pub struct Windows<'g> {
 }
 
 impl<'g> Windows<'g> {
-    pub fn new(graph: &'g Graph, task: TaskSpec, profile: Profile, config: WindowConfig) -> Windows<'g> {
+    pub fn new(
+        graph: &'g Graph,
+        task: TaskSpec,
+        profile: Profile,
+        config: WindowConfig,
+    ) -> Windows<'g> {
         let env = task.build();
         let scene = env.scene();
         let action_dim = env.action_dim();
@@ -175,7 +186,11 @@ impl<'g> Windows<'g> {
         let mut frame_now = env.reset(seed);
         let a_dim = env.action_dim();
         let g = a_dim - 1;
-        let steps = if c.max_steps > 0 { c.max_steps } else { env.default_steps() };
+        let steps = if c.max_steps > 0 {
+            c.max_steps
+        } else {
+            env.default_steps()
+        };
         // Forks of the last `lead` + 1 states, and the gripper commands so far.
         let mut forks: std::collections::VecDeque<(Box<dyn Env>, Frame)> = Default::default();
         let mut releases = Vec::new();
@@ -212,7 +227,9 @@ impl<'g> Windows<'g> {
             }));
         };
         if releases.last() != Some(&release) {
-            return Err(err("the expert's last release comes too early to cut a window".into()));
+            return Err(err(
+                "the expert's last release comes too early to cut a window".into(),
+            ));
         }
         let obs = observation(&frame, &start.proprio());
         // The demonstration: the expert, closed-loop, with seeded action noise.
@@ -222,7 +239,9 @@ impl<'g> Windows<'g> {
         for _ in 0..c.horizon {
             let a = rec.expert_action();
             let noisy: Vec<f64> = (0..a_dim)
-                .map(|i| (a.get(i).copied().unwrap_or(0.0) + c.noise * rng.normal()).clamp(-1.0, 1.0))
+                .map(|i| {
+                    (a.get(i).copied().unwrap_or(0.0) + c.noise * rng.normal()).clamp(-1.0, 1.0)
+                })
                 .collect();
             rec.step(&noisy);
             demo.extend(noisy);
@@ -297,29 +316,44 @@ impl<'g> Windows<'g> {
     }
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    const WINE: &str = include_str!("../../../../specs/libero_goal/put_the_wine_bottle_on_the_rack.bddl");
+    const WINE: &str =
+        include_str!("../../../../specs/libero_goal/put_the_wine_bottle_on_the_rack.bddl");
 
     #[test]
     fn wine_rack_start_state_demo_replay_is_deterministic_and_judged_by_the_verifier() {
         let (domains, _) = evwm_stdlib::domain_set();
-        let graph = evwm_compiler::compile(WINE, &domains).graph.expect("compiles");
+        let graph = evwm_compiler::compile(WINE, &domains)
+            .graph
+            .expect("compiles");
         let task = TaskSpec::from_graph(&graph, Default::default()).expect("tabletop");
-        let w = Windows::new(&graph, task, Profile::Libero, WindowConfig { noise: 0.0, ..WindowConfig::default() });
+        let w = Windows::new(
+            &graph,
+            task,
+            Profile::Libero,
+            WindowConfig {
+                noise: 0.0,
+                ..WindowConfig::default()
+            },
+        );
         let s = w.start(1000).expect("a window");
         assert!(s.release >= 20);
         assert_eq!(s.demo.len(), 20 * 7);
         // Start state by forking == by re-simulating from reset with the same actions.
-        let (a, b) = (w.execute_both(&s, &s.demo, Settle::PAPER), w.execute_both(&s, &s.demo, Settle::PAPER));
+        let (a, b) = (
+            w.execute_both(&s, &s.demo, Settle::PAPER),
+            w.execute_both(&s, &s.demo, Settle::PAPER),
+        );
         assert_eq!(a, b);
         // The noise-free expert's window, with the tail, places the bottle.
         assert!(a.1, "noise-free demonstration with the tail should succeed");
         // Doing nothing from the start state (gripper kept closed) does not.
-        let hold: Vec<f64> = (0..20).flat_map(|_| [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]).collect();
+        let hold: Vec<f64> = (0..20)
+            .flat_map(|_| [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+            .collect();
         assert!(!w.execute(&s, &hold, Settle::NONE));
     }
 }

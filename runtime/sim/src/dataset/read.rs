@@ -129,7 +129,10 @@ fn array_field(
         .and_then(|f| f.as_str())
         .ok_or_else(|| err(path, format!("`{key}.file` is missing")))?;
     if file.contains('/') || file.contains('\\') || file.starts_with('.') {
-        return Err(err(path, format!("`{key}.file` {file:?} is not a file name")));
+        return Err(err(
+            path,
+            format!("`{key}.file` {file:?} is not a file name"),
+        ));
     }
     let shape = a
         .get("shape")
@@ -139,7 +142,12 @@ fn array_field(
                 .map(|x| x.as_u64().map(|v| v as usize))
                 .collect::<Option<Vec<_>>>()
         })
-        .ok_or_else(|| err(path, format!("`{key}.shape` is missing or not whole numbers")))?;
+        .ok_or_else(|| {
+            err(
+                path,
+                format!("`{key}.shape` is missing or not whole numbers"),
+            )
+        })?;
     let dtype = a
         .get("dtype")
         .and_then(|d| d.as_str())
@@ -191,11 +199,14 @@ impl DatasetReader {
         let text = std::fs::read_to_string(&json_path).map_err(|e| {
             err(
                 &json_path,
-                format!("cannot read: {e} (is `{}` a dataset directory?)", dir.display()),
+                format!(
+                    "cannot read: {e} (is `{}` a dataset directory?)",
+                    dir.display()
+                ),
             )
         })?;
-        let doc: serde_json::Value = serde_json::from_str(&text)
-            .map_err(|e| err(&json_path, format!("not JSON: {e}")))?;
+        let doc: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| err(&json_path, format!("not JSON: {e}")))?;
         let version = match doc.get("format").and_then(|f| f.as_str()) {
             Some("evwm.dataset/1") => 1,
             Some("evwm.dataset/2") => 2,
@@ -214,15 +225,27 @@ impl DatasetReader {
         let (pf, ps, _) = array_field(&doc, "proprio", p)?;
         let (af, ash, _) = array_field(&doc, "actions", p)?;
         if ps.len() != 3 || ps[0] != episodes || ps[1] != steps + 1 {
-            return Err(err(p, format!("`proprio.shape` {ps:?} is not [{episodes}, {}, dim]", steps + 1)));
+            return Err(err(
+                p,
+                format!(
+                    "`proprio.shape` {ps:?} is not [{episodes}, {}, dim]",
+                    steps + 1
+                ),
+            ));
         }
         if ash.len() != 3 || ash[0] != episodes || ash[1] != steps {
-            return Err(err(p, format!("`actions.shape` {ash:?} is not [{episodes}, {steps}, dim]")));
+            return Err(err(
+                p,
+                format!("`actions.shape` {ash:?} is not [{episodes}, {steps}, dim]"),
+            ));
         }
         let (proprio_dim, action_dim) = (ps[2], ash[2]);
         let frames = (episodes as u64) * (steps as u64 + 1);
         check_size(&dir.join(&pf), frames * proprio_dim as u64 * 4)?;
-        check_size(&dir.join(&af), episodes as u64 * steps as u64 * action_dim as u64 * 4)?;
+        check_size(
+            &dir.join(&af),
+            episodes as u64 * steps as u64 * action_dim as u64 * 4,
+        )?;
         let mut views = Vec::new();
         if let Some(vs) = doc.get("views").and_then(|v| v.as_array()) {
             for (k, v) in vs.iter().enumerate() {
@@ -233,7 +256,11 @@ impl DatasetReader {
                     .and_then(|n| n.as_str())
                     .unwrap_or("top")
                     .to_string();
-                if shape.len() != 5 || shape[0] != episodes || shape[1] != steps + 1 || dtype != "u8" {
+                if shape.len() != 5
+                    || shape[0] != episodes
+                    || shape[1] != steps + 1
+                    || dtype != "u8"
+                {
                     return Err(err(p, format!("view {k} (`{name}`): shape {shape:?} / dtype {dtype:?} is not [{episodes}, {}, H, W, C] u8", steps + 1)));
                 }
                 let info = ViewInfo {
@@ -249,7 +276,10 @@ impl DatasetReader {
         } else if doc.get("obs").is_some_and(|o| !o.is_null()) {
             let (file, shape, _) = array_field(&doc, "obs", p)?;
             if shape.len() != 5 {
-                return Err(err(p, format!("`obs.shape` {shape:?} is not 5-dimensional")));
+                return Err(err(
+                    p,
+                    format!("`obs.shape` {shape:?} is not 5-dimensional"),
+                ));
             }
             let info = ViewInfo {
                 name: "top".into(),
@@ -279,17 +309,27 @@ impl DatasetReader {
             let st = doc
                 .get("states")
                 .ok_or_else(|| err(p, "format 2 without `states`"))?;
-            let file = st.get("file").and_then(|f| f.as_str()).unwrap_or("states.jsonl");
-            let index = st.get("index").and_then(|f| f.as_str()).unwrap_or("states.idx");
+            let file = st
+                .get("file")
+                .and_then(|f| f.as_str())
+                .unwrap_or("states.jsonl");
+            let index = st
+                .get("index")
+                .and_then(|f| f.as_str())
+                .unwrap_or("states.idx");
             let idx_path = dir.join(index);
             check_size(&idx_path, (episodes as u64 + 1) * 8)?;
-            let bytes = std::fs::read(&idx_path).map_err(|e| err(&idx_path, format!("cannot read: {e}")))?;
+            let bytes = std::fs::read(&idx_path)
+                .map_err(|e| err(&idx_path, format!("cannot read: {e}")))?;
             state_offsets = bytes
                 .chunks_exact(8)
                 .map(|c| u64::from_le_bytes(c.try_into().unwrap_or([0; 8])))
                 .collect();
             if state_offsets.first() != Some(&0) || state_offsets.windows(2).any(|w| w[1] < w[0]) {
-                return Err(err(&idx_path, "the episode offsets do not start at 0 and increase"));
+                return Err(err(
+                    &idx_path,
+                    "the episode offsets do not start at 0 and increase",
+                ));
             }
             let states_path = dir.join(file);
             check_size(&states_path, *state_offsets.last().unwrap_or(&0))?;
@@ -298,8 +338,16 @@ impl DatasetReader {
         let meta = DatasetMeta {
             dir: dir.to_path_buf(),
             version,
-            task: doc.get("task").and_then(|t| t.as_str()).unwrap_or("").to_string(),
-            policy: doc.get("policy").and_then(|t| t.as_str()).unwrap_or("").to_string(),
+            task: doc
+                .get("task")
+                .and_then(|t| t.as_str())
+                .unwrap_or("")
+                .to_string(),
+            policy: doc
+                .get("policy")
+                .and_then(|t| t.as_str())
+                .unwrap_or("")
+                .to_string(),
             episodes,
             steps,
             seed,
@@ -323,7 +371,10 @@ impl DatasetReader {
         if i >= self.meta.episodes {
             return Err(err(
                 &self.meta.dir.join("dataset.json"),
-                format!("episode {i} asked for, the dataset has {}", self.meta.episodes),
+                format!(
+                    "episode {i} asked for, the dataset has {}",
+                    self.meta.episodes
+                ),
             ));
         }
         Ok(())
@@ -334,7 +385,11 @@ impl DatasetReader {
         self.check_episode(i)?;
         let m = &self.meta;
         let len = m.frames() * m.proprio_dim * 4;
-        Ok(f32s(&read_at(&m.dir.join("proprio.f32"), (i * len) as u64, len)?))
+        Ok(f32s(&read_at(
+            &m.dir.join("proprio.f32"),
+            (i * len) as u64,
+            len,
+        )?))
     }
 
     /// Episode `i`'s actions, `steps × action_dim`.
@@ -342,7 +397,11 @@ impl DatasetReader {
         self.check_episode(i)?;
         let m = &self.meta;
         let len = m.steps * m.action_dim * 4;
-        Ok(f32s(&read_at(&m.dir.join("actions.f32"), (i * len) as u64, len)?))
+        Ok(f32s(&read_at(
+            &m.dir.join("actions.f32"),
+            (i * len) as u64,
+            len,
+        )?))
     }
 
     /// Episode `i`'s images of view `view` (`(steps + 1)` images, HWC `u8`).
@@ -350,7 +409,10 @@ impl DatasetReader {
         self.check_episode(i)?;
         let m = &self.meta;
         let v = m.views.get(view).ok_or_else(|| {
-            err(&m.dir.join("dataset.json"), format!("no image view {view} (collect with --images)"))
+            err(
+                &m.dir.join("dataset.json"),
+                format!("no image view {view} (collect with --images)"),
+            )
         })?;
         let len = m.frames() * v.image_len();
         read_at(&v.file, (i as u64) * len as u64, len)
@@ -375,14 +437,22 @@ impl DatasetReader {
             .lines()
             .enumerate()
             .map(|(k, l)| {
-                serde_json::from_str::<Frame>(l)
-                    .map_err(|e| err(&path, format!("episode {i}, frame {k}: not an evwm.frame/1 record: {e}")))
+                serde_json::from_str::<Frame>(l).map_err(|e| {
+                    err(
+                        &path,
+                        format!("episode {i}, frame {k}: not an evwm.frame/1 record: {e}"),
+                    )
+                })
             })
             .collect::<Result<_, _>>()?;
         if frames.len() != m.frames() {
             return Err(err(
                 &path,
-                format!("episode {i} has {} frames, the dataset says {}", frames.len(), m.frames()),
+                format!(
+                    "episode {i} has {} frames, the dataset says {}",
+                    frames.len(),
+                    m.frames()
+                ),
             ));
         }
         Ok(frames)

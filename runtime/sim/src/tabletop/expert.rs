@@ -173,7 +173,9 @@ impl Tabletop {
             Place::Site(i) => {
                 let site = &self.spec.sites[*i];
                 match &site.kind {
-                    SiteKind::Zone(r) => [(r[0] + r[2]) / 2.0, (r[1] + r[3]) / 2.0, TABLE_TOP + 0.001],
+                    SiteKind::Zone(r) => {
+                        [(r[0] + r[2]) / 2.0, (r[1] + r[3]) / 2.0, TABLE_TOP + 0.001]
+                    }
                     SiteKind::Fixture { parent, local, .. } => {
                         if *parent == self.spec.stove.0 {
                             let st = s.iso(s.stove);
@@ -190,21 +192,28 @@ impl Tabletop {
             }
             Place::Drawer(k) => {
                 let q = s.drawer_q()[*k];
-                s.cabinet_pose.apply([
-                    CAB_C[0],
-                    CAB_C[1] + q - 0.01,
-                    LEVELS[*k].1 - 0.027 + 0.001,
-                ])
+                s.cabinet_pose
+                    .apply([CAB_C[0], CAB_C[1] + q - 0.01, LEVELS[*k].1 - 0.027 + 0.001])
             }
             Place::Table(x, y) => [*x, *y, TABLE_TOP + 0.001],
-            Place::Away => { let p = s.eef().p; [p[0], p[1], TABLE_TOP + 0.001] }
+            Place::Away => {
+                let p = s.eef().p;
+                [p[0], p[1], TABLE_TOP + 0.001]
+            }
         };
         [p[0] + off[0], p[1] + off[1], p[2]]
     }
 
     /// Where the grasped object's origin rests at `place` (`lift` metres above): the surface
     /// point plus the height of the object's origin over its bottom.
-    pub(super) fn rest_point(&self, s: &TabletopState, obj: usize, place: &Place, off: [f64; 2], lift: f64) -> V3 {
+    pub(super) fn rest_point(
+        &self,
+        s: &TabletopState,
+        obj: usize,
+        place: &Place,
+        off: [f64; 2],
+        lift: f64,
+    ) -> V3 {
         let base = match self.spec.objects[obj].category.as_str() {
             "cream_cheese" => 0.012,
             "plate" => 0.008,
@@ -401,7 +410,13 @@ impl Tabletop {
     pub(super) fn drawer_expert(&self, s: &TabletopState, k: usize, open: bool) -> Vec<f64> {
         // Opening pulls to DRAWER_PULL and lets go past DRAWER_DONE; closing pushes to
         // DRAWER_PUSH and lets go past CLOSE_DONE (LIBERO's closed test is q > 0).
-        let released = |q: f64| if open { q < DRAWER_DONE } else { q > CLOSE_DONE };
+        let released = |q: f64| {
+            if open {
+                q < DRAWER_DONE
+            } else {
+                q > CLOSE_DONE
+            }
+        };
         let done = |q: f64| if open { q < DRAWER_OK } else { q > CLOSE_OK };
         let next = |q: f64| {
             if open {

@@ -112,8 +112,8 @@ const RACK_TILT: f64 = -1.091_383; // atan2(−0.887011, 0.461749)
 
 // ---- f64 rigid motions: nalgebra's `UnitQuaternion` and `Isometry3` (re-exported by rapier) ----
 
-pub use rapier3d::na;
 use na::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
+pub use rapier3d::na;
 
 pub type V3 = [f64; 3];
 /// A rotation (nalgebra's unit quaternion).
@@ -221,7 +221,10 @@ impl Iso {
         [p.x, p.y, p.z]
     }
     fn from_pose(p: &Pose) -> Iso {
-        Iso::new(p.pos, from_wxyz(p.quat_wxyz.unwrap_or([1.0, 0.0, 0.0, 0.0])))
+        Iso::new(
+            p.pos,
+            from_wxyz(p.quat_wxyz.unwrap_or([1.0, 0.0, 0.0, 0.0])),
+        )
     }
     fn body_pose(&self) -> Pose {
         Pose {
@@ -385,7 +388,10 @@ fn object_shape(cat: &str) -> (Vec<ColliderBuilder>, f64) {
             (v, 0.0)
         }
         "plate" => (vec![fr(zcyl(0.008, 0.07, [0.0; 3]), 800.0)], 0.008),
-        _ => (vec![fr(cuboid([0.03, 0.02, 0.012], Iso::id()), 500.0)], 0.012),
+        _ => (
+            vec![fr(cuboid([0.03, 0.02, 0.012], Iso::id()), 500.0)],
+            0.012,
+        ),
     }
 }
 
@@ -678,7 +684,9 @@ fn finger_collider(side: f64, half_gap: f64) -> ColliderBuilder {
 
 impl TabletopState {
     fn iso(&self, b: RigidBodyHandle) -> Iso {
-        self.physics.pose(b).map_or(Iso::id(), |p| Iso::from_pose(&p))
+        self.physics
+            .pose(b)
+            .map_or(Iso::id(), |p| Iso::from_pose(&p))
     }
     /// The gripper's pose.
     pub fn eef(&self) -> Iso {
@@ -962,9 +970,7 @@ impl Task for Tabletop {
     }
     fn proprio(&self, s: &TabletopState) -> Vec<f64> {
         let e = s.eef();
-        vec![
-            e.p[0], e.p[1], e.p[2], e.q.w, e.q.i, e.q.j, e.q.k, s.finger,
-        ]
+        vec![e.p[0], e.p[1], e.p[2], e.q.w, e.q.i, e.q.j, e.q.k, s.finger]
     }
     fn default_steps(&self) -> usize {
         self.default_steps_from_plan()

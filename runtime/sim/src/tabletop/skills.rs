@@ -163,7 +163,9 @@ impl Skill {
             Place::Away => "a free table point".into(),
         };
         match self {
-            Skill::PickPlace { obj: o, place: p } => format!("pick_place({} -> {})", obj(o), place(p)),
+            Skill::PickPlace { obj: o, place: p } => {
+                format!("pick_place({} -> {})", obj(o), place(p))
+            }
             Skill::Push { obj: o, place: p } => format!("push({} -> {})", obj(o), place(p)),
             Skill::Drawer { k, open } => format!(
                 "{}_drawer({}_{})",
@@ -171,7 +173,9 @@ impl Skill {
                 sp.cabinet.0,
                 LEVELS[*k].0
             ),
-            Skill::Knob { on } => format!("turn_{}({})", if *on { "on" } else { "off" }, sp.stove.0),
+            Skill::Knob { on } => {
+                format!("turn_{}({})", if *on { "on" } else { "off" }, sp.stove.0)
+            }
         }
     }
     fn budget(&self) -> usize {
@@ -296,7 +300,11 @@ impl Tabletop {
                 } else if let Some(i) = self.site_index(b) {
                     match &sp.sites[i].kind {
                         SiteKind::Zone(r) => {
-                            if r[0] < REACH[0] || r[1] < REACH[1] || r[2] > REACH[2] || r[3] > REACH[3] {
+                            if r[0] < REACH[0]
+                                || r[1] < REACH[1]
+                                || r[2] > REACH[2]
+                                || r[3] > REACH[3]
+                            {
                                 return no(format!(
                                     "the region (x {:.2}..{:.2}, y {:.2}..{:.2}) lies outside the \
                                      gripper's reach (x {:.2}..{:.2}, y {:.2}..{:.2})",
@@ -332,7 +340,9 @@ impl Tabletop {
                     };
                 }
                 if self.cat(x) == "wine_bottle" && matches!(place, Place::Drawer(_)) {
-                    return no("the wine bottle (28 cm) does not fit under a drawer's front".into());
+                    return no(
+                        "the wine bottle (28 cm) does not fit under a drawer's front".into(),
+                    );
                 }
                 Ok((Skill::PickPlace { obj: x, place }, pre))
             }
@@ -342,13 +352,25 @@ impl Tabletop {
                 };
                 let mut pre = self.clear(x, None);
                 if self.cat(x) == "plate" {
-                    return Ok((Skill::Push { obj: x, place: Place::Away }, pre));
+                    return Ok((
+                        Skill::Push {
+                            obj: x,
+                            place: Place::Away,
+                        },
+                        pre,
+                    ));
                 }
                 // Taking it out of an open drawer needs the drawers above closed, as putting it in.
                 if let Some(k) = self.drawer_of(b) {
                     pre.extend(self.drawers_above_closed(k));
                 }
-                Ok((Skill::PickPlace { obj: x, place: Place::Away }, pre))
+                Ok((
+                    Skill::PickPlace {
+                        obj: x,
+                        place: Place::Away,
+                    },
+                    pre,
+                ))
             }
             (p @ ("open" | "close"), pos, 1) => {
                 let Some(k) = self.drawer_of(a) else {
@@ -367,9 +389,16 @@ impl Tabletop {
                         matches!(&sp.sites[i].kind, SiteKind::Fixture { parent, .. } if *parent == sp.stove.0)
                     });
                 if !on_stove {
-                    return no(format!("no skill switches `{a}`: the stove's knob is the one switch"));
+                    return no(format!(
+                        "no skill switches `{a}`: the stove's knob is the one switch"
+                    ));
                 }
-                Ok((Skill::Knob { on: (p == "turnon") == pos }, vec![]))
+                Ok((
+                    Skill::Knob {
+                        on: (p == "turnon") == pos,
+                    },
+                    vec![],
+                ))
             }
             (p, _, _) => no(format!(
                 "no skill achieves `{p}`: the tabletop's skills achieve on, in, open, close, \
@@ -388,21 +417,30 @@ impl Tabletop {
                 let pair = |x: &str, y: &str| {
                     (l.predicate == x && m.predicate == y) || (l.predicate == y && m.predicate == x)
                 };
-                if l.positive && m.positive && l.args == m.args
+                if l.positive
+                    && m.positive
+                    && l.args == m.args
                     && (pair("open", "close") || pair("turnon", "turnoff"))
                 {
                     return refuse(l, format!("contradictory: the goal also asks for {m}"));
                 }
                 let place = |p: &str| p == "on" || p == "in";
-                if l.positive && m.positive && place(&l.predicate) && place(&m.predicate)
-                    && l.args[0] == m.args[0] && l.args[1] != m.args[1]
+                if l.positive
+                    && m.positive
+                    && place(&l.predicate)
+                    && place(&m.predicate)
+                    && l.args[0] == m.args[0]
+                    && l.args[1] != m.args[1]
                 {
-                    let rect = |n: &str| match self.site_index(n).map(|i| &self.spec.sites[i].kind) {
+                    let rect = |n: &str| match self.site_index(n).map(|i| &self.spec.sites[i].kind)
+                    {
                         Some(SiteKind::Zone(r)) => Some(*r),
                         _ => None,
                     };
                     let overlap = match (rect(&l.args[1]), rect(&m.args[1])) {
-                        (Some(a), Some(b)) => a[0] <= b[2] && b[0] <= a[2] && a[1] <= b[3] && b[1] <= a[3],
+                        (Some(a), Some(b)) => {
+                            a[0] <= b[2] && b[0] <= a[2] && a[1] <= b[3] && b[1] <= a[3]
+                        }
                         _ => false,
                     };
                     if !overlap {
@@ -506,7 +544,14 @@ impl Tabletop {
                     before[j][i] = true;
                 }
                 // The support before the supported.
-                if let (Some(y), Skill::PickPlace { place: Place::OnObject(z), .. }) = (a.skill.moves(), &b.skill) {
+                if let (
+                    Some(y),
+                    Skill::PickPlace {
+                        place: Place::OnObject(z),
+                        ..
+                    },
+                ) = (a.skill.moves(), &b.skill)
+                {
                     if y == *z {
                         before[i][j] = true;
                     }
@@ -518,7 +563,9 @@ impl Tabletop {
                     _ => None,
                 };
                 let placed_on = match &b.skill {
-                    Skill::PickPlace { place, .. } | Skill::Push { place, .. } => fixture_of_place(place),
+                    Skill::PickPlace { place, .. } | Skill::Push { place, .. } => {
+                        fixture_of_place(place)
+                    }
                     _ => None,
                 };
                 if joint_fixture.is_some() && joint_fixture == placed_on && !before[j][i] {
@@ -530,9 +577,13 @@ impl Tabletop {
         let mut done = vec![false; n];
         let mut out = Vec::new();
         while out.len() < n {
-            let next = (0..n).find(|&j| !done[j] && (0..n).all(|i| done[i] || !before[i][j] || i == j));
+            let next =
+                (0..n).find(|&j| !done[j] && (0..n).all(|i| done[i] || !before[i][j] || i == j));
             let Some(j) = next else {
-                let left: Vec<String> = (0..n).filter(|&j| !done[j]).map(|j| steps[j].target.to_string()).collect();
+                let left: Vec<String> = (0..n)
+                    .filter(|&j| !done[j])
+                    .map(|j| steps[j].target.to_string())
+                    .collect();
                 return refuse(
                     &left[0],
                     format!(
@@ -583,12 +634,20 @@ impl Tabletop {
     pub(super) fn default_steps_from_plan(&self) -> usize {
         let s = self.reset(0);
         match self.plan_from(&s, true) {
-            Ok((_, steps, _, _)) if !steps.is_empty() => self.to_plan(&steps, vec![], (0, 1), 0.0).steps_needed(),
+            Ok((_, steps, _, _)) if !steps.is_empty() => {
+                self.to_plan(&steps, vec![], (0, 1), 0.0).steps_needed()
+            }
             _ => 150,
         }
     }
 
-    fn to_plan(&self, steps: &[Step], sat: Vec<Literal>, branch: (usize, usize), secs: f64) -> Plan {
+    fn to_plan(
+        &self,
+        steps: &[Step],
+        sat: Vec<Literal>,
+        branch: (usize, usize),
+        secs: f64,
+    ) -> Plan {
         Plan {
             steps: steps
                 .iter()
@@ -676,8 +735,12 @@ impl Tabletop {
             // Offsets inside the target's box, the centre first.
             let r = match &place {
                 Place::Site(i) => match &self.spec.sites[*i].kind {
-                    SiteKind::Zone(z) => ((z[2] - z[0]).min(z[3] - z[1]) / 2.0 - 0.01).clamp(0.0, 0.02),
-                    SiteKind::Fixture { half, .. } => (half[0].min(half[1]) - 0.05).clamp(0.0, 0.015),
+                    SiteKind::Zone(z) => {
+                        ((z[2] - z[0]).min(z[3] - z[1]) / 2.0 - 0.01).clamp(0.0, 0.02)
+                    }
+                    SiteKind::Fixture { half, .. } => {
+                        (half[0].min(half[1]) - 0.05).clamp(0.0, 0.015)
+                    }
                 },
                 Place::Drawer(_) | Place::OnObject(_) => 0.008,
                 _ => 0.0,
@@ -713,7 +776,13 @@ impl Tabletop {
                 let place = p.place.clone().unwrap_or(Place::Away);
                 let (centre, rect) = match &place {
                     Place::Site(i) => match &self.spec.sites[*i].kind {
-                        SiteKind::Zone(r) => ([(r[0] + r[2]) / 2.0 + p.off[0], (r[1] + r[3]) / 2.0 + p.off[1]], *r),
+                        SiteKind::Zone(r) => (
+                            [
+                                (r[0] + r[2]) / 2.0 + p.off[0],
+                                (r[1] + r[3]) / 2.0 + p.off[1],
+                            ],
+                            *r,
+                        ),
                         _ => ([0.0; 2], [0.0; 4]),
                     },
                     Place::Table(x, y) => ([*x, *y], [x - 0.025, y - 0.025, x + 0.025, y + 0.025]),

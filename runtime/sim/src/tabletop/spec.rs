@@ -161,13 +161,20 @@ impl TabletopSpec {
                     // A drawer's region (`wooden_cabinet_1_top_region`) sets that drawer only.
                     let drawer_region = x.region.as_ref().and_then(|r| {
                         let level = r.local_name.strip_suffix("_region")?;
-                        LEVELS.iter().any(|(l, _)| *l == level).then(|| (r.target.clone(), level.to_string()))
+                        LEVELS
+                            .iter()
+                            .any(|(l, _)| *l == level)
+                            .then(|| (r.target.clone(), level.to_string()))
                     });
                     if let Some((target, level)) = drawer_region {
                         let range = match p {
                             "open" => [-0.16, -0.14],
                             "close" => [0.0, 0.005],
-                            _ => return err(format!("init literal {text}: not settable on this scene")),
+                            _ => {
+                                return err(format!(
+                                    "init literal {text}: not settable on this scene"
+                                ))
+                            }
                         };
                         joint_init.push((format!("{target}_{level}_level"), range));
                         continue;
