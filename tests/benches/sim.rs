@@ -85,7 +85,7 @@ fn steps(c: &mut Criterion) {
                     episode += 1;
                     env.reset(episode);
                 }
-                let a = env.expert();
+                let a = env.expert_action();
                 env.step(&a)
             })
         });
