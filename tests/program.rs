@@ -602,3 +602,91 @@ fn random_cases_cover_every_verdict() {
         assert!(row.iter().all(|&c| c > 50), "{tally:?}");
     }
 }
+
+#[test]
+fn clear_contact_removes_one_pair_and_keeps_the_lane_known() {
+    // A lane edited with set_contact / clear_contact reads back as the state built the same
+    // way, and a state with the contact set then cleared equals one that never had it.
+    let mut r = Rng::new(7);
+    let g = (0..50)
+        .find_map(|_| compile(&robosuite_spec(&mut r)))
+        .expect("some random spec compiles");
+    let layout = Layout::new(Some(&g), None);
+    assert!(layout.len() >= 3);
+    let mut st = WorldState::new(&layout);
+    st.contacts = Some(evwm_verify::world::ContactSet::new(layout.len()));
+    st.set_contact(0, 1);
+    st.set_contact(1, 2);
+    let mut batch = StateBatch::from_states(&layout, &[st.clone(), st.clone()]);
+    batch.clear_contact(0, 2, 1);
+    assert_eq!(batch.in_contact(0, 1, 2), Some(false));
+    assert_eq!(batch.in_contact(0, 0, 1), Some(true));
+    assert_eq!(
+        batch.in_contact(1, 1, 2),
+        Some(true),
+        "other lanes untouched"
+    );
+    // A pair no lane records, and a lane out of range: no-ops.
+    batch.clear_contact(0, 0, 2);
+    batch.clear_contact(9, 0, 1);
+    assert_eq!(batch.in_contact(0, 0, 2), Some(false));
+    let mut want = WorldState::new(&layout);
+    want.contacts = Some(evwm_verify::world::ContactSet::new(layout.len()));
+    want.set_contact(0, 1);
+    let lane = batch.lane(&layout, 0);
+    for a in 0..layout.len() {
+        for b in 0..layout.len() {
+            assert_eq!(
+                lane.in_contact(a as _, b as _),
+                want.in_contact(a as _, b as _)
+            );
+        }
+    }
+    // Unknown contacts stay unknown: clearing does not make them recorded.
+    let bare = WorldState::new(&layout);
+    let mut batch = StateBatch::from_states(&layout, &[bare]);
+    batch.clear_contact(0, 0, 1);
+    assert_eq!(batch.in_contact(0, 0, 1), None);
+    // The column writer equals lane-by-lane set/clear, including a pair no lane recorded yet.
+    let mut st = WorldState::new(&layout);
+    st.contacts = Some(evwm_verify::world::ContactSet::new(layout.len()));
+    st.set_contact(0, 1);
+    let unknown = WorldState::new(&layout);
+    let states = [st.clone(), unknown.clone(), st, unknown];
+    let mut by_lane = StateBatch::from_states(&layout, &states);
+    let mut by_col = by_lane.clone();
+    let want = [false, true, true, false];
+    for (i, &w) in want.iter().enumerate() {
+        for (a, b) in [(0, 1), (1, 2)] {
+            if w {
+                by_lane.set_contact(i, a, b);
+            } else {
+                by_lane.clear_contact(i, a, b);
+            }
+        }
+    }
+    by_col.set_contact_lanes(0, 1, |i| want[i]);
+    by_col.set_contact_lanes(1, 2, |i| want[i]);
+    for i in 0..states.len() {
+        for a in 0..layout.len() {
+            for b in 0..layout.len() {
+                let (a, b) = (a as _, b as _);
+                assert_eq!(
+                    by_col.in_contact(i, a, b),
+                    by_lane.in_contact(i, a, b),
+                    "lane {i} ({a}, {b})"
+                );
+            }
+        }
+    }
+    assert_eq!(
+        by_col.in_contact(3, 0, 1),
+        None,
+        "a cleared unknown lane stays unknown"
+    );
+    assert_eq!(
+        by_col.in_contact(1, 1, 2),
+        Some(true),
+        "a lane set in contact becomes known"
+    );
+}

@@ -162,6 +162,7 @@ impl StateBatch {
     }
 
     /// Set the position of `slot` in lane `i` (its orientation is left as it was).
+    #[inline]
     pub fn set_position(&mut self, i: usize, slot: Slot, p: V3) {
         let s = slot as usize;
         if i >= self.n || s >= self.slots {
@@ -174,6 +175,7 @@ impl StateBatch {
     }
 
     /// Forget the position of `slot` in lane `i`.
+    #[inline]
     pub fn clear_position(&mut self, i: usize, slot: Slot) {
         if i < self.n && (slot as usize) < self.slots {
             self.pos_known[slot as usize * self.n + i] = false;
@@ -181,6 +183,7 @@ impl StateBatch {
     }
 
     /// Set (or, with `None`, forget) the orientation of `slot` in lane `i`.
+    #[inline]
     pub fn set_rotation(&mut self, i: usize, slot: Slot, r: Option<M3>) {
         let s = slot as usize;
         if i >= self.n || s >= self.slots {
@@ -199,6 +202,7 @@ impl StateBatch {
         }
     }
 
+    #[inline]
     pub fn set_joint(&mut self, i: usize, j: JointSlot, q: Option<f64>) {
         let j = j as usize;
         if i >= self.n || j >= self.njoints {
@@ -209,6 +213,7 @@ impl StateBatch {
     }
 
     /// Record a contact in lane `i`; contacts of the lane become known.
+    #[inline]
     pub fn set_contact(&mut self, i: usize, a: Slot, b: Slot) {
         if i >= self.n || a as usize >= self.slots || b as usize >= self.slots {
             return;
@@ -221,6 +226,47 @@ impl StateBatch {
             cols.len() - 1
         });
         self.contact_cols[c][i] = true;
+    }
+
+    /// Remove one contact of lane `i` (a no-op where it was not recorded). Whether the lane's
+    /// contacts are known is left as it was: a known lane stays known, without this pair.
+    #[inline]
+    pub fn clear_contact(&mut self, i: usize, a: Slot, b: Slot) {
+        if i >= self.n {
+            return;
+        }
+        if let Some(&c) = self.contact_index.get(&pair(a, b)) {
+            self.contact_cols[c][i] = false;
+        }
+    }
+
+    /// Write contact `(a, b)` on every lane at once: lane `i` in contact when `value(i)` (called
+    /// once per lane, in order). A lane set in contact has its contacts known (as
+    /// [`StateBatch::set_contact`]); a lane cleared keeps what it had (as
+    /// [`StateBatch::clear_contact`]). One column lookup for all lanes.
+    pub fn set_contact_lanes(&mut self, a: Slot, b: Slot, mut value: impl FnMut(usize) -> bool) {
+        if a as usize >= self.slots || b as usize >= self.slots {
+            return;
+        }
+        let n = self.n;
+        let mut col = self.contact_index.get(&pair(a, b)).copied();
+        for i in 0..n {
+            let v = value(i);
+            let c = match col {
+                Some(c) => c,
+                // No lane records the pair yet: its column starts at the first lane in contact.
+                None if !v => continue,
+                None => {
+                    self.contact_cols.push(vec![false; n]);
+                    let c = self.contact_cols.len() - 1;
+                    self.contact_index.insert(pair(a, b), c);
+                    col = Some(c);
+                    c
+                }
+            };
+            self.contact_cols[c][i] = v;
+            self.contacts_known[i] |= v;
+        }
     }
 
     /// Mark contacts of lane `i` as recorded (`true`, none unless set) or not recorded.

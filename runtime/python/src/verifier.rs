@@ -210,18 +210,13 @@ fn json_arg(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Value> {
 #[derive(Default)]
 struct Work {
     key: Option<Key>,
-    /// The base state with the overridden contact pairs removed.
+    /// The base state with the overridden contact pairs removed (every call writes each of
+    /// them on every lane, set or cleared).
     base: Option<WorldState>,
-    /// The same without contacts, and the contacts it had: a lane reset (`set_state`, the only
-    /// way to clear a contact of a batch lane) then skips the scan of every entity pair.
-    base_bare: Option<WorldState>,
-    base_pairs: Vec<(Slot, Slot)>,
     batch: Option<StateBatch>,
     dirty_pos: Vec<Slot>,
     dirty_rot: Vec<Slot>,
     dirty_joints: Vec<JointSlot>,
-    /// The overridden contacts the previous call recorded: `words` bits per lane.
-    contact_bits: Vec<u64>,
     regs: Registers,
     ev: EventBatch,
     scores: Vec<Score>,
@@ -310,24 +305,16 @@ impl Verifier {
             n,
             pairs: ov.contacts.as_ref().map(|(_, p)| p.clone()),
         };
-        let bits = contact_bits(ov);
-        match (&work.key, work.base_bare.as_ref(), work.batch.as_mut()) {
-            (Some(k), Some(bare), Some(batch)) if *k == key => {
-                let b = work.base.as_ref().expect("set with base_bare");
-                let words = bits.len() / n.max(1);
-                let known = b.contacts.is_some();
-                for i in 0..n {
-                    let was = &work.contact_bits[i * words..(i + 1) * words];
-                    let now = &bits[i * words..(i + 1) * words];
-                    if was.iter().zip(now).any(|(w, x)| w & !x != 0) {
-                        batch.set_state(i, bare);
-                        for &(x, y) in &work.base_pairs {
-                            batch.set_contact(i, x, y);
-                        }
-                        batch.set_contacts_known(i, known);
-                    }
-                }
-                for &s in &work.dirty_pos {
+        match (&work.key, work.base.as_ref(), work.batch.as_mut()) {
+            (Some(k), Some(b), Some(batch)) if *k == key => {
+                // Restore what the previous call wrote and this one does not overwrite (`apply`
+                // writes every lane of each slot and joint it is given).
+                let again =
+                    |d: &Option<Vec<Slot>>, s: Slot| d.as_ref().is_some_and(|v| v.contains(&s));
+                let pos_now = ov.pos.as_ref().map(|(_, s)| s.clone());
+                let rot_now = ov.rot.as_ref().map(|(_, s, _)| s.clone());
+                let joints_now = ov.joints.as_ref().map(|(_, j)| j.clone());
+                for &s in work.dirty_pos.iter().filter(|&&s| !again(&pos_now, s)) {
                     for i in 0..n {
                         match b.position(s) {
                             Some(p) => batch.set_position(i, s, p),
@@ -335,12 +322,16 @@ impl Verifier {
                         }
                     }
                 }
-                for &s in &work.dirty_rot {
+                for &s in work.dirty_rot.iter().filter(|&&s| !again(&rot_now, s)) {
                     for i in 0..n {
                         batch.set_rotation(i, s, b.rotation(s));
                     }
                 }
-                for &j in &work.dirty_joints {
+                for &j in work
+                    .dirty_joints
+                    .iter()
+                    .filter(|&&j| !joints_now.as_ref().is_some_and(|v| v.contains(&j)))
+                {
                     for i in 0..n {
                         batch.set_joint(i, j, b.joint(j));
                     }
@@ -353,21 +344,13 @@ impl Verifier {
                 for i in 0..n {
                     batch.set_state(i, &b);
                 }
-                work.base_pairs = (0..slots as Slot)
-                    .flat_map(|x| (x..slots as Slot).map(move |y| (x, y)))
-                    .filter(|&(x, y)| b.in_contact(x, y) == Some(true))
-                    .collect();
-                let mut bare = b.clone();
-                bare.contacts = None;
-                work.base_bare = Some(bare);
                 work.batch = Some(batch);
                 work.base = Some(b);
                 work.key = Some(key);
             }
         }
         let batch = work.batch.as_mut().expect("set above");
-        apply(batch, ov, &bits);
-        work.contact_bits = bits;
+        apply(batch, ov);
         work.dirty_pos = ov.pos.as_ref().map(|(_, s)| s.clone()).unwrap_or_default();
         work.dirty_rot = ov
             .rot
@@ -463,7 +446,7 @@ fn base_for(base: &WorldState, pairs: Option<&[(Slot, Slot)]>, slots: usize) -> 
     b
 }
 
-fn apply(batch: &mut StateBatch, ov: &Overrides, bits: &[u64]) {
+fn apply(batch: &mut StateBatch, ov: &Overrides) {
     let n = ov.n;
     if let Some((a, slots)) = &ov.pos {
         let k = slots.len();
@@ -509,35 +492,15 @@ fn apply(batch: &mut StateBatch, ov: &Overrides, bits: &[u64]) {
             }
         }
     }
-    if let Some((_, pairs)) = &ov.contacts {
-        let words = pairs.len().div_ceil(64);
-        for i in 0..n {
-            for (j, &(x, y)) in pairs.iter().enumerate() {
-                if bits[i * words + j / 64] >> (j % 64) & 1 == 1 {
-                    batch.set_contact(i, x, y);
-                }
-            }
+    if let Some((a, pairs)) = &ov.contacts {
+        let k = pairs.len();
+        for (j, &(x, y)) in pairs.iter().enumerate() {
+            batch.set_contact_lanes(x, y, |i| {
+                let c = a.get(i * k + j);
+                c != 0.0 && !c.is_nan()
+            });
         }
     }
-}
-
-/// The overridden contacts of each lane as bits (nonzero and not NaN: in contact).
-fn contact_bits(ov: &Overrides) -> Vec<u64> {
-    let Some((a, pairs)) = &ov.contacts else {
-        return Vec::new();
-    };
-    let k = pairs.len();
-    let words = k.div_ceil(64);
-    let mut bits = vec![0u64; ov.n * words];
-    for i in 0..ov.n {
-        for j in 0..k {
-            let c = a.get(i * k + j);
-            if c != 0.0 && !c.is_nan() {
-                bits[i * words + j / 64] |= 1 << (j % 64);
-            }
-        }
-    }
-    bits
 }
 
 /// Channel-major events (`values[c * lanes + i]`) as lane-major rows (`[i * C + c]`).
