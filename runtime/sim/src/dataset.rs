@@ -22,7 +22,7 @@ pub mod read;
 
 use super::policy::PolicyKind;
 use super::render::Image;
-use super::{run_episode, Env, Episode};
+use super::{run_episode, Env, Rollout};
 
 /// What to collect.
 #[derive(Clone, Debug)]
@@ -73,7 +73,7 @@ pub struct Collected {
     pub views: Vec<Vec<u8>>,
     /// The episode's frames as `states.jsonl` lines.
     pub states: Vec<u8>,
-    pub episode: Option<Episode>,
+    pub episode: Option<Rollout>,
     /// The episode's last frame (what a verdict on the episode's end reads).
     pub last: evwm_stdlib::state::Frame,
 }
@@ -95,9 +95,9 @@ pub fn collect_one(env: &mut dyn Env, c: &Collect, i: usize, keep: bool) -> Coll
                 v.extend_from_slice(&img.rgb);
             }
         };
-        let mut ep = Episode {
+        let mut ep = Rollout {
             scene: env.scene(),
-            ..Episode::default()
+            ..Rollout::default()
         };
         ep.frames.push(env.reset(seed));
         ep.proprio.push(env.proprio());
@@ -128,7 +128,7 @@ pub fn collect_one(env: &mut dyn Env, c: &Collect, i: usize, keep: bool) -> Coll
 
 /// Collect `c.episodes` episodes on `c.jobs` threads, each thread with its own environment from
 /// `make_env`. `on_episode(i, &collected)` is called as each finishes (any order; e.g. to write
-/// its log and advance a progress bar), with the whole [`Episode`] when `with_episodes` asks for
+/// its log and advance a progress bar), with the whole [`Rollout`] when `with_episodes` asks for
 /// it; the episode is dropped after the callback, and the arrays come back in episode order.
 pub fn collect(
     make_env: &(dyn Fn() -> Box<dyn Env> + Sync),

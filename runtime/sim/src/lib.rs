@@ -614,7 +614,7 @@ pub fn env_for_spec(g: &Graph, opts: EnvOptions) -> Result<Box<dyn Env>, SimErro
 
 /// One recorded episode.
 #[derive(Clone, Debug, Default)]
-pub struct Episode {
+pub struct Rollout {
     pub scene: Scene,
     /// Frame 0 (after reset) and one per step.
     pub frames: Vec<Frame>,
@@ -624,13 +624,13 @@ pub struct Episode {
     pub actions: Vec<Vec<f64>>,
     /// The expert's skill at each frame (the skill whose action led to it; frame 0 and frames
     /// of policies without skills: `None`). Written to MCAP as the `/evwm/skill` channel
-    /// ([`Episode::skill_messages`]).
+    /// ([`Rollout::skill_messages`]).
     pub skills: Vec<Option<String>>,
     /// The expert's re-plans (step and reason).
     pub retries: Vec<plan::Retry>,
 }
 
-impl Episode {
+impl Rollout {
     /// The skill channel's messages: one JSON object per frame where the skill changes,
     /// `{"t": .., "frame": .., "skill": ..}` (`skill` null when none runs), for an
     /// `/evwm/skill` MCAP channel beside `/evwm/frame`.
@@ -654,10 +654,10 @@ pub fn run_episode(
     policy: &mut policy::Agent,
     seed: u64,
     steps: usize,
-) -> Episode {
-    let mut ep = Episode {
+) -> Rollout {
+    let mut ep = Rollout {
         scene: env.scene(),
-        ..Episode::default()
+        ..Rollout::default()
     };
     ep.frames.push(env.reset(seed));
     ep.proprio.push(env.proprio());

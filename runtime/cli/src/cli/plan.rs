@@ -25,7 +25,7 @@ use evwm_learn::data::TaskBinding;
 use evwm_learn::dynamics::RolloutWorkspace;
 use evwm_learn::plan::cem::{self, Archive, CemConfig, Init};
 use evwm_learn::plan::gate::{Candidates, Choice, Gate};
-use evwm_learn::plan::mpc::{self, Episode, MpcConfig};
+use evwm_learn::plan::mpc::{self, MpcConfig, Plant};
 use evwm_learn::plan::objective::{FeatureGoal, Objective, ObjectiveKind};
 use evwm_learn::plan::{Evaluation, EventBatch, PlanWorld};
 use evwm_learn::rng::{derive_seed, Rng};
@@ -474,7 +474,7 @@ impl Run<'_> {
     }
 }
 
-impl Episode for Run<'_> {
+impl Plant for Run<'_> {
     fn horizon(&self) -> usize {
         self.settings.cem.horizon
     }

@@ -6,11 +6,12 @@
 //! executed). evwm fixes the budget in environment steps (PointMaze and Wall-Single: 250 = 10
 //! replans) and never consults the simulator inside planning; the controller only records,
 //! at each replanning boundary, whether the goal holds then (the compiled verifier on the true
-//! frame, through [`Episode::goal_holds`]) so DINO-WM's any-boundary success can be reported
+//! frame, through [`Plant::goal_holds`]) so DINO-WM's any-boundary success can be reported
 //! beside the headline end-of-budget success from the same run.
 
-/// The episode an MPC loop drives: the real environment behind a planner.
-pub trait Episode {
+/// What an MPC loop drives (the control-theory plant): one episode of the real environment
+/// behind a planner.
+pub trait Plant {
     /// Model steps per plan.
     fn horizon(&self) -> usize;
     /// Environment steps per model step.
@@ -47,7 +48,7 @@ pub struct MpcReport {
     pub boundaries: Vec<bool>,
 }
 
-pub fn run(ep: &mut dyn Episode, cfg: &MpcConfig) -> MpcReport {
+pub fn run(ep: &mut dyn Plant, cfg: &MpcConfig) -> MpcReport {
     let h = ep.horizon();
     let exec = cfg.execute.clamp(1, h.max(1));
     let mut r = MpcReport::default();
@@ -84,7 +85,7 @@ mod tests {
         plans: usize,
         overshoot: bool,
     }
-    impl Episode for Line {
+    impl Plant for Line {
         fn horizon(&self) -> usize {
             5
         }
