@@ -6,58 +6,38 @@
 //! `cos` come from the platform's libm, so bit-identity is promised per machine, not across
 //! platforms).
 
-/// SplitMix64 step: used to expand a seed into xoshiro's state and to derive sub-seeds.
-pub fn splitmix64(state: &mut u64) -> u64 {
-    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    let mut z = *state;
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
+use evwm_sim::rng as core;
 
-/// Derives an independent seed for a named sub-stream (e.g. member `i` of an ensemble).
+/// Derives an independent seed for a named sub-stream (e.g. member `i` of an ensemble): the
+/// simulator's [`evwm_sim::rng::derive`], so one seed means one stream across crates.
 pub fn derive_seed(seed: u64, stream: u64) -> u64 {
-    let mut s = seed ^ stream.wrapping_mul(0xD1B5_4A32_D192_ED03);
-    splitmix64(&mut s)
+    core::derive(seed, stream)
 }
 
-/// xoshiro256** (Blackman & Vigna).
+/// xoshiro256** (Blackman & Vigna): the simulator's generator ([`evwm_sim::rng::Rng`], the one
+/// implementation of the bit stream), with the learning layer's f32 draws on top and both
+/// Box–Muller values used.
 #[derive(Clone, Debug)]
 pub struct Rng {
-    s: [u64; 4],
+    core: core::Rng,
     spare_normal: Option<f64>,
 }
 
 impl Rng {
     pub fn new(seed: u64) -> Rng {
-        let mut sm = seed;
-        let s = [
-            splitmix64(&mut sm),
-            splitmix64(&mut sm),
-            splitmix64(&mut sm),
-            splitmix64(&mut sm),
-        ];
         Rng {
-            s,
+            core: core::Rng::new(seed),
             spare_normal: None,
         }
     }
 
     pub fn next_u64(&mut self) -> u64 {
-        let result = self.s[1].wrapping_mul(5).rotate_left(7).wrapping_mul(9);
-        let t = self.s[1] << 17;
-        self.s[2] ^= self.s[0];
-        self.s[3] ^= self.s[1];
-        self.s[1] ^= self.s[2];
-        self.s[0] ^= self.s[3];
-        self.s[2] ^= t;
-        self.s[3] = self.s[3].rotate_left(45);
-        result
+        self.core.next_u64()
     }
 
     /// Uniform in [0, 1) with 53 random bits.
     pub fn next_f64(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+        self.core.unit()
     }
 
     /// Uniform in [lo, hi).
@@ -119,6 +99,23 @@ mod tests {
         }
         let mut c = Rng::new(8);
         assert_ne!(Rng::new(7).next_u64(), c.next_u64());
+    }
+
+    #[test]
+    fn stream_unchanged_by_sharing_the_simulators_generator() {
+        // The first outputs for seed 7, from an independent implementation of xoshiro256**
+        // seeded by SplitMix64 (Python, big integers masked to 64 bits): every model trained
+        // before the learning layer used the simulator's generator draws the same numbers.
+        let mut r = Rng::new(7);
+        let want = [
+            0xb358_faf7_4ef9_765a,
+            0x475c_3d96_4f48_2cd2,
+            0xd6f1_d349_952c_7996,
+            0xfb29_3873_1e80_7240,
+        ];
+        for w in want {
+            assert_eq!(r.next_u64(), w);
+        }
     }
 
     #[test]
