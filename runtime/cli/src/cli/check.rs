@@ -1,6 +1,6 @@
 //! `evwm check`: the argv and terminal side; the checking itself is `evwm_logs::check`.
 
-use super::{print_diagnostics, read_source, EXIT_FAIL, EXIT_OK, EXIT_USAGE};
+use super::{read_source, EXIT_FAIL, EXIT_OK, EXIT_USAGE};
 use clap::ValueEnum;
 use evwm_logs::check::{self, render, CheckOptions, Checker, Outcome};
 use evwm_verify::Profile;
@@ -172,17 +172,13 @@ pub fn run(args: Args, color: bool) -> u8 {
             return EXIT_USAGE;
         }
     };
-    let mut out = evwm_compiler::compile(&src.text, &domains);
-    if let Some(d) = src.decode_error.clone() {
-        out.diagnostics.insert(0, d);
-        out.graph = None;
-    }
-    let Some(graph) = out.graph.as_ref() else {
-        print_diagnostics(&src.origin, &src.text, &out.diagnostics, color);
-        eprintln!("error: `{}` does not compile; nothing checked", src.origin);
-        return EXIT_USAGE;
+    let (graph, diagnostics) = match super::compile_spec(&src, &domains, color, "; nothing checked")
+    {
+        Ok(c) => c,
+        Err(code) => return code,
     };
-    let warnings = out.diagnostics.len();
+    let graph = &graph;
+    let warnings = diagnostics.len();
     if warnings > 0 {
         eprintln!(
             "warning: `{}` compiles with {warnings} warning{} (`evwm compile {}` shows them)",

@@ -5,7 +5,7 @@
 //! `labels(s₀, s_t)` and `score(events)`. This is what the Python bindings' tests compare
 //! against (`runtime/python/tests`), and what a learned event predictor trains on.
 
-use super::{print_diagnostics, read_source, JudgeArgs, EXIT_OK, EXIT_USAGE};
+use super::{read_source, JudgeArgs, EXIT_OK, EXIT_USAGE};
 use clap::ValueEnum;
 use evwm_logs::log::LogReader;
 use evwm_stdlib::state::{Record, Scene};
@@ -237,16 +237,11 @@ pub fn run(args: Args, color: bool) -> u8 {
             return EXIT_USAGE;
         }
     };
-    let mut compiled = evwm_compiler::compile(&src.text, &domains);
-    if let Some(d) = src.decode_error.clone() {
-        compiled.diagnostics.insert(0, d);
-        compiled.graph = None;
-    }
-    let Some(graph) = compiled.graph.as_ref() else {
-        print_diagnostics(&src.origin, &src.text, &compiled.diagnostics, color);
-        eprintln!("error: `{}` does not compile; nothing labelled", src.origin);
-        return EXIT_USAGE;
+    let graph = match super::compile_spec(&src, &domains, color, "; nothing labelled") {
+        Ok((g, _)) => g,
+        Err(code) => return code,
     };
+    let graph = &graph;
     let profile = args.judge.profile.profile();
     let logs = expand(&args.logs);
     let jobs = args

@@ -167,6 +167,31 @@ pub fn read_source(path: &PathBuf) -> Result<Source, String> {
     })
 }
 
+/// Compile a spec for a command that needs its graph. The source's decoding error comes first;
+/// when it does not compile, the diagnostics are printed with
+/// ``error: `ORIGIN` does not compile{suffix}`` and `Err` holds the exit status. `Ok` carries
+/// the graph and the (warning) diagnostics.
+pub fn compile_spec(
+    src: &Source,
+    domains: &evwm_compiler::DomainSet,
+    color: bool,
+    suffix: &str,
+) -> Result<(evwm_compiler::graph::Graph, Vec<evwm_compiler::Diagnostic>), u8> {
+    let mut out = evwm_compiler::compile(&src.text, domains);
+    if let Some(d) = src.decode_error.clone() {
+        out.diagnostics.insert(0, d);
+        out.graph = None;
+    }
+    match out.graph {
+        Some(g) => Ok((g, out.diagnostics)),
+        None => {
+            print_diagnostics(&src.origin, &src.text, &out.diagnostics, color);
+            eprintln!("error: `{}` does not compile{suffix}", src.origin);
+            Err(EXIT_USAGE)
+        }
+    }
+}
+
 /// Print diagnostics for one source to stderr.
 pub fn print_diagnostics(
     origin: &str,

@@ -6,7 +6,7 @@
 //! `--model` (a world model from `evwm train`) is optional and not read yet: the hybrid's
 //! scorer is the proposer's own ranked scorer (see `evwm_learn::rl::eval`).
 
-use super::{print_diagnostics, read_source, JudgeArgs, EXIT_FAIL, EXIT_OK, EXIT_USAGE};
+use super::{read_source, JudgeArgs, EXIT_FAIL, EXIT_OK, EXIT_USAGE};
 use clap::{Subcommand, ValueEnum};
 use evwm_learn::nn::Matrix;
 use evwm_learn::rl::eval::{evaluate, fit_gate, fit_scorer, summarise, Summary};
@@ -169,16 +169,7 @@ fn load(c: &Common, color: bool) -> Result<Loaded, u8> {
         eprintln!("{e}");
         EXIT_USAGE
     })?;
-    let mut compiled = evwm_compiler::compile(&src.text, &domains);
-    if let Some(d) = src.decode_error.clone() {
-        compiled.diagnostics.insert(0, d);
-        compiled.graph = None;
-    }
-    let Some(graph) = compiled.graph else {
-        print_diagnostics(&src.origin, &src.text, &compiled.diagnostics, color);
-        eprintln!("error: `{}` does not compile", src.origin);
-        return Err(EXIT_USAGE);
-    };
+    let (graph, _) = super::compile_spec(&src, &domains, color, "")?;
     let task = TaskSpec::from_graph(&graph, EnvOptions::default()).map_err(|e| {
         eprintln!("error: `{}`: {e}", src.origin);
         EXIT_USAGE

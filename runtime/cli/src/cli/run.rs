@@ -2,7 +2,7 @@
 //! policy, record MCAP, and (for `run`) check the log with the compiled verifier, exactly as
 //! `evwm check` would.
 
-use super::{print_diagnostics, read_source, JudgeArgs, Source, EXIT_FAIL, EXIT_OK, EXIT_USAGE};
+use super::{read_source, JudgeArgs, Source, EXIT_FAIL, EXIT_OK, EXIT_USAGE};
 use clap::ValueEnum;
 use evwm_logs::check::{render, CheckOptions, Checker, Outcome};
 use evwm_logs::record::LogInfo;
@@ -150,16 +150,9 @@ fn load_spec(spec: &Option<PathBuf>, default: (&str, &str)) -> Result<Source, St
 /// Compile the spec; diagnostics and a reason on failure.
 fn compile(src: &Source, judge: &JudgeArgs, color: bool) -> Option<evwm_compiler::graph::Graph> {
     let (domains, _) = super::load_domains(&judge.domains, color).ok()?;
-    let mut out = evwm_compiler::compile(&src.text, &domains);
-    if let Some(d) = src.decode_error.clone() {
-        out.diagnostics.insert(0, d);
-        out.graph = None;
-    }
-    if out.graph.is_none() {
-        print_diagnostics(&src.origin, &src.text, &out.diagnostics, color);
-        eprintln!("error: `{}` does not compile; nothing run", src.origin);
-    }
-    out.graph
+    super::compile_spec(src, &domains, color, "; nothing run")
+        .ok()
+        .map(|(g, _)| g)
 }
 
 impl Common {
