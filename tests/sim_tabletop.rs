@@ -902,3 +902,70 @@ fn every_skill_leaves_the_world_physically_sane() {
         assert!(worst.0 < 0.005, "{goal}: penetration {:.4} m between {:?}", worst.0, worst.1);
     }
 }
+
+/// The expert's skills travel with the log: `/evwm/skill` holds exactly the rollout's skill
+/// changes, the frame readers see the same frames as a log written without it, and
+/// `evwm check --timeline` labels each skill's span.
+#[test]
+fn the_skill_channel_records_which_skill_ran_at_each_frame() {
+    use evwm_logs::skills::{read_skills, spans, SkillChange};
+    let path = "specs/goals/open_the_top_drawer_and_turn_on_the_stove.bddl";
+    let (text, g) = spec(path);
+    let t = Tabletop::new(TabletopSpec::from_graph(&g).unwrap());
+    let mut env = Sim::new(t);
+    let steps = env.default_steps();
+    let mut p = PolicyKind::Expert { noise: 0.0 }.build();
+    let ep = sim::run_episode(&mut env, p.as_mut(), 3, steps);
+    let changes: Vec<SkillChange> = ep
+        .skill_changes()
+        .into_iter()
+        .map(|(t, frame, skill)| SkillChange { t, frame, skill })
+        .collect();
+    let named: Vec<&str> = changes.iter().filter_map(|c| c.skill.as_deref()).collect();
+    assert!(
+        named.len() >= 2,
+        "two atoms, two skills at least: {changes:?}"
+    );
+    let info = LogInfo {
+        task: Some("two-skills".into()),
+        source: None,
+        spec: Some(("spec.bddl".into(), text.clone())),
+    };
+    let write = |skills: &[SkillChange]| {
+        evwm_logs::record::write_episode_with_skills(
+            std::io::Cursor::new(Vec::new()),
+            &info,
+            &ep.scene,
+            &ep.frames,
+            skills,
+        )
+        .unwrap()
+        .into_inner()
+    };
+    let (with, without) = (write(&changes), write(&[]));
+    let read = read_skills(&with);
+    assert_eq!(read.error, None);
+    assert_eq!(read.changes, changes);
+    assert_eq!(read_skills(&without).changes, vec![]);
+    let tmp = evwm_tests::temp_dir("skill-channel");
+    let (log, bare) = (tmp.path().join("ep.mcap"), tmp.path().join("bare.mcap"));
+    std::fs::write(&log, &with).unwrap();
+    std::fs::write(&bare, &without).unwrap();
+    let frames = |p: &std::path::Path| evwm_logs::log::read_episode(p).unwrap();
+    assert_eq!(frames(&log), frames(&bare));
+    // The timeline names every skill that ran.
+    let checker = Checker::new(&g, &text, CheckOptions::default());
+    let report = checker.check_path(&log, &log.display().to_string(), &mut |_| {});
+    let t_last = report.t_last.unwrap();
+    let sp = spans(&read.changes, t_last);
+    assert_eq!(sp.len(), named.len());
+    assert!(
+        sp.windows(2).all(|w| w[0].1 <= w[1].0),
+        "spans in order: {sp:?}"
+    );
+    let svg = evwm_logs::check::render::timeline_svg_with_skills(&[report], &[sp]);
+    for name in named {
+        let escaped = name.replace('>', "&gt;");
+        assert!(svg.contains(&escaped), "`{name}` in the timeline");
+    }
+}

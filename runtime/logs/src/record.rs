@@ -5,11 +5,13 @@
 //!   files in `runtime/logs/schema/`, copies of `../shared/schema/`), zstd-compressed chunks, the spec
 //!   text as an attachment and a metadata record `evwm` holding the task name. Message log times
 //!   are the frames' `t` in nanoseconds.
+//!   The simulator's expert adds an optional `/evwm/skill` channel ([`crate::skills`]).
 //! - [`JsonlLogWriter`]: JSON Lines, the scene record, then one frame record per line.
 //!
 //! Both write the records exactly as [`crate::log::LogReader`] reads them back.
 
 use crate::log::{FRAME_TOPIC, SCENE_TOPIC};
+use crate::skills::{SkillChange, SKILL_SCHEMA, SKILL_SCHEMA_NAME, SKILL_TOPIC};
 use evwm_stdlib::state::{Frame, Scene};
 use std::borrow::Cow;
 use std::collections::BTreeMap;
@@ -59,6 +61,8 @@ pub struct McapLogWriter<W: Write + Seek> {
     w: mcap::Writer<W>,
     scene: u16,
     frame: u16,
+    /// The `/evwm/skill` channel, registered with the first skill change written.
+    skill: Option<u16>,
     seq: u32,
     last_time: u64,
 }
@@ -112,6 +116,7 @@ impl<W: Write + Seek> McapLogWriter<W> {
             w,
             scene,
             frame,
+            skill: None,
             seq: 0,
             last_time: 0,
         })
@@ -146,6 +151,28 @@ impl<W: Write + Seek> McapLogWriter<W> {
         self.message(self.frame, t, &data)
     }
 
+    /// A skill change (`evwm.skill/1` on `/evwm/skill`): from `frame` on, `skill` runs (`None`:
+    /// none). Written where the skill changes, interleaved with the frames in time order.
+    pub fn skill(&mut self, change: &SkillChange) -> Result<(), WriteError> {
+        let channel = match self.skill {
+            Some(c) => c,
+            None => {
+                let schema = self
+                    .w
+                    .add_schema(SKILL_SCHEMA_NAME, "jsonschema", SKILL_SCHEMA.as_bytes())
+                    .map_err(err)?;
+                let c = self
+                    .w
+                    .add_channel(schema, SKILL_TOPIC, "json", &BTreeMap::new())
+                    .map_err(err)?;
+                self.skill = Some(c);
+                c
+            }
+        };
+        let data = serde_json::to_vec(change).map_err(err)?;
+        self.message(channel, nanos(change.t), &data)
+    }
+
     /// Write the summary and footer; returns the output.
     pub fn finish(mut self) -> Result<W, WriteError> {
         self.w.finish().map_err(err)?;
@@ -161,10 +188,29 @@ pub fn write_episode<W: Write + Seek>(
     scene: &Scene,
     frames: &[Frame],
 ) -> Result<W, WriteError> {
+    write_episode_with_skills(out, info, scene, frames, &[])
+}
+
+/// [`write_episode`] with the expert's skill changes on `/evwm/skill`: each change is written
+/// just before the first frame it covers (by frame number).
+pub fn write_episode_with_skills<W: Write + Seek>(
+    out: W,
+    info: &LogInfo,
+    scene: &Scene,
+    frames: &[Frame],
+    skills: &[SkillChange],
+) -> Result<W, WriteError> {
     let mut w = McapLogWriter::new(out, info)?;
     w.scene(scene)?;
+    let mut next = skills.iter().peekable();
     for f in frames {
+        while let Some(c) = next.next_if(|c| f.frame.is_none_or(|n| c.frame <= n)) {
+            w.skill(c)?;
+        }
         w.frame(f)?;
+    }
+    for c in next {
+        w.skill(c)?;
     }
     w.finish()
 }

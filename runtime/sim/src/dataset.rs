@@ -22,7 +22,7 @@ pub mod read;
 
 use super::policy::PolicyKind;
 use super::render::Image;
-use super::{run_episode, Env, Rollout};
+use super::{run_episode, run_episode_with, Env, Rollout};
 
 /// What to collect.
 #[derive(Clone, Debug)]
@@ -87,31 +87,14 @@ pub fn collect_one(env: &mut dyn Env, c: &Collect, i: usize, keep: bool) -> Coll
     let ep = if c.images {
         // Images are drawn as the episode runs (the env holds one state at a time).
         let mut img = Image::observation();
-        let mut draw = |env: &dyn Env, images: &mut Vec<u8>, views: &mut Vec<Vec<u8>>| {
+        run_episode_with(env, policy.as_mut(), seed, c.steps, |env| {
             env.render(&mut img);
             images.extend_from_slice(&img.rgb);
             for (k, v) in views.iter_mut().enumerate() {
                 env.render_view(k + 1, &mut img);
                 v.extend_from_slice(&img.rgb);
             }
-        };
-        let mut ep = Rollout {
-            scene: env.scene(),
-            ..Rollout::default()
-        };
-        ep.frames.push(env.reset(seed));
-        ep.proprio.push(env.proprio());
-        draw(env, &mut images, &mut views);
-        policy.reset(super::policy::policy_seed(seed));
-        for _ in 0..c.steps {
-            let a = policy.act(env);
-            let f = env.step(&a);
-            ep.actions.push(f.action.clone().unwrap_or_default());
-            ep.frames.push(f);
-            ep.proprio.push(env.proprio());
-            draw(env, &mut images, &mut views);
-        }
-        ep
+        })
     } else {
         run_episode(env, policy.as_mut(), seed, c.steps)
     };

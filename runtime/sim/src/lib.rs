@@ -624,23 +624,21 @@ pub struct Rollout {
     pub actions: Vec<Vec<f64>>,
     /// The expert's skill at each frame (the skill whose action led to it; frame 0 and frames
     /// of policies without skills: `None`). Written to MCAP as the `/evwm/skill` channel
-    /// ([`Rollout::skill_messages`]).
+    /// ([`Rollout::skill_changes`]).
     pub skills: Vec<Option<String>>,
     /// The expert's re-plans (step and reason).
     pub retries: Vec<plan::Retry>,
 }
 
 impl Rollout {
-    /// The skill channel's messages: one JSON object per frame where the skill changes,
-    /// `{"t": .., "frame": .., "skill": ..}` (`skill` null when none runs), for an
-    /// `/evwm/skill` MCAP channel beside `/evwm/frame`.
-    pub fn skill_messages(&self) -> Vec<(f64, String)> {
+    /// Where the skill changes: `(t, frame, skill)` at the first frame of each run of frames
+    /// with the same skill (`None`: no skill), for the logs' `/evwm/skill` channel.
+    pub fn skill_changes(&self) -> Vec<(f64, u64, Option<String>)> {
         let mut out = Vec::new();
         let mut last: Option<&Option<String>> = None;
-        for (f, sk) in self.frames.iter().zip(&self.skills) {
+        for (k, (f, sk)) in self.frames.iter().zip(&self.skills).enumerate() {
             if last != Some(sk) {
-                let v = serde_json::json!({"t": f.t, "frame": f.frame, "skill": sk});
-                out.push((f.t, v.to_string()));
+                out.push((f.t, f.frame.unwrap_or(k as u64), sk.clone()));
                 last = Some(sk);
             }
         }
@@ -655,6 +653,18 @@ pub fn run_episode(
     seed: u64,
     steps: usize,
 ) -> Rollout {
+    run_episode_with(env, policy, seed, steps, |_| {})
+}
+
+/// [`run_episode`], calling `on_frame(env)` after the reset and after every step (to render the
+/// frame the environment now holds, for instance).
+pub fn run_episode_with(
+    env: &mut dyn Env,
+    policy: &mut policy::Agent,
+    seed: u64,
+    steps: usize,
+    mut on_frame: impl FnMut(&dyn Env),
+) -> Rollout {
     let mut ep = Rollout {
         scene: env.scene(),
         ..Rollout::default()
@@ -662,6 +672,7 @@ pub fn run_episode(
     ep.frames.push(env.reset(seed));
     ep.proprio.push(env.proprio());
     ep.skills.push(None);
+    on_frame(env);
     policy.reset(policy::policy_seed(seed));
     for _ in 0..steps {
         let a = policy.act(env);
@@ -671,6 +682,7 @@ pub fn run_episode(
         ep.frames.push(f);
         ep.proprio.push(env.proprio());
         ep.skills.push(skill);
+        on_frame(env);
     }
     ep.retries = env.retries();
     ep

@@ -337,7 +337,23 @@ pub fn run(args: Args, color: bool) -> u8 {
         }
     }
     if let Some(path) = &args.timeline {
-        if let Err(e) = std::fs::write(path, render::timeline_svg(&reports)) {
+        // The simulator expert's skills, where a log records them (MCAP `/evwm/skill`).
+        let skills: Vec<_> = reports
+            .iter()
+            .map(|r| {
+                let Ok(bytes) = std::fs::read(&r.log) else {
+                    return Vec::new();
+                };
+                let read = evwm_logs::skills::read_skills(&bytes);
+                // A log that could not be read whole is reported above already.
+                if let (Some(e), false) = (&read.error, r.outcome == Outcome::Error) {
+                    eprintln!("warning: {}: skill channel: {e}", r.log);
+                }
+                evwm_logs::skills::spans(&read.changes, r.t_last.unwrap_or(0.0))
+            })
+            .collect();
+        let svg = render::timeline_svg_with_skills(&reports, &skills);
+        if let Err(e) = std::fs::write(path, svg) {
             eprintln!("error: cannot write `{}`: {e}", path.display());
             return EXIT_USAGE;
         }

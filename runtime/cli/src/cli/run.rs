@@ -313,11 +313,12 @@ pub fn run(args: RunArgs, color: bool) -> u8 {
             return EXIT_USAGE;
         }
     };
-    if let Err(e) = evwm_logs::record::write_episode(
+    if let Err(e) = evwm_logs::record::write_episode_with_skills(
         std::io::BufWriter::new(file),
         &info,
         &ep.scene,
         &ep.frames,
+        &skill_changes(&ep),
     ) {
         eprintln!("error: cannot write `{}`: {e}", args.out.display());
         return EXIT_USAGE;
@@ -523,11 +524,12 @@ pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
             let res = std::fs::File::create(&path)
                 .map_err(|e| e.to_string())
                 .and_then(|f| {
-                    evwm_logs::record::write_episode(
+                    evwm_logs::record::write_episode_with_skills(
                         std::io::BufWriter::new(f),
                         &info,
                         &ep.scene,
                         &ep.frames,
+                        &skill_changes(ep),
                     )
                     .map(drop)
                     .map_err(|e| e.to_string())
@@ -605,4 +607,12 @@ pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
         );
     }
     EXIT_OK
+}
+
+/// The rollout's skill changes for the log's `/evwm/skill` channel.
+fn skill_changes(ep: &evwm_sim::Rollout) -> Vec<evwm_logs::skills::SkillChange> {
+    ep.skill_changes()
+        .into_iter()
+        .map(|(t, frame, skill)| evwm_logs::skills::SkillChange { t, frame, skill })
+        .collect()
 }

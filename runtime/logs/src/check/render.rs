@@ -346,8 +346,18 @@ fn xml(s: &str) -> String {
 /// middles), the zero line (the decision boundary) marked, and the spans where the verdict is
 /// unknown shaded. A near miss shows as a line that approaches zero from below.
 pub fn timeline_svg(reports: &[LogReport]) -> String {
+    timeline_svg_with_skills(reports, &[])
+}
+
+/// [`timeline_svg`] with, above each log's goal panel, the simulator expert's skills as labelled
+/// spans on the same time axis: `skills[i]` holds log `i`'s `(t_start, t_end, skill)` spans
+/// ([`crate::skills::spans`]); a log with none (or beyond `skills`) gets no skill panel.
+pub fn timeline_svg_with_skills(
+    reports: &[LogReport],
+    skills: &[Vec<(f64, f64, String)>],
+) -> String {
     let mut buf = String::new();
-    if let Err(e) = draw_timelines(&mut buf, reports) {
+    if let Err(e) = draw_timelines(&mut buf, reports, skills) {
         // Plotting never fails on data (every range is made finite and non-empty first); if
         // the backend does, say so in the picture rather than writing nothing.
         buf = format!(
@@ -362,18 +372,28 @@ pub fn timeline_svg(reports: &[LogReport]) -> String {
 const PANEL_H: u32 = 120;
 const PLOT_W: u32 = 960;
 const LOG_TITLE_H: u32 = 28;
+/// The skill panel's height.
+const SKILL_H: u32 = 64;
 
-fn draw_timelines(buf: &mut String, reports: &[LogReport]) -> Result<(), String> {
+fn draw_timelines(
+    buf: &mut String,
+    reports: &[LogReport],
+    skills: &[Vec<(f64, f64, String)>],
+) -> Result<(), String> {
     use plotters::prelude::*;
     let err = |e: &dyn std::fmt::Display| e.to_string();
+    let no_skills = Vec::new();
+    let skills_of = |i: usize| skills.get(i).unwrap_or(&no_skills);
+    let skill_h = |i: usize| if skills_of(i).is_empty() { 0 } else { SKILL_H };
     let panels: u32 = reports.iter().map(|r| r.atoms.len() as u32 + 1).sum();
-    let height = (panels * PANEL_H + reports.len() as u32 * LOG_TITLE_H).max(40);
+    let skill_total: u32 = (0..reports.len()).map(skill_h).sum();
+    let height = (panels * PANEL_H + reports.len() as u32 * LOG_TITLE_H + skill_total).max(40);
     let root = SVGBackend::with_string(buf, (PLOT_W, height)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(&e))?;
     let mut rest = root;
-    for r in reports {
+    for (i, r) in reports.iter().enumerate() {
         let n = r.atoms.len() as u32 + 1;
-        let (log_area, below) = rest.split_vertically(LOG_TITLE_H + n * PANEL_H);
+        let (log_area, below) = rest.split_vertically(LOG_TITLE_H + skill_h(i) + n * PANEL_H);
         rest = below;
         let (title, body) = log_area.split_vertically(LOG_TITLE_H);
         title
@@ -389,6 +409,13 @@ fn draw_timelines(buf: &mut String, reports: &[LogReport]) -> Result<(), String>
                 ("sans-serif", 14).into_font(),
             ))
             .map_err(|e| err(&e))?;
+        let body = if skill_h(i) > 0 {
+            let (sk, body) = body.split_vertically(SKILL_H);
+            draw_skills(&sk, skills_of(i), r.t_first, r.t_last)?;
+            body
+        } else {
+            body
+        };
         let tracks = std::iter::once(("(goal)", &r.goal))
             .chain(r.atoms.iter().map(|a| (a.atom.as_str(), &a.track)));
         let areas = body.split_evenly((n as usize, 1));
@@ -397,6 +424,51 @@ fn draw_timelines(buf: &mut String, reports: &[LogReport]) -> Result<(), String>
         }
     }
     rest.present().map_err(|e| err(&e))?;
+    Ok(())
+}
+
+/// The skill spans as coloured boxes with their names, on the log's time axis.
+fn draw_skills<DB: plotters::prelude::DrawingBackend>(
+    area: &plotters::prelude::DrawingArea<DB, plotters::coord::Shift>,
+    spans: &[(f64, f64, String)],
+    t_first: Option<f64>,
+    t_last: Option<f64>,
+) -> Result<(), String> {
+    use plotters::prelude::*;
+    let err = |e: &dyn std::fmt::Display| e.to_string();
+    let (t0, mut t1) = (t_first.unwrap_or(0.0), t_last.unwrap_or(0.0));
+    if !(t1 > t0) {
+        t1 = t0 + 1.0;
+    }
+    let mut chart = ChartBuilder::on(area)
+        .caption("(skill)", ("monospace", 12))
+        .margin_left(6)
+        .margin_right(16)
+        .y_label_area_size(64)
+        .build_cartesian_2d(t0..t1, 0.0..1.0)
+        .map_err(|e| err(&e))?;
+    let palette = [
+        RGBColor(141, 211, 199),
+        RGBColor(190, 186, 218),
+        RGBColor(251, 128, 114),
+        RGBColor(128, 177, 211),
+        RGBColor(253, 180, 98),
+        RGBColor(179, 222, 105),
+    ];
+    for (k, (a, b, name)) in spans.iter().enumerate() {
+        let (a, b) = (a.clamp(t0, t1), b.clamp(t0, t1));
+        let fill = palette[k % palette.len()].filled();
+        chart
+            .draw_series([Rectangle::new([(a, 0.1), (b.max(a), 0.9)], fill)])
+            .map_err(|e| err(&e))?;
+        chart
+            .draw_series([Text::new(
+                name.clone(),
+                (a, 0.6),
+                ("sans-serif", 11).into_font(),
+            )])
+            .map_err(|e| err(&e))?;
+    }
     Ok(())
 }
 
