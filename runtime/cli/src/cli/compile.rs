@@ -1,6 +1,6 @@
 //! `evwm compile`.
 
-use super::{read_source, EXIT_FAIL, EXIT_OK, EXIT_USAGE};
+use super::{SpecReader, EXIT_FAIL, EXIT_OK, EXIT_USAGE};
 use clap::ValueEnum;
 use evwm_compiler::{emit, lower, Diagnostic};
 use evwm_verify::verifier::Verifier;
@@ -163,31 +163,60 @@ fn compile_all(
         })
         .clamp(1, specs.len().max(1));
     let each = |path: &PathBuf| compile_one(path, domains, how);
+    // One worker (`--jobs 1`, one CPU, or one file) runs on this thread: no pool is started.
+    if workers == 1 {
+        return specs.iter().map(each).collect();
+    }
     match rayon::ThreadPoolBuilder::new().num_threads(workers).build() {
-        Ok(pool) if workers > 1 => pool.install(|| specs.par_iter().map(each).collect()),
-        _ => specs.iter().map(each).collect(),
+        Ok(pool) => pool.install(|| specs.par_iter().map(each).collect()),
+        Err(_) => specs.iter().map(each).collect(),
     }
 }
 
 fn compile_one(path: &PathBuf, domains: &evwm_compiler::DomainSet, how: How) -> FileResult {
+    // One read buffer per worker, reused for every file it compiles; valid UTF-8 (every real
+    // task file) is compiled in place, without a copy.
+    thread_local! {
+        static READER: std::cell::RefCell<SpecReader> = std::cell::RefCell::default();
+    }
+    READER.with(|reader| {
+        let mut reader = reader.borrow_mut();
+        let bytes = match reader.read(path) {
+            Ok(b) => b,
+            Err(e) => return FileResult::Unreadable(e),
+        };
+        let origin = path.display().to_string();
+        match std::str::from_utf8(bytes) {
+            Ok(text) => compiled(&origin, text, None, domains, how),
+            Err(_) => {
+                let (text, bad) = evwm_compiler::decode(bytes);
+                compiled(&origin, &text, bad, domains, how)
+            }
+        }
+    })
+}
+
+fn compiled(
+    origin: &str,
+    text: &str,
+    decode_error: Option<Diagnostic>,
+    domains: &evwm_compiler::DomainSet,
+    how: How,
+) -> FileResult {
     let How {
         emit,
         profile,
         color,
     } = how;
-    let src = match read_source(path) {
-        Ok(s) => s,
-        Err(e) => return FileResult::Unreadable(e),
-    };
-    let mut out = evwm_compiler::compile(&src.text, domains);
-    if let Some(d) = src.decode_error.clone() {
+    let mut out = evwm_compiler::compile(text, domains);
+    if let Some(d) = decode_error {
         out.diagnostics.insert(0, d);
         out.graph = None;
     }
     let diagnostics: String = out
         .diagnostics
         .iter()
-        .map(|d| format!("{}\n\n", d.render(&src.origin, &src.text, color)))
+        .map(|d| format!("{}\n\n", d.render(origin, text, color)))
         .collect();
     let errors = out.diagnostics.iter().filter(|d| d.is_error()).count();
     let warnings = out
@@ -196,17 +225,17 @@ fn compile_one(path: &PathBuf, domains: &evwm_compiler::DomainSet, how: How) -> 
         .filter(|d| d.severity == evwm_compiler::Severity::Warning)
         .count();
     let (stdout, json) = match (emit, &out.graph) {
-        (Emit::Summary, Some(g)) => (emit::summary(g, &src.origin), None),
+        (Emit::Summary, Some(g)) => (emit::summary(g, origin), None),
         (Emit::Dot, Some(g)) => (emit::dot(g), None),
-        (Emit::Program, Some(g)) => (program_text(g, &src.origin, profile), None),
+        (Emit::Program, Some(g)) => (program_text(g, origin, profile), None),
         (Emit::Json, graph) => (
             String::new(),
             Some(json!({
-                "file": src.origin,
+                "file": origin,
                 "errors": errors,
                 "warnings": warnings,
-                "diagnostics": out.diagnostics.iter().map(|d| diag_json(d, &src.text)).collect::<Vec<_>>(),
-                "graph": graph.as_ref().map(|g| emit::json(g, &src.origin, &src.text)),
+                "diagnostics": out.diagnostics.iter().map(|d| diag_json(d, text)).collect::<Vec<_>>(),
+                "graph": graph.as_ref().map(|g| emit::json(g, origin, text)),
             })),
         ),
         _ => (String::new(), None),

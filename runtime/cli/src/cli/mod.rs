@@ -167,6 +167,47 @@ pub fn read_source(path: &PathBuf) -> Result<Source, String> {
     })
 }
 
+/// Reads spec files one after another into one buffer, so its allocation (and the zeroing of
+/// it) is paid once, not per file. Unlike `std::fs::read`, which asks `fstat` and `lseek` for a
+/// size hint, a file costs `open`, `read`s until end of file, and `close`; `read` reports a
+/// directory (EISDIR) as `fs::read` does, with the same message.
+#[derive(Default)]
+pub struct SpecReader {
+    /// Always full length; `read` fills a prefix of it.
+    buf: Vec<u8>,
+}
+
+impl SpecReader {
+    /// The bytes of `path` (standard input for `-`); the error is the message to print.
+    pub fn read(&mut self, path: &PathBuf) -> Result<&[u8], String> {
+        use std::io::Read;
+        if path.as_os_str() == "-" {
+            let mut b = Vec::new();
+            std::io::stdin()
+                .read_to_end(&mut b)
+                .map_err(|e| format!("error: cannot read standard input: {e}"))?;
+            self.buf = b;
+            return Ok(&self.buf);
+        }
+        let what = |e: std::io::Error| format!("error: cannot read `{}`: {e}", path.display());
+        let mut f = std::fs::File::open(path).map_err(what)?;
+        let mut n = 0;
+        loop {
+            if n == self.buf.len() {
+                let grow = self.buf.len().max(64 * 1024);
+                self.buf.resize(self.buf.len() + grow, 0);
+            }
+            match f.read(&mut self.buf[n..]) {
+                Ok(0) => break,
+                Ok(k) => n += k,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(what(e)),
+            }
+        }
+        Ok(&self.buf[..n])
+    }
+}
+
 /// Print diagnostics for one source to stderr.
 pub fn print_diagnostics(
     origin: &str,
@@ -199,8 +240,15 @@ pub fn expand_specs(paths: &[PathBuf]) -> Vec<PathBuf> {
             };
             for e in entries.flatten() {
                 let path = e.path();
-                let name = e.file_name().to_string_lossy().into_owned();
-                if path.is_dir() {
+                let name = e.file_name();
+                let name = name.to_string_lossy();
+                // The entry's type comes with the directory listing (no `stat`); only a
+                // symbolic link (or a file system that does not report types) needs one.
+                let is_dir = match e.file_type() {
+                    Ok(t) if !t.is_symlink() => t.is_dir(),
+                    _ => path.is_dir(),
+                };
+                if is_dir {
                     stack.push(path);
                 } else if name.ends_with(".bddl") && !name.starts_with("domain") {
                     found.push(path);
