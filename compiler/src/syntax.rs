@@ -89,8 +89,40 @@ impl SyntaxTree {
 }
 
 fn is_space(b: u8) -> bool {
-    matches!(b, b' ' | b'\t' | b'\r' | b'\n' | 0x0b | 0x0c)
+    BYTE_CLASS[b as usize] == SPACE
 }
+
+// What each byte is to the tokenizer: one table load per byte instead of a chain of compares
+// (task files are mostly indentation and names).
+const TOKEN: u8 = 0;
+const SPACE: u8 = 1;
+const DELIM: u8 = 2;
+static BYTE_CLASS: [u8; 256] = {
+    let mut t = [TOKEN; 256];
+    t[b' ' as usize] = SPACE;
+    t[b'\t' as usize] = SPACE;
+    t[b'\r' as usize] = SPACE;
+    t[b'\n' as usize] = SPACE;
+    t[0x0b] = SPACE;
+    t[0x0c] = SPACE;
+    t[b'(' as usize] = DELIM;
+    t[b')' as usize] = DELIM;
+    t[b';' as usize] = DELIM;
+    t
+};
+
+/// Bytes an identifier may hold (`is_ident_char` for ASCII), as a table.
+static IDENT_BYTE: [bool; 256] = {
+    let mut t = [false; 256];
+    let mut b = 0;
+    while b < 128 {
+        let c = b as u8;
+        t[b] = c.is_ascii_alphanumeric()
+            || matches!(c, b'_' | b'-' | b'.' | b'*' | b'+' | b'/' | b'\'');
+        b += 1;
+    }
+    t
+};
 
 /// True for an atom made only of characters that never belong in a task file token
 /// (BEHAVIOR's released files carry one stray `\`): it is dropped with a warning.
@@ -122,6 +154,9 @@ pub fn parse(src: &str, diags: &mut Vec<Diagnostic>) -> SyntaxTree {
         let b = bytes[i];
         if is_space(b) {
             i += 1;
+            while i < bytes.len() && BYTE_CLASS[bytes[i] as usize] == SPACE {
+                i += 1;
+            }
         } else if b == b';' {
             let start = i;
             while i < bytes.len() && bytes[i] != b'\n' {
@@ -216,8 +251,7 @@ pub fn parse(src: &str, diags: &mut Vec<Diagnostic>) -> SyntaxTree {
             i += 1;
         } else {
             let start = i;
-            while i < bytes.len() && !is_space(bytes[i]) && !matches!(bytes[i], b'(' | b')' | b';')
-            {
+            while i < bytes.len() && BYTE_CLASS[bytes[i] as usize] == TOKEN {
                 i += 1;
             }
             let text = &src[start..i];
@@ -296,10 +330,7 @@ pub fn classify(text: &str) -> AtomClass {
         return AtomClass::Invalid(text.chars().next().unwrap_or('?'));
     }
     // Identifier characters are ASCII: check bytes, and decode only to name a bad character.
-    if rest
-        .bytes()
-        .all(|b| b.is_ascii() && is_ident_char(b as char))
-    {
+    if rest.bytes().all(|b| IDENT_BYTE[b as usize]) {
         return class;
     }
     match rest.chars().find(|c| !is_ident_char(*c)) {
@@ -352,4 +383,30 @@ pub fn parse_number(text: &str) -> Option<f64> {
         return None;
     }
     text.parse::<f64>().ok().filter(|v| v.is_finite())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The byte tables say what the predicates they replace say, for every byte.
+    #[test]
+    fn byte_tables_match_the_predicates() {
+        for b in 0..=255u8 {
+            let space = matches!(b, b' ' | b'\t' | b'\r' | b'\n' | 0x0b | 0x0c);
+            let delim = matches!(b, b'(' | b')' | b';');
+            assert_eq!(is_space(b), space, "byte {b:#04x}");
+            assert_eq!(BYTE_CLASS[b as usize] == DELIM, delim, "byte {b:#04x}");
+            assert_eq!(
+                BYTE_CLASS[b as usize] == TOKEN,
+                !space && !delim,
+                "byte {b:#04x}"
+            );
+            assert_eq!(
+                IDENT_BYTE[b as usize],
+                b.is_ascii() && is_ident_char(b as char),
+                "byte {b:#04x}"
+            );
+        }
+    }
 }
