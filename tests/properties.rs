@@ -8,6 +8,11 @@ fn compile_bytes(bytes: &[u8]) -> evwm_compiler::Compiled {
     let (text, _) = evwm_compiler::decode(bytes);
     let domains = stdlib();
     let out = evwm_compiler::compile(&text, &domains);
+    // The check path (`evwm compile --format none`) reports exactly the same diagnostics.
+    assert_eq!(
+        evwm_compiler::check(&text, &domains).diagnostics,
+        out.diagnostics
+    );
     // Every diagnostic renders, and points inside the text.
     for d in &out.diagnostics {
         assert!(d.span().start as usize <= text.len());
@@ -135,6 +140,11 @@ proptest! {
             let twice = evwm_compiler::fmt::format(&once).expect("formatted text parses");
             prop_assert_eq!(once, twice);
         }
+    }
+
+    #[test]
+    fn check_reports_what_compile_reports_on_goals(g in goal()) {
+        compile_bytes(problem(&g).as_bytes());
     }
 
     #[test]

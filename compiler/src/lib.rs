@@ -47,11 +47,22 @@ impl Compiled {
 
 /// Compile one problem against `domains`.
 pub fn compile(text: &str, domains: &DomainSet) -> Compiled {
+    compile_with(text, domains, true)
+}
+
+/// The diagnostics [`compile`] reports for `text` (the same list, in the same order), without
+/// building the graph where building it cannot add one: what `evwm compile --format none`
+/// prints. The returned `graph` is always `None`.
+pub fn check(text: &str, domains: &DomainSet) -> Compiled {
+    compile_with(text, domains, false)
+}
+
+fn compile_with(text: &str, domains: &DomainSet, build: bool) -> Compiled {
     let mut diags = Vec::new();
     let tree = syntax::parse(text, &mut diags);
     let file = ast::read_file(&tree, text, &mut diags);
     let graph = match file {
-        Some(ast::File::Problem(p)) => resolve::resolve(&p, domains, &mut diags),
+        Some(ast::File::Problem(p)) => resolve::resolve_with(&p, domains, &mut diags, build),
         Some(ast::File::Domain(d)) => {
             diags.push(
                 Diagnostic::error(
@@ -67,7 +78,7 @@ pub fn compile(text: &str, domains: &DomainSet) -> Compiled {
         None => None,
     };
     sort_diagnostics(&mut diags);
-    let graph = if diags.iter().any(|d| d.is_error()) {
+    let graph = if !build || diags.iter().any(|d| d.is_error()) {
         None
     } else {
         graph

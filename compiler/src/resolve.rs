@@ -22,9 +22,13 @@ struct Builder {
     entities: Arena<Entity>,
     by_name: HashMap<String, EntityId>,
     atoms: Arena<Atom>,
-    atom_map: HashMap<u64, Vec<AtomId>>,
+    /// Hash-consing: the latest atom with each hash; `atom_next[a]` is the one before it with
+    /// the same hash (a chain through the arena, so a table entry allocates nothing).
+    atom_map: HashMap<u64, AtomId>,
+    atom_next: Vec<Option<AtomId>>,
     nodes: Arena<Node>,
-    node_map: HashMap<u64, Vec<NodeId>>,
+    node_map: HashMap<u64, NodeId>,
+    node_next: Vec<Option<NodeId>>,
 }
 
 impl Builder {
@@ -41,12 +45,13 @@ impl Builder {
             predicate,
             args: &args,
         });
-        let bucket = self.atom_map.entry(key).or_default();
-        if let Some(&h) = bucket
-            .iter()
-            .find(|&&h| self.atoms[h].predicate == predicate && self.atoms[h].args == args)
-        {
-            return h;
+        let first = self.atom_map.get(&key).copied();
+        let mut at = first;
+        while let Some(h) = at {
+            if self.atoms[h].predicate == predicate && self.atoms[h].args == args {
+                return h;
+            }
+            at = self.atom_next[h.index()];
         }
         let atom = Atom {
             predicate: predicate.to_string(),
@@ -54,20 +59,26 @@ impl Builder {
         };
         debug_assert_eq!(hash_of(&atom), key);
         let h = self.atoms.append(atom, span);
-        bucket.push(h);
+        self.atom_next.push(first);
+        self.atom_map.insert(key, h);
         h
     }
     fn intern(&mut self, node: Node, span: Span) -> Option<NodeId> {
         let key = hash_of(&node);
-        let bucket = self.node_map.entry(key).or_default();
-        if let Some(&h) = bucket.iter().find(|&&h| self.nodes[h] == node) {
-            return Some(h);
+        let first = self.node_map.get(&key).copied();
+        let mut at = first;
+        while let Some(h) = at {
+            if self.nodes[h] == node {
+                return Some(h);
+            }
+            at = self.node_next[h.index()];
         }
         if self.nodes.len() >= MAX_NODES {
             return None;
         }
         let h = self.nodes.append(node, span);
-        bucket.push(h);
+        self.node_next.push(first);
+        self.node_map.insert(key, h);
         Some(h)
     }
 }
@@ -95,6 +106,19 @@ struct Resolver<'a> {
 }
 
 pub fn resolve(p: &Problem, domains: &DomainSet, diags: &mut Vec<Diagnostic>) -> Option<Graph> {
+    resolve_with(p, domains, diags, true)
+}
+
+/// [`resolve`] with `build` false reports the same diagnostics without building the graph
+/// (and returns `None`) whenever building it cannot fail: grounding reports only E0405 (too
+/// many nodes), so the quantifiers are ground only when an upper bound on the nodes they make
+/// exceeds [`MAX_NODES`].
+pub fn resolve_with(
+    p: &Problem,
+    domains: &DomainSet,
+    diags: &mut Vec<Diagnostic>,
+    build: bool,
+) -> Option<Graph> {
     let dname = p.domain.as_ref()?;
     let Some(dom) = domains.get(&dname.text) else {
         let mut d = Diagnostic::error(
@@ -123,8 +147,10 @@ pub fn resolve(p: &Problem, domains: &DomainSet, diags: &mut Vec<Diagnostic>) ->
             by_name: HashMap::default(),
             atoms: Arena::default(),
             atom_map: HashMap::default(),
+            atom_next: Vec::new(),
             nodes: Arena::default(),
             node_map: HashMap::default(),
+            node_next: Vec::new(),
         },
         too_big: false,
         instances: Default::default(),
@@ -182,6 +208,20 @@ pub fn resolve(p: &Problem, domains: &DomainSet, diags: &mut Vec<Diagnostic>) ->
         || r.diags.iter().any(|d| d.is_error())
     {
         return None;
+    }
+
+    if !build {
+        let bound = p
+            .init
+            .iter()
+            .chain(&p.constraints)
+            .chain([&goal])
+            .fold(0u64, |n, &f| {
+                n.saturating_add(r.ground_bound(&p.formulas, f))
+            });
+        if bound <= MAX_NODES as u64 {
+            return None;
+        }
     }
 
     // Ground pass.
@@ -926,6 +966,47 @@ impl<'a> Resolver<'a> {
             self.too_big = true;
         }
         h
+    }
+
+    /// An upper bound on the graph nodes grounding `f` appends: every node it would make,
+    /// before hash-consing merges equal ones (saturating).
+    fn ground_bound(&self, arena: &Arena<Formula>, f: FId) -> u64 {
+        let sum = |v: &[FId]| {
+            v.iter()
+                .fold(1u64, |n, &c| n.saturating_add(self.ground_bound(arena, c)))
+        };
+        match &arena[f].kind {
+            FormulaKind::Error => 1,
+            FormulaKind::And(v) | FormulaKind::Or(v) => sum(v),
+            FormulaKind::Temporal { args, .. } => sum(args),
+            FormulaKind::Not(a) => 1 + self.ground_bound(arena, *a),
+            FormulaKind::Imply(a, c) => sum(&[*a, *c]),
+            FormulaKind::Quant { vars, body, .. } => {
+                let combos = vars.iter().fold(1u64, |n, v| {
+                    n.saturating_mul(self.var_instances(v).len() as u64)
+                });
+                combos
+                    .saturating_mul(self.ground_bound(arena, *body))
+                    .saturating_add(1)
+            }
+            FormulaKind::Pairs { a, b, body, .. } => {
+                let cells = (self.var_instances(a).len() as u64)
+                    .saturating_mul(self.var_instances(b).len() as u64);
+                cells
+                    .saturating_mul(self.ground_bound(arena, *body))
+                    .saturating_add(1)
+            }
+            FormulaKind::Atom { pred, .. } => match self.dom.predicates.get(&pred.text) {
+                Some(sig) => match sig.derived {
+                    Some(di) => {
+                        let dom = self.dom;
+                        1 + self.ground_bound(&dom.formulas, dom.derived[di].body)
+                    }
+                    None => 1,
+                },
+                None => 1,
+            },
+        }
     }
 
     fn ground_all<'x>(

@@ -208,7 +208,13 @@ fn compiled(
         profile,
         color,
     } = how;
-    let mut out = evwm_compiler::compile(text, domains);
+    // `--format none` prints only diagnostics: the check path reports the same ones without
+    // building a graph nobody reads.
+    let mut out = if emit == Emit::None {
+        evwm_compiler::check(text, domains)
+    } else {
+        evwm_compiler::compile(text, domains)
+    };
     if let Some(d) = decode_error {
         out.diagnostics.insert(0, d);
         out.graph = None;
