@@ -144,7 +144,10 @@ pub fn resolve_with(
         diags,
         b: Builder {
             entities: Arena::default(),
-            by_name: HashMap::default(),
+            by_name: HashMap::with_capacity_and_hasher(
+                p.objects.len() + p.fixtures.len() + p.regions.len(),
+                Default::default(),
+            ),
             atoms: Arena::default(),
             atom_map: HashMap::default(),
             atom_next: Vec::new(),
@@ -264,9 +267,12 @@ pub fn resolve_with(
 
 impl<'a> Resolver<'a> {
     fn types_of(&self, kind: &str, category: Option<&str>) -> Vec<String> {
-        let mut v = vec!["entity".to_string(), kind.to_string()];
-        if let Some(c) = category {
-            v.extend(self.dom.ancestors_of(c).iter().cloned());
+        let ancestors = category.map(|c| self.dom.ancestors_of(c));
+        let mut v = Vec::with_capacity(2 + ancestors.as_ref().map_or(0, |a| a.len()));
+        v.push("entity".to_string());
+        v.push(kind.to_string());
+        if let Some(a) = ancestors {
+            v.extend(a.iter().cloned());
         }
         v.sort_unstable();
         v.dedup();
@@ -982,16 +988,15 @@ impl<'a> Resolver<'a> {
             FormulaKind::Not(a) => 1 + self.ground_bound(arena, *a),
             FormulaKind::Imply(a, c) => sum(&[*a, *c]),
             FormulaKind::Quant { vars, body, .. } => {
-                let combos = vars.iter().fold(1u64, |n, v| {
-                    n.saturating_mul(self.var_instances(v).len() as u64)
-                });
+                let combos = vars
+                    .iter()
+                    .fold(1u64, |n, v| n.saturating_mul(self.var_count(v)));
                 combos
                     .saturating_mul(self.ground_bound(arena, *body))
                     .saturating_add(1)
             }
             FormulaKind::Pairs { a, b, body, .. } => {
-                let cells = (self.var_instances(a).len() as u64)
-                    .saturating_mul(self.var_instances(b).len() as u64);
+                let cells = self.var_count(a).saturating_mul(self.var_count(b));
                 cells
                     .saturating_mul(self.ground_bound(arena, *body))
                     .saturating_add(1)
@@ -1017,6 +1022,14 @@ impl<'a> Resolver<'a> {
         at: Option<Span>,
     ) -> Option<Vec<NodeId>> {
         v.iter().map(|&c| self.ground(arena, c, env, at)).collect()
+    }
+
+    /// `var_instances(v).len()`, without building the list when `v` has one type.
+    fn var_count(&self, v: &TypedName) -> u64 {
+        match v.ty.as_ref().map(|t| t.alternatives.as_slice()) {
+            Some([one]) => self.instances_of(&one.text).len() as u64,
+            _ => self.var_instances(v).len() as u64,
+        }
     }
 
     fn var_instances(&self, v: &TypedName) -> Vec<EntityId> {

@@ -79,7 +79,9 @@ pub fn run(args: Args, color: bool) -> u8 {
         Err(code) => return code,
     };
     // Files compile in parallel (one worker per CPU); output keeps argument order.
-    let specs = super::expand_specs(&args.specs);
+    // No `stat` for an argument named `*.bddl`: a directory of that name is found by reading
+    // it, and expanded where it stands.
+    let specs = super::expand_specs_lazily(&args.specs);
     if args.jobs == Some(0) {
         eprintln!("error: --jobs 0: give at least one thread");
         return EXIT_USAGE;
@@ -91,15 +93,27 @@ pub fn run(args: Args, color: bool) -> u8 {
     };
     let outcomes = compile_all(&specs, &domains, how, args.jobs);
     let mut files = Vec::new();
-    let (mut n_err_files, mut n_warn) = (0, 0);
-    for outcome in outcomes {
+    let (mut n, mut n_err_files, mut n_warn) = (0, 0, 0);
+    let mut queue: std::collections::VecDeque<FileResult> = outcomes.into();
+    while let Some(outcome) = queue.pop_front() {
         let done = match outcome {
             FileResult::Unreadable(e) => {
                 eprintln!("{e}");
                 return EXIT_USAGE;
             }
+            FileResult::Directory(dir) => {
+                let inner = super::expand_specs(std::slice::from_ref(&dir));
+                for r in compile_all(&inner, &domains, how, args.jobs)
+                    .into_iter()
+                    .rev()
+                {
+                    queue.push_front(r);
+                }
+                continue;
+            }
             FileResult::Compiled(done) => done,
         };
+        n += 1;
         eprint!("{}", done.diagnostics);
         print!("{}", done.stdout);
         n_warn += done.warnings;
@@ -112,7 +126,6 @@ pub fn run(args: Args, color: bool) -> u8 {
         let doc = json!({ "format": "evwm.compile/1", "files": files });
         println!("{}", serde_json::to_string_pretty(&doc).unwrap_or_default());
     }
-    let n = specs.len();
     eprintln!(
         "compiled {n} file{}: {} ok, {n_err_files} with errors, {n_warn} warning{}",
         if n == 1 { "" } else { "s" },
@@ -128,6 +141,8 @@ pub fn run(args: Args, color: bool) -> u8 {
 
 enum FileResult {
     Unreadable(String),
+    /// A `*.bddl` argument that reading found to be a directory: expanded by the caller.
+    Directory(PathBuf),
     Compiled(Done),
 }
 
@@ -183,7 +198,8 @@ fn compile_one(path: &PathBuf, domains: &evwm_compiler::DomainSet, how: How) -> 
         let mut reader = reader.borrow_mut();
         let bytes = match reader.read(path) {
             Ok(b) => b,
-            Err(e) => return FileResult::Unreadable(e),
+            Err((_, true)) => return FileResult::Directory(path.clone()),
+            Err((e, false)) => return FileResult::Unreadable(e),
         };
         let origin = path.display().to_string();
         match std::str::from_utf8(bytes) {

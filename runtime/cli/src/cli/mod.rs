@@ -178,18 +178,31 @@ pub struct SpecReader {
 }
 
 impl SpecReader {
-    /// The bytes of `path` (standard input for `-`); the error is the message to print.
-    pub fn read(&mut self, path: &PathBuf) -> Result<&[u8], String> {
+    /// The bytes of `path` (standard input for `-`); the error is the message to print, and
+    /// whether `path` is a directory (which only reading it told).
+    pub fn read(&mut self, path: &PathBuf) -> Result<&[u8], (String, bool)> {
+        self.read_inner(path).map_err(|(msg, e)| {
+            let dir = e.is_some_and(|e| e.kind() == std::io::ErrorKind::IsADirectory);
+            (msg, dir)
+        })
+    }
+
+    fn read_inner(&mut self, path: &PathBuf) -> Result<&[u8], (String, Option<std::io::Error>)> {
         use std::io::Read;
         if path.as_os_str() == "-" {
             let mut b = Vec::new();
             std::io::stdin()
                 .read_to_end(&mut b)
-                .map_err(|e| format!("error: cannot read standard input: {e}"))?;
+                .map_err(|e| (format!("error: cannot read standard input: {e}"), None))?;
             self.buf = b;
             return Ok(&self.buf);
         }
-        let what = |e: std::io::Error| format!("error: cannot read `{}`: {e}", path.display());
+        let what = |e: std::io::Error| {
+            (
+                format!("error: cannot read `{}`: {e}", path.display()),
+                Some(e),
+            )
+        };
         let mut f = std::fs::File::open(path).map_err(what)?;
         let mut n = 0;
         loop {
@@ -218,6 +231,22 @@ pub fn print_diagnostics(
     for d in diags {
         eprintln!("{}\n", d.render(origin, text, color));
     }
+}
+
+/// [`expand_specs`] for a command that reads its specs with a [`SpecReader`]: an argument
+/// named `*.bddl` is taken for a file without a `stat`; if reading it finds a directory, the
+/// caller expands it then (with `expand_specs`), in the same place. Other arguments are
+/// expanded now.
+pub fn expand_specs_lazily(paths: &[PathBuf]) -> Vec<PathBuf> {
+    let mut out = Vec::with_capacity(paths.len());
+    for p in paths {
+        if p.extension().is_some_and(|e| e == "bddl") {
+            out.push(p.clone());
+        } else {
+            out.extend(expand_specs(std::slice::from_ref(p)));
+        }
+    }
+    out
 }
 
 /// Spec arguments with every directory replaced by the `.bddl` files below it (sorted,
