@@ -1,5 +1,10 @@
 //! Compile throughput over the whole shared corpus (140 task files), parse to typed graph.
 //! Run: `cargo bench -p evwm-tests --bench compile`. Numbers go in docs/PERFORMANCE.md.
+//!
+//! With `EVWM_BEHAVIOR_BDDL` naming bddl 3.6.0's `activity_definitions` (as `.ci/run` and
+//! `tests/benches/compile_vs_bddl.sh` set it), the `behavior_full` group compiles all 1,016
+//! BEHAVIOR activities in one thread (`compile_files`), and measures the floor beside it:
+//! opening and reading every file into one reused buffer (`read_files`).
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 
@@ -83,5 +88,59 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench, dialects);
+/// Every `problem*.bddl` below `EVWM_BEHAVIOR_BDDL`, sorted.
+fn full_behavior() -> Option<Vec<std::path::PathBuf>> {
+    let dir = std::env::var_os("EVWM_BEHAVIOR_BDDL")?;
+    let mut paths = files(std::path::Path::new(&dir), "bddl");
+    paths.retain(|p| {
+        !p.file_name()
+            .unwrap()
+            .to_string_lossy()
+            .starts_with("domain")
+    });
+    Some(paths)
+}
+
+fn behavior_full(c: &mut Criterion) {
+    let Some(paths) = full_behavior() else {
+        eprintln!("behavior_full: skipped (EVWM_BEHAVIOR_BDDL is not set)");
+        return;
+    };
+    let texts: Vec<String> = paths
+        .iter()
+        .map(|p| std::fs::read_to_string(p).unwrap())
+        .collect();
+    let domains = stdlib();
+    let mut g = c.benchmark_group("behavior_full");
+    g.throughput(Throughput::Elements(texts.len() as u64));
+    g.bench_function("compile_files", |b| {
+        b.iter(|| {
+            texts
+                .iter()
+                .filter(|t| evwm_compiler::compile(t, &domains).graph.is_some())
+                .count()
+        })
+    });
+    // The floor: what any tool pays to get the bytes (open, read to end, close), warm cache.
+    let mut buf = vec![0u8; 1 << 16];
+    g.bench_function("read_files", |b| {
+        b.iter(|| {
+            use std::io::Read;
+            let mut total = 0;
+            for p in &paths {
+                let mut f = std::fs::File::open(p).unwrap();
+                loop {
+                    match f.read(&mut buf).unwrap() {
+                        0 => break,
+                        n => total += n,
+                    }
+                }
+            }
+            total
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench, dialects, behavior_full);
 criterion_main!(benches);
