@@ -773,7 +773,7 @@ impl<'a> Resolver<'a> {
             return;
         }
         let params = &sig.params;
-        let pname = pred.text.clone();
+        let pname = pred.text.as_str();
         for (i, (param, arg)) in params.iter().zip(args).enumerate() {
             // A bound variable (innermost first).
             if let Some(s) = scope.iter().rev().find(|s| s.name == arg.text) {
@@ -784,7 +784,7 @@ impl<'a> Resolver<'a> {
                     .find(|&e| !self.accepts(param, &self.b.entities[e]));
                 if let Some(e) = bad {
                     let var = s.name.clone();
-                    self.type_error(&pname, i, param, arg, e, Some(&var));
+                    self.type_error(pname, i, param, arg, e, Some(&var));
                 }
                 continue;
             }
@@ -792,7 +792,7 @@ impl<'a> Resolver<'a> {
             match self.b.by_name.get(bare).copied() {
                 Some(e) => {
                     if !self.accepts(param, &self.b.entities[e]) {
-                        self.type_error(&pname, i, param, arg, e, None);
+                        self.type_error(pname, i, param, arg, e, None);
                     }
                 }
                 None if arg.text.starts_with('?') => {
