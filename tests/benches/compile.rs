@@ -3,7 +3,8 @@
 //!
 //! With `EVWM_BEHAVIOR_BDDL` naming bddl 3.6.0's `activity_definitions` (as `.ci/run` and
 //! `tests/benches/compile_vs_bddl.sh` set it), the `behavior_full` group compiles all 1,016
-//! BEHAVIOR activities in one thread (`compile_files`), and measures the floor beside it:
+//! BEHAVIOR activities in one thread (`compile_files`; `check_files` is the diagnostics-only
+//! path of `evwm compile --format none`), and measures the floor beside it:
 //! opening and reading every file into one reused buffer (`read_files`).
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
@@ -118,6 +119,15 @@ fn behavior_full(c: &mut Criterion) {
             texts
                 .iter()
                 .filter(|t| evwm_compiler::compile(t, &domains).graph.is_some())
+                .count()
+        })
+    });
+    // The check path (`evwm compile --format none`): the same diagnostics, no graph built.
+    g.bench_function("check_files", |b| {
+        b.iter(|| {
+            texts
+                .iter()
+                .filter(|t| !evwm_compiler::check(t, &domains).has_errors())
                 .count()
         })
     });

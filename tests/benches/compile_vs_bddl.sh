@@ -95,21 +95,27 @@ if [ "${IN_PROCESS:-1}" = 1 ]; then
       --measurement-time 3 --noplot "^behavior_full/$1\$" 2>/dev/null |
       awk '/thrpt:/ {v=$4; u=$5; gsub(/\[/,"",v); m=(u ~ /^K/ ? 1e3 : (u ~ /^M/ ? 1e6 : 1)); printf "%.0f\n", v*m; exit}'
   }
-  declare -a IE IF IP ID
+  declare -a IE IC IF IP ID
   for ((r = 0; r < rounds; r++)); do
     IE+=("$(thrpt compile_files)")
-    IP+=("$(taskset -c 0 /usr/bin/python3 "$peer" --reps 3 "${files[@]}" 2>/dev/null | cut -d' ' -f1)")
-    ID+=("$(taskset -c 0 "$defpy" "$peer" --reps 3 "${files[@]}" 2>/dev/null | cut -d' ' -f1)")
+    IC+=("$(thrpt check_files)")
+    # bddl prints a line of its own on stdout (it meets the stray `\` of one activity).
+    IP+=("$(taskset -c 0 /usr/bin/python3 "$peer" --reps 3 "${files[@]}" 2>/dev/null | tail -1 | cut -d' ' -f1)")
+    ID+=("$(taskset -c 0 "$defpy" "$peer" --reps 3 "${files[@]}" 2>/dev/null | tail -1 | cut -d' ' -f1)")
     IF+=("$(thrpt read_files)")
   done
   echo
-  echo "in-process, one core, files/s (min / median / max over $rounds alternating rounds):"
+  echo "in-process, one core, files/s (min / median / max over $rounds alternating rounds);"
+  echo "evwm builds the whole graph here (compile, not check), as bddl builds its goal:"
   echo "  evwm_compiler::compile (criterion behavior_full/compile_files)  $(stats "${IE[@]}")"
+  echo "  evwm_compiler::check (behavior_full/check_files; --format none) $(stats "${IC[@]}")"
   echo "  bddl parse_problem + compile_state(goal), /usr/bin/python3     $(stats "${IP[@]}")"
   echo "  the same on $defpy                            $(stats "${ID[@]}")"
   echo "  floor: open + read every file (behavior_full/read_files)       $(stats "${IF[@]}")"
   iem=$(median "${IE[@]}")
-  echo "  ratio of medians: $(echo "scale=1; $iem / $(median "${IP[@]}")" | bc)x the optimised CPython," \
+  echo "  ratio of medians, compile: $(echo "scale=1; $iem / $(median "${IP[@]}")" | bc)x the optimised CPython," \
     "$(echo "scale=1; $iem / $(median "${ID[@]}")" | bc)x the default one"
+  echo "  ratio of medians, check:   $(echo "scale=1; $(median "${IC[@]}") / $(median "${IP[@]}")" | bc)x the optimised CPython," \
+    "$(echo "scale=1; $(median "${IC[@]}") / $(median "${ID[@]}")" | bc)x the default one"
   echo "load after: $(cut -d' ' -f1-3 /proc/loadavg)"
 fi
