@@ -22,9 +22,13 @@ struct Builder {
     entities: Arena<Entity>,
     by_name: HashMap<String, EntityId>,
     atoms: Arena<Atom>,
-    atom_map: HashMap<u64, Vec<AtomId>>,
+    /// Hash-consing: the latest atom with each hash; `atom_next[a]` is the one before it with
+    /// the same hash (a chain through the arena, so a table entry allocates nothing).
+    atom_map: HashMap<u64, AtomId>,
+    atom_next: Vec<Option<AtomId>>,
     nodes: Arena<Node>,
-    node_map: HashMap<u64, Vec<NodeId>>,
+    node_map: HashMap<u64, NodeId>,
+    node_next: Vec<Option<NodeId>>,
 }
 
 impl Builder {
@@ -41,12 +45,13 @@ impl Builder {
             predicate,
             args: &args,
         });
-        let bucket = self.atom_map.entry(key).or_default();
-        if let Some(&h) = bucket
-            .iter()
-            .find(|&&h| self.atoms[h].predicate == predicate && self.atoms[h].args == args)
-        {
-            return h;
+        let first = self.atom_map.get(&key).copied();
+        let mut at = first;
+        while let Some(h) = at {
+            if self.atoms[h].predicate == predicate && self.atoms[h].args == args {
+                return h;
+            }
+            at = self.atom_next[h.index()];
         }
         let atom = Atom {
             predicate: predicate.to_string(),
@@ -54,20 +59,26 @@ impl Builder {
         };
         debug_assert_eq!(hash_of(&atom), key);
         let h = self.atoms.append(atom, span);
-        bucket.push(h);
+        self.atom_next.push(first);
+        self.atom_map.insert(key, h);
         h
     }
     fn intern(&mut self, node: Node, span: Span) -> Option<NodeId> {
         let key = hash_of(&node);
-        let bucket = self.node_map.entry(key).or_default();
-        if let Some(&h) = bucket.iter().find(|&&h| self.nodes[h] == node) {
-            return Some(h);
+        let first = self.node_map.get(&key).copied();
+        let mut at = first;
+        while let Some(h) = at {
+            if self.nodes[h] == node {
+                return Some(h);
+            }
+            at = self.node_next[h.index()];
         }
         if self.nodes.len() >= MAX_NODES {
             return None;
         }
         let h = self.nodes.append(node, span);
-        bucket.push(h);
+        self.node_next.push(first);
+        self.node_map.insert(key, h);
         Some(h)
     }
 }
@@ -95,6 +106,19 @@ struct Resolver<'a> {
 }
 
 pub fn resolve(p: &Problem, domains: &DomainSet, diags: &mut Vec<Diagnostic>) -> Option<Graph> {
+    resolve_with(p, domains, diags, true)
+}
+
+/// [`resolve`] with `build` false reports the same diagnostics without building the graph
+/// (and returns `None`) whenever building it cannot fail: grounding reports only E0405 (too
+/// many nodes), so the quantifiers are ground only when an upper bound on the nodes they make
+/// exceeds [`MAX_NODES`].
+pub fn resolve_with(
+    p: &Problem,
+    domains: &DomainSet,
+    diags: &mut Vec<Diagnostic>,
+    build: bool,
+) -> Option<Graph> {
     let dname = p.domain.as_ref()?;
     let Some(dom) = domains.get(&dname.text) else {
         let mut d = Diagnostic::error(
@@ -120,11 +144,16 @@ pub fn resolve(p: &Problem, domains: &DomainSet, diags: &mut Vec<Diagnostic>) ->
         diags,
         b: Builder {
             entities: Arena::default(),
-            by_name: HashMap::default(),
+            by_name: HashMap::with_capacity_and_hasher(
+                p.objects.len() + p.fixtures.len() + p.regions.len(),
+                Default::default(),
+            ),
             atoms: Arena::default(),
             atom_map: HashMap::default(),
+            atom_next: Vec::new(),
             nodes: Arena::default(),
             node_map: HashMap::default(),
+            node_next: Vec::new(),
         },
         too_big: false,
         instances: Default::default(),
@@ -184,6 +213,20 @@ pub fn resolve(p: &Problem, domains: &DomainSet, diags: &mut Vec<Diagnostic>) ->
         return None;
     }
 
+    if !build {
+        let bound = p
+            .init
+            .iter()
+            .chain(&p.constraints)
+            .chain([&goal])
+            .fold(0u64, |n, &f| {
+                n.saturating_add(r.ground_bound(&p.formulas, f))
+            });
+        if bound <= MAX_NODES as u64 {
+            return None;
+        }
+    }
+
     // Ground pass.
     let mut env = Vec::new();
     let init: Vec<NodeId> = p
@@ -224,9 +267,12 @@ pub fn resolve(p: &Problem, domains: &DomainSet, diags: &mut Vec<Diagnostic>) ->
 
 impl<'a> Resolver<'a> {
     fn types_of(&self, kind: &str, category: Option<&str>) -> Vec<String> {
-        let mut v = vec!["entity".to_string(), kind.to_string()];
-        if let Some(c) = category {
-            v.extend(self.dom.ancestors_of(c).iter().cloned());
+        let ancestors = category.map(|c| self.dom.ancestors_of(c));
+        let mut v = Vec::with_capacity(2 + ancestors.as_ref().map_or(0, |a| a.len()));
+        v.push("entity".to_string());
+        v.push(kind.to_string());
+        if let Some(a) = ancestors {
+            v.extend(a.iter().cloned());
         }
         v.sort_unstable();
         v.dedup();
@@ -727,7 +773,7 @@ impl<'a> Resolver<'a> {
             return;
         }
         let params = &sig.params;
-        let pname = pred.text.clone();
+        let pname = pred.text.as_str();
         for (i, (param, arg)) in params.iter().zip(args).enumerate() {
             // A bound variable (innermost first).
             if let Some(s) = scope.iter().rev().find(|s| s.name == arg.text) {
@@ -738,7 +784,7 @@ impl<'a> Resolver<'a> {
                     .find(|&e| !self.accepts(param, &self.b.entities[e]));
                 if let Some(e) = bad {
                     let var = s.name.clone();
-                    self.type_error(&pname, i, param, arg, e, Some(&var));
+                    self.type_error(pname, i, param, arg, e, Some(&var));
                 }
                 continue;
             }
@@ -746,7 +792,7 @@ impl<'a> Resolver<'a> {
             match self.b.by_name.get(bare).copied() {
                 Some(e) => {
                     if !self.accepts(param, &self.b.entities[e]) {
-                        self.type_error(&pname, i, param, arg, e, None);
+                        self.type_error(pname, i, param, arg, e, None);
                     }
                 }
                 None if arg.text.starts_with('?') => {
@@ -928,6 +974,46 @@ impl<'a> Resolver<'a> {
         h
     }
 
+    /// An upper bound on the graph nodes grounding `f` appends: every node it would make,
+    /// before hash-consing merges equal ones (saturating).
+    fn ground_bound(&self, arena: &Arena<Formula>, f: FId) -> u64 {
+        let sum = |v: &[FId]| {
+            v.iter()
+                .fold(1u64, |n, &c| n.saturating_add(self.ground_bound(arena, c)))
+        };
+        match &arena[f].kind {
+            FormulaKind::Error => 1,
+            FormulaKind::And(v) | FormulaKind::Or(v) => sum(v),
+            FormulaKind::Temporal { args, .. } => sum(args),
+            FormulaKind::Not(a) => 1 + self.ground_bound(arena, *a),
+            FormulaKind::Imply(a, c) => sum(&[*a, *c]),
+            FormulaKind::Quant { vars, body, .. } => {
+                let combos = vars
+                    .iter()
+                    .fold(1u64, |n, v| n.saturating_mul(self.var_count(v)));
+                combos
+                    .saturating_mul(self.ground_bound(arena, *body))
+                    .saturating_add(1)
+            }
+            FormulaKind::Pairs { a, b, body, .. } => {
+                let cells = self.var_count(a).saturating_mul(self.var_count(b));
+                cells
+                    .saturating_mul(self.ground_bound(arena, *body))
+                    .saturating_add(1)
+            }
+            FormulaKind::Atom { pred, .. } => match self.dom.predicates.get(&pred.text) {
+                Some(sig) => match sig.derived {
+                    Some(di) => {
+                        let dom = self.dom;
+                        1 + self.ground_bound(&dom.formulas, dom.derived[di].body)
+                    }
+                    None => 1,
+                },
+                None => 1,
+            },
+        }
+    }
+
     fn ground_all<'x>(
         &mut self,
         arena: &'x Arena<Formula>,
@@ -936,6 +1022,14 @@ impl<'a> Resolver<'a> {
         at: Option<Span>,
     ) -> Option<Vec<NodeId>> {
         v.iter().map(|&c| self.ground(arena, c, env, at)).collect()
+    }
+
+    /// `var_instances(v).len()`, without building the list when `v` has one type.
+    fn var_count(&self, v: &TypedName) -> u64 {
+        match v.ty.as_ref().map(|t| t.alternatives.as_slice()) {
+            Some([one]) => self.instances_of(&one.text).len() as u64,
+            _ => self.var_instances(v).len() as u64,
+        }
     }
 
     fn var_instances(&self, v: &TypedName) -> Vec<EntityId> {
