@@ -39,6 +39,9 @@ pub struct TrainConfig {
     pub latent_dim: usize,
     pub whiten: bool,
     /// σ (pixels) of the Gaussian blur the PCA is fitted under (0: none); see `encoder`.
+    /// Default 3 with 64 components: on PointMaze's validation episodes (seeds 200000..=200099)
+    /// it raised the success AUC from 0.82 / 0.69 (PCA 32, no blur) to 0.93 / 0.75 at H = 1 / 5
+    /// (docs/LEARN.md).
     pub blur: f32,
     /// Frames the encoder is fitted on (a seeded subsample).
     pub encoder_samples: usize,
@@ -71,9 +74,9 @@ impl Default for TrainConfig {
         TrainConfig {
             input: InputMode::Images,
             encoder: "pca".into(),
-            latent_dim: 32,
+            latent_dim: 64,
             whiten: true,
-            blur: 0.0,
+            blur: 3.0,
             encoder_samples: 2048,
             frameskip: 5,
             history: 3,
