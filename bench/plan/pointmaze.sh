@@ -2,10 +2,16 @@
 # The PointMaze planning tables from a clean checkout, in one command (from the repository root):
 #   bash bench/plan/pointmaze.sh          # data, three model seeds, bench/plan/pointmaze.toml
 #   bash bench/plan/pointmaze.sh wf       # the same models, bench/plan/pointmaze_wf.toml
+#   bash bench/plan/pointmaze.sh main blur   # the blurred-PCA encoder (pointmaze_train_blur.json,
+#                                            # models under target/bench-plan/pointmaze_blur)
+# The blur models are trained on one thread (--jobs 1: bit-identical on any machine).
 # Every step is skipped when its output exists, so an interrupted run resumes.
 # EPISODES (default 400) random-action trajectories of 100 steps (the paper: 2000 x 100).
 set -euo pipefail
-OUT=target/bench-plan/pointmaze
+case "${2:-pca}" in
+  blur) OUT=target/bench-plan/pointmaze_blur; CONFIG=bench/plan/pointmaze_train_blur.json; SUFFIX=_blur; JOBS=(--jobs 1) ;;
+  *) OUT=target/bench-plan/pointmaze; CONFIG=bench/plan/pointmaze_train.json; SUFFIX=; JOBS=() ;;
+esac
 SPEC=specs/navigation/pointmaze_umaze.bddl
 EPISODES=${EPISODES:-400}
 cargo build --release -p evwm-cli
@@ -16,10 +22,10 @@ if [ ! -f "$OUT/data/dataset.json" ]; then
 fi
 for s in 0 1 2; do
   if [ ! -f "$OUT/model_s$s.safetensors" ]; then
-    "$EVWM" train "$SPEC" --data "$OUT/data" -o "$OUT/model_s$s.safetensors" --seed "$s" --config bench/plan/pointmaze_train.json
+    "$EVWM" train "$SPEC" --data "$OUT/data" -o "$OUT/model_s$s.safetensors" --seed "$s" "${JOBS[@]}" --config "$CONFIG"
   fi
 done
 case "${1:-main}" in
-  wf) "$EVWM" bench-plan bench/plan/pointmaze_wf.toml -o "$OUT/table_wf" ;;
-  *) "$EVWM" bench-plan bench/plan/pointmaze.toml -o "$OUT/table" ;;
+  wf) "$EVWM" bench-plan "bench/plan/pointmaze_wf$SUFFIX.toml" -o "$OUT/table_wf" ;;
+  *) "$EVWM" bench-plan "bench/plan/pointmaze$SUFFIX.toml" -o "$OUT/table" ;;
 esac
