@@ -50,6 +50,27 @@ const PLATE_R: f64 = 0.07;
 pub const BOWL_GRIP: f64 = 0.04;
 pub const BOWL_WALL_R: f64 = 0.051;
 pub const BOWL_CARRY_Z: f64 = 1.1;
+/// The drawer's tray (cabinet frame, relative to the drawer's travel): the inner face of its
+/// front panel, the front of its handle bar and the bar's half height (as `Tabletop::build`
+/// makes them); the bowl's outer radius across its flat walls (they are turned to face the
+/// drawer's axis when it goes into a drawer).
+const TRAY_FRONT_IN: f64 = -0.082;
+const HANDLE_FRONT: f64 = -0.118;
+const HANDLE_HALF: f64 = 0.008;
+/// The drawer's front panel's half height over its level.
+const DRAWER_FRONT_HALF: f64 = 0.031;
+const BOWL_R_OUT: f64 = 0.055;
+/// The bowl's rim over its base, and how far over a bowl's rim the fingertips (1 cm under the
+/// gripper's origin) let go of what they put in it.
+const BOWL_RIM: f64 = 0.044;
+const FINGERTIP_CLEAR: f64 = 0.01 + 0.004;
+/// The top of the gripper's palm over its origin.
+const PALM_TOP: f64 = 0.07;
+/// Hooking a bowl out from under a drawer: the gripper's origin this far out from the bowl's
+/// centre and this high over its base (closed fingertips 12 mm over the base, 4 mm over its
+/// plate).
+const HOOK_R: f64 = 0.032;
+const HOOK_Z: f64 = 0.022;
 
 use super::skills::Place;
 
@@ -191,9 +212,14 @@ impl Tabletop {
                 }
             }
             Place::Drawer(k) => {
-                let q = s.drawer_q()[*k];
+                let (y_min, y_max) = self.drawer_window(s, *k);
+                let y = if y_min <= y_max {
+                    (y_min + y_max) / 2.0
+                } else {
+                    y_min
+                };
                 s.cabinet_pose
-                    .apply([CAB_C[0], CAB_C[1] + q - 0.01, LEVELS[*k].1 - 0.027 + 0.001])
+                    .apply([CAB_C[0], y, LEVELS[*k].1 - 0.027 + 0.001])
             }
             Place::Table(x, y) => [*x, *y, TABLE_TOP + 0.001],
             Place::Away => {
@@ -202,6 +228,34 @@ impl Tabletop {
             }
         };
         [p[0] + off[0], p[1] + off[1], p[2]]
+    }
+
+    /// The span of cabinet-frame y over which a bowl's centre may come straight down into
+    /// drawer `k`'s tray: its front wall behind the inner face of the tray's front panel,
+    /// its back in front of what overhangs the tray's back part: the handle of the drawer
+    /// above (its bar 10 cm over the tray: the bowl cannot pass under it on the way down),
+    /// or for the top drawer the cabinet's top panel. Empty (min > max) when the drawer is
+    /// not out far enough.
+    pub(super) fn drawer_window(&self, s: &TabletopState, k: usize) -> (f64, f64) {
+        let q = s.drawer_q()[k];
+        let over = if k + 1 < LEVELS.len() {
+            CAB_C[1] + s.drawer_q()[k + 1] + HANDLE_FRONT
+        } else {
+            CAB_C[1] - CAB_HALF[1]
+        };
+        let r = BOWL_R_OUT + 0.002;
+        (CAB_C[1] + q + TRAY_FRONT_IN + r, over - r)
+    }
+
+    /// The world height of the top of what overhangs drawer `k`'s tray (see
+    /// [`Self::drawer_window`]).
+    fn drawer_overhang_top(&self, s: &TabletopState, k: usize) -> f64 {
+        let z = if k + 1 < LEVELS.len() {
+            LEVELS[k + 1].1 + HANDLE_HALF
+        } else {
+            CAB_TOP
+        };
+        s.cabinet_pose.p[2] + z
     }
 
     /// Where the grasped object's origin rests at `place` (`lift` metres above): the surface
@@ -238,6 +292,26 @@ impl Tabletop {
         off: [f64; 2],
     ) -> Vec<f64> {
         let cheese = self.spec.objects[b].category == "cream_cheese";
+        // Far from the object and low beside an open drawer (the drawer expert hands over
+        // 7 cm in front of the handle): up first, fingertips 2 cm over the open drawers'
+        // fronts, so that the way over does not sweep a drawer shut.
+        if s.held().is_none() {
+            let eef = s.eef();
+            let near = |k: usize| {
+                let (bx, _) = self.drawer_box(s, k);
+                let dx = (bx[0] - eef.p[0]).max(eef.p[0] - bx[2]).max(0.0);
+                let dy = (bx[1] - eef.p[1]).max(eef.p[1] - bx[3]).max(0.0);
+                dx.hypot(dy) < 0.08
+            };
+            let over = (0..LEVELS.len())
+                .filter(|&k| s.drawer_q()[k] < -0.05 && near(k))
+                .map(|k| s.cabinet_pose.p[2] + LEVELS[k].1 + DRAWER_FRONT_HALF + 0.02 + 0.01)
+                .fold(f64::NEG_INFINITY, f64::max);
+            if eef.p[2] < over - 0.01 && dist_xy(eef.p, s.object(b).p) > 0.15 {
+                let t = [eef.p[0], eef.p[1], over];
+                return servo_action(s, t, yaw(yaw_of(eef.q)), false);
+            }
+        }
         if !cheese {
             // An open drawer may hang over the bowl (the top drawer, pulled out, covers where
             // LIBERO puts the bowl).
@@ -261,20 +335,44 @@ impl Tabletop {
             yaw(f[1].atan2(f[0]))
         };
         let (target, rot, close) = if s.held() == Some(Held::Object(b)) {
-            let q_star = level(eef.q);
+            let mut q_star = level(eef.q);
+            if let Place::Drawer(_) = place {
+                // A flat wall toward the drawer's axis (the bowl's walls stand every π/4).
+                let m = PI / 4.0;
+                let rel_yaw = yaw_of(bowl.q) - yaw_of(s.cabinet_pose.q);
+                let d = rel_yaw - m * (rel_yaw / m).round();
+                q_star = yaw(yaw_of(eef.q) - d);
+            }
             let rel = eef.inverse().mul(&bowl);
-            let drop = self.rest_point(s, b, place, off, 0.012);
-            let want = sub(drop, qrot(q_star, rel.p));
+            let held_at = qrot(q_star, rel.p);
+            // Released 12 mm over its resting place; into a bowl, high enough that the
+            // fingertips clear its rim (opening inside it, the fingers wedge against its
+            // walls and lift it off whatever it stands on).
+            let lift = match place {
+                Place::OnObject(j) if self.spec.objects[*j].category == "akita_black_bowl" => {
+                    let rim = s.object(*j).p[2] + BOWL_RIM;
+                    (rim + FINGERTIP_CLEAR - rest[2] + held_at[2]).max(0.012)
+                }
+                _ => 0.012,
+            };
+            let drop = self.rest_point(s, b, place, off, lift);
+            let want = sub(drop, held_at);
             let rot_err = norm(qlog(qmul(q_star, qconj(eef.q))));
             let xy = dist_xy(want, eef.p);
             let carry = BOWL_CARRY_Z.max(want[2] + 0.12);
-            if xy < 0.02 {
+            // Into a drawer the way down is a narrow window (`drawer_window`): the bowl stays
+            // 1 cm over what overhangs the tray until it is lined up within 5 mm.
+            let guard = match place {
+                Place::Drawer(k) => want[2] + self.drawer_overhang_top(s, *k) + 0.01 - drop[2],
+                _ => f64::NEG_INFINITY,
+            };
+            if xy < 0.02 && (xy < 0.005 || eef.p[2] < guard - 0.005) {
                 // Over the target: straight down, release there.
                 let there = norm(sub(want, eef.p)) < 0.01 && rot_err < 0.1;
                 (want, q_star, !there)
             } else if xy < 0.06 {
                 // Close: correct sideways without coming lower.
-                let z = eef.p[2].max(want[2] + 0.03);
+                let z = eef.p[2].max(want[2] + 0.03).max(guard);
                 ([want[0], want[1], z], q_star, true)
             } else if eef.p[2] < carry - 0.03 {
                 ([eef.p[0], eef.p[1], carry], q_star, true)
@@ -282,8 +380,11 @@ impl Tabletop {
                 ([want[0], want[1], carry], q_star, true)
             }
         } else if placed {
-            // Open fully where it let go, then back off upwards.
-            let t = if s.finger < FINGER_OPEN - 0.002 && eef.p[2] < rest[2] + 0.1 {
+            // Open fully where it let go, then back off upwards; in a drawer's tray, rising
+            // while opening (the outer finger, opening fully, would reach the tray's side
+            // wall and wedge the bowl against the gripper).
+            let in_tray = matches!(place, Place::Drawer(_));
+            let t = if !in_tray && s.finger < FINGER_OPEN - 0.002 && eef.p[2] < rest[2] + 0.1 {
                 eef.p
             } else {
                 [eef.p[0], eef.p[1], rest[2] + 0.3]
@@ -302,6 +403,9 @@ impl Tabletop {
                 let close = norm(sub(at, eef.p)) < 0.012;
                 (at, grip, close)
             }
+        } else if dist_xy(eef.p, bowl.p) < BOWL_WALL_R - 0.006 && eef.p[2] < bowl.p[2] + 0.07 {
+            // Inside the bowl (it was hooked out from under a drawer): straight up, open.
+            ([eef.p[0], eef.p[1], bowl.p[2] + 0.1], level(eef.q), false)
         } else {
             let (a, wall) = bowl_wall(&bowl, 0.0);
             // Fingers close along the gripper's y: turn it so its y is radial.
@@ -360,17 +464,48 @@ impl Tabletop {
             return None;
         }
         let centre = [(bx[0] + bx[2]) / 2.0, (bx[1] + bx[3]) / 2.0];
-        let away = (bowl.p[1] - centre[1]).atan2(bowl.p[0] - centre[0]);
         let eef = s.eef();
+        // The palm (its top `PALM_TOP` over the gripper's origin) slides in under the drawer
+        // at `slide_z` only if it clears the tray's underside; under a lower drawer (the
+        // middle one's tray is 4.5 cm over the bowl's rim, the palm rides 9 cm over the
+        // grip) it would ram the drawer's front and push it shut. There the bowl is hooked
+        // instead: out along the normal of the footprint's nearest edge, the palm turned
+        // along that edge so its footprint stays outside the drawer's.
+        let slide_z = bowl.p[2] + BOWL_GRIP + 0.025;
+        // (Over a drawer whose front stays below the palm at grip height, the bottom one,
+        // the usual slide in works: the palm passes over it.)
+        let drawer_top = under_z + 0.033 + DRAWER_FRONT_HALF;
+        let palm_bottom = bowl.p[2] + BOWL_GRIP + PALM_TOP - 0.02;
+        let hook = slide_z + PALM_TOP + 0.005 > under_z && palm_bottom < drawer_top + 0.005;
+        let away = if hook && (bowl.p[0] - near_x).hypot(bowl.p[1] - near_y) > 1e-6 {
+            (bowl.p[1] - near_y).atan2(bowl.p[0] - near_x)
+        } else {
+            (bowl.p[1] - centre[1]).atan2(bowl.p[0] - centre[0])
+        };
+        let out = [away.cos(), away.sin(), 0.0];
         if s.held() == Some(Held::Object(b)) {
             // Slide it out, level, along `away`.
-            let t = add(eef.p, [0.05 * away.cos(), 0.05 * away.sin(), 0.0]);
+            let t = add(eef.p, scale(out, 0.05));
             return Some(servo_action(s, t, yaw(yaw_of(eef.q)), true));
+        }
+        if hook {
+            // Closed fingers down inside the bowl, `HOOK_R` out from its centre (the wall's
+            // inner face is at 47 mm), then drag it out along `away` until it is clear.
+            let rot = yaw(half_turn(away));
+            let h = add(bowl.p, add(scale(out, HOOK_R), [0.0, 0.0, HOOK_Z]));
+            let turned = half_turn(yaw_of(eef.q) - away).abs() < 0.1;
+            let target = if dist_xy(h, eef.p) < 0.012 && eef.p[2] < h[2] + 0.012 {
+                add(h, scale(out, 0.09))
+            } else if dist_xy(h, eef.p) < 0.01 && turned {
+                h
+            } else {
+                [h[0], h[1], eef.p[2].max(h[2] + 0.08)]
+            };
+            return Some(servo_action(s, target, rot, true));
         }
         let (a, wall) = bowl_wall(&bowl, away);
         let radial = [a.cos(), a.sin(), 0.0];
         let grip = yaw(half_turn(a + PI / 2.0));
-        let slide_z = wall[2] + 0.025;
         let pre = add([wall[0], wall[1], slide_z], scale(radial, 0.08));
         let over = [wall[0], wall[1], slide_z];
         let xy = |p: V3| dist_xy(p, eef.p);
