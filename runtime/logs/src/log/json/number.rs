@@ -1,0 +1,478 @@
+//! Numbers: their grammar, skipping them, and converting them exactly as `serde_json` does
+//! (its default, without `float_roundtrip`).
+
+use super::swar::{accumulate, digits_value, leading_digits, load8};
+use super::{Cursor, Scan, ScanError};
+use std::sync::LazyLock;
+
+/// `1e0 ..= 1e308`, each the correctly rounded double (as `serde_json`'s literal table).
+pub(super) static POW10: LazyLock<[f64; 309]> = LazyLock::new(|| {
+    let mut t = [0.0; 309];
+    for (k, x) in t.iter_mut().enumerate() {
+        *x = format!("1e{k}").parse().unwrap_or(f64::INFINITY);
+    }
+    t
+});
+
+const POW10_U64: [u64; 9] = [
+    1,
+    10,
+    100,
+    1_000,
+    10_000,
+    100_000,
+    1_000_000,
+    10_000_000,
+    100_000_000,
+];
+
+/// A JSON number as `serde_json`'s parser classifies it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Num {
+    U64(u64),
+    I64(i64),
+    F64(f64),
+}
+
+impl Num {
+    /// What a `f64` field receives (`serde`'s primitive visitor casts integers).
+    pub fn as_f64(self) -> f64 {
+        match self {
+            Num::U64(v) => v as f64,
+            Num::I64(v) => v as f64,
+            Num::F64(v) => v,
+        }
+    }
+}
+
+#[inline]
+fn overflows_u64(sig: u64, digit: u64) -> bool {
+    sig >= u64::MAX / 10 && (sig > u64::MAX / 10 || digit > u64::MAX % 10)
+}
+
+#[inline]
+fn overflows_i32(exp: i32, digit: i32) -> bool {
+    exp >= i32::MAX / 10 && (exp > i32::MAX / 10 || digit > i32::MAX % 10)
+}
+
+/// A number's grammar: negative, the integer digits' span, the fraction digits' span (if a
+/// point), whether it has an exponent.
+type Shape = (bool, (usize, usize), Option<(usize, usize)>, bool);
+
+impl Cursor<'_> {
+    #[inline]
+    pub(super) fn digit_run(&mut self) -> usize {
+        let start = self.i;
+        while let Some(c) = self.b.get(self.i) {
+            if c.is_ascii_digit() {
+                self.i += 1;
+            } else {
+                break;
+            }
+        }
+        self.i - start
+    }
+
+    /// Scan a number's grammar from the cursor: `(negative, int digits, frac digits (None:
+    /// no point), has exponent)`, leaving the cursor after it.
+    #[inline]
+    pub(super) fn number_shape(&mut self) -> Scan<Shape> {
+        self.ws();
+        let neg = self.peek() == Some(b'-');
+        if neg {
+            self.i += 1;
+        }
+        let i0 = self.i;
+        match self.peek() {
+            Some(b'0') => {
+                self.i += 1;
+                if self.peek().is_some_and(|c| c.is_ascii_digit()) {
+                    return self.err("invalid number (leading zero)");
+                }
+            }
+            Some(b'1'..=b'9') => {
+                self.digit_run();
+            }
+            _ => return self.err("expected a number"),
+        }
+        let int = (i0, self.i);
+        let mut frac = None;
+        if self.peek() == Some(b'.') {
+            self.i += 1;
+            let f0 = self.i;
+            if self.digit_run() == 0 {
+                return self.err("invalid number (no digit after the point)");
+            }
+            frac = Some((f0, self.i));
+        }
+        let mut exp = false;
+        if matches!(self.peek(), Some(b'e' | b'E')) {
+            self.i += 1;
+            if matches!(self.peek(), Some(b'+' | b'-')) {
+                self.i += 1;
+            }
+            if self.digit_run() == 0 {
+                return self.err("invalid number (no digit in the exponent)");
+            }
+            exp = true;
+        }
+        Ok((neg, int, frac, exp))
+    }
+
+    /// A digit run at the cursor, at most 8 long (SWAR): its length and value.
+    #[inline]
+    fn run8(&self, at: usize) -> (usize, u64) {
+        let v = load8(self.b, at);
+        let n = leading_digits(v);
+        if n == 0 {
+            return (0, 0);
+        }
+        (n, digits_value(v, n))
+    }
+
+    /// At `at` (an `e` or `E`): an exponent of 1 to 4 digits, its length (with the `e` and the
+    /// sign) and signed value; `None` for anything else (the slow path decides).
+    #[inline]
+    fn small_exponent(&self, at: usize) -> Option<(usize, i32)> {
+        let (neg, d0) = match self.b.get(at + 1) {
+            Some(b'-') => (true, at + 2),
+            Some(b'+') => (false, at + 2),
+            _ => (false, at + 1),
+        };
+        let (n, v) = self.run8(d0);
+        if n == 0 || n > 4 {
+            return None;
+        }
+        let v = v as i32;
+        Some((d0 + n - at, if neg { -v } else { v }))
+    }
+
+    /// A number, converted exactly as `serde_json` converts it.
+    #[inline]
+    pub fn number(&mut self) -> Scan<Num> {
+        self.ws();
+        let start = self.i;
+        // Fast path: at most 8 integer and 8 fraction digits, no exponent (almost every
+        // number a writer emits); anything else is parsed digit by digit as serde does.
+        let neg = self.peek() == Some(b'-');
+        let i0 = start + usize::from(neg);
+        let (ni, int) = self.run8(i0);
+        let leading_zero = ni > 1 && self.b[i0] == b'0';
+        if ni == 0 || ni == 8 || leading_zero {
+            return self.number_slow(start);
+        }
+        let mut i = i0 + ni;
+        match self.b.get(i) {
+            Some(b'.') => {
+                let (nf, frac) = self.run8(i + 1);
+                if nf == 0 || nf == 8 {
+                    return self.number_slow(start);
+                }
+                i += 1 + nf;
+                let sig = int * POW10_U64[nf] + frac;
+                if matches!(self.b.get(i), Some(b'e' | b'E')) {
+                    let Some((len, e)) = self.small_exponent(i) else {
+                        return self.number_slow(start);
+                    };
+                    self.i = i + len;
+                    // serde's exponent: the fraction's, then the written one.
+                    return self.f64_from_parts(!neg, sig, e - nf as i32).map(Num::F64);
+                }
+                self.i = i;
+                if frac == 0 {
+                    // serde's (int * 10^nf) / 10^nf: an exact quotient, so `int` itself.
+                    let f = int as f64;
+                    return Ok(Num::F64(if neg { -f } else { f }));
+                }
+                self.f64_from_parts(!neg, sig, -(nf as i32)).map(Num::F64)
+            }
+            Some(b'e' | b'E') => {
+                let Some((len, e)) = self.small_exponent(i) else {
+                    return self.number_slow(start);
+                };
+                self.i = i + len;
+                self.f64_from_parts(!neg, int, e).map(Num::F64)
+            }
+            _ => {
+                self.i = i;
+                Ok(if !neg {
+                    Num::U64(int)
+                } else if int == 0 {
+                    Num::F64(-0.0)
+                } else {
+                    Num::I64(-(int as i64))
+                })
+            }
+        }
+    }
+
+    #[cold]
+    fn number_slow(&mut self, start: usize) -> Scan<Num> {
+        self.i = start;
+        let (neg, int, frac, exp) = self.number_shape()?;
+        let ni = int.1 - int.0;
+        let nf = frac.map_or(0, |f| f.1 - f.0);
+        if exp || ni + nf > 19 {
+            self.i = start;
+            return self.number_exact();
+        }
+        let sig = accumulate(0, &self.b[int.0..int.1]);
+        match frac {
+            None => Ok(if !neg {
+                Num::U64(sig)
+            } else {
+                let v = (sig as i64).wrapping_neg();
+                if v >= 0 {
+                    Num::F64(-(sig as f64))
+                } else {
+                    Num::I64(v)
+                }
+            }),
+            Some((f0, f1)) => {
+                let sig = accumulate(sig, &self.b[f0..f1]);
+                self.f64_from_parts(!neg, sig, -(nf as i32)).map(Num::F64)
+            }
+        }
+    }
+
+    /// A number in a `f64` position.
+    #[inline]
+    pub fn f64(&mut self) -> Scan<f64> {
+        self.number().map(Num::as_f64)
+    }
+
+    /// Skip a number in a `f64` position: the grammar, and the range (only an exponent or more
+    /// than 19 integer digits can overflow, and only then is the value computed).
+    #[inline]
+    pub fn skip_f64(&mut self) -> Scan<()> {
+        self.ws();
+        let start = self.i;
+        {
+            let neg = self.peek() == Some(b'-');
+            let i0 = start + usize::from(neg);
+            let ni = leading_digits(load8(self.b, i0));
+            if ni > 0 && ni < 8 && !(ni > 1 && self.b[i0] == b'0') {
+                let mut i = i0 + ni;
+                let mut ok = true;
+                if self.b.get(i) == Some(&b'.') {
+                    let nf = leading_digits(load8(self.b, i + 1));
+                    ok = nf > 0 && nf < 8;
+                    i += 1 + nf;
+                }
+                if ok && matches!(self.b.get(i), Some(b'e' | b'E')) {
+                    // At most 7 integer digits: only an exponent above 300 can overflow.
+                    match self.small_exponent(i) {
+                        Some((len, e)) if e <= 300 => i += len,
+                        _ => ok = false,
+                    }
+                }
+                if ok {
+                    self.i = i;
+                    return Ok(());
+                }
+            }
+        }
+        let (_, int, _, exp) = self.number_shape()?;
+        if exp || int.1 - int.0 > 19 {
+            self.i = start;
+            self.number_exact()?;
+        }
+        Ok(())
+    }
+
+    /// A number in a `u64` position (`frame`): a non-negative integer that fits.
+    pub fn u64(&mut self) -> Scan<u64> {
+        self.ws();
+        let start = self.i;
+        match self.number()? {
+            Num::U64(v) => Ok(v),
+            _ => Err(ScanError {
+                pos: start,
+                msg: "expected a non-negative integer",
+            }),
+        }
+    }
+
+    /// `serde_json`'s `parse_integer` and what follows, digit by digit.
+    fn number_exact(&mut self) -> Scan<Num> {
+        self.ws();
+        let positive = if self.peek() == Some(b'-') {
+            self.i += 1;
+            false
+        } else {
+            true
+        };
+        match self.peek() {
+            Some(b'0') => {
+                self.i += 1;
+                if self.peek().is_some_and(|c| c.is_ascii_digit()) {
+                    return self.err("invalid number (leading zero)");
+                }
+                self.parse_number(positive, 0)
+            }
+            Some(c @ b'1'..=b'9') => {
+                self.i += 1;
+                let mut sig = (c - b'0') as u64;
+                loop {
+                    match self.peek() {
+                        Some(c @ b'0'..=b'9') => {
+                            let d = (c - b'0') as u64;
+                            if overflows_u64(sig, d) {
+                                return self.parse_long_integer(positive, sig).map(Num::F64);
+                            }
+                            self.i += 1;
+                            sig = sig * 10 + d;
+                        }
+                        _ => return self.parse_number(positive, sig),
+                    }
+                }
+            }
+            _ => self.err("expected a number"),
+        }
+    }
+
+    fn parse_number(&mut self, positive: bool, sig: u64) -> Scan<Num> {
+        Ok(match self.peek() {
+            Some(b'.') => Num::F64(self.parse_decimal(positive, sig, 0)?),
+            Some(b'e' | b'E') => Num::F64(self.parse_exponent(positive, sig, 0)?),
+            _ => {
+                if positive {
+                    Num::U64(sig)
+                } else {
+                    let neg = (sig as i64).wrapping_neg();
+                    if neg >= 0 {
+                        Num::F64(-(sig as f64))
+                    } else {
+                        Num::I64(neg)
+                    }
+                }
+            }
+        })
+    }
+
+    fn parse_decimal(&mut self, positive: bool, mut sig: u64, exp_before: i32) -> Scan<f64> {
+        self.i += 1;
+        let mut exp_after = 0i32;
+        while let Some(c @ b'0'..=b'9') = self.peek() {
+            let d = (c - b'0') as u64;
+            if overflows_u64(sig, d) {
+                return self.parse_decimal_overflow(positive, sig, exp_before + exp_after);
+            }
+            self.i += 1;
+            sig = sig * 10 + d;
+            exp_after -= 1;
+        }
+        if exp_after == 0 {
+            return self.err("invalid number (no digit after the point)");
+        }
+        let exponent = exp_before + exp_after;
+        match self.peek() {
+            Some(b'e' | b'E') => self.parse_exponent(positive, sig, exponent),
+            _ => self.f64_from_parts(positive, sig, exponent),
+        }
+    }
+
+    fn parse_exponent(&mut self, positive: bool, sig: u64, starting_exp: i32) -> Scan<f64> {
+        self.i += 1;
+        let positive_exp = match self.peek() {
+            Some(b'+') => {
+                self.i += 1;
+                true
+            }
+            Some(b'-') => {
+                self.i += 1;
+                false
+            }
+            _ => true,
+        };
+        let mut exp = match self.peek() {
+            Some(c @ b'0'..=b'9') => {
+                self.i += 1;
+                (c - b'0') as i32
+            }
+            _ => return self.err("invalid number (no digit in the exponent)"),
+        };
+        while let Some(c @ b'0'..=b'9') = self.peek() {
+            self.i += 1;
+            let d = (c - b'0') as i32;
+            if overflows_i32(exp, d) {
+                return self.parse_exponent_overflow(positive, sig == 0, positive_exp);
+            }
+            exp = exp * 10 + d;
+        }
+        let final_exp = if positive_exp {
+            starting_exp.saturating_add(exp)
+        } else {
+            starting_exp.saturating_sub(exp)
+        };
+        self.f64_from_parts(positive, sig, final_exp)
+    }
+
+    fn parse_exponent_overflow(
+        &mut self,
+        positive: bool,
+        zero_sig: bool,
+        positive_exp: bool,
+    ) -> Scan<f64> {
+        if !zero_sig && positive_exp {
+            return self.err("number out of range");
+        }
+        self.digit_run();
+        Ok(if positive { 0.0 } else { -0.0 })
+    }
+
+    fn parse_decimal_overflow(&mut self, positive: bool, sig: u64, exponent: i32) -> Scan<f64> {
+        self.digit_run();
+        match self.peek() {
+            Some(b'e' | b'E') => self.parse_exponent(positive, sig, exponent),
+            _ => self.f64_from_parts(positive, sig, exponent),
+        }
+    }
+
+    fn parse_long_integer(&mut self, positive: bool, sig: u64) -> Scan<f64> {
+        let mut exponent = 0i32;
+        loop {
+            match self.peek() {
+                Some(b'0'..=b'9') => {
+                    self.i += 1;
+                    exponent = exponent.saturating_add(1);
+                }
+                Some(b'.') => return self.parse_decimal(positive, sig, exponent),
+                Some(b'e' | b'E') => return self.parse_exponent(positive, sig, exponent),
+                _ => return self.f64_from_parts(positive, sig, exponent),
+            }
+        }
+    }
+
+    /// `serde_json`'s `f64_from_parts` (without `float_roundtrip`).
+    #[inline]
+    fn f64_from_parts(&self, positive: bool, sig: u64, mut exponent: i32) -> Scan<f64> {
+        let mut f = sig as f64;
+        loop {
+            match self.pow10.get(exponent.wrapping_abs() as usize) {
+                Some(&pow) => {
+                    if exponent >= 0 {
+                        f *= pow;
+                        if f.is_infinite() {
+                            return self.err("number out of range");
+                        }
+                    } else {
+                        f /= pow;
+                    }
+                    break;
+                }
+                None => {
+                    if f == 0.0 {
+                        break;
+                    }
+                    if exponent >= 0 {
+                        return self.err("number out of range");
+                    }
+                    f /= 1e308;
+                    exponent += 308;
+                }
+            }
+        }
+        Ok(if positive { f } else { -f })
+    }
+}

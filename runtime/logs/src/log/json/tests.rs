@@ -1,0 +1,194 @@
+//! The scanner against `serde_json`: numbers bit for bit, skipping, strings.
+
+use super::swar::parse_8digits;
+use super::*;
+
+fn serde_num(s: &str) -> Option<Num> {
+    let v: serde_json::Value = serde_json::from_str(s).ok()?;
+    let n = v.as_number()?;
+    Some(if let Some(u) = n.as_u64() {
+        Num::U64(u)
+    } else if let Some(i) = n.as_i64() {
+        Num::I64(i)
+    } else {
+        Num::F64(n.as_f64()?)
+    })
+}
+
+fn ours(s: &str) -> Option<Num> {
+    let mut c = Cursor::new(s.as_bytes());
+    let n = c.number().ok()?;
+    c.end().ok()?;
+    Some(n)
+}
+
+fn same(a: Option<Num>, b: Option<Num>) -> bool {
+    match (a, b) {
+        (Some(Num::F64(x)), Some(Num::F64(y))) => x.to_bits() == y.to_bits(),
+        (a, b) => a == b,
+    }
+}
+
+#[test]
+fn eight_digits() {
+    for s in ["00000000", "12345678", "99999999", "10000001", "00000009"] {
+        let mut w = [0u8; 8];
+        w.copy_from_slice(s.as_bytes());
+        assert_eq!(
+            parse_8digits(u64::from_le_bytes(w)),
+            s.parse::<u64>().unwrap()
+        );
+    }
+}
+
+#[test]
+fn numbers_match_serde_json_bit_for_bit() {
+    let fixed = [
+        "0",
+        "-0",
+        "1",
+        "-1",
+        "0.0",
+        "-0.0",
+        "1e5",
+        "1E+5",
+        "1e-5",
+        "-1.5e-300",
+        "1e308",
+        "1e309",
+        "2e308",
+        "1e-400",
+        "0e999999999999",
+        "1e999999999999",
+        "-0e-5",
+        "18446744073709551615",
+        "18446744073709551616",
+        "-9223372036854775808",
+        "-9223372036854775809",
+        "123456789012345678901234567890",
+        "0.12345678901234567",
+        "0.1234567890123456789012",
+        "9007199254740993",
+        "1.7976931348623157e308",
+        "4.9e-324",
+        "2.2250738585072014e-308",
+        "00",
+        "01",
+        "1.",
+        ".5",
+        "-",
+        "1e",
+        "1e+",
+        "+1",
+        "1.5x",
+        "-a",
+        "0.000001234567890123456789",
+        "12345678901234567890.5",
+    ];
+    for s in fixed {
+        assert!(
+            same(ours(s), serde_num(s)),
+            "{s}: {:?} vs {:?}",
+            ours(s),
+            serde_num(s)
+        );
+    }
+    // Random decimals of every length, signs and exponents.
+    let mut x = 0x243f_6a88_85a3_08d3u64;
+    let mut next = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    for _ in 0..200_000 {
+        let r = next();
+        let mut s = String::new();
+        if r & 1 == 1 {
+            s.push('-');
+        }
+        let int_len = 1 + (r >> 1) % 22;
+        for k in 0..int_len {
+            let d = (next() % 10) as u8;
+            s.push((b'0' + if k == 0 && int_len > 1 { d.max(1) } else { d }) as char);
+        }
+        if r >> 8 & 1 == 1 {
+            s.push('.');
+            for _ in 0..1 + (r >> 9) % 24 {
+                s.push((b'0' + (next() % 10) as u8) as char);
+            }
+        }
+        if r >> 16 & 3 == 0 {
+            s.push('e');
+            s.push_str(&format!("{}", (next() % 700) as i64 - 350));
+        }
+        assert!(
+            same(ours(&s), serde_num(&s)),
+            "{s}: {:?} vs {:?}",
+            ours(&s),
+            serde_num(&s)
+        );
+    }
+    // Shortest round-trip forms of random doubles (what writers emit).
+    for _ in 0..200_000 {
+        let f = f64::from_bits(next());
+        if !f.is_finite() {
+            continue;
+        }
+        for s in [
+            format!("{f}"),
+            format!("{f:e}"),
+            serde_json::to_string(&f).unwrap(),
+        ] {
+            assert!(same(ours(&s), serde_num(&s)), "{s}");
+        }
+    }
+}
+
+#[test]
+fn skipping_validates() {
+    let ok = [
+        r#"{"a":[1,2,{"b":null}],"c":"\u00e9\ud83d\ude00"}"#,
+        "[]",
+        "{}",
+        " true ",
+        "-0.5e-3",
+        r#""\"\\\/\b\f\n\r\t""#,
+    ];
+    for s in ok {
+        let mut c = Cursor::new(s.as_bytes());
+        assert!(c.skip_value().and_then(|_| c.end()).is_ok(), "{s}");
+    }
+    let bad = [
+        "{",
+        "[1,]",
+        "{\"a\" 1}",
+        "{\"a\":1,}",
+        "tru",
+        "nul",
+        "01",
+        "1.",
+        "\"abc",
+        "\"\\x\"",
+        "\"\\ud800\"",
+        "\"\u{1}\"",
+        "[1 2]",
+        "{1:2}",
+        "\"\\u12\"",
+    ];
+    for s in bad {
+        let mut c = Cursor::new(s.as_bytes());
+        assert!(c.skip_value().and_then(|_| c.end()).is_err(), "{s}");
+    }
+    let deep = "[".repeat(MAX_DEPTH + 5) + &"]".repeat(MAX_DEPTH + 5);
+    assert!(Cursor::new(deep.as_bytes()).skip_value().is_err());
+    let mut c = Cursor::new(b"\"\xff\"");
+    assert!(c.skip_str().is_err());
+}
+
+#[test]
+fn strings_unescape() {
+    let mut c = Cursor::new(br#""a\u00e9\ud83d\ude00\n" "plain""#);
+    assert_eq!(c.str().unwrap(), "a\u{e9}\u{1F600}\n");
+    assert_eq!(c.str().unwrap(), "plain");
+}
