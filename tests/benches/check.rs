@@ -19,7 +19,16 @@
 //!   chunks decompressed and decoded in parallel), what `evwm check` does for one log on two
 //!   CPUs;
 //! - `check+constraints`: `check` with `tests/data/check/drawer_constraints.bddl`, whose five
-//!   trajectory constraints keep their operand signals (O(frames) memory by design).
+//!   trajectory constraints keep their operand signals (O(frames) memory by design);
+//! - `scan-floor` and `scan-floor-2` (MCAP only): the *scan floor*, the least any reader of
+//!   the file must do — walk the data section's records, decompress every zstd chunk (into one
+//!   reused buffer per thread), walk the records inside it and scan each message's bytes forward to
+//!   its last `}` (memchr's vectorised search over the whole message), nothing else: no JSON
+//!   grammar, no number, no check. `scan-floor` on one thread, `scan-floor-2` with the chunks
+//!   split between two threads. `evwm check` is reported as a fraction of it.
+//!
+//! `EVWM_BENCH_MODES=scan-floor,check,...` runs only those modes; `EVWM_BENCH_FORMATS=mcap`
+//! only the MCAP file.
 //!
 //! Output: one line per run with frames/s and peak RSS (`EVWM_BENCH_REPEAT=N`: the fastest of N
 //! runs of each, the one least disturbed by other work on the machine). Deterministic input; wall-clock numbers
@@ -98,7 +107,13 @@ fn child(mode: &str, file: &Path) {
     let (domains, _) = evwm_stdlib::domain_set();
     let graph = evwm_compiler::compile(&text, &domains).graph.unwrap();
     let start = Instant::now();
-    let frames = if mode == "floor" {
+    let frames = if let Some(threads) = match mode {
+        "scan-floor" => Some(1),
+        "scan-floor-2" => Some(2),
+        _ => None,
+    } {
+        scan_floor(file, threads)
+    } else if mode == "floor" {
         let mut n = 0u64;
         for r in LogReader::open(file).unwrap() {
             if let evwm_verify::state::Record::Frame(_) = r.unwrap() {
@@ -122,6 +137,70 @@ fn child(mode: &str, file: &Path) {
     };
     let secs = start.elapsed().as_secs_f64();
     println!("{frames} {secs} {}", vm_hwm_kib());
+}
+
+/// The scan floor: every zstd chunk of an MCAP file decompressed and every message's end found
+/// (see the module documentation); the number of messages. On `threads` threads, chunk `i` on
+/// thread `i % threads`, each with its own reused output buffer and decompressor.
+fn scan_floor(file: &Path, threads: usize) -> u64 {
+    use std::os::unix::fs::FileExt;
+    let f = std::fs::File::open(file).unwrap();
+    let size = f.metadata().unwrap().len();
+    // The data section's records (opcode, u64 length, body) up to the data end record: where
+    // each chunk lies.
+    let mut chunks: Vec<(u64, u64)> = Vec::new();
+    let mut at = 8u64;
+    let mut head = [0u8; 9];
+    while at + 9 <= size {
+        f.read_exact_at(&mut head, at).unwrap();
+        let len = u64::from_le_bytes(head[1..9].try_into().unwrap());
+        match head[0] {
+            0x06 => chunks.push((at + 9, len)),
+            0x0F => break,
+            _ => {}
+        }
+        at += 9 + len;
+    }
+    let le64 = |b: &[u8], i: usize| u64::from_le_bytes(b[i..i + 8].try_into().unwrap());
+    let work = |t: usize| -> u64 {
+        let mut dec = zstd::bulk::Decompressor::new().unwrap();
+        let (mut body, mut out) = (Vec::new(), Vec::new());
+        let mut messages = 0u64;
+        for &(offset, len) in chunks.iter().skip(t).step_by(threads) {
+            body.resize(len as usize, 0);
+            f.read_exact_at(&mut body, offset).unwrap();
+            // Chunk: start and end time, uncompressed size, crc, compression, records.
+            let usize_ = le64(&body, 16) as usize;
+            let clen = u32::from_le_bytes(body[28..32].try_into().unwrap()) as usize;
+            assert_eq!(&body[32..32 + clen], b"zstd", "the floor reads zstd chunks");
+            let r0 = 32 + clen + 8;
+            out.clear();
+            out.reserve(usize_);
+            dec.decompress_to_buffer(&body[r0..], &mut out).unwrap();
+            let mut i = 0;
+            while i + 9 <= out.len() {
+                let len = le64(&out, i + 1) as usize;
+                let rec = &out[i + 9..i + 9 + len];
+                if out[i] == 0x05 {
+                    // Message: channel, sequence, log and publish time, then the data.
+                    let data = &rec[22..];
+                    // Forward over every byte: the last `}` is the JSON text's end.
+                    let end = memchr::memchr_iter(b'}', data).last();
+                    assert!(end.is_some(), "a message without `}}`");
+                    messages += 1;
+                }
+                i += 9 + len;
+            }
+        }
+        messages
+    };
+    if threads <= 1 {
+        return work(0);
+    }
+    std::thread::scope(|s| {
+        let hs: Vec<_> = (0..threads).map(|t| s.spawn(move || work(t))).collect();
+        hs.into_iter().map(|h| h.join().unwrap()).sum()
+    })
 }
 
 fn main() {
@@ -150,20 +229,41 @@ fn main() {
     for n in sizes {
         let mcap = dir.join(format!("evwm-check-bench-{n}.mcap"));
         let jsonl = dir.join(format!("evwm-check-bench-{n}.jsonl"));
-        if !mcap.exists() || !jsonl.exists() {
+        // `EVWM_BENCH_FORMATS=mcap` (or `jsonl`): that format only (the 1 M-frame JSON Lines
+        // file is 2.5 GB), generated only if missing.
+        let formats = std::env::var("EVWM_BENCH_FORMATS").unwrap_or_else(|_| "mcap,jsonl".into());
+        let files: Vec<&PathBuf> = [&mcap, &jsonl]
+            .into_iter()
+            .filter(|f| {
+                let ext = f.extension().and_then(|e| e.to_str()).unwrap_or("");
+                formats.split(',').any(|x| x.trim() == ext)
+            })
+            .collect();
+        if files.iter().any(|f| !f.exists()) {
             let t = Instant::now();
             generate(n, &mcap, &jsonl);
             eprintln!("generated {n} frames in {:.1} s", t.elapsed().as_secs_f64());
         }
-        for file in [&mcap, &jsonl] {
+        for file in files {
             let size = std::fs::metadata(file).map(|m| m.len()).unwrap_or(0) as f64 / 1e6;
+            let is_mcap = file.extension().is_some_and(|e| e == "mcap");
+            let only: Option<Vec<String>> = std::env::var("EVWM_BENCH_MODES")
+                .ok()
+                .map(|s| s.split(',').map(|m| m.trim().to_string()).collect());
             for mode in [
+                "scan-floor",
+                "scan-floor-2",
                 "floor",
                 "check-serde",
                 "check",
                 "check-par",
                 "check+constraints",
             ] {
+                if mode.starts_with("scan-floor") && !is_mcap
+                    || only.as_ref().is_some_and(|o| !o.iter().any(|m| m == mode))
+                {
+                    continue;
+                }
                 // Best of `repeat` runs (the fastest is the least disturbed by other work on
                 // the machine); its peak memory.
                 let mut best: Option<Vec<f64>> = None;
