@@ -210,7 +210,15 @@ fn jstr(r: &mut Rng, s: &str) -> String {
 
 fn jnum(r: &mut Rng) -> String {
     let x = r.range(-2.0, 2.0);
-    match r.below(12) {
+    match r.below(14) {
+        // What writers emit most (fixed digits, zero fractions): the scanner's branch-free
+        // decimal path.
+        12 => format!("{x:.*}", 1 + r.below(7) as usize),
+        13 => format!(
+            "{}.{}",
+            r.below(3) as i64 - 1,
+            "0".repeat(1 + r.below(7) as usize)
+        ),
         0 => format!("{}", r.below(5)),
         1 => format!("-{}", r.below(5)),
         2 => format!("{x:e}"),

@@ -55,6 +55,22 @@ fn overflows_i32(exp: i32, digit: i32) -> bool {
     exp >= i32::MAX / 10 && (exp > i32::MAX / 10 || digit > i32::MAX % 10)
 }
 
+/// `10^0 ..= 10^7`, each exactly representable.
+const SMALL_POW10: [f64; 8] = [1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7];
+
+/// `serde_json`'s `f64_from_parts(!neg, sig, -nf)` for the fast path's shape (at most 7
+/// integer and 7 fraction digits, no exponent), without its branches: `sig < 10^14 < 2^53`
+/// converts exactly and `10^nf` is exact, so serde's one division `sig / 10^nf` is this one
+/// (a zero fraction gives the integer exactly); the quotient is not negative, so setting the
+/// sign bit is serde's negation (`-0.0` included). `tests.rs` checks it against serde on every
+/// shape it takes.
+#[inline]
+pub(super) fn decimal_fast(neg: bool, sig: u64, nf: usize) -> f64 {
+    debug_assert!(sig < 1 << 53 && nf < 8);
+    let q = (sig as i64 as f64) / SMALL_POW10[nf & 7];
+    f64::from_bits(q.to_bits() | (u64::from(neg) << 63))
+}
+
 /// A number's grammar: negative, the integer digits' span, the fraction digits' span (if a
 /// point), whether it has an exponent.
 type Shape = (bool, (usize, usize), Option<(usize, usize)>, bool);
@@ -179,12 +195,7 @@ impl Cursor<'_> {
                     return self.f64_from_parts(!neg, sig, e - nf as i32).map(Num::F64);
                 }
                 self.i = i;
-                if frac == 0 {
-                    // serde's (int * 10^nf) / 10^nf: an exact quotient, so `int` itself.
-                    let f = int as f64;
-                    return Ok(Num::F64(if neg { -f } else { f }));
-                }
-                self.f64_from_parts(!neg, sig, -(nf as i32)).map(Num::F64)
+                Ok(Num::F64(decimal_fast(neg, sig, nf)))
             }
             Some(b'e' | b'E') => {
                 let Some((len, e)) = self.small_exponent(i) else {

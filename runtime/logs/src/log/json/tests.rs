@@ -1,5 +1,6 @@
 //! The scanner against `serde_json`: numbers bit for bit, skipping, strings.
 
+use super::number::decimal_fast;
 use super::swar::parse_8digits;
 use super::*;
 
@@ -142,6 +143,65 @@ fn numbers_match_serde_json_bit_for_bit() {
         ] {
             assert!(same(ours(&s), serde_num(&s)), "{s}");
         }
+    }
+}
+
+/// The fast path's shape (at most 7 integer and 7 fraction digits, no exponent: what writers
+/// emit), every digit count with either sign, zero and non-zero fractions, trailing zeros:
+/// `decimal_fast` and the cursor's whole number path against serde, bit for bit.
+#[test]
+fn fast_decimals_match_serde_json_bit_for_bit() {
+    let mut x = 0x9e37_79b9_7f4a_7c15u64;
+    let mut next = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    for ni in 1..=7usize {
+        for nf in 1..=7usize {
+            for k in 0..4000 {
+                let r = next();
+                let digits = |n: usize, r: u64, lead: bool| -> String {
+                    let mut s = String::new();
+                    let mut v = r;
+                    for j in 0..n {
+                        let d = (v % 10) as u8;
+                        v = v / 10 ^ v.rotate_left(17);
+                        let d = if lead && j == 0 && n > 1 { d.max(1) } else { d };
+                        s.push((b'0' + d) as char);
+                    }
+                    s
+                };
+                let int = digits(ni, r, true);
+                // Every tenth: a zero fraction (`1.0`, `-0.000`), else random digits.
+                let frac = if k % 10 == 0 {
+                    "0".repeat(nf)
+                } else {
+                    digits(nf, next(), false)
+                };
+                let s = format!("{}{int}.{frac}", if r >> 63 == 1 { "-" } else { "" });
+                assert!(same(ours(&s), serde_num(&s)), "{s}");
+                let sig: u64 = format!("{int}{frac}").parse().unwrap();
+                let want = serde_num(&s).map(|n| n.as_f64()).unwrap();
+                assert_eq!(
+                    decimal_fast(s.starts_with('-'), sig, nf).to_bits(),
+                    want.to_bits(),
+                    "{s}"
+                );
+            }
+        }
+    }
+    for s in [
+        "0.0",
+        "-0.0",
+        "-0.0000000",
+        "9999999.9999999",
+        "-1.0",
+        "0.5",
+        "-0.1",
+    ] {
+        assert!(same(ours(s), serde_num(s)), "{s}");
     }
 }
 
