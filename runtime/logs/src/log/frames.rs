@@ -8,7 +8,8 @@
 //!
 //! - an MCAP file with a usable summary: one thread reads chunk records, the others decompress
 //!   and decode whole chunks; when a chunk or a record fails, what was yielded stands and the
-//!   rest comes from a linear pass that skips the records already yielded;
+//!   rest comes from a linear pass that skips the records already yielded (on one thread, the
+//!   same chunk by chunk on the caller's: frames decoded straight from each decompressed chunk);
 //! - anything else: one thread reads raw records and batches them, the others decode batches.
 //!
 //! Both go through one ordered pipeline ([`Ordered`]): at most a window of jobs is in flight
@@ -68,14 +69,17 @@ pub fn with_decoded<R>(
     d: &Decoding,
     f: impl FnOnce(Option<Format>, &mut DecodedIter) -> R,
 ) -> R {
-    if d.threads > 1 {
-        if !d.full {
-            if let Some((file, plan)) = indexed::open_indexed(path) {
-                if let Some(proj) = first_projection(d, &file, &plan) {
+    if !d.full {
+        if let Some((file, plan)) = indexed::open_indexed(path) {
+            if let Some(proj) = first_projection(d, &file, &plan) {
+                if d.threads > 1 {
                     return chunks_parallel(path, d, &file, &plan, &proj, f);
                 }
+                return chunks_sequential(path, d, &file, &plan, &proj, f);
             }
         }
+    }
+    if d.threads > 1 {
         return linear_parallel(path, d, f);
     }
     let opened = if d.full {
@@ -247,6 +251,77 @@ fn decode_chunk(
     (r.is_ok() && ok).then_some(recs)
 }
 
+/// The records of decoded chunks (`next` gives each chunk's records in file order, `None`
+/// for one that failed, and `None` itself after the last), then, after a chunk failed, a linear
+/// pass that skips the records already yielded (`stop` is called first).
+fn chunk_stream<'a>(
+    path: &'a Path,
+    d: &Decoding<'a>,
+    mut next: impl FnMut() -> Option<Option<Vec<Decoded>>> + 'a,
+    mut stop: impl FnMut() + 'a,
+) -> impl Iterator<Item = Result<Decoded, LogError>> + 'a {
+    let mut current = VecDeque::new();
+    let mut delivered = 0usize;
+    let mut frames = 0usize;
+    let mut fallback: Option<Box<DecodedIter>> = None;
+    let (graph, labels) = (d.graph, d.labels);
+    std::iter::from_fn(move || loop {
+        if let Some(fb) = fallback.as_mut() {
+            return fb.next().map(|r| {
+                r.map_err(|mut e| {
+                    e.frames_read = e.frames_read.max(frames);
+                    e
+                })
+            });
+        }
+        if let Some(rec) = current.pop_front() {
+            delivered += 1;
+            if Decoded::is_frame(&rec) {
+                frames += 1;
+            }
+            return Some(Ok(rec));
+        }
+        match next() {
+            Some(Some(recs)) => current.extend(recs),
+            // No chunk left.
+            None => return None,
+            // A chunk failed: a linear pass reads the rest.
+            Some(None) => {
+                stop();
+                fallback = Some(match LogReader::open_linear(path) {
+                    Ok(r) => Box::new(ProjectedRecords::new(r, graph, labels).skipping(delivered)),
+                    Err(e) => Box::new(std::iter::once(Err(e))),
+                });
+            }
+        }
+    })
+}
+
+/// An indexed MCAP file, chunk by chunk on the caller's thread: each chunk is decompressed
+/// once and its frames are decoded straight from the decompressed bytes (no copy of each
+/// record, as [`LogReader`]'s record-at-a-time iterator makes); what [`chunks_parallel`] does
+/// on one thread, with the same fallback.
+fn chunks_sequential<R>(
+    path: &Path,
+    d: &Decoding,
+    file: &std::fs::File,
+    plan: &indexed::ChunkPlan,
+    proj: &Projection,
+    f: impl FnOnce(Option<Format>, &mut DecodedIter) -> R,
+) -> R {
+    let mut i = 0;
+    let next = move || {
+        if i >= plan.chunks.len() {
+            return None;
+        }
+        let chunk = indexed::read_chunk(file, plan, i);
+        i += 1;
+        Some(decode_chunk(chunk, plan, proj))
+    };
+    let mut records = chunk_stream(path, d, next, || {});
+    f(Some(Format::Mcap), &mut records)
+}
+
 /// An indexed MCAP file, chunks decoded on `d.threads` threads and yielded in file order.
 fn chunks_parallel<R>(
     path: &Path,
@@ -271,46 +346,17 @@ fn chunks_parallel<R>(
                 Some(chunk)
             })
         };
-        let mut pipe = Ordered::start(s, d.threads, make, &decode);
-        let mut current = VecDeque::new();
-        let mut delivered = 0usize;
-        let mut frames = 0usize;
-        let mut fallback: Option<Box<DecodedIter>> = None;
-        let (graph, labels) = (d.graph, d.labels);
-        let mut records = std::iter::from_fn(move || loop {
-            if let Some(fb) = fallback.as_mut() {
-                return fb.next().map(|r| {
-                    r.map_err(|mut e| {
-                        e.frames_read = e.frames_read.max(frames);
-                        e
-                    })
-                });
-            }
-            if let Some(rec) = current.pop_front() {
-                delivered += 1;
-                if Decoded::is_frame(&rec) {
-                    frames += 1;
-                }
-                return Some(Ok(rec));
-            }
-            if pipe.next == n {
+        let pipe = std::cell::RefCell::new(Ordered::start(s, d.threads, make, &decode));
+        let next = || {
+            let mut p = pipe.borrow_mut();
+            if p.next == n {
                 return None;
             }
-            match pipe.next() {
-                Some(Some(recs)) => current.extend(recs),
-                // A chunk failed (or the pipeline stopped early, which only a panic does):
-                // stop it; a linear pass reads the rest.
-                Some(None) | None => {
-                    pipe.stop();
-                    fallback = Some(match LogReader::open_linear(path) {
-                        Ok(r) => {
-                            Box::new(ProjectedRecords::new(r, graph, labels).skipping(delivered))
-                        }
-                        Err(e) => Box::new(std::iter::once(Err(e))),
-                    });
-                }
-            }
-        });
+            // `None` from the pipeline (it stopped early, which only a panic does) is a
+            // failed chunk too.
+            Some(p.next().flatten())
+        };
+        let mut records = chunk_stream(path, d, next, || pipe.borrow_mut().stop());
         f(Some(Format::Mcap), &mut records)
     })
 }
