@@ -184,8 +184,9 @@ fn scan_floor(file: &Path, threads: usize) -> u64 {
                 if out[i] == 0x05 {
                     // Message: channel, sequence, log and publish time, then the data.
                     let data = &rec[22..];
-                    // Forward over every byte: the last `}` is the JSON text's end.
-                    let end = memchr::memchr_iter(b'}', data).last();
+                    // Forward over every byte (not `memrchr`, which would stop at once): the
+                    // last `}` is the JSON text's end.
+                    let end = memchr::memchr_iter(b'}', data).fold(None, |_, e| Some(e));
                     assert!(end.is_some(), "a message without `}}`");
                     messages += 1;
                 }

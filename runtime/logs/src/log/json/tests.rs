@@ -167,7 +167,7 @@ fn fast_decimals_match_serde_json_bit_for_bit() {
                     let mut v = r;
                     for j in 0..n {
                         let d = (v % 10) as u8;
-                        v = v / 10 ^ v.rotate_left(17);
+                        v = (v / 10) ^ v.rotate_left(17);
                         let d = if lead && j == 0 && n > 1 { d.max(1) } else { d };
                         s.push((b'0' + d) as char);
                     }
