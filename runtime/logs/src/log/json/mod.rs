@@ -52,7 +52,7 @@ impl<'a> Cursor<'a> {
         Err(ScanError { pos: self.i, msg })
     }
 
-    #[inline]
+    #[inline(always)]
     pub fn ws(&mut self) {
         while let Some(&c) = self.b.get(self.i) {
             if c == b' ' || c == b'\n' || c == b'\t' || c == b'\r' {

@@ -1,7 +1,7 @@
 //! Numbers: their grammar, skipping them, and converting them exactly as `serde_json` does
 //! (its default, without `float_roundtrip`).
 
-use super::swar::{accumulate, digits_value, leading_digits, load8};
+use super::swar::{accumulate, digits_value, leading_digits, load8, load8_in};
 use super::{Cursor, Scan, ScanError};
 use std::sync::LazyLock;
 
@@ -163,10 +163,78 @@ impl Cursor<'_> {
         Some((d0 + n - at, if neg { -v } else { v }))
     }
 
+    /// The writer's common shape at the cursor, `-?D{1,7}.D{1,7}` (no leading zero, no
+    /// exponent after it), with at least 17 bytes left: the end of the number and its value
+    /// as [`decimal_fast`] converts it (serde's conversion for this shape); `None` for anything
+    /// else, nothing consumed. Small enough to inline at every `f64` position, so the common
+    /// number costs no call; one load per digit run (the 17 bytes make both loads in bounds).
+    #[inline(always)]
+    fn common_decimal(&self) -> Option<(usize, f64)> {
+        let b = self.b;
+        let start = self.i;
+        if start + 17 > b.len() {
+            return None;
+        }
+        let neg = b[start] == b'-';
+        let i0 = start + usize::from(neg);
+        let v = load8_in(b, i0);
+        let ni = leading_digits(v);
+        // `ni` is at most 8; a run of 8 or a leading zero leave it to the general path.
+        if ni == 0 || ni == 8 || b[i0 + ni] != b'.' || (ni > 1 && v as u8 == b'0') {
+            return None;
+        }
+        let f0 = i0 + ni + 1;
+        let w = load8_in(b, f0);
+        let nf = leading_digits(w);
+        if nf == 0 || nf == 8 {
+            return None;
+        }
+        let end = f0 + nf;
+        if b[end] | 0x20 == b'e' {
+            return None;
+        }
+        let sig = digits_value(v, ni) * POW10_U64[nf] + digits_value(w, nf);
+        Some((end, decimal_fast(neg, sig, nf)))
+    }
+
+    /// The common shape's grammar only (as [`Cursor::common_decimal`], without converting):
+    /// the end of the number.
+    #[inline(always)]
+    fn common_decimal_end(&self) -> Option<usize> {
+        let b = self.b;
+        let start = self.i;
+        if start + 17 > b.len() {
+            return None;
+        }
+        let i0 = start + usize::from(b[start] == b'-');
+        let v = load8_in(b, i0);
+        let ni = leading_digits(v);
+        if ni == 0 || ni == 8 || b[i0 + ni] != b'.' || (ni > 1 && v as u8 == b'0') {
+            return None;
+        }
+        let f0 = i0 + ni + 1;
+        let nf = leading_digits(load8_in(b, f0));
+        let end = f0 + nf;
+        if nf == 0 || nf == 8 || b[end] | 0x20 == b'e' {
+            return None;
+        }
+        Some(end)
+    }
+
     /// A number, converted exactly as `serde_json` converts it.
     #[inline]
     pub fn number(&mut self) -> Scan<Num> {
         self.ws();
+        if let Some((end, x)) = self.common_decimal() {
+            self.i = end;
+            return Ok(Num::F64(x));
+        }
+        self.number_general()
+    }
+
+    /// [`Cursor::number`] past the common shape (whitespace skipped).
+    #[inline(never)]
+    fn number_general(&mut self) -> Scan<Num> {
         let start = self.i;
         // Fast path: at most 8 integer and 8 fraction digits, no exponent (almost every
         // number a writer emits); anything else is parsed digit by digit as serde does.
@@ -247,16 +315,31 @@ impl Cursor<'_> {
     }
 
     /// A number in a `f64` position.
-    #[inline]
+    #[inline(always)]
     pub fn f64(&mut self) -> Scan<f64> {
-        self.number().map(Num::as_f64)
+        self.ws();
+        if let Some((end, x)) = self.common_decimal() {
+            self.i = end;
+            return Ok(x);
+        }
+        self.number_general().map(Num::as_f64)
     }
 
     /// Skip a number in a `f64` position: the grammar, and the range (only an exponent or more
     /// than 19 integer digits can overflow, and only then is the value computed).
-    #[inline]
+    #[inline(always)]
     pub fn skip_f64(&mut self) -> Scan<()> {
         self.ws();
+        if let Some(end) = self.common_decimal_end() {
+            self.i = end;
+            return Ok(());
+        }
+        self.skip_f64_general()
+    }
+
+    /// [`Cursor::skip_f64`] past the common shape (whitespace skipped).
+    #[inline(never)]
+    fn skip_f64_general(&mut self) -> Scan<()> {
         let start = self.i;
         {
             let neg = self.peek() == Some(b'-');

@@ -39,6 +39,14 @@ pub(super) fn load8(b: &[u8], i: usize) -> u64 {
     u64::from_le_bytes(w)
 }
 
+/// Little-endian load of the 8 bytes at `i`, which the caller has checked are in bounds.
+#[inline(always)]
+pub(super) fn load8_in(b: &[u8], i: usize) -> u64 {
+    let mut w = [0u8; 8];
+    w.copy_from_slice(&b[i..i + 8]);
+    u64::from_le_bytes(w)
+}
+
 /// How many of the 8 bytes of `v` (lowest first) are ASCII digits before the first that is not.
 #[inline]
 pub(super) fn leading_digits(v: u64) -> usize {

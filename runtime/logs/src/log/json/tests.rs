@@ -18,9 +18,20 @@ fn serde_num(s: &str) -> Option<Num> {
 
 fn ours(s: &str) -> Option<Num> {
     let mut c = Cursor::new(s.as_bytes());
-    let n = c.number().ok()?;
-    c.end().ok()?;
-    Some(n)
+    let alone = c.number().ok().filter(|_| c.end().is_ok());
+    // Followed by more of a record: the common-shape path (taken only with 17 bytes from the
+    // number's start) and the general one must agree, and `f64` and `skip_f64` with `number`.
+    let long = format!("{s},00000000000000000000");
+    let mut c = Cursor::new(long.as_bytes());
+    let n = c.number().ok().filter(|_| c.i == s.len());
+    assert!(same(n, alone), "{s}: {n:?} followed, {alone:?} alone");
+    let mut c = Cursor::new(long.as_bytes());
+    let x = c.f64().ok().filter(|_| c.i == s.len());
+    assert_eq!(x.map(f64::to_bits), n.map(|n| n.as_f64().to_bits()), "{s}");
+    let mut c = Cursor::new(long.as_bytes());
+    let skipped = c.skip_f64().is_ok() && c.i == s.len();
+    assert_eq!(skipped, n.is_some(), "{s}");
+    alone
 }
 
 fn same(a: Option<Num>, b: Option<Num>) -> bool {
