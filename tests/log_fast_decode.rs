@@ -274,11 +274,11 @@ fn random_frame(r: &mut Rng) -> String {
         let mut poses = Vec::new();
         for _ in 0..r.below(6) {
             let name = r.pick(NAMES).to_string();
-            let mut p = vec![format!("\"pos\":{}", jarray(r, 3))];
+            let mut p = vec![format!("{}:{}", jstr(r, "pos"), jarray(r, 3))];
             match r.below(4) {
-                0 => p.push(format!("\"quat_wxyz\":{}", jarray(r, 4))),
-                1 => p.push(format!("\"rot\":{}", jarray(r, 9))),
-                2 => p.push("\"quat_wxyz\":null".into()),
+                0 => p.push(format!("{}:{}", jstr(r, "quat_wxyz"), jarray(r, 4))),
+                1 => p.push(format!("{}:{}", jstr(r, "rot"), jarray(r, 9))),
+                2 => p.push(format!("{}:null", jstr(r, "quat_wxyz"))),
                 _ => {}
             }
             if r.below(4) == 0 {

@@ -346,13 +346,13 @@ fn floats<const N: usize>(c: &mut Cursor, keep: bool) -> Scan<[f64; N]> {
 fn pose(c: &mut Cursor, keep: bool, keep_rot: bool) -> Scan<Pose> {
     let mut p = Pose::default();
     let mut seen = 0u8;
-    c.members(|c, key| {
-        let bit = match &*key {
-            b"pos" => 1,
-            b"quat_wxyz" => 2,
-            b"rot" => 4,
-            _ => 0,
-        };
+    c.eat(b'{', "expected an object")?;
+    if c.empty(b'}') {
+        return c.err("missing field");
+    }
+    loop {
+        let bit = pose_key(c)?;
+        c.eat(b':', "expected `:`")?;
         if bit & seen != 0 {
             return c.err("duplicate field");
         }
@@ -375,12 +375,40 @@ fn pose(c: &mut Cursor, keep: bool, keep_rot: bool) -> Scan<Pose> {
             }
             _ => c.skip_value()?,
         }
-        Ok(())
-    })?;
+        if !c.more(b'}')? {
+            break;
+        }
+    }
     if seen & 1 == 0 {
         return c.err("missing field");
     }
     Ok(p)
+}
+
+/// A pose's member name as its bit (0: another name). The writer's three names are matched
+/// on their bytes, quotes included (a string that starts with `"pos"` is exactly `pos`: a
+/// backslash would have to come before the closing quote), without scanning the string or
+/// building a key; any other spelling (an escape, another field) goes through [`Cursor::key`].
+#[inline(always)]
+fn pose_key(c: &mut Cursor) -> Scan<u8> {
+    c.ws();
+    let r = &c.b[c.i..];
+    for (lit, bit) in [
+        (&b"\"pos\""[..], 1),
+        (&b"\"quat_wxyz\""[..], 2),
+        (&b"\"rot\""[..], 4),
+    ] {
+        if r.starts_with(lit) {
+            c.i += lit.len();
+            return Ok(bit);
+        }
+    }
+    Ok(match &*c.key()? {
+        b"pos" => 1,
+        b"quat_wxyz" => 2,
+        b"rot" => 4,
+        _ => 0,
+    })
 }
 
 fn joints(c: &mut Cursor, proj: &Projection, st: &mut WorldState) -> Scan<()> {
