@@ -71,6 +71,11 @@ impl<'a> Cursor<'a> {
     /// Skip whitespace, then the byte `c`.
     #[inline]
     pub fn eat(&mut self, c: u8, msg: &'static str) -> Scan<()> {
+        // The writer's records have no whitespace: the byte itself first.
+        if self.peek() == Some(c) {
+            self.i += 1;
+            return Ok(());
+        }
         self.ws();
         if self.peek() == Some(c) {
             self.i += 1;
@@ -83,6 +88,10 @@ impl<'a> Cursor<'a> {
     /// Whitespace, then `,` (true: another element follows) or `close` (false).
     #[inline]
     pub fn more(&mut self, close: u8) -> Scan<bool> {
+        if self.peek() == Some(b',') {
+            self.i += 1;
+            return Ok(true);
+        }
         self.ws();
         match self.peek() {
             Some(b',') => {

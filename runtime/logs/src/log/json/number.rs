@@ -193,7 +193,13 @@ impl Cursor<'_> {
         if b[end] | 0x20 == b'e' {
             return None;
         }
-        let sig = digits_value(v, ni) * POW10_U64[nf] + digits_value(w, nf);
+        // One integer digit (`0.`, `-0.`, `1.`: most of a pose's numbers) needs no SWAR.
+        let int = if ni == 1 {
+            u64::from(v as u8 - b'0')
+        } else {
+            digits_value(v, ni)
+        };
+        let sig = int * POW10_U64[nf] + digits_value(w, nf);
         Some((end, decimal_fast(neg, sig, nf)))
     }
 
