@@ -26,6 +26,9 @@ use std::collections::BTreeMap;
 struct NameSet {
     slots: Vec<u32>,
     names: Vec<(Box<str>, u32)>,
+    /// Per name (sorted, as `names`): the name between quotes, when those bytes are exactly its
+    /// JSON string (no quote, backslash or control character in it); else `None`.
+    quoted: Vec<Option<Box<[u8]>>>,
 }
 
 /// A quick hash of a name: its length and its first and last eight bytes (names differ there;
@@ -63,11 +66,32 @@ impl NameSet {
             }
             slots[i] = k as u32 + 1;
         }
-        NameSet { slots, names }
+        let quoted = names
+            .iter()
+            .map(|(n, _)| {
+                let plain = n.bytes().all(|c| c != b'"' && c != b'\\' && c >= 0x20);
+                plain.then(|| {
+                    [&b"\""[..], n.as_bytes(), b"\""]
+                        .concat()
+                        .into_boxed_slice()
+                })
+            })
+            .collect();
+        NameSet {
+            slots,
+            names,
+            quoted,
+        }
     }
 
     #[inline]
     fn get(&self, s: &[u8]) -> Option<u32> {
+        self.index(s).map(|k| self.names[k].1)
+    }
+
+    /// The position of `s` in the sorted names.
+    #[inline]
+    fn index(&self, s: &[u8]) -> Option<usize> {
         let cap = self.slots.len();
         if cap == 0 {
             return None;
@@ -77,14 +101,35 @@ impl NameSet {
             match self.slots[i] {
                 0 => return None,
                 k => {
-                    let (n, v) = &self.names[k as usize - 1];
-                    if n.as_bytes() == s {
-                        return Some(*v);
+                    let k = k as usize - 1;
+                    if self.names[k].0.as_bytes() == s {
+                        return Some(k);
                     }
                 }
             }
             i = (i + 1) & (cap - 1);
         }
+    }
+
+    /// A member name at the cursor, looked up: first compared on its bytes with the name after
+    /// the last one found (`next`; the writer writes names sorted, as `names` is), else
+    /// scanned by [`Cursor::key`] and hashed. `next` moves past the name found.
+    #[inline]
+    fn key_in_order(&self, c: &mut Cursor, next: &mut usize) -> Scan<Option<u32>> {
+        c.ws();
+        if let Some(Some(q)) = self.quoted.get(*next) {
+            if c.b[c.i..].starts_with(q) {
+                c.i += q.len();
+                let v = self.names[*next].1;
+                *next += 1;
+                return Ok(Some(v));
+            }
+        }
+        let k = self.index(&c.key()?);
+        if let Some(k) = k {
+            *next = k + 1;
+        }
+        Ok(k.map(|k| self.names[k].1))
     }
 }
 
@@ -306,8 +351,15 @@ pub fn decode_state(data: &[u8], proj: &Projection) -> Scan<StateFrame> {
 }
 
 fn poses(c: &mut Cursor, proj: &Projection, st: &mut WorldState) -> Scan<()> {
-    c.members(|c, name| {
-        match proj.entity(&name) {
+    c.eat(b'{', "expected an object")?;
+    if c.empty(b'}') {
+        return Ok(());
+    }
+    let mut next = 0;
+    loop {
+        let v = proj.entities.key_in_order(c, &mut next)?;
+        c.eat(b':', "expected `:`")?;
+        match v {
             Some(v) => {
                 let (s, rot) = (v & !ROT, v & ROT != 0);
                 let p = pose(c, true, rot)?;
@@ -319,8 +371,10 @@ fn poses(c: &mut Cursor, proj: &Projection, st: &mut WorldState) -> Scan<()> {
                 pose(c, false, false)?;
             }
         }
-        Ok(())
-    })
+        if !c.more(b'}')? {
+            return Ok(());
+        }
+    }
 }
 
 /// An array of exactly `N` numbers (converted when `keep`).
