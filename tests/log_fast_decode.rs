@@ -210,7 +210,15 @@ fn jstr(r: &mut Rng, s: &str) -> String {
 
 fn jnum(r: &mut Rng) -> String {
     let x = r.range(-2.0, 2.0);
-    match r.below(12) {
+    match r.below(14) {
+        // What writers emit most (fixed digits, zero fractions): the scanner's branch-free
+        // decimal path.
+        12 => format!("{x:.*}", 1 + r.below(7) as usize),
+        13 => format!(
+            "{}.{}",
+            r.below(3) as i64 - 1,
+            "0".repeat(1 + r.below(7) as usize)
+        ),
         0 => format!("{}", r.below(5)),
         1 => format!("-{}", r.below(5)),
         2 => format!("{x:e}"),
@@ -266,11 +274,11 @@ fn random_frame(r: &mut Rng) -> String {
         let mut poses = Vec::new();
         for _ in 0..r.below(6) {
             let name = r.pick(NAMES).to_string();
-            let mut p = vec![format!("\"pos\":{}", jarray(r, 3))];
+            let mut p = vec![format!("{}:{}", jstr(r, "pos"), jarray(r, 3))];
             match r.below(4) {
-                0 => p.push(format!("\"quat_wxyz\":{}", jarray(r, 4))),
-                1 => p.push(format!("\"rot\":{}", jarray(r, 9))),
-                2 => p.push("\"quat_wxyz\":null".into()),
+                0 => p.push(format!("{}:{}", jstr(r, "quat_wxyz"), jarray(r, 4))),
+                1 => p.push(format!("{}:{}", jstr(r, "rot"), jarray(r, 9))),
+                2 => p.push(format!("{}:null", jstr(r, "quat_wxyz"))),
                 _ => {}
             }
             if r.below(4) == 0 {
