@@ -351,6 +351,15 @@ fn run_train(a: TrainArgs, color: bool) -> u8 {
         "training_starts": st.len(),
         "demo_training_success": demo_rate,
         "gate_training_windows": gate.len(),
+        // What the margin was fitted on: per training start, the scorer's best-of-two minus
+        // the demonstration's score and both windows' success (with the tail).
+        "gate": {
+            "margin": if margin.is_finite() { serde_json::json!(margin) } else { serde_json::Value::Null },
+            "samples": gate.iter().zip(&st).map(|(g, s)| serde_json::json!({
+                "seed": s.seed, "advantage": g.advantage,
+                "candidate_success": g.candidate_success, "demo_success": g.demo_success,
+            })).collect::<Vec<_>>(),
+        },
         "timing": {
             "start_states_seconds": start_seconds,
             "train_seconds": train_seconds,
@@ -506,7 +515,7 @@ fn run_eval(a: EvalArgs, color: bool) -> u8 {
                 .map(
                     |o| serde_json::json!({"seed": o.seed, "demo": [o.demo.0, o.demo.1],
                     "top1": [o.top1.0, o.top1.1], "hybrid": [o.hybrid.0, o.hybrid.1],
-                    "choice": format!("{:?}", o.choice).to_lowercase(),
+                    "choice": format!("{:?}", o.choice).to_lowercase(), "advantage": o.advantage,
                     "oracle": [o.oracle.0, o.oracle.1]})
                 )
                 .collect::<Vec<_>>());

@@ -247,6 +247,9 @@ pub struct WindowOutcome {
     pub choice: Choice,
     /// Any of the K candidates (end, tail).
     pub oracle: (bool, bool),
+    /// The scorer's best-of-two minus the demonstration's score, the quantity the gate
+    /// compares with its margin (`None` without a scorer).
+    pub advantage: Option<f64>,
 }
 
 /// Evaluate every start of `task`.
@@ -269,19 +272,19 @@ pub fn evaluate(
                 c.iter().map(|(d, _)| apply_residual(demo, d, b)).collect();
             let res: Vec<(bool, bool)> = windows.iter().map(|w| ok(task.run(i, w))).collect();
             let demo_r = ok(task.run(i, demo));
-            let choice = match scorer {
+            let (choice, advantage) = match scorer {
                 Some(s) => {
-                    hybrid_choice(
+                    let (c, a) = hybrid_choice(
                         s,
                         task.obs(i),
                         demo,
                         &windows[0],
                         windows.get(1).map(|w| &w[..]),
                         margin,
-                    )
-                    .0
+                    );
+                    (c, Some(a))
                 }
-                None => Choice::Demo,
+                None => (Choice::Demo, None),
             };
             let hybrid = match choice {
                 Choice::Demo => demo_r,
@@ -295,6 +298,7 @@ pub fn evaluate(
                 hybrid,
                 choice,
                 oracle: (res.iter().any(|r| r.0), res.iter().any(|r| r.1)),
+                advantage,
             }
         })
         .collect()
@@ -395,5 +399,18 @@ mod tests {
         // The oracle is at least top-1 and at least the hybrid when it picks a candidate.
         assert!(s.oracle.1 >= s.top1.1);
         assert!(s.hybrid.1 <= s.oracle.1.max(s.demo.1) + s.windows);
+        // The reported advantage is what the gate compared with the margin.
+        for o in &out {
+            let a = o.advantage.expect("a scorer gives an advantage");
+            assert_eq!(
+                o.choice != Choice::Demo,
+                a >= margin,
+                "{o:?} margin {margin}"
+            );
+        }
+        let plain = evaluate(&toy, &p, None, margin, 32, 9);
+        assert!(plain
+            .iter()
+            .all(|o| o.advantage.is_none() && o.choice == Choice::Demo));
     }
 }
