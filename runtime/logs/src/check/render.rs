@@ -427,6 +427,17 @@ fn draw_timelines(
     Ok(())
 }
 
+/// A log's time axis: from its first to its last frame's time, one second wide when that span is
+/// empty or unknown (a log of one frame, or none).
+fn time_axis(t_first: Option<f64>, t_last: Option<f64>) -> (f64, f64) {
+    let (t0, t1) = (t_first.unwrap_or(0.0), t_last.unwrap_or(0.0));
+    if t1 > t0 {
+        (t0, t1)
+    } else {
+        (t0, t0 + 1.0)
+    }
+}
+
 /// The skill spans as coloured boxes with their names, on the log's time axis.
 fn draw_skills<DB: plotters::prelude::DrawingBackend>(
     area: &plotters::prelude::DrawingArea<DB, plotters::coord::Shift>,
@@ -436,10 +447,7 @@ fn draw_skills<DB: plotters::prelude::DrawingBackend>(
 ) -> Result<(), String> {
     use plotters::prelude::*;
     let err = |e: &dyn std::fmt::Display| e.to_string();
-    let (t0, mut t1) = (t_first.unwrap_or(0.0), t_last.unwrap_or(0.0));
-    if !(t1 > t0) {
-        t1 = t0 + 1.0;
-    }
+    let (t0, t1) = time_axis(t_first, t_last);
     let mut chart = ChartBuilder::on(area)
         .caption("(skill)", ("monospace", 12))
         .margin_left(6)
@@ -481,10 +489,7 @@ fn draw_track<DB: plotters::prelude::DrawingBackend>(
 ) -> Result<(), String> {
     use plotters::prelude::*;
     let err = |e: &dyn std::fmt::Display| e.to_string();
-    let (t0, mut t1) = (t_first.unwrap_or(0.0), t_last.unwrap_or(0.0));
-    if !(t1 > t0) {
-        t1 = t0 + 1.0;
-    }
+    let (t0, t1) = time_axis(t_first, t_last);
     let (mut lo, mut hi) = (0.0f64, 0.0f64);
     for m in tl.margins.iter().flatten() {
         lo = lo.min(m[0]);
