@@ -154,34 +154,39 @@ pub fn gaussian_blur(img: &mut [f32], shape: (usize, usize, usize), sigma: f32) 
     k.iter_mut().for_each(|v| *v /= sum);
     let mut tmp = vec![0f32; n];
     for im in img.chunks_mut(n) {
-        // along x (width)
-        for y in 0..h {
-            for x in 0..w {
-                for ch in 0..c {
-                    let mut acc = 0f32;
-                    for (t, kv) in k.iter().enumerate() {
-                        let xx = x as isize + t as isize - r;
-                        if xx >= 0 && (xx as usize) < w {
-                            acc += kv * im[(y * w + xx as usize) * c + ch];
-                        }
+        // along x (width: neighbours `c` apart), then along y (height: `w * c` apart)
+        blur_pass(im, &mut tmp, (h, w, c), &k, r, false);
+        blur_pass(&tmp, im, (h, w, c), &k, r, true);
+    }
+}
+
+/// One 1-D pass of [`gaussian_blur`] from `src` into `dst` (zero padding), along y when
+/// `along_y`, else along x.
+fn blur_pass(
+    src: &[f32],
+    dst: &mut [f32],
+    (h, w, c): (usize, usize, usize),
+    k: &[f32],
+    r: isize,
+    along_y: bool,
+) {
+    for y in 0..h {
+        for x in 0..w {
+            let (at, len) = if along_y { (y, h) } else { (x, w) };
+            for ch in 0..c {
+                let mut acc = 0f32;
+                for (t, kv) in k.iter().enumerate() {
+                    let q = at as isize + t as isize - r;
+                    if q >= 0 && (q as usize) < len {
+                        let (yy, xx) = if along_y {
+                            (q as usize, x)
+                        } else {
+                            (y, q as usize)
+                        };
+                        acc += kv * src[(yy * w + xx) * c + ch];
                     }
-                    tmp[(y * w + x) * c + ch] = acc;
                 }
-            }
-        }
-        // along y (height)
-        for y in 0..h {
-            for x in 0..w {
-                for ch in 0..c {
-                    let mut acc = 0f32;
-                    for (t, kv) in k.iter().enumerate() {
-                        let yy = y as isize + t as isize - r;
-                        if yy >= 0 && (yy as usize) < h {
-                            acc += kv * tmp[(yy as usize * w + x) * c + ch];
-                        }
-                    }
-                    im[(y * w + x) * c + ch] = acc;
-                }
+                dst[(y * w + x) * c + ch] = acc;
             }
         }
     }
