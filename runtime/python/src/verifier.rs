@@ -309,12 +309,11 @@ impl Verifier {
             (Some(k), Some(b), Some(batch)) if *k == key => {
                 // Restore what the previous call wrote and this one does not overwrite (`apply`
                 // writes every lane of each slot and joint it is given).
-                let again =
-                    |d: &Option<Vec<Slot>>, s: Slot| d.as_ref().is_some_and(|v| v.contains(&s));
-                let pos_now = ov.pos.as_ref().map(|(_, s)| s.clone());
-                let rot_now = ov.rot.as_ref().map(|(_, s, _)| s.clone());
-                let joints_now = ov.joints.as_ref().map(|(_, j)| j.clone());
-                for &s in work.dirty_pos.iter().filter(|&&s| !again(&pos_now, s)) {
+                let none: &[Slot] = &[];
+                let pos_now = ov.pos.as_ref().map_or(none, |(_, s)| s);
+                let rot_now = ov.rot.as_ref().map_or(none, |(_, s, _)| s);
+                let joints_now = ov.joints.as_ref().map_or(none, |(_, j)| j);
+                for &s in work.dirty_pos.iter().filter(|s| !pos_now.contains(s)) {
                     for i in 0..n {
                         match b.position(s) {
                             Some(p) => batch.set_position(i, s, p),
@@ -322,16 +321,12 @@ impl Verifier {
                         }
                     }
                 }
-                for &s in work.dirty_rot.iter().filter(|&&s| !again(&rot_now, s)) {
+                for &s in work.dirty_rot.iter().filter(|s| !rot_now.contains(s)) {
                     for i in 0..n {
                         batch.set_rotation(i, s, b.rotation(s));
                     }
                 }
-                for &j in work
-                    .dirty_joints
-                    .iter()
-                    .filter(|&&j| !joints_now.as_ref().is_some_and(|v| v.contains(&j)))
-                {
+                for &j in work.dirty_joints.iter().filter(|j| !joints_now.contains(j)) {
                     for i in 0..n {
                         batch.set_joint(i, j, b.joint(j));
                     }
