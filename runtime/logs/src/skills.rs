@@ -30,6 +30,20 @@ pub struct Skills {
     pub error: Option<String>,
 }
 
+/// Reads the skill channel of the log at `path`: a file that is not MCAP (by its magic) is not
+/// read further; one that cannot be opened gives no changes.
+pub fn read_skills_file(path: &std::path::Path) -> Skills {
+    use std::io::Read;
+    let mut magic = [0u8; 8];
+    let is_mcap = std::fs::File::open(path)
+        .and_then(|mut f| f.read_exact(&mut magic))
+        .is_ok_and(|()| magic.starts_with(crate::log::MCAP_MAGIC));
+    match is_mcap.then(|| std::fs::read(path)) {
+        Some(Ok(bytes)) => read_skills(&bytes),
+        _ => Skills::default(),
+    }
+}
+
 /// Reads the skill channel of the MCAP bytes `data`.
 pub fn read_skills(data: &[u8]) -> Skills {
     let mut out = Skills::default();

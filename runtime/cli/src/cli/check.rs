@@ -341,10 +341,7 @@ pub fn run(args: Args, color: bool) -> u8 {
         let skills: Vec<_> = reports
             .iter()
             .map(|r| {
-                let Ok(bytes) = std::fs::read(&r.log) else {
-                    return Vec::new();
-                };
-                let read = evwm_logs::skills::read_skills(&bytes);
+                let read = evwm_logs::skills::read_skills_file(Path::new(&r.log));
                 // A log that could not be read whole is reported above already.
                 if let (Some(e), false) = (&read.error, r.outcome == Outcome::Error) {
                     eprintln!("warning: {}: skill channel: {e}", r.log);
