@@ -104,3 +104,67 @@ fn golden() {
         failures.join("\n")
     );
 }
+
+/// `evwm check SPEC DIR` on an `evwm dataset` directory judges each episode's log, not the
+/// dataset's `states.jsonl` (every episode back to back); without per-episode logs it says so.
+#[test]
+fn check_of_a_dataset_directory_reads_its_episode_logs() {
+    let tmp = tempfile::Builder::new()
+        .prefix("evwm-cli-ds-")
+        .tempdir()
+        .unwrap();
+    let evwm = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_evwm"))
+            .args(args)
+            .current_dir(repo())
+            .env("NO_COLOR", "1")
+            .stdin(Stdio::null())
+            .output()
+            .unwrap()
+    };
+    let spec = "specs/navigation/wall_single.bddl";
+    let with = tmp.path().join("with");
+    let without = tmp.path().join("without");
+    for (dir, mcap) in [(&with, true), (&without, false)] {
+        let d = dir.to_str().unwrap();
+        let mut a = vec![
+            "dataset",
+            spec,
+            "--episodes",
+            "3",
+            "--steps",
+            "5",
+            "--jobs",
+            "1",
+            "-o",
+            d,
+        ];
+        if mcap {
+            a.push("--mcap");
+        }
+        let out = evwm(&a);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(dir.join("states.jsonl").is_file());
+    }
+    let out = evwm(&["check", spec, with.to_str().unwrap(), "--format", "jsonl"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let logs: std::collections::BTreeSet<String> = stdout
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter_map(|v| v.get("log").and_then(|l| l.as_str()).map(String::from))
+        .collect();
+    assert_eq!(logs.len(), 3, "one report per episode log: {logs:?}");
+    assert!(logs.iter().all(|l| l.ends_with(".mcap")), "{logs:?}");
+    let out = evwm(&["check", spec, without.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("is an evwm dataset without per-episode logs")
+            && stderr.contains("states.jsonl"),
+        "{stderr}"
+    );
+}

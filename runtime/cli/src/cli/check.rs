@@ -60,8 +60,8 @@ pub struct Args {
     /// The task spec.
     #[arg(value_name = "SPEC")]
     spec: PathBuf,
-    /// Logs (MCAP or JSON Lines); a directory stands for its `.mcap` and `.jsonl` files, `-`
-    /// for standard input.
+    /// Logs (MCAP or JSON Lines); a directory stands for its `.mcap` and `.jsonl` files (an
+    /// `evwm dataset` directory for its per-episode logs), `-` for standard input.
     #[arg(required = true, value_name = "LOG")]
     logs: Vec<PathBuf>,
 }
@@ -79,22 +79,46 @@ enum OutFormat {
     Jsonl,
 }
 
-/// Directories expand to their `.mcap` and `.jsonl` files, sorted.
+/// The file an `evwm dataset` directory keeps every episode's states in, back to back
+/// (`dataset.json`'s `states.file`): not one episode's log, so a directory does not stand for it.
+fn dataset_states_file(dir: &Path) -> Option<PathBuf> {
+    let text = std::fs::read_to_string(dir.join("dataset.json")).ok()?;
+    let manifest: serde_json::Value = serde_json::from_str(&text).ok()?;
+    let format = manifest.get("format")?.as_str()?;
+    if !format.starts_with("evwm.dataset/") {
+        return None;
+    }
+    let file = manifest.get("states")?.get("file")?.as_str()?;
+    Some(dir.join(file))
+}
+
+/// Directories expand to their `.mcap` and `.jsonl` files, sorted; in a dataset directory
+/// (`evwm dataset -o DIR`), to its per-episode logs only.
 fn expand(paths: &[PathBuf]) -> Result<Vec<PathBuf>, String> {
     let mut out = Vec::new();
     for p in paths {
         if p.is_dir() {
             let rd = std::fs::read_dir(p)
                 .map_err(|e| format!("error: cannot read directory `{}`: {e}", p.display()))?;
+            let states = dataset_states_file(p);
             let mut files: Vec<PathBuf> = rd
                 .flatten()
                 .map(|e| e.path())
                 .filter(|f| {
-                    f.is_file() && f.extension().is_some_and(|e| e == "mcap" || e == "jsonl")
+                    f.is_file()
+                        && f.extension().is_some_and(|e| e == "mcap" || e == "jsonl")
+                        && states.as_deref() != Some(f.as_path())
                 })
                 .collect();
             files.sort();
             if files.is_empty() {
+                if let Some(states) = states {
+                    return Err(format!(
+                        "error: `{}` is an evwm dataset without per-episode logs: `{}` holds every episode's states back to back, not one log; record them with `evwm dataset ... --mcap`, or name that file to check it as one log",
+                        p.display(),
+                        states.display()
+                    ));
+                }
                 return Err(format!(
                     "error: directory `{}` holds no .mcap or .jsonl files",
                     p.display()
