@@ -168,3 +168,73 @@ fn check_of_a_dataset_directory_reads_its_episode_logs() {
         "{stderr}"
     );
 }
+
+/// Without a terminal, `evwm train` still shows its progress: one line per phase and epoch.
+#[test]
+fn train_reports_progress_as_lines_when_stderr_is_not_a_terminal() {
+    let tmp = tempfile::Builder::new()
+        .prefix("evwm-cli-train-")
+        .tempdir()
+        .unwrap();
+    let evwm = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_evwm"))
+            .args(args)
+            .current_dir(repo())
+            .env("NO_COLOR", "1")
+            .stdin(Stdio::null())
+            .output()
+            .unwrap()
+    };
+    let spec = "specs/navigation/wall_single.bddl";
+    let data = tmp.path().join("data");
+    let model = tmp.path().join("m.safetensors");
+    let out = evwm(&[
+        "dataset",
+        spec,
+        "--policy",
+        "random",
+        "--images",
+        "--episodes",
+        "4",
+        "--steps",
+        "40",
+        "--jobs",
+        "1",
+        "-o",
+        data.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = evwm(&[
+        "train",
+        spec,
+        "--data",
+        data.to_str().unwrap(),
+        "-o",
+        model.to_str().unwrap(),
+        "--epochs",
+        "2",
+        "--jobs",
+        "1",
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(model.is_file());
+    let lines: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.starts_with("train: "))
+        .collect();
+    assert!(
+        lines.iter().any(|l| l.contains("dynamics epoch 2/2")),
+        "no per-epoch progress line:\n{stderr}"
+    );
+    let unique: std::collections::BTreeSet<&&str> = lines.iter().collect();
+    assert_eq!(
+        unique.len(),
+        lines.len(),
+        "a progress line repeated:\n{stderr}"
+    );
+}

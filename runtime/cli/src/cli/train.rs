@@ -59,18 +59,34 @@ fn bar() -> Option<indicatif::ProgressBar> {
     })
 }
 
+/// Progress: the bar on a terminal; elsewhere (a log file, CI) one plain line on stderr each
+/// time the phase or the epoch changes, so long trainings still show where they are.
 fn on_progress(bar: &Option<indicatif::ProgressBar>) -> impl FnMut(&Progress) + '_ {
+    let start = std::time::Instant::now();
+    let mut last: Option<(&'static str, usize)> = None;
     move |p: &Progress| {
-        if let Some(b) = bar {
-            b.set_position((p.fraction * 1000.0) as u64);
-            let mut msg = p.phase.to_string();
-            if p.epochs > 0 {
-                msg.push_str(&format!(" epoch {}/{}", p.epoch, p.epochs));
+        let mut msg = p.phase.to_string();
+        if p.epochs > 0 {
+            msg.push_str(&format!(" epoch {}/{}", p.epoch, p.epochs));
+        }
+        if p.loss.is_finite() {
+            msg.push_str(&format!(" loss {:.4}", p.loss));
+        }
+        match bar {
+            Some(b) => {
+                b.set_position((p.fraction * 1000.0) as u64);
+                b.set_message(msg);
             }
-            if p.loss.is_finite() {
-                msg.push_str(&format!(" loss {:.4}", p.loss));
+            None => {
+                if last != Some((p.phase, p.epoch)) {
+                    last = Some((p.phase, p.epoch));
+                    eprintln!(
+                        "train: {msg} ({:.0}% after {:.1} s)",
+                        (p.fraction * 100.0).clamp(0.0, 100.0),
+                        start.elapsed().as_secs_f64()
+                    );
+                }
             }
-            b.set_message(msg);
         }
     }
 }
