@@ -396,9 +396,22 @@ mod tests {
         let out = evaluate(&toy, &p, Some(&scorer), margin, 32, 9);
         let s = summarise(&out);
         assert_eq!(s.windows, 12);
-        // The oracle is at least top-1 and at least the hybrid when it picks a candidate.
+        // The oracle is at least top-1 and at least the hybrid when it picks a candidate;
+        // the hybrid executes exactly what it chose, so its outcome is that window's.
         assert!(s.oracle.1 >= s.top1.1);
-        assert!(s.hybrid.1 <= s.oracle.1.max(s.demo.1) + s.windows);
+        for o in &out {
+            match o.choice {
+                Choice::Demo => assert_eq!(o.hybrid, o.demo, "{o:?}"),
+                Choice::First => assert_eq!(o.hybrid, o.top1, "{o:?}"),
+                Choice::Second => {}
+            }
+            if o.choice != Choice::Demo {
+                assert!(!o.hybrid.0 || o.oracle.0, "{o:?}");
+                assert!(!o.hybrid.1 || o.oracle.1, "{o:?}");
+            }
+        }
+        let either = out.iter().filter(|o| o.oracle.1 || o.demo.1).count();
+        assert!(s.hybrid.1 <= either, "{s:?}");
         // The reported advantage is what the gate compared with the margin.
         for o in &out {
             let a = o.advantage.expect("a scorer gives an advantage");
