@@ -4,13 +4,17 @@
 //!   `json`), each registered with its `jsonschema` schema (`evwm.scene/1`, `evwm.frame/1`, the
 //!   files in `runtime/logs/schema/`, copies of `../shared/schema/`), zstd-compressed chunks, the spec
 //!   text as an attachment and a metadata record `evwm` holding the task name. Message log times
-//!   are the frames' `t` in nanoseconds.
+//!   are the frames' `t` in nanoseconds. With [`FrameEncoding::Binary`]
+//!   ([`McapLogWriter::with_encoding`], `--encoding binary`) the frame channel's messages are
+//!   `evwm.frame.bin/1` ([`crate::log::binary`]) and its schema is `evwm.frame.bin/1` (the file
+//!   `runtime/logs/schema/evwm.frame.bin.md`, schema encoding `evwm.frame.bin/1`); the scene
+//!   stays JSON.
 //!   The simulator's expert adds an optional `/evwm/skill` channel ([`crate::skills`]).
 //! - [`JsonlLogWriter`]: JSON Lines, the scene record, then one frame record per line.
 //!
 //! Both write the records exactly as [`crate::log::LogReader`] reads them back.
 
-use crate::log::{FRAME_TOPIC, SCENE_TOPIC};
+use crate::log::{binary, FrameEncoding, FRAME_TOPIC, SCENE_TOPIC};
 use crate::skills::{SkillChange, SKILL_SCHEMA, SKILL_SCHEMA_NAME, SKILL_TOPIC};
 use evwm_stdlib::state::{Frame, Scene};
 use std::borrow::Cow;
@@ -21,6 +25,8 @@ use std::io::{Seek, Write};
 pub const SCENE_SCHEMA: &str = include_str!("../schema/evwm.scene.schema.json");
 /// The `evwm.frame/1` JSON schema.
 pub const FRAME_SCHEMA: &str = include_str!("../schema/evwm.frame.schema.json");
+/// The `evwm.frame.bin/1` layout's specification (the binary frame channel's schema data).
+pub const FRAME_BIN_SCHEMA: &str = include_str!("../schema/evwm.frame.bin.md");
 
 /// What goes into a log besides its records.
 #[derive(Clone, Debug, Default)]
@@ -65,10 +71,23 @@ pub struct McapLogWriter<W: Write + Seek> {
     skill: Option<u16>,
     seq: u32,
     last_time: u64,
+    encoding: FrameEncoding,
+    /// The binary encoder's output, reused.
+    buf: Vec<u8>,
 }
 
 impl<W: Write + Seek> McapLogWriter<W> {
+    /// A writer of JSON frames.
     pub fn new(out: W, info: &LogInfo) -> Result<Self, WriteError> {
+        Self::with_encoding(out, info, FrameEncoding::Json)
+    }
+
+    /// A writer whose frame channel has `encoding` (the scene is JSON either way).
+    pub fn with_encoding(
+        out: W,
+        info: &LogInfo,
+        encoding: FrameEncoding,
+    ) -> Result<Self, WriteError> {
         let opts = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .profile("")
@@ -77,15 +96,23 @@ impl<W: Write + Seek> McapLogWriter<W> {
         let scene_schema = w
             .add_schema("evwm.scene/1", "jsonschema", SCENE_SCHEMA.as_bytes())
             .map_err(err)?;
-        let frame_schema = w
-            .add_schema("evwm.frame/1", "jsonschema", FRAME_SCHEMA.as_bytes())
-            .map_err(err)?;
+        let frame_schema = match encoding {
+            FrameEncoding::Json => {
+                w.add_schema("evwm.frame/1", "jsonschema", FRAME_SCHEMA.as_bytes())
+            }
+            FrameEncoding::Binary => w.add_schema(
+                binary::ENCODING,
+                binary::ENCODING,
+                FRAME_BIN_SCHEMA.as_bytes(),
+            ),
+        }
+        .map_err(err)?;
         let none = BTreeMap::new();
         let scene = w
             .add_channel(scene_schema, SCENE_TOPIC, "json", &none)
             .map_err(err)?;
         let frame = w
-            .add_channel(frame_schema, FRAME_TOPIC, "json", &none)
+            .add_channel(frame_schema, FRAME_TOPIC, encoding.name(), &none)
             .map_err(err)?;
         let mut meta = BTreeMap::new();
         if let Some(t) = &info.task {
@@ -119,6 +146,8 @@ impl<W: Write + Seek> McapLogWriter<W> {
             skill: None,
             seq: 0,
             last_time: 0,
+            encoding,
+            buf: Vec::new(),
         })
     }
 
@@ -145,10 +174,17 @@ impl<W: Write + Seek> McapLogWriter<W> {
     }
 
     pub fn frame(&mut self, f: &Frame) -> Result<(), WriteError> {
-        let data = serde_json::to_vec(f).map_err(err)?;
         let t = nanos(f.t);
         self.last_time = t;
-        self.message(self.frame, t, &data)
+        let mut data = std::mem::take(&mut self.buf);
+        data.clear();
+        match self.encoding {
+            FrameEncoding::Json => serde_json::to_writer(&mut data, f).map_err(err)?,
+            FrameEncoding::Binary => binary::encode(f, &mut data).map_err(WriteError)?,
+        }
+        let r = self.message(self.frame, t, &data);
+        self.buf = data;
+        r
     }
 
     /// A skill change (`evwm.skill/1` on `/evwm/skill`): from `frame` on, `skill` runs (`None`:
@@ -200,7 +236,19 @@ pub fn write_episode_with_skills<W: Write + Seek>(
     frames: &[Frame],
     skills: &[SkillChange],
 ) -> Result<W, WriteError> {
-    let mut w = McapLogWriter::new(out, info)?;
+    write_episode_as(out, info, FrameEncoding::Json, scene, frames, skills)
+}
+
+/// [`write_episode_with_skills`] with the frames in `encoding`.
+pub fn write_episode_as<W: Write + Seek>(
+    out: W,
+    info: &LogInfo,
+    encoding: FrameEncoding,
+    scene: &Scene,
+    frames: &[Frame],
+    skills: &[SkillChange],
+) -> Result<W, WriteError> {
+    let mut w = McapLogWriter::with_encoding(out, info, encoding)?;
     w.scene(scene)?;
     let mut next = skills.iter().peekable();
     for f in frames {

@@ -4,7 +4,7 @@
 
 use super::{EXIT_OK, EXIT_USAGE};
 use clap::ValueEnum;
-use evwm_logs::log::LogReader;
+use evwm_logs::log::{FrameEncoding, LogReader};
 use evwm_logs::record::{JsonlLogWriter, LogInfo, McapLogWriter, WriteError};
 use evwm_verify::state::Record;
 use std::path::PathBuf;
@@ -26,9 +26,30 @@ pub struct Args {
     /// `--format` is the old spelling).
     #[arg(long, value_enum, alias = "format")]
     container: Option<Container>,
+    /// How an MCAP log's frames are encoded: `json` (`evwm.frame/1`) or `binary`
+    /// (`evwm.frame.bin/1`, runtime/logs/schema/evwm.frame.bin.md: the same content, faster to
+    /// check). JSON Lines logs are JSON.
+    #[arg(long, value_enum, default_value_t = Encoding::Json)]
+    encoding: Encoding,
     /// Output file.
     #[arg(short, long = "out", alias = "output", value_name = "FILE")]
     output: PathBuf,
+}
+
+/// `--encoding` of `evwm record`, `evwm run` and `evwm dataset`.
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+pub enum Encoding {
+    Json,
+    Binary,
+}
+
+impl Encoding {
+    pub fn frames(self) -> FrameEncoding {
+        match self {
+            Encoding::Json => FrameEncoding::Json,
+            Encoding::Binary => FrameEncoding::Binary,
+        }
+    }
 }
 
 #[derive(Clone, Copy, PartialEq, ValueEnum)]
@@ -102,6 +123,10 @@ pub fn run(args: Args) -> u8 {
             Container::Mcap
         }
     });
+    if format == Container::Jsonl && args.encoding != Encoding::Json {
+        eprintln!("error: JSON Lines logs are JSON: `--encoding binary` needs an MCAP output");
+        return EXIT_USAGE;
+    }
     let file = match std::fs::File::create(&args.output) {
         Ok(f) => std::io::BufWriter::new(f),
         Err(e) => {
@@ -125,13 +150,15 @@ pub fn run(args: Args) -> u8 {
         spec: spec.map(|(name, text, _)| (name, text)),
     };
     let mut sink = match format {
-        Container::Mcap => match McapLogWriter::new(file, &info) {
-            Ok(w) => Sink::Mcap(Box::new(w)),
-            Err(e) => {
-                eprintln!("error: {}: {e}", args.output.display());
-                return EXIT_USAGE;
+        Container::Mcap => {
+            match McapLogWriter::with_encoding(file, &info, args.encoding.frames()) {
+                Ok(w) => Sink::Mcap(Box::new(w)),
+                Err(e) => {
+                    eprintln!("error: {}: {e}", args.output.display());
+                    return EXIT_USAGE;
+                }
             }
-        },
+        }
         Container::Jsonl => Sink::Jsonl(JsonlLogWriter::new(file)),
     };
     let (mut frames, mut status) = (0u64, EXIT_OK);

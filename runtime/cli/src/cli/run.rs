@@ -83,6 +83,9 @@ pub struct RunArgs {
         alias = "output"
     )]
     out: PathBuf,
+    /// How the log's frames are encoded: `json` (`evwm.frame/1`) or `binary` (`evwm.frame.bin/1`).
+    #[arg(long, value_enum, default_value_t = super::record::Encoding::Json)]
+    encoding: super::record::Encoding,
     /// Also write the last observation (64x64 RGB) as a PPM image.
     #[arg(long, value_name = "FILE.ppm")]
     image: Option<PathBuf>,
@@ -124,6 +127,9 @@ pub struct DatasetArgs {
     /// Also write each episode's MCAP log (DIR/episode_NNNNN.mcap).
     #[arg(long)]
     mcap: bool,
+    /// How the MCAP logs' frames are encoded (`--mcap`): `json` or `binary` (`evwm.frame.bin/1`).
+    #[arg(long, value_enum, default_value_t = super::record::Encoding::Json)]
+    encoding: super::record::Encoding,
     /// Threads (default: the number of CPUs).
     #[arg(long, value_name = "N")]
     jobs: Option<usize>,
@@ -313,9 +319,10 @@ pub fn run(args: RunArgs, color: bool) -> u8 {
             return EXIT_USAGE;
         }
     };
-    if let Err(e) = evwm_logs::record::write_episode_with_skills(
+    if let Err(e) = evwm_logs::record::write_episode_as(
         std::io::BufWriter::new(file),
         &info,
+        args.encoding.frames(),
         &ep.scene,
         &ep.frames,
         &skill_changes(&ep),
@@ -524,9 +531,10 @@ pub fn dataset(args: DatasetArgs, color: bool) -> u8 {
             let res = std::fs::File::create(&path)
                 .map_err(|e| e.to_string())
                 .and_then(|f| {
-                    evwm_logs::record::write_episode_with_skills(
+                    evwm_logs::record::write_episode_as(
                         std::io::BufWriter::new(f),
                         &info,
+                        args.encoding.frames(),
                         &ep.scene,
                         &ep.frames,
                         &skill_changes(ep),

@@ -16,9 +16,10 @@
 //! and results come back in job order. Records, errors, offsets and partial results are those
 //! of the sequential path in every case (`tests/log_fast_decode.rs`, `tests/check_logs.rs`).
 
-use super::project::{decode_state_or_full, Projection};
+use super::project::{decode_state_bin_or_full, decode_state_or_full, Projection};
 use super::{
-    indexed, Decoded, Format, LogError, LogReader, ProjectedRecords, RawRecord, RecordKind,
+    indexed, Decoded, Format, FrameEncoding, LogError, LogReader, ProjectedRecords, RawRecord,
+    RecordKind,
 };
 use evwm_compiler::graph::Graph;
 use evwm_stdlib::state::{Record, Scene};
@@ -194,7 +195,7 @@ fn first_projection(
         let chunk = indexed::read_chunk(f, plan, i)?;
         let mut found = false;
         let mut bad = false;
-        indexed::chunk_records(&chunk, plan, |kind, data| match kind {
+        indexed::chunk_records(&chunk, plan, |kind, _, data| match kind {
             RecordKind::Frame => {
                 found = true;
                 false
@@ -230,19 +231,20 @@ fn decode_chunk(
     let chunk = chunk?;
     let mut recs = Vec::new();
     let mut ok = true;
-    let r = indexed::chunk_records(&chunk, plan, |kind, data| {
-        let rec = match kind {
-            RecordKind::Scene => {
-                serde_json::from_slice::<Scene>(data).map(|s| Decoded::Record(Record::Scene(s)))
-            }
-            RecordKind::Frame => decode_state_or_full(data, proj),
+    let r = indexed::chunk_records(&chunk, plan, |kind, enc, data| {
+        let rec = match (kind, enc) {
+            (RecordKind::Scene, _) => serde_json::from_slice::<Scene>(data)
+                .map(|s| Decoded::Record(Record::Scene(s)))
+                .ok(),
+            (RecordKind::Frame, FrameEncoding::Json) => decode_state_or_full(data, proj).ok(),
+            (RecordKind::Frame, FrameEncoding::Binary) => decode_state_bin_or_full(data, proj).ok(),
         };
         match rec {
-            Ok(r) => {
+            Some(r) => {
                 recs.push(r);
                 true
             }
-            Err(_) => {
+            None => {
                 ok = false;
                 false
             }

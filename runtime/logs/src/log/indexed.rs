@@ -18,7 +18,7 @@
 //! the start, skipping the records already delivered, so errors, their byte offsets and partial
 //! results are exactly those of the linear pass.
 
-use super::{RecordKind, FRAME_TOPIC, MAX_RECORD, MCAP_MAGIC, SCENE_TOPIC};
+use super::{binary, FrameEncoding, RecordKind, FRAME_TOPIC, MAX_RECORD, MCAP_MAGIC, SCENE_TOPIC};
 use mcap::records::{op, Record};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use std::collections::HashMap;
@@ -29,8 +29,8 @@ use std::path::Path;
 /// How messages on one channel are treated.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum Chan {
-    /// `/evwm/scene` or `/evwm/frame` with JSON messages.
-    Evwm(RecordKind),
+    /// `/evwm/scene` (JSON messages) or `/evwm/frame` (JSON or `evwm.frame.bin/1`).
+    Evwm(RecordKind, FrameEncoding),
     /// Another topic: skipped.
     Other,
 }
@@ -100,6 +100,7 @@ pub fn plan(file: &File) -> Option<ChunkPlan> {
     let mut at = summary_start;
     let mut chunks: Vec<(u64, u64)> = Vec::new();
     let mut channels: HashMap<u16, Chan> = HashMap::new();
+    let mut frame_encoding: Option<FrameEncoding> = None;
     let mut body = Vec::new();
     while at < footer_start {
         let mut head = [0u8; 9];
@@ -114,15 +115,27 @@ pub fn plan(file: &File) -> Option<ChunkPlan> {
         match mcap::parse_record(head[0], &body).ok()? {
             Record::ChunkIndex(c) => chunks.push((c.chunk_start_offset, c.chunk_length)),
             Record::Channel(ch) => {
-                let kind = match ch.topic.as_str() {
-                    SCENE_TOPIC => Chan::Evwm(RecordKind::Scene),
-                    FRAME_TOPIC => Chan::Evwm(RecordKind::Frame),
+                let enc = match ch.message_encoding.as_str() {
+                    "json" => Some(FrameEncoding::Json),
+                    binary::ENCODING => Some(FrameEncoding::Binary),
+                    _ => None,
+                };
+                // An evwm channel in another encoding (a binary scene), or frame channels in two
+                // encodings, is an error the linear pass reports.
+                let kind = match (ch.topic.as_str(), enc) {
+                    (SCENE_TOPIC, Some(FrameEncoding::Json)) => {
+                        Chan::Evwm(RecordKind::Scene, FrameEncoding::Json)
+                    }
+                    (FRAME_TOPIC, Some(e)) => {
+                        if frame_encoding.is_some_and(|f| f != e) {
+                            return None;
+                        }
+                        frame_encoding = Some(e);
+                        Chan::Evwm(RecordKind::Frame, e)
+                    }
+                    (SCENE_TOPIC | FRAME_TOPIC, _) => return None,
                     _ => Chan::Other,
                 };
-                // A non-JSON evwm channel is an error the linear pass reports.
-                if kind != Chan::Other && ch.message_encoding != "json" {
-                    return None;
-                }
                 channels.insert(ch.id, kind);
             }
             Record::Message { .. } | Record::Chunk { .. } => return None,
@@ -199,7 +212,7 @@ pub struct BadChunk;
 pub fn chunk_records(
     chunk: &[u8],
     plan: &ChunkPlan,
-    mut each: impl FnMut(RecordKind, &[u8]) -> bool,
+    mut each: impl FnMut(RecordKind, FrameEncoding, &[u8]) -> bool,
 ) -> Result<(), BadChunk> {
     let mut lr = LinearReader::new_with_options(
         LinearReaderOptions::default()
@@ -223,8 +236,8 @@ pub fn chunk_records(
                     continue;
                 };
                 match plan.channels.get(&header.channel_id) {
-                    Some(Chan::Evwm(kind)) => {
-                        if !each(*kind, &data) {
+                    Some(Chan::Evwm(kind, enc)) => {
+                        if !each(*kind, *enc, &data) {
                             return Ok(());
                         }
                     }

@@ -18,6 +18,7 @@
 //! gives every error. [`frames::with_decoded`] is a file's decoded records, sequentially or
 //! with decoding on several threads (what the checker reads).
 
+pub mod binary;
 pub mod frames;
 pub mod indexed;
 pub mod json;
@@ -47,6 +48,26 @@ pub const FRAME_TOPIC: &str = "/evwm/frame";
 pub enum Format {
     Mcap,
     JsonLines,
+}
+
+/// How an MCAP log's frame messages are encoded (its `/evwm/frame` channel's message encoding):
+/// `json` (`evwm.frame/1`, the default, and always the scene's) or [`binary::ENCODING`]
+/// (`evwm.frame.bin/1`, [`binary`]). JSON Lines logs are JSON.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum FrameEncoding {
+    #[default]
+    Json,
+    Binary,
+}
+
+impl FrameEncoding {
+    /// The MCAP message encoding.
+    pub fn name(self) -> &'static str {
+        match self {
+            FrameEncoding::Json => "json",
+            FrameEncoding::Binary => binary::ENCODING,
+        }
+    }
 }
 
 /// Reading failed at byte `offset` (for MCAP: the bytes consumed when the failure was detected;
@@ -91,6 +112,8 @@ enum Inner {
     Mcap {
         reader: Box<mcap::io::MessageReader<Counting<Box<dyn BufRead>>>>,
         consumed: Rc<Cell<u64>>,
+        /// The encoding of the first frame message (every later one must have it).
+        frames: Option<FrameEncoding>,
     },
     Lines {
         source: Box<dyn BufRead>,
@@ -143,6 +166,8 @@ pub enum RecordKind {
 pub struct RawRecord {
     pub kind: RecordKind,
     pub data: Vec<u8>,
+    /// How `data` is encoded (a scene is always JSON).
+    pub encoding: FrameEncoding,
     offset: u64,
     /// MCAP: `message N on /topic`, prefixed to decode errors.
     context: Option<String>,
@@ -205,7 +230,11 @@ impl RawRecord {
         proj: Option<&Projection>,
     ) -> Result<Decoded, LogError> {
         if let (RecordKind::Frame, Some(p)) = (self.kind, proj) {
-            if let Ok(f) = project::decode_state(&self.data, p) {
+            let f = match self.encoding {
+                FrameEncoding::Json => project::decode_state(&self.data, p).ok(),
+                FrameEncoding::Binary => project::decode_state_bin(&self.data, p).ok(),
+            };
+            if let Some(f) = f {
                 return Ok(Decoded::State(f));
             }
         }
@@ -217,7 +246,7 @@ impl RawRecord {
             RecordKind::Scene => "scene",
             RecordKind::Frame => "frame",
         };
-        let decoded = LogReader::decode(kind, &self.data);
+        let decoded = LogReader::decode(kind, self.encoding, &self.data);
         if let (Err(_), true) = (&decoded, self.unprobed) {
             if let Err(e) = probe(&self.data) {
                 return Err(LogError {
@@ -366,6 +395,7 @@ impl LogReader {
                 Inner::Mcap {
                     reader: Box::new(reader),
                     consumed,
+                    frames: None,
                 }
             }
             Format::JsonLines => Inner::Lines {
@@ -403,7 +433,18 @@ impl LogReader {
         }))
     }
 
-    fn decode(kind: &str, data: &[u8]) -> Result<Option<Record>, String> {
+    fn decode(kind: &str, enc: FrameEncoding, data: &[u8]) -> Result<Option<Record>, String> {
+        if enc == FrameEncoding::Binary && kind == "frame" {
+            return binary::decode(data)
+                .map(|f| Some(Record::Frame(f)))
+                .map_err(|e| e.to_string());
+        }
+        if kind == "frame" && binary::looks_binary(data) {
+            return Err(format!(
+                "bad frame record: an {} message on a `json` channel",
+                binary::ENCODING
+            ));
+        }
         match kind {
             "scene" => serde_json::from_slice::<Scene>(data)
                 .map(|s| Some(Record::Scene(s)))
@@ -417,7 +458,12 @@ impl LogReader {
 
     fn next_mcap(&mut self) -> Option<Result<RawRecord, LogError>> {
         loop {
-            let Inner::Mcap { reader, consumed } = &mut self.inner else {
+            let Inner::Mcap {
+                reader,
+                consumed,
+                frames,
+            } = &mut self.inner
+            else {
                 return None;
             };
             let msg = reader.next()?;
@@ -432,18 +478,45 @@ impl LogReader {
                 FRAME_TOPIC => RecordKind::Frame,
                 _ => continue,
             };
-            if msg.channel.message_encoding != "json" {
-                return self.fail(
-                    consumed,
-                    format!(
-                        "channel {} has message encoding `{}`; evwm reads `json`",
-                        msg.channel.topic, msg.channel.message_encoding
-                    ),
-                );
+            let encoding = match (kind, msg.channel.message_encoding.as_str()) {
+                (_, "json") => FrameEncoding::Json,
+                (RecordKind::Frame, binary::ENCODING) => FrameEncoding::Binary,
+                (_, other) => {
+                    let also = match kind {
+                        RecordKind::Frame => format!(" or `{}`", binary::ENCODING),
+                        RecordKind::Scene => String::new(),
+                    };
+                    return self.fail(
+                        consumed,
+                        format!(
+                            "channel {} has message encoding `{other}`; evwm reads `json`{also}",
+                            msg.channel.topic
+                        ),
+                    );
+                }
+            };
+            if kind == RecordKind::Frame {
+                match *frames {
+                    None => *frames = Some(encoding),
+                    Some(first) if first != encoding => {
+                        let seq = msg.sequence;
+                        return self.fail(
+                            consumed,
+                            format!(
+                                "message {seq} on {FRAME_TOPIC} is `{}` but the frames before it \
+                                 are `{}`: a log mixes frame encodings",
+                                encoding.name(),
+                                first.name()
+                            ),
+                        );
+                    }
+                    Some(_) => {}
+                }
             }
             return Some(Ok(RawRecord {
                 kind,
                 data: msg.data.into_owned(),
+                encoding,
                 offset: consumed,
                 context: Some(format!("message {} on {}", msg.sequence, msg.channel.topic)),
                 unprobed: false,
@@ -490,6 +563,7 @@ impl LogReader {
                 return Some(Ok(RawRecord {
                     kind,
                     data: line.to_vec(),
+                    encoding: FrameEncoding::Json,
                     offset: start,
                     context: None,
                     unprobed: true,
@@ -509,6 +583,7 @@ impl LogReader {
             return Some(Ok(RawRecord {
                 kind,
                 data: line.to_vec(),
+                encoding: FrameEncoding::Json,
                 offset: start,
                 context: None,
                 unprobed: false,
@@ -592,10 +667,11 @@ impl LogReader {
             *next_chunk += 1;
             let offset = plan.chunks[i].0;
             let ok = indexed::read_chunk(file, plan, i).is_some_and(|chunk| {
-                indexed::chunk_records(&chunk, plan, |kind, data| {
+                indexed::chunk_records(&chunk, plan, |kind, encoding, data| {
                     pending.push_back(RawRecord {
                         kind,
                         data: data.to_vec(),
+                        encoding,
                         offset,
                         context: None,
                         unprobed: false,

@@ -15,6 +15,7 @@
 //! 100, ...) or the error that the full decoder reports. So errors and partial results are those
 //! of the full decoder, always.
 
+use super::binary::{self, BinError};
 use super::json::{Cursor, Scan};
 use evwm_compiler::graph::Graph;
 use evwm_stdlib::state::{Frame, Label, Pose, Record, Scene};
@@ -145,7 +146,12 @@ pub struct Projection {
     /// Joints kept, with their slots.
     joints: NameSet,
     labels: bool,
+    /// Unique per [`Projection::new`] (clones share it): keys the binary decoder's layout cache.
+    id: u64,
 }
+
+/// The source of [`Projection`] ids.
+static NEXT_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
 
 impl Projection {
     /// What the atoms of `graph` read when evaluated over the layout of `graph` and `scene`
@@ -228,6 +234,7 @@ impl Projection {
             entities,
             joints,
             labels,
+            id: NEXT_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
         }
     }
 
@@ -587,5 +594,159 @@ pub fn decode_state_or_full(data: &[u8], proj: &Projection) -> Result<Decoded, s
     match decode_state(data, proj) {
         Ok(f) => Ok(Decoded::State(f)),
         Err(_) => serde_json::from_slice::<Frame>(data).map(|f| Decoded::Record(Record::Frame(f))),
+    }
+}
+
+/// A binary frame's layout block resolved against one [`Projection`]: the kept poses (value
+/// index, slot with [`ROT`], kind) and joints (value index, joint slot), and the values' count.
+#[derive(Default)]
+struct BinPlan {
+    proj: u64,
+    layout: Vec<u8>,
+    poses: Vec<(u32, u32, u8)>,
+    joints: Vec<(u32, u32)>,
+    values: usize,
+    valid: bool,
+}
+
+thread_local! {
+    /// The last layout resolved on this thread (the writer repeats one layout every frame).
+    static BIN_PLAN: std::cell::RefCell<BinPlan> = std::cell::RefCell::new(BinPlan::default());
+}
+
+/// [`decode_state`] for an `evwm.frame.bin/1` message: the layout block is resolved against
+/// `proj` once (kept on this thread while the next frame's layout bytes are the same), then each
+/// kept pose and joint is read at its offset and nothing else of the values is looked at; the
+/// contacts, facts and labels are read as [`decode_state`] reads them. Accepts exactly what
+/// [`super::binary::decode`] accepts (the same checks, in the same order), and at every slot gives
+/// the state `Layout::state` gives from its [`Frame`] (`tests/log_fast_decode.rs`).
+pub fn decode_state_bin(data: &[u8], proj: &Projection) -> Result<StateFrame, BinError> {
+    let (h, mut r) = binary::header(data)?;
+    let mut f = StateFrame {
+        frame: h.frame,
+        t: h.t,
+        state: WorldState::new(&proj.layout),
+        labels: BTreeMap::new(),
+    };
+    BIN_PLAN.with(|plan| {
+        let mut plan = plan.borrow_mut();
+        if !(plan.valid && plan.proj == proj.id && plan.layout == h.layout) {
+            plan.valid = false;
+            let (mut poses, mut joints) = (
+                std::mem::take(&mut plan.poses),
+                std::mem::take(&mut plan.joints),
+            );
+            poses.clear();
+            joints.clear();
+            let n = binary::layout(
+                &h,
+                |name, kind, v| {
+                    if let Some(s) = proj.entity(name.as_bytes()) {
+                        poses.push((v as u32, s, kind));
+                    }
+                },
+                |name, v| {
+                    if let Some(j) = proj.joint(name.as_bytes()) {
+                        joints.push((v as u32, j));
+                    }
+                },
+            );
+            plan.poses = poses;
+            plan.joints = joints;
+            plan.values = n?;
+            plan.proj = proj.id;
+            plan.layout.clear();
+            plan.layout.extend_from_slice(h.layout);
+            plan.valid = true;
+        }
+        let vals = binary::values(&mut r, plan.values)?;
+        let st = &mut f.state;
+        for &(v, s, kind) in &plan.poses {
+            let v = v as usize;
+            let pos = [
+                binary::value(vals, v),
+                binary::value(vals, v + 1),
+                binary::value(vals, v + 2),
+            ];
+            let (slot, rot) = (s & !ROT, s & ROT != 0);
+            let rotation = if rot {
+                let mut p = Pose::at(pos);
+                let mut at = v + 3;
+                if kind & 1 != 0 {
+                    p.quat_wxyz = Some(std::array::from_fn(|k| binary::value(vals, at + k)));
+                    at += 4;
+                }
+                if kind & 2 != 0 {
+                    p.rot = Some(std::array::from_fn(|k| binary::value(vals, at + k)));
+                }
+                p.rotation()
+            } else {
+                None
+            };
+            st.set_pose(slot, pos.into(), rotation);
+        }
+        for &(v, j) in &plan.joints {
+            st.joints[j as usize] = Some(binary::value(vals, v as usize));
+        }
+        Ok::<(), BinError>(())
+    })?;
+    binary::tail(&mut r, h.flags, &mut ProjTail { proj, f: &mut f })?;
+    f.state.t = f.t;
+    Ok(f)
+}
+
+/// What [`decode_state_bin`] keeps of the sections after the values.
+struct ProjTail<'p, 'f> {
+    proj: &'p Projection,
+    f: &'f mut StateFrame,
+}
+
+impl<'a> binary::Tail<'a> for ProjTail<'_, '_> {
+    fn contacts(&mut self) {
+        self.f.state.contacts = Some(ContactSet::new(self.proj.layout.len()));
+    }
+    fn contact(&mut self, a: &'a str, b: &'a str) {
+        if let (Some(c), Some(a), Some(b)) = (
+            self.f.state.contacts.as_mut(),
+            self.proj.entity(a.as_bytes()),
+            self.proj.entity(b.as_bytes()),
+        ) {
+            c.insert(a & !ROT, b & !ROT);
+        }
+    }
+    fn facts(&mut self) {
+        self.f.state.facts = Some(FactSet::default());
+    }
+    fn fact(&mut self, words: &[&'a str]) {
+        let layout = &self.proj.layout;
+        let Some(set) = self.f.state.facts.as_mut() else {
+            return;
+        };
+        if let Some((p, args)) = words.split_first() {
+            if let Some(p) = layout.predicate_slot(p) {
+                let args: Option<Vec<Slot>> = args
+                    .iter()
+                    .map(|a| layout.slot(a.trim_start_matches('?')))
+                    .collect();
+                if let Some(args) = args {
+                    set.insert(p, &args);
+                }
+            }
+        }
+    }
+    fn action(&mut self, _: &'a [u8]) {}
+    fn label(&mut self, key: &'a str, v: Label) {
+        if self.proj.labels {
+            self.f.labels.insert(key.to_string(), v);
+        }
+    }
+}
+
+/// [`decode_state_bin`], or the full binary decode when it declines: the value, or the full
+/// decoder's error.
+pub fn decode_state_bin_or_full(data: &[u8], proj: &Projection) -> Result<Decoded, BinError> {
+    match decode_state_bin(data, proj) {
+        Ok(f) => Ok(Decoded::State(f)),
+        Err(_) => binary::decode(data).map(|f| Decoded::Record(Record::Frame(f))),
     }
 }
