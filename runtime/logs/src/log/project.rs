@@ -602,6 +602,7 @@ pub fn decode_state_or_full(data: &[u8], proj: &Projection) -> Result<Decoded, s
 #[derive(Default)]
 struct BinPlan {
     proj: u64,
+    counts: (usize, usize),
     layout: Vec<u8>,
     poses: Vec<(u32, u32, u8)>,
     joints: Vec<(u32, u32)>,
@@ -630,7 +631,13 @@ pub fn decode_state_bin(data: &[u8], proj: &Projection) -> Result<StateFrame, Bi
     };
     BIN_PLAN.with(|plan| {
         let mut plan = plan.borrow_mut();
-        if !(plan.valid && plan.proj == proj.id && plan.layout == h.layout) {
+        // The layout block with the counts that say how to read it (the same bytes read with
+        // other counts are another layout, or an error).
+        let same = plan.valid
+            && plan.proj == proj.id
+            && plan.counts == (h.poses, h.joints)
+            && plan.layout == h.layout;
+        if !same {
             plan.valid = false;
             let (mut poses, mut joints) = (
                 std::mem::take(&mut plan.poses),
@@ -655,6 +662,7 @@ pub fn decode_state_bin(data: &[u8], proj: &Projection) -> Result<StateFrame, Bi
             plan.joints = joints;
             plan.values = n?;
             plan.proj = proj.id;
+            plan.counts = (h.poses, h.joints);
             plan.layout.clear();
             plan.layout.extend_from_slice(h.layout);
             plan.valid = true;
