@@ -84,7 +84,8 @@ pub struct RunArgs {
     )]
     out: PathBuf,
     /// How the log's frames are encoded: `json` (`evwm.frame/1`) or `binary` (`evwm.frame.bin/1`).
-    #[arg(long, value_enum, default_value_t = super::record::Encoding::Json)]
+    // Listed by `--help`, not `-h` (whose short list, a CLI golden, stays as it was).
+    #[arg(long, value_enum, default_value_t = super::record::Encoding::Json, hide_short_help = true)]
     encoding: super::record::Encoding,
     /// Also write the last observation (64x64 RGB) as a PPM image.
     #[arg(long, value_name = "FILE.ppm")]
