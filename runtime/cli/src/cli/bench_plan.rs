@@ -831,6 +831,61 @@ mod tests {
         assert!(e.message.contains("did you mean `models`"), "{e}");
     }
 
+    /// Every committed table parses, and the Wall-Single one is the paper's protocol: 50
+    /// random-state goals per model seed, three seeds, 250 steps, DINO-WM's CEM, w_f = 5 and
+    /// the early-10 / top-50 archive on the last row.
+    #[test]
+    fn the_committed_bench_configs_parse() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../bench/plan");
+        let mut n = 0;
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().and_then(|x| x.to_str()) != Some("toml") {
+                continue;
+            }
+            let text = std::fs::read_to_string(&p).unwrap();
+            parse_config(&text, &p.display().to_string(), Path::new("."))
+                .unwrap_or_else(|e| panic!("{e}"));
+            n += 1;
+        }
+        assert!(n >= 6, "{n} configs under {}", dir.display());
+        let text = std::fs::read_to_string(dir.join("wall_single.toml")).unwrap();
+        let c = parse(&text).unwrap();
+        assert_eq!(c.spec, Path::new("./specs/navigation/wall_single.bddl"));
+        assert_eq!((c.models.len(), c.episodes, c.budget), (3, 50, 250));
+        assert_eq!(c.goals, vec![GoalArg::RandomState]);
+        assert_eq!(
+            (c.cem.samples, c.cem.elites, c.cem.iterations, c.cem.horizon),
+            (300, 30, 10, 5)
+        );
+        let planners: Vec<_> = c.rows.iter().map(|r| (r.planner, r.archive)).collect();
+        assert_eq!(
+            planners,
+            vec![
+                (PlannerArg::Feature, None),
+                (PlannerArg::Evwm, None),
+                (
+                    PlannerArg::Evwm,
+                    Some(Archive {
+                        early: 10,
+                        keep: 50
+                    })
+                ),
+            ]
+        );
+        assert!(c.rows[1..].iter().all(|r| r.w_f == 5.0));
+        // an unknown key in a committed table is still refused, with its line
+        let bad = text.replace("archive = [10, 50]", "archiv = [10, 50]");
+        let e = parse(&bad).unwrap_err();
+        assert!(e.message.contains("did you mean `archive`"), "{e}");
+        assert_eq!(
+            e.line,
+            1 + text[..text.find("archive = [10, 50]").unwrap()]
+                .matches('\n')
+                .count()
+        );
+    }
+
     #[test]
     fn eval_seeds_are_dino_wms() {
         assert_eq!((eval_seed(0), eval_seed(1), eval_seed(49)), (1, 100, 4852));

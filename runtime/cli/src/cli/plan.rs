@@ -562,7 +562,10 @@ impl Plant for Run<'_> {
                     demo
                 };
             }
-            rec.score = obj.last_scores().first().copied().unwrap_or(f64::NAN);
+            // the executed candidate's S: after archive validation, the validated batch holds
+            // the final μ first and the archived candidates after it
+            let picked = p.archive_pick.map_or(0, |i| i + 1);
+            rec.score = obj.last_scores().get(picked).copied().unwrap_or(f64::NAN);
             p
         };
         if st.planner == PlannerArg::Feature {
