@@ -442,6 +442,31 @@ pub fn parse_config(text: &str, file: &str, base: &Path) -> Result<Config, Confi
     })
 }
 
+/// Refuses, before any planning, a row whose objective reads the event heads at a horizon
+/// they were not trained for (`hmax[m]`: model m's heads cover 1..=hmax). Without this the
+/// heads would score the imagined state after `hmax` model steps, not the plan's end — as
+/// `evwm plan --horizon` refuses it. The feature baseline and the oracle read no heads.
+pub fn check_horizons(cfg: &Config, hmax: &[usize]) -> Result<(), String> {
+    for row in &cfg.rows {
+        if !matches!(row.planner, PlannerArg::Evwm | PlannerArg::Hybrid) {
+            continue;
+        }
+        for (m, &hm) in cfg.models.iter().zip(hmax) {
+            if cfg.cem.horizon > hm {
+                return Err(format!(
+                    "row `{}`: `cem.horizon` is {}, but the event heads of `{}` were trained \
+                     for horizons 1..={hm} (train with `\"hmax\": {}`)",
+                    row.name,
+                    cfg.cem.horizon,
+                    m.display(),
+                    cfg.cem.horizon
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// DINO-WM's evaluation seed of episode n.
 pub fn eval_seed(n: usize) -> u64 {
     99 * n as u64 + 1
@@ -490,6 +515,10 @@ fn run_inner(args: Args, color: bool) -> Result<(), String> {
             setups.insert((mi, g.name()), s);
         }
     }
+    let hmax: Vec<usize> = (0..cfg.models.len())
+        .map(|mi| setups[&(mi, cfg.goals[0].name())].model.hmax())
+        .collect();
+    check_horizons(&cfg, &hmax)?;
     let mut cells = Vec::new();
     for (ri, row) in cfg.rows.iter().enumerate() {
         for &g in &cfg.goals {
@@ -884,6 +913,25 @@ mod tests {
                 .matches('\n')
                 .count()
         );
+    }
+
+    #[test]
+    fn a_horizon_beyond_the_heads_is_refused_for_the_rows_that_read_them() {
+        let c = parse(&OK.replace("elites = 3", "elites = 3\nhorizon = 10")).unwrap();
+        let e = check_horizons(&c, &[5]).unwrap_err();
+        assert!(
+            e.contains("row `evwm`") && e.contains("1..=5") && e.contains("m.safetensors"),
+            "{e}"
+        );
+        assert!(check_horizons(&c, &[10]).is_ok());
+        // the feature baseline alone reads no heads
+        let feature_only = parse(
+            "spec = \"s\"\nmodels = [\"m\"]\n[cem]\nhorizon = 10\n[[row]]\nplanner = \"feature\"\n",
+        )
+        .unwrap();
+        assert!(check_horizons(&feature_only, &[5]).is_ok());
+        // the default horizon 5 fits heads of hmax 5
+        assert!(check_horizons(&parse(OK).unwrap(), &[5]).is_ok());
     }
 
     #[test]
