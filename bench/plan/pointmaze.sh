@@ -2,6 +2,8 @@
 # The PointMaze planning tables from a clean checkout, in one command (from the repository root):
 #   bash bench/plan/pointmaze.sh          # data, three model seeds, bench/plan/pointmaze.toml
 #   bash bench/plan/pointmaze.sh wf       # the same models, bench/plan/pointmaze_wf.toml
+#   bash bench/plan/pointmaze.sh 50       # the same models, 50 goals per source and seed
+#                                         # (bench/plan/pointmaze_50.toml; the paper's count)
 #   bash bench/plan/pointmaze.sh main blur   # the blurred-PCA encoder (pointmaze_train_blur.json,
 #                                            # models under target/bench-plan/pointmaze_blur)
 # The blur models are trained on one thread (--jobs 1: bit-identical on any machine).
@@ -27,5 +29,6 @@ for s in 0 1 2; do
 done
 case "${1:-main}" in
   wf) "$EVWM" bench-plan "bench/plan/pointmaze_wf$SUFFIX.toml" -o "$OUT/table_wf" ;;
+  50) "$EVWM" bench-plan "bench/plan/pointmaze_50$SUFFIX.toml" -o "$OUT/table_50" ;;
   *) "$EVWM" bench-plan "bench/plan/pointmaze$SUFFIX.toml" -o "$OUT/table" ;;
 esac

@@ -877,7 +877,7 @@ mod tests {
                 .unwrap_or_else(|e| panic!("{e}"));
             n += 1;
         }
-        assert!(n >= 6, "{n} configs under {}", dir.display());
+        assert!(n >= 8, "{n} configs under {}", dir.display());
         let text = std::fs::read_to_string(dir.join("wall_single.toml")).unwrap();
         let c = parse(&text).unwrap();
         assert_eq!(c.spec, Path::new("./specs/navigation/wall_single.bddl"));
