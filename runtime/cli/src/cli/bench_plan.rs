@@ -442,6 +442,31 @@ pub fn parse_config(text: &str, file: &str, base: &Path) -> Result<Config, Confi
     })
 }
 
+/// Refuses, before any planning, a row whose objective reads the event heads at a horizon
+/// they were not trained for (`hmax[m]`: model m's heads cover 1..=hmax). Without this the
+/// heads would score the imagined state after `hmax` model steps, not the plan's end — as
+/// `evwm plan --horizon` refuses it. The feature baseline and the oracle read no heads.
+pub fn check_horizons(cfg: &Config, hmax: &[usize]) -> Result<(), String> {
+    for row in &cfg.rows {
+        if !matches!(row.planner, PlannerArg::Evwm | PlannerArg::Hybrid) {
+            continue;
+        }
+        for (m, &hm) in cfg.models.iter().zip(hmax) {
+            if cfg.cem.horizon > hm {
+                return Err(format!(
+                    "row `{}`: `cem.horizon` is {}, but the event heads of `{}` were trained \
+                     for horizons 1..={hm} (train with `\"hmax\": {}`)",
+                    row.name,
+                    cfg.cem.horizon,
+                    m.display(),
+                    cfg.cem.horizon
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// DINO-WM's evaluation seed of episode n.
 pub fn eval_seed(n: usize) -> u64 {
     99 * n as u64 + 1
@@ -490,6 +515,10 @@ fn run_inner(args: Args, color: bool) -> Result<(), String> {
             setups.insert((mi, g.name()), s);
         }
     }
+    let hmax: Vec<usize> = (0..cfg.models.len())
+        .map(|mi| setups[&(mi, cfg.goals[0].name())].model.hmax())
+        .collect();
+    check_horizons(&cfg, &hmax)?;
     let mut cells = Vec::new();
     for (ri, row) in cfg.rows.iter().enumerate() {
         for &g in &cfg.goals {
@@ -829,6 +858,80 @@ mod tests {
         assert_eq!(e.line, 1, "{e}");
         let e = parse(&format!("modle = 1\n{OK}")).unwrap_err();
         assert!(e.message.contains("did you mean `models`"), "{e}");
+    }
+
+    /// Every committed table parses, and the Wall-Single one is the paper's protocol: 50
+    /// random-state goals per model seed, three seeds, 250 steps, DINO-WM's CEM, w_f = 5 and
+    /// the early-10 / top-50 archive on the last row.
+    #[test]
+    fn the_committed_bench_configs_parse() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../bench/plan");
+        let mut n = 0;
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().and_then(|x| x.to_str()) != Some("toml") {
+                continue;
+            }
+            let text = std::fs::read_to_string(&p).unwrap();
+            parse_config(&text, &p.display().to_string(), Path::new("."))
+                .unwrap_or_else(|e| panic!("{e}"));
+            n += 1;
+        }
+        assert!(n >= 8, "{n} configs under {}", dir.display());
+        let text = std::fs::read_to_string(dir.join("wall_single.toml")).unwrap();
+        let c = parse(&text).unwrap();
+        assert_eq!(c.spec, Path::new("./specs/navigation/wall_single.bddl"));
+        assert_eq!((c.models.len(), c.episodes, c.budget), (3, 50, 250));
+        assert_eq!(c.goals, vec![GoalArg::RandomState]);
+        assert_eq!(
+            (c.cem.samples, c.cem.elites, c.cem.iterations, c.cem.horizon),
+            (300, 30, 10, 5)
+        );
+        let planners: Vec<_> = c.rows.iter().map(|r| (r.planner, r.archive)).collect();
+        assert_eq!(
+            planners,
+            vec![
+                (PlannerArg::Feature, None),
+                (PlannerArg::Evwm, None),
+                (
+                    PlannerArg::Evwm,
+                    Some(Archive {
+                        early: 10,
+                        keep: 50
+                    })
+                ),
+            ]
+        );
+        assert!(c.rows[1..].iter().all(|r| r.w_f == 5.0));
+        // an unknown key in a committed table is still refused, with its line
+        let bad = text.replace("archive = [10, 50]", "archiv = [10, 50]");
+        let e = parse(&bad).unwrap_err();
+        assert!(e.message.contains("did you mean `archive`"), "{e}");
+        assert_eq!(
+            e.line,
+            1 + text[..text.find("archive = [10, 50]").unwrap()]
+                .matches('\n')
+                .count()
+        );
+    }
+
+    #[test]
+    fn a_horizon_beyond_the_heads_is_refused_for_the_rows_that_read_them() {
+        let c = parse(&OK.replace("elites = 3", "elites = 3\nhorizon = 10")).unwrap();
+        let e = check_horizons(&c, &[5]).unwrap_err();
+        assert!(
+            e.contains("row `evwm`") && e.contains("1..=5") && e.contains("m.safetensors"),
+            "{e}"
+        );
+        assert!(check_horizons(&c, &[10]).is_ok());
+        // the feature baseline alone reads no heads
+        let feature_only = parse(
+            "spec = \"s\"\nmodels = [\"m\"]\n[cem]\nhorizon = 10\n[[row]]\nplanner = \"feature\"\n",
+        )
+        .unwrap();
+        assert!(check_horizons(&feature_only, &[5]).is_ok());
+        // the default horizon 5 fits heads of hmax 5
+        assert!(check_horizons(&parse(OK).unwrap(), &[5]).is_ok());
     }
 
     #[test]
