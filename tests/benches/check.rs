@@ -27,6 +27,12 @@
 //!   grammar, no number, no check. `scan-floor` on one thread, `scan-floor-2` with the chunks
 //!   split between two threads. `evwm check` is reported as a fraction of it.
 //!
+//! With `bin` in `EVWM_BENCH_FORMATS` (not by default) it also writes and times
+//! `evwm-check-bench-N.bin.mcap`: the same frames in the binary frame encoding
+//! `evwm.frame.bin/1` (`runtime/logs/schema/evwm.frame.bin.md`); its scan floor finds each
+//! message by its record length and checks its magic (a binary message's end is its record's
+//! end, so there is no byte scan), and `floor` decodes every frame whole.
+//!
 //! `EVWM_BENCH_MODES=scan-floor,check,...` runs only those modes; `EVWM_BENCH_FORMATS=mcap`
 //! only the MCAP file.
 //!
@@ -39,6 +45,7 @@ use evwm_logs::check::{CheckOptions, Checker};
 /// The allocator the `evwm` binary uses.
 #[global_allocator]
 static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
+use evwm_logs::log::FrameEncoding;
 use evwm_logs::log::{read_episode, LogReader};
 use evwm_logs::record::{JsonlLogWriter, LogInfo, McapLogWriter};
 use evwm_tests::shared;
@@ -82,6 +89,34 @@ fn generate(n: usize, mcap: &Path, jsonl: &Path) {
     }
     mw.finish().unwrap();
     jw.finish().unwrap();
+}
+
+/// The frames of [`generate`] in the binary frame encoding, into `bin`.
+fn generate_binary(n: usize, bin: &Path) {
+    let ep = read_episode(
+        shared()
+            .join("fixtures/libero-logs")
+            .join(TASK)
+            .join("episode_00_init_scripted.mcap"),
+    )
+    .expect("fixture");
+    let scene = ep.scene.clone().expect("scene");
+    let info = LogInfo {
+        task: Some(TASK.into()),
+        source: Some("evwm check bench (fixture frames cycled, binary frames)".into()),
+        spec: None,
+    };
+    let out = std::io::BufWriter::new(std::fs::File::create(bin).unwrap());
+    let mut w = McapLogWriter::with_encoding(out, &info, FrameEncoding::Binary).unwrap();
+    w.scene(&scene).unwrap();
+    for i in 0..n {
+        let mut f = ep.frames[i % ep.frames.len()].clone();
+        f.labels.clear();
+        f.t = i as f64 * 0.05;
+        f.frame = Some(i as u64);
+        w.frame(&f).unwrap();
+    }
+    w.finish().unwrap();
 }
 
 fn vm_hwm_kib() -> u64 {
@@ -184,11 +219,16 @@ fn scan_floor(file: &Path, threads: usize) -> u64 {
                 if out[i] == 0x05 {
                     // Message: channel, sequence, log and publish time, then the data.
                     let data = &rec[22..];
-                    // Forward over every byte (not `memrchr`, which would stop at once): the
-                    // last `}` is the JSON text's end.
-                    let end = memchr::memchr_iter(b'}', data).fold(None, |_, e| Some(e));
-                    assert!(end.is_some(), "a message without `}}`");
-                    messages += 1;
+                    if data.starts_with(b"EVWF") {
+                        // A binary frame ends where its record does.
+                        messages += 1;
+                    } else {
+                        // Forward over every byte (not `memrchr`, which would stop at once):
+                        // the last `}` is the JSON text's end.
+                        let end = memchr::memchr_iter(b'}', data).fold(None, |_, e| Some(e));
+                        assert!(end.is_some(), "a message without `}}`");
+                        messages += 1;
+                    }
                 }
                 i += 9 + len;
             }
@@ -233,17 +273,25 @@ fn main() {
         // `EVWM_BENCH_FORMATS=mcap` (or `jsonl`): that format only (the 1 M-frame JSON Lines
         // file is 2.5 GB), generated only if missing.
         let formats = std::env::var("EVWM_BENCH_FORMATS").unwrap_or_else(|_| "mcap,jsonl".into());
-        let files: Vec<&PathBuf> = [&mcap, &jsonl]
+        let bin = dir.join(format!("evwm-check-bench-{n}.bin.mcap"));
+        let want = |x: &str| formats.split(',').any(|f| f.trim() == x);
+        let files: Vec<&PathBuf> = [(&mcap, "mcap"), (&jsonl, "jsonl"), (&bin, "bin")]
             .into_iter()
-            .filter(|f| {
-                let ext = f.extension().and_then(|e| e.to_str()).unwrap_or("");
-                formats.split(',').any(|x| x.trim() == ext)
-            })
+            .filter(|(_, x)| want(x))
+            .map(|(f, _)| f)
             .collect();
-        if files.iter().any(|f| !f.exists()) {
+        if (want("mcap") && !mcap.exists()) || (want("jsonl") && !jsonl.exists()) {
             let t = Instant::now();
             generate(n, &mcap, &jsonl);
             eprintln!("generated {n} frames in {:.1} s", t.elapsed().as_secs_f64());
+        }
+        if want("bin") && !bin.exists() {
+            let t = Instant::now();
+            generate_binary(n, &bin);
+            eprintln!(
+                "generated {n} binary frames in {:.1} s",
+                t.elapsed().as_secs_f64()
+            );
         }
         for file in files {
             let size = std::fs::metadata(file).map(|m| m.len()).unwrap_or(0) as f64 / 1e6;

@@ -14,6 +14,10 @@
 # with `pip install mcap` when missing. EVWM (default: target/release/evwm, or
 # $CARGO_TARGET_DIR/release/evwm) is the binary timed; EVWM_BASE, if set, a second binary (an
 # older build) timed the same way in each round (`base-2`, `base-1`), for before/after.
+# BINLOG, if set, the same frames in the binary frame encoding (the check bench's
+# `evwm-check-bench-N.bin.mcap`, `EVWM_BENCH_FORMATS=bin`): `evwm check` on it is timed in each
+# round too (`bin-2`, `bin-1`) and compared with Python reading the JSON log (there is no Python
+# reader of the binary encoding; the content is the same).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 LOG=${1:-target/tmp/evwm-check-bench-1000000.mcap}
@@ -62,6 +66,10 @@ for r in $(seq 1 "$RUNS"); do
     echo "round $r: load $(cut -d' ' -f1-3 /proc/loadavg)"
     secs evwm-2 "$EVWM" check -q "$SPEC" "$LOG"
     secs evwm-1 "$EVWM" check -q --jobs 1 "$SPEC" "$LOG"
+    if [ -n "${BINLOG:-}" ]; then
+        secs bin-2 "$EVWM" check -q "$SPEC" "$BINLOG"
+        secs bin-1 "$EVWM" check -q --jobs 1 "$SPEC" "$BINLOG"
+    fi
     if [ -n "${EVWM_BASE:-}" ]; then
         secs base-2 "$EVWM_BASE" check -q "$SPEC" "$LOG"
         secs base-1 "$EVWM_BASE" check -q --jobs 1 "$SPEC" "$LOG"
@@ -78,7 +86,7 @@ stats() { # file: min median max (seconds)
 }
 printf '%-10s %8s %8s %8s %12s\n' run min_s med_s max_s med_frames/s
 declare -A MED
-for f in evwm-2 evwm-1 $(cd "$tmp" && ls base-* python-* 2>/dev/null); do
+for f in evwm-2 evwm-1 $(cd "$tmp" && ls bin-* base-* python-* 2>/dev/null); do
     read -r mn md mx <<<"$(stats "$tmp/$f")"
     MED[$f]=$md
     printf '%-10s %8s %8s %8s %12.0f\n' "$f" "$mn" "$md" "$mx" "$(echo "$FRAMES / $md" | bc -l)"
@@ -86,6 +94,7 @@ done
 i=0
 for p in "${PYS[@]}"; do
     py=${MED[python-$i]}
+    [ -n "${BINLOG:-}" ] && echo "vs $p (median/median): binary log, evwm 2 jobs $(echo "$py / ${MED[bin-2]}" | bc -l | xargs printf '%.1f')x, --jobs 1 $(echo "$py / ${MED[bin-1]}" | bc -l | xargs printf '%.1f')x"
     [ -n "${EVWM_BASE:-}" ] && echo "vs $p (median/median): base 2 jobs $(echo "$py / ${MED[base-2]}" | bc -l | xargs printf '%.1f')x, --jobs 1 $(echo "$py / ${MED[base-1]}" | bc -l | xargs printf '%.1f')x"
     echo "vs $p (median/median): evwm 2 jobs $(echo "$py / ${MED[evwm-2]}" | bc -l | xargs printf '%.1f')x, --jobs 1 $(echo "$py / ${MED[evwm-1]}" | bc -l | xargs printf '%.1f')x"
     i=$((i + 1))

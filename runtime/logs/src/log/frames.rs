@@ -73,7 +73,20 @@ pub fn with_decoded<R>(
     if !d.full {
         if let Some((file, plan)) = indexed::open_indexed(path) {
             if let Some(proj) = first_projection(d, &file, &plan) {
-                if d.threads > 1 {
+                // Binary frames decode in about the time the checking thread takes to
+                // evaluate them, so with `threads` CPUs one fewer decodes and the caller's
+                // thread, evaluating, is the last (docs/PERFORMANCE.md, binary frames: with
+                // two decoders beside it, two CPUs checked no faster than one).
+                let workers = if plan.binary_frames() {
+                    d.threads.saturating_sub(1)
+                } else {
+                    d.threads
+                };
+                if workers >= 1 && d.threads > 1 {
+                    let d = &Decoding {
+                        threads: workers,
+                        ..*d
+                    };
                     return chunks_parallel(path, d, &file, &plan, &proj, f);
                 }
                 return chunks_sequential(path, d, &file, &plan, &proj, f);

@@ -35,6 +35,15 @@ pub(crate) enum Chan {
     Other,
 }
 
+impl ChunkPlan {
+    /// Whether the log's frames are in the binary encoding (`evwm.frame.bin/1`).
+    pub fn binary_frames(&self) -> bool {
+        self.channels
+            .values()
+            .any(|c| *c == Chan::Evwm(RecordKind::Frame, FrameEncoding::Binary))
+    }
+}
+
 /// Where every chunk of a log lies, and what its channels carry.
 #[derive(Clone, Debug)]
 pub struct ChunkPlan {
