@@ -12,8 +12,8 @@
 //!
 //! Chunks are read in file order and their messages in stored order: the order of a linear
 //! pass, so both paths give the same records (for evwm's writer and for LIBERO's logs, file
-//! order is log-time order). [`chunk_records`] decodes one chunk with mcap's own linear reader
-//! (the same decompression and options as the linear pass). A chunk that fails, or a record
+//! order is log-time order). [`chunk_records`] walks one zstd chunk by hand from a reused
+//! buffer, as strictly as mcap's own linear reader (which it uses for any other compression). A chunk that fails, or a record
 //! that does not decode, is not reported from here: the caller re-reads the file linearly from
 //! the start, skipping the records already delivered, so errors, their byte offsets and partial
 //! results are exactly those of the linear pass.
@@ -223,6 +223,156 @@ pub fn chunk_records(
     plan: &ChunkPlan,
     mut each: impl FnMut(RecordKind, FrameEncoding, &[u8]) -> bool,
 ) -> Result<(), BadChunk> {
+    match zstd_chunk_records(chunk, plan, &mut each) {
+        Walked::Done(r) => r,
+        Walked::NotZstd => linear_chunk_records(chunk, plan, each),
+    }
+}
+
+/// What [`zstd_chunk_records`] made of a chunk.
+enum Walked {
+    /// It walked the chunk (or found it bad).
+    Done(Result<(), BadChunk>),
+    /// The chunk is not zstd-compressed (or its decompression buffer is busy): the caller
+    /// walks it with mcap's `LinearReader`.
+    NotZstd,
+}
+
+thread_local! {
+    /// One zstd decompressor and its output buffer per thread, reused from chunk to chunk.
+    static ZSTD: std::cell::RefCell<Option<(zstd::bulk::Decompressor<'static>, Vec<u8>)>> =
+        const { std::cell::RefCell::new(None) };
+}
+
+/// [`chunk_records`] for a zstd chunk, by hand: the chunk's header (start and end time,
+/// uncompressed size and CRC, compression, records length), its records decompressed into the
+/// thread's reused buffer (no zero-fill, no copy of the compressed bytes), then each record
+/// (opcode, u64 length, body) walked in place. Messages are cut by hand (channel, sequence,
+/// log and publish time, data); schemas and channels go through `mcap::parse_record`, as in
+/// the linear reader, and any other record makes the chunk bad. It is at least as strict as the linear reader: a header or record that
+/// does not fit, a decompressed size that differs from the header's, or bytes after the last
+/// record make the chunk bad (and the caller's linear re-read reports what is wrong). The CRC
+/// is not checked, as the linear reader's options here do not check it either.
+fn zstd_chunk_records(
+    chunk: &[u8],
+    plan: &ChunkPlan,
+    each: &mut impl FnMut(RecordKind, FrameEncoding, &[u8]) -> bool,
+) -> Walked {
+    let bad = Walked::Done(Err(BadChunk));
+    let u64_at = |b: &[u8], i: usize| -> Option<u64> {
+        Some(u64::from_le_bytes(b.get(i..i + 8)?.try_into().ok()?))
+    };
+    let u32_at = |b: &[u8], i: usize| -> Option<u32> {
+        Some(u32::from_le_bytes(b.get(i..i + 4)?.try_into().ok()?))
+    };
+    // The chunk record: opcode, length, body.
+    if chunk.first() != Some(&op::CHUNK) {
+        return bad;
+    }
+    let Some(len) = u64_at(chunk, 1) else {
+        return bad;
+    };
+    let body = &chunk[9..];
+    if len != body.len() as u64 {
+        return bad;
+    }
+    let (Some(size), Some(clen)) = (u64_at(body, 16), u32_at(body, 28)) else {
+        return bad;
+    };
+    let c0 = 32usize;
+    let Some(compression) = c0
+        .checked_add(clen as usize)
+        .and_then(|end| body.get(c0..end))
+    else {
+        return bad;
+    };
+    if compression != b"zstd" {
+        return Walked::NotZstd;
+    }
+    let r0 = c0 + clen as usize;
+    let Some(rlen) = u64_at(body, r0) else {
+        return bad;
+    };
+    let compressed = &body[r0 + 8..];
+    if rlen != compressed.len() as u64 || size > MAX_RECORD as u64 {
+        return bad;
+    }
+    let size = size as usize;
+    ZSTD.with(|cell| {
+        let Ok(mut slot) = cell.try_borrow_mut() else {
+            return Walked::NotZstd;
+        };
+        if slot.is_none() {
+            match zstd::bulk::Decompressor::new() {
+                Ok(d) => *slot = Some((d, Vec::new())),
+                Err(_) => return Walked::NotZstd,
+            }
+        }
+        let Some((dec, out)) = slot.as_mut() else {
+            return Walked::NotZstd;
+        };
+        out.clear();
+        out.reserve(size);
+        match dec.decompress_to_buffer(compressed, out) {
+            Ok(n) if n == size && out.len() == size => {}
+            _ => return bad,
+        }
+        Walked::Done(walk_records(out, plan, each))
+    })
+}
+
+/// The records of a decompressed chunk, walked in place (see [`zstd_chunk_records`]).
+fn walk_records(
+    out: &[u8],
+    plan: &ChunkPlan,
+    each: &mut impl FnMut(RecordKind, FrameEncoding, &[u8]) -> bool,
+) -> Result<(), BadChunk> {
+    let mut i = 0usize;
+    while i < out.len() {
+        let head = out.get(i..i + 9).ok_or(BadChunk)?;
+        let opcode = head[0];
+        let len = u64::from_le_bytes(head[1..9].try_into().map_err(|_| BadChunk)?);
+        let start = i + 9;
+        let end = usize::try_from(len)
+            .ok()
+            .filter(|&l| l <= MAX_RECORD)
+            .and_then(|l| start.checked_add(l))
+            .filter(|&e| e <= out.len())
+            .ok_or(BadChunk)?;
+        let rec = &out[start..end];
+        i = end;
+        if opcode == op::MESSAGE {
+            // channel u16, sequence u32, log time u64, publish time u64, then the data
+            if rec.len() < 22 {
+                return Err(BadChunk);
+            }
+            let channel = u16::from_le_bytes([rec[0], rec[1]]);
+            match plan.channels.get(&channel) {
+                Some(Chan::Evwm(kind, enc)) => {
+                    if !each(*kind, *enc, &rec[22..]) {
+                        return Ok(());
+                    }
+                }
+                Some(Chan::Other) => {}
+                None => return Err(BadChunk),
+            }
+        } else if opcode == op::SCHEMA || opcode == op::CHANNEL {
+            // Every record parses, as the linear pass requires.
+            mcap::parse_record(opcode, rec).map_err(|_| BadChunk)?;
+        } else {
+            // Nothing else belongs in a chunk: the linear re-read says what it makes of it.
+            return Err(BadChunk);
+        }
+    }
+    Ok(())
+}
+
+/// [`chunk_records`] through mcap's `LinearReader` (any compression it reads).
+fn linear_chunk_records(
+    chunk: &[u8],
+    plan: &ChunkPlan,
+    mut each: impl FnMut(RecordKind, FrameEncoding, &[u8]) -> bool,
+) -> Result<(), BadChunk> {
     let mut lr = LinearReader::new_with_options(
         LinearReaderOptions::default()
             .with_skip_start_magic(true)
@@ -257,4 +407,123 @@ pub fn chunk_records(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every message of `chunk` as `chunk_records`'s two walks see it, or `None` if bad.
+    fn walk(chunk: &[u8], plan: &ChunkPlan, by_hand: bool) -> Option<Vec<Vec<u8>>> {
+        let mut got = Vec::new();
+        let mut each = |_: RecordKind, _: FrameEncoding, d: &[u8]| {
+            got.push(d.to_vec());
+            true
+        };
+        let r = if by_hand {
+            match zstd_chunk_records(chunk, plan, &mut each) {
+                Walked::Done(r) => r,
+                Walked::NotZstd => panic!("a zstd chunk"),
+            }
+        } else {
+            linear_chunk_records(chunk, plan, each)
+        };
+        r.ok().map(|_| got)
+    }
+
+    /// A chunk record holding `records` (already-framed inner records), zstd-compressed.
+    fn zstd_chunk(records: &[u8], size: Option<u64>) -> Vec<u8> {
+        let comp = zstd::bulk::compress(records, 3).unwrap();
+        let mut body = Vec::new();
+        body.extend(0u64.to_le_bytes());
+        body.extend(0u64.to_le_bytes());
+        body.extend(size.unwrap_or(records.len() as u64).to_le_bytes());
+        body.extend(0u32.to_le_bytes());
+        body.extend(4u32.to_le_bytes());
+        body.extend(b"zstd");
+        body.extend((comp.len() as u64).to_le_bytes());
+        body.extend(comp);
+        let mut c = vec![op::CHUNK];
+        c.extend((body.len() as u64).to_le_bytes());
+        c.extend(body);
+        c
+    }
+
+    /// The hand walk of a zstd chunk gives the linear reader's messages, or calls the chunk
+    /// bad (the caller then re-reads linearly, so a stricter walk costs time, never a
+    /// different answer): on every chunk of a fixture log as written, and on its records
+    /// mutated byte by byte and re-compressed (lengths, opcodes, channel ids, truncations),
+    /// and on a chunk whose header misstates the decompressed size.
+    #[test]
+    fn the_hand_walk_agrees_with_the_linear_reader() {
+        let dir =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/fixtures/libero-logs");
+        let mut logs: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .flat_map(|e| std::fs::read_dir(e.unwrap().path()).unwrap())
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+            .collect();
+        logs.sort();
+        assert!(!logs.is_empty());
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        let (mut chunks, mut mutated, mut bad) = (0, 0, 0);
+        for log in logs.iter().take(4) {
+            let file = File::open(log).unwrap();
+            let Some(plan) = plan(&file) else { continue };
+            for i in 0..plan.chunks.len() {
+                let chunk = read_chunk(&file, &plan, i).unwrap();
+                let want = walk(&chunk, &plan, false);
+                assert!(want.is_some(), "{} chunk {i}", log.display());
+                assert_eq!(
+                    walk(&chunk, &plan, true),
+                    want,
+                    "{} chunk {i}",
+                    log.display()
+                );
+                chunks += 1;
+                // The decompressed records, mutated and re-compressed.
+                let clen = u32::from_le_bytes(chunk[9 + 28..9 + 32].try_into().unwrap()) as usize;
+                let comp = &chunk[9 + 32 + clen + 8..];
+                let records = zstd::stream::decode_all(comp).unwrap();
+                assert_eq!(walk(&zstd_chunk(&records, None), &plan, true), want);
+                for _ in 0..12 {
+                    let mut m = records.clone();
+                    // Half the edits among the first 64 bytes (the first records' heads).
+                    let span = if next() % 2 == 0 {
+                        m.len().min(64)
+                    } else {
+                        m.len()
+                    };
+                    let at = (next() % span as u64) as usize;
+                    match next() % 3 {
+                        0 => m[at] ^= 1 << (next() % 8),
+                        1 => m[at] = next() as u8,
+                        _ => m.truncate(at),
+                    }
+                    let c = zstd_chunk(&m, None);
+                    let (hand, linear) = (walk(&c, &plan, true), walk(&c, &plan, false));
+                    if hand.is_some() {
+                        assert_eq!(hand, linear, "{} chunk {i}", log.display());
+                    } else {
+                        bad += 1;
+                    }
+                    mutated += 1;
+                }
+                let wrong = zstd_chunk(&records, Some(records.len() as u64 + 1));
+                assert_eq!(walk(&wrong, &plan, true), None);
+            }
+        }
+        assert!(
+            chunks >= 4 && mutated >= 48,
+            "{chunks} chunks, {mutated} mutations"
+        );
+        assert!(bad > 0, "no mutation made a chunk bad");
+    }
 }
