@@ -166,6 +166,57 @@ fn a_grasped_bottle_lifts_and_a_released_bottle_falls() {
     assert!(s.object(b).p[2] < base[2] + 0.05, "{zs:?}");
 }
 
+/// Closed fingers inside a bowl, pressed against its wall from inside, touch it with their
+/// outer faces but hold nothing between them: no grasp, and lifting leaves the bowl on the
+/// table (the hook that drags a bowl out from under a drawer must not lift it).
+#[test]
+fn closed_fingers_pressed_inside_a_bowl_do_not_grasp_it() {
+    let (_, t) = task();
+    let b = index(&t, "akita_black_bowl_1");
+    let mut s = t.reset(1);
+    let base = s.object(b).p;
+    let above = [base[0], base[1], base[2] + 0.12];
+    for _ in 0..40 {
+        let a = towards(&s, above, true);
+        t.step(&mut s, &a);
+    }
+    assert!(s.finger_gap() < 0.001, "fingers at {}", s.finger_gap());
+    let inside = [base[0], base[1], base[2] + 0.022];
+    for _ in 0..30 {
+        let a = towards(&s, inside, true);
+        t.step(&mut s, &a);
+    }
+    // Press towards +x, across the fingers (they close along the gripper's y): both fingers'
+    // sides meet the wall.
+    let press = [base[0] + 0.06, base[1], base[2] + 0.022];
+    for _ in 0..20 {
+        let a = towards(&s, press, true);
+        t.step(&mut s, &a);
+        assert_eq!(
+            s.grasped(),
+            None,
+            "a grasp with fingers at {}",
+            s.finger_gap()
+        );
+    }
+    let pushed = s.object(b).p;
+    assert!(
+        pushed[0] > base[0] + 0.005,
+        "the fingers did not press the wall: {base:?} -> {pushed:?}"
+    );
+    let lift = [s.eef().p[0], s.eef().p[1], base[2] + 0.15];
+    for _ in 0..30 {
+        let a = towards(&s, lift, true);
+        t.step(&mut s, &a);
+    }
+    assert_eq!(s.grasped(), None);
+    assert!(
+        s.object(b).p[2] < base[2] + 0.01,
+        "the bowl came up with the fingers: {:?}",
+        s.object(b).p
+    );
+}
+
 /// Driving the gripper into the cabinet's side: it stops at the wall.
 #[test]
 fn the_gripper_cannot_pass_through_the_cabinet() {

@@ -88,6 +88,9 @@ const MAX_ANG_ACC: f64 = 2000.0;
 pub const FINGER_OPEN: f64 = 0.045;
 pub const FINGER_SPEED: f64 = 0.0015;
 const FINGER_HALF: [f64; 3] = [0.01, 0.006, 0.03];
+/// The least half finger gap at which the fingers can hold something between them (m): the
+/// thinnest thing grasped is the bowl's 8 mm wall (half gap 4 mm).
+pub const PINCH_MIN_GAP: f64 = 0.001;
 /// Drawer joint range (m) and knob range (rad).
 pub const DRAWER_RANGE: [f64; 2] = [-0.16, 0.01];
 pub const KNOB_RANGE: [f64; 2] = [-0.005, 2.1];
@@ -738,8 +741,13 @@ impl TabletopState {
     }
 
     /// The movable body both fingers touch, if any: an object, a drawer (its handle or
-    /// front) or the knob.
+    /// front) or the knob. Fingers closed onto each other (gap under [`PINCH_MIN_GAP`]) hold
+    /// nothing between them, whatever their outer faces touch: closed fingers pressed against
+    /// a bowl's wall from inside it are not a grasp.
     fn pinched(&self) -> Option<Held> {
+        if self.finger < PINCH_MIN_GAP {
+            return None;
+        }
         let which = |body: RigidBodyHandle| -> Option<Held> {
             if let Some(i) = self.objects.iter().position(|&b| b == body) {
                 Some(Held::Object(i))
