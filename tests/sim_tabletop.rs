@@ -773,14 +773,30 @@ fn plans_order_skills_by_their_preconditions() {
             "pick_place(cream_cheese_1 -> akita_black_bowl_1)"
         ]
     );
-    let p = plan_of("(In akita_black_bowl_1 wooden_cabinet_1_middle_region)", "").unwrap();
-    assert_eq!(
-        skills(&p),
-        [
-            "open_drawer(wooden_cabinet_1_middle)",
-            "pick_place(akita_black_bowl_1 -> wooden_cabinet_1_middle_drawer)"
-        ]
-    );
+    // The bowl stands where the middle drawer, pulled out, hangs over it too low for the palm
+    // to slide in under it, and where the bottom drawer's front would push it: it is first set
+    // down clear of the drawer. The top drawer passes over it and the palm slides in under
+    // that drawer's tray: no extra step.
+    for (level, clear) in [("middle", true), ("bottom", true), ("top", false)] {
+        let p = plan_of(
+            &format!("(In akita_black_bowl_1 wooden_cabinet_1_{level}_region)"),
+            "",
+        )
+        .unwrap();
+        let mut want = vec![
+            format!("open_drawer(wooden_cabinet_1_{level})"),
+            format!("pick_place(akita_black_bowl_1 -> wooden_cabinet_1_{level}_drawer)"),
+        ];
+        if clear {
+            want.insert(
+                0,
+                format!(
+                    "pick_place(akita_black_bowl_1 -> a table point clear of wooden_cabinet_1_{level}_drawer)"
+                ),
+            );
+        }
+        assert_eq!(skills(&p), want, "{}", p.explain());
+    }
     let p = plan_of(
         "(And (Open wooden_cabinet_1_top_region) (Open wooden_cabinet_1_middle_region))",
         "",
@@ -931,6 +947,7 @@ fn every_skill_leaves_the_world_physically_sane() {
         ("(And (On cream_cheese_1 plate_1) (Turnon flat_stove_1))", ""),
         ("(Not (On plate_1 main_table_plate_region))", ""),
         ("(Close wooden_cabinet_1_top_region)", "\n    (Open wooden_cabinet_1_top_region)"),
+        ("(In akita_black_bowl_1 wooden_cabinet_1_middle_region)", ""),
     ] {
         let (_, g) = with_goal(goal, init);
         let t = Tabletop::new(TabletopSpec::from_graph(&g).unwrap());

@@ -64,8 +64,9 @@ const BOWL_R_OUT: f64 = 0.055;
 /// gripper's origin) let go of what they put in it.
 const BOWL_RIM: f64 = 0.044;
 const FINGERTIP_CLEAR: f64 = 0.01 + 0.004;
-/// The top of the gripper's palm over its origin.
+/// The top of the gripper's palm over its origin, and how far its fingertips reach below it.
 const PALM_TOP: f64 = 0.07;
+const FINGERTIP_BELOW: f64 = 0.01;
 /// Hooking a bowl out from under a drawer: the gripper's origin this far out from the bowl's
 /// centre and this high over its base (closed fingertips 12 mm over the base, 4 mm over its
 /// plate).
@@ -222,7 +223,7 @@ impl Tabletop {
                     .apply([CAB_C[0], y, LEVELS[*k].1 - 0.027 + 0.001])
             }
             Place::Table(x, y) => [*x, *y, TABLE_TOP + 0.001],
-            Place::Away => {
+            Place::Away | Place::ClearOf(_) => {
                 let p = s.eef().p;
                 [p[0], p[1], TABLE_TOP + 0.001]
             }
@@ -292,26 +293,9 @@ impl Tabletop {
         off: [f64; 2],
     ) -> Vec<f64> {
         let cheese = self.spec.objects[b].category == "cream_cheese";
-        // Far from the object and low beside an open drawer (the drawer expert hands over
-        // 7 cm in front of the handle): up first, fingertips 2 cm over the open drawers'
-        // fronts, so that the way over does not sweep a drawer shut.
-        if s.held().is_none() {
-            let eef = s.eef();
-            let near = |k: usize| {
-                let (bx, _) = self.drawer_box(s, k);
-                let dx = (bx[0] - eef.p[0]).max(eef.p[0] - bx[2]).max(0.0);
-                let dy = (bx[1] - eef.p[1]).max(eef.p[1] - bx[3]).max(0.0);
-                dx.hypot(dy) < 0.08
-            };
-            let over = (0..LEVELS.len())
-                .filter(|&k| s.drawer_q()[k] < -0.05 && near(k))
-                .map(|k| s.cabinet_pose.p[2] + LEVELS[k].1 + DRAWER_FRONT_HALF + 0.02 + 0.01)
-                .fold(f64::NEG_INFINITY, f64::max);
-            if eef.p[2] < over - 0.01 && dist_xy(eef.p, s.object(b).p) > 0.15 {
-                let t = [eef.p[0], eef.p[1], over];
-                return servo_action(s, t, yaw(yaw_of(eef.q)), false);
-            }
-        }
+        // Not holding anything, the gripper never sweeps sideways through an open drawer's
+        // front or tray (`sweep_guard`; the drawer expert hands over 7 cm in front of the
+        // handle, at its height).
         if !cheese {
             // An open drawer may hang over the bowl (the top drawer, pulled out, covers where
             // LIBERO puts the bowl).
@@ -404,28 +388,93 @@ impl Tabletop {
                 (at, grip, close)
             }
         } else if dist_xy(eef.p, bowl.p) < BOWL_WALL_R - 0.006 && eef.p[2] < bowl.p[2] + 0.07 {
-            // Inside the bowl (it was hooked out from under a drawer): straight up, open.
-            ([eef.p[0], eef.p[1], bowl.p[2] + 0.1], level(eef.q), false)
+            // Inside the bowl (it was hooked out from under a drawer): straight up with the
+            // fingers closed (open, they span 11.4 cm, more than the bowl's 9.4 cm inside, and
+            // wedge against its walls), opening only once the fingertips clear the rim.
+            let clear = eef.p[2] > bowl.p[2] + BOWL_RIM + FINGERTIP_CLEAR;
+            ([eef.p[0], eef.p[1], bowl.p[2] + 0.1], level(eef.q), !clear)
         } else {
             let (a, wall) = bowl_wall(&bowl, 0.0);
             // Fingers close along the gripper's y: turn it so its y is radial.
             let grip = yaw(a + PI / 2.0);
             let above = [wall[0], wall[1], wall[2] + 0.10];
             let xy = dist_xy(wall, eef.p);
-            if xy > 0.01 {
+            // Turned to the grip before coming down: open fingers turning over the bowl
+            // (coming from a drawer's handle, a quarter turn away) can straddle its rim
+            // obliquely and close on two walls at once.
+            let turned = half_turn(yaw_of(eef.q) - yaw_of(grip)).abs() < 0.1;
+            if xy > 0.01 || (!turned && eef.p[2] > wall[2] + 0.03) {
                 ([above[0], above[1], eef.p[2].max(above[2])], grip, false)
             } else {
                 let close = norm(sub(wall, eef.p)) < 0.012;
                 (wall, grip, close)
             }
         };
+        let target = if s.held().is_none() {
+            self.sweep_guard(s, up_first(eef.p, target))
+        } else {
+            target
+        };
         servo_action(s, target, rot, close)
+    }
+
+    /// `target`, unless the gripper (holding nothing) would sweep sideways through an open
+    /// drawer on the way: the straight path's footprint (the palm's half width and a
+    /// centimetre around the drawer's box, handle to back wall) crosses the drawer while the
+    /// gripper, fingertips to palm, is at the height of its tray or front. Then it goes up
+    /// first until the fingertips are 2 cm over the front, or on at its height if it is
+    /// already up there. A gripper already over or under the drawer's box (sliding under the
+    /// top drawer, hooking a bowl beside the middle one) and a move straight up or down are
+    /// left alone.
+    pub(super) fn sweep_guard(&self, s: &TabletopState, target: V3) -> V3 {
+        let eef = s.eef().p;
+        if dist_xy(eef, target) < 0.01 {
+            return target;
+        }
+        let m = 0.03;
+        let mut rise = f64::NEG_INFINITY;
+        for k in 0..LEVELS.len() {
+            if s.drawer_q()[k] > -0.02 {
+                continue;
+            }
+            let (bx, under_z) = self.drawer_box(s, k);
+            let inside = |p: V3| {
+                p[0] > bx[0] - m && p[0] < bx[2] + m && p[1] > bx[1] - m && p[1] < bx[3] + m
+            };
+            if inside(eef) {
+                continue;
+            }
+            let front_top = s.cabinet_pose.p[2] + LEVELS[k].1 + DRAWER_FRONT_HALF;
+            let low = eef[2].min(target[2]) - FINGERTIP_BELOW;
+            let high = eef[2].max(target[2]) + PALM_TOP;
+            if low > front_top + 0.01 || high < under_z {
+                continue;
+            }
+            let crosses = (0..=12).any(|i| {
+                let t = i as f64 / 12.0;
+                inside(add(eef, scale(sub(target, eef), t)))
+            });
+            if crosses {
+                rise = rise.max(front_top + FINGERTIP_BELOW + 0.02);
+            }
+        }
+        if rise == f64::NEG_INFINITY {
+            target
+        } else if eef[2] < rise - 0.005 {
+            [eef[0], eef[1], rise]
+        } else {
+            [target[0], target[1], eef[2]]
+        }
     }
 
     /// Drawer `k`'s footprint on the table (world x0, y0, x1, y1), handle to back wall, and
     /// the height of its tray's underside.
     fn drawer_box(&self, s: &TabletopState, k: usize) -> ([f64; 4], f64) {
-        let q = s.drawer_q()[k];
+        self.drawer_box_at(s, k, s.drawer_q()[k])
+    }
+
+    /// [`Self::drawer_box`] with the drawer at `q`.
+    pub(super) fn drawer_box_at(&self, s: &TabletopState, k: usize, q: f64) -> ([f64; 4], f64) {
         let cab = s.cabinet_pose;
         let (cx, cy) = (CAB_C[0], CAB_C[1]);
         let mut b = [
@@ -476,7 +525,7 @@ impl Tabletop {
         // the usual slide in works: the palm passes over it.)
         let drawer_top = under_z + 0.033 + DRAWER_FRONT_HALF;
         let palm_bottom = bowl.p[2] + BOWL_GRIP + PALM_TOP - 0.02;
-        let hook = slide_z + PALM_TOP + 0.005 > under_z && palm_bottom < drawer_top + 0.005;
+        let hook = !self.palm_slides_under(s, bowl.p[2], k) && palm_bottom < drawer_top + 0.005;
         let away = if hook && (bowl.p[0] - near_x).hypot(bowl.p[1] - near_y) > 1e-6 {
             (bowl.p[1] - near_y).atan2(bowl.p[0] - near_x)
         } else {
@@ -501,6 +550,7 @@ impl Tabletop {
             } else {
                 [h[0], h[1], eef.p[2].max(h[2] + 0.08)]
             };
+            let target = self.sweep_guard(s, target);
             return Some(servo_action(s, target, rot, true));
         }
         let (a, wall) = bowl_wall(&bowl, away);
@@ -521,7 +571,31 @@ impl Tabletop {
         } else {
             ([pre[0], pre[1], eef.p[2].max(slide_z + 0.05)], false)
         };
+        let target = self.sweep_guard(s, target);
         Some(servo_action(s, target, grip, close))
+    }
+
+    /// Whether the palm, gripping a bowl whose base is at `bowl_z` and sliding it out at
+    /// grip height, passes under drawer `k`'s tray (it does under the top drawer; under the
+    /// middle one it would ram the drawer's front).
+    fn palm_slides_under(&self, s: &TabletopState, bowl_z: f64, k: usize) -> bool {
+        let (_, under_z) = self.drawer_box(s, k);
+        bowl_z + BOWL_GRIP + 0.025 + PALM_TOP + 0.005 <= under_z
+    }
+
+    /// Whether the bowl `b`, where it rests, is taken out from under drawer `k` pulled out by
+    /// sliding it (`bowl_under_drawer`): its rim is under the drawer's tray (the opening
+    /// drawer passes over it, as the top drawer does over where LIBERO puts the bowl) and the
+    /// palm slides in under the tray. Elsewhere in the drawer's way (the bottom drawer's
+    /// front meets the bowl; under the middle one it would have to be hooked out) it is set
+    /// down clear of the drawer before the drawer is opened (`Place::ClearOf`).
+    pub(super) fn bowl_slides_out_under(&self, s: &TabletopState, b: usize, k: usize) -> bool {
+        if self.spec.objects[b].category != "akita_black_bowl" {
+            return false;
+        }
+        let z = s.object(b).p[2];
+        let (_, under_z) = self.drawer_box(s, k);
+        z + BOWL_RIM < under_z && self.palm_slides_under(s, z, k)
     }
 
     /// Where the gripper's origin holds drawer `k`'s handle when the drawer is at `q`.
@@ -723,6 +797,18 @@ fn bowl_wall(bowl: &Iso, toward: f64) -> (f64, V3) {
         bowl.p[2] + BOWL_GRIP,
     ];
     (a, wall)
+}
+
+/// `target`, or straight up to its height first when it is higher and more than 3 cm away
+/// sideways: an empty gripper leaving what it just set down (the next skill starts once it is
+/// 7 cm from it, fingertips still at a bowl's rim) goes up before it goes over, so that its
+/// fingers do not sweep sideways through the rim and drag the bowl off the plate.
+fn up_first(eef: V3, target: V3) -> V3 {
+    if target[2] > eef[2] + 0.01 && dist_xy(eef, target) > 0.03 {
+        [eef[0], eef[1], target[2]]
+    } else {
+        target
+    }
 }
 
 /// The horizontal distance between two points.

@@ -45,6 +45,24 @@ pub enum Place {
     /// Anywhere on the table outside the target literal's region (resolved to a
     /// [`Place::Table`] point when the skill starts).
     Away,
+    /// A table point clear of drawer `k`'s footprint when it is pulled out to its stop
+    /// (resolved to a [`Place::Table`] point when the skill starts): where an object that
+    /// an opening drawer would push, or that would lie under it, is set down before the drawer
+    /// is opened.
+    ClearOf(usize),
+}
+
+impl Place {
+    /// The name of a place still to be resolved ([`Place::ClearOf`]).
+    fn label(&self, sp: &TabletopSpec) -> String {
+        match self {
+            Place::ClearOf(k) => format!(
+                "a table point clear of {}_{}_drawer",
+                sp.cabinet.0, LEVELS[*k].0
+            ),
+            _ => String::new(),
+        }
+    }
 }
 
 /// A skill, by the atom's arguments.
@@ -161,6 +179,7 @@ impl Skill {
             Place::Drawer(k) => format!("{}_{}_drawer", sp.cabinet.0, LEVELS[*k].0),
             Place::Table(x, y) => format!("table ({x:.3}, {y:.3})"),
             Place::Away => "a free table point".into(),
+            Place::ClearOf(_) => p.label(sp),
         };
         match self {
             Skill::PickPlace { obj: o, place: p } => {
@@ -192,6 +211,10 @@ impl Skill {
             _ => None,
         }
     }
+}
+
+fn sp_name(t: &Tabletop, obj: usize) -> String {
+    t.spec.objects[obj].name.clone()
 }
 
 fn lit(positive: bool, pred: &str, args: &[&str]) -> Literal {
@@ -513,6 +536,55 @@ impl Tabletop {
             }
             steps.extend(added);
         }
+        // An object going into a drawer that is still to be opened, and that lies where the
+        // drawer, pulled out, would push it or hang over it: set it down clear of the
+        // drawer's footprint first (reaching it under or beside an open drawer rams the
+        // drawer's front and pushes it back in), unless it is a bowl the open drawer passes
+        // over and the palm slides out from under it (the top drawer's case,
+        // [`Tabletop::bowl_slides_out_under`]). Its target, that the object is not in the
+        // drawer, holds throughout; the step ends once the object rests clear
+        // ([`Tabletop::cleared`]), and the opening waits for it (the literal is added to the
+        // opening's preconditions, which orders it first).
+        let mut clears = Vec::new();
+        for st in &steps {
+            let Skill::PickPlace {
+                obj,
+                place: Place::Drawer(k),
+            } = st.skill
+            else {
+                continue;
+            };
+            let opens = steps
+                .iter()
+                .any(|o| o.skill == Skill::Drawer { k, open: true });
+            if !opens || !self.in_drawer_way(s, obj, k) || self.bowl_slides_out_under(s, obj, k) {
+                continue;
+            }
+            let Some(region) = self.drawer_region(k) else {
+                continue;
+            };
+            let skill = Skill::PickPlace {
+                obj,
+                place: Place::ClearOf(k),
+            };
+            clears.push((
+                k,
+                Step {
+                    budget: skill.budget(),
+                    skill,
+                    target: lit(false, "in", &[&sp_name(self, obj), region]),
+                    pre: self.clear(obj, None),
+                },
+            ));
+        }
+        for (k, c) in clears {
+            for st in steps.iter_mut() {
+                if st.skill == (Skill::Drawer { k, open: true }) {
+                    st.pre.push(c.target.clone());
+                }
+            }
+            steps.push(c);
+        }
         Ok((self.order(steps)?, satisfied))
     }
 
@@ -717,7 +789,28 @@ impl Tabletop {
                 *best = (score, p, off);
             }
         };
-        if place == Place::Away {
+        if let Place::ClearOf(_) = place {
+            // Points 10 to 22 cm away in sampled directions, clear of every drawer's footprint
+            // pulled out, inside the reach; the physics scores them (a point where the object
+            // would land on another or fall off scores lower).
+            let p = s.object(obj).p;
+            for k in 0..CANDIDATES * 4 {
+                let a = rng.uniform(-PI, PI);
+                let d = 0.10 + 0.04 * (k % 4) as f64;
+                let (x, y) = (p[0] + d * a.cos(), p[1] + d * a.sin());
+                let r = self.footprint_radius(obj);
+                if x - r < REACH[0] || x + r > REACH[2] || y - r < REACH[1] || y + r > REACH[3] {
+                    continue;
+                }
+                if (0..LEVELS.len()).any(|j| self.drawer_way_distance(s, [x, y], j) < r + 0.03) {
+                    continue;
+                }
+                consider(Place::Table(x, y), [0.0; 2], &mut best);
+            }
+            if best.0 == f64::NEG_INFINITY {
+                best.1 = Place::Table(p[0], p[1]);
+            }
+        } else if place == Place::Away {
             let p = s.object(obj).p;
             for k in 0..CANDIDATES * 2 {
                 let a = rng.uniform(-PI, PI);
@@ -815,6 +908,55 @@ impl Tabletop {
         norm(sub(s.eef().p, anchor)) > 0.07
     }
 
+    /// What a step ends on beyond its target literal: a step setting an object clear of a
+    /// drawer's way ends once the object rests on the table clear of it.
+    fn cleared(&self, s: &TabletopState, st: &Step) -> bool {
+        match st.skill {
+            Skill::PickPlace {
+                obj,
+                place: Place::ClearOf(k),
+            } => {
+                s.held() != Some(Held::Object(obj))
+                    && !self.in_drawer_way(s, obj, k)
+                    && s.object(obj).p[2] < TABLE_TOP + 0.03
+            }
+            _ => true,
+        }
+    }
+
+    /// The radius of object `obj`'s footprint on the table.
+    fn footprint_radius(&self, obj: usize) -> f64 {
+        match self.cat(obj) {
+            "plate" => 0.07,
+            "akita_black_bowl" => 0.056,
+            "wine_bottle" => BOTTLE[0],
+            _ => 0.036,
+        }
+    }
+
+    /// How far the point (x, y) lies outside drawer `k`'s footprint with the drawer pulled
+    /// out to its stop (negative inside).
+    fn drawer_way_distance(&self, s: &TabletopState, p: [f64; 2], k: usize) -> f64 {
+        let (b, _) = self.drawer_box_at(s, k, DRAWER_RANGE[0]);
+        let dx = (b[0] - p[0]).max(p[0] - b[2]);
+        let dy = (b[1] - p[1]).max(p[1] - b[3]);
+        if dx > 0.0 || dy > 0.0 {
+            dx.max(0.0).hypot(dy.max(0.0))
+        } else {
+            dx.max(dy)
+        }
+    }
+
+    /// Whether object `obj`, resting on the table, lies in drawer `k`'s way: within 1 cm of
+    /// its footprint pulled out to the stop, and low enough that the drawer would push it or
+    /// hang over it.
+    pub fn in_drawer_way(&self, s: &TabletopState, obj: usize, k: usize) -> bool {
+        let o = s.object(obj).p;
+        let (_, under) = self.drawer_box_at(s, k, DRAWER_RANGE[0]);
+        o[2] < under
+            && self.drawer_way_distance(s, [o[0], o[1]], k) < self.footprint_radius(obj) + 0.01
+    }
+
     fn hold(&self, s: &TabletopState) -> Vec<f64> {
         let g = if s.grasp.is_some() { 1.0 } else { -1.0 };
         vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.0, g]
@@ -902,7 +1044,7 @@ impl Scripted for Tabletop {
                 e.rng = rng;
                 e.t = 0;
             }
-            let holds = self.judge.holds(&self.frame(s), &st.target);
+            let holds = self.judge.holds(&self.frame(s), &st.target) && self.cleared(s, &st);
             if holds && self.released(s, &st) {
                 e.cur += 1;
                 e.last = e.params.take().map(|p| (st.clone(), p));
@@ -934,7 +1076,21 @@ impl Scripted for Tabletop {
         let mut name = st.skill.name(&self.spec);
         if let (Skill::PickPlace { .. } | Skill::Push { .. }, Some(p)) = (&st.skill, &e.params) {
             if let Some(Place::Table(x, y)) = &p.place {
-                name = name.replace("a free table point", &format!("table ({x:.3}, {y:.3})"));
+                let at = format!("table ({x:.3}, {y:.3})");
+                name = name.replace("a free table point", &at);
+                if let Skill::PickPlace {
+                    place: Place::ClearOf(k),
+                    ..
+                } = &st.skill
+                {
+                    name = name.replace(
+                        &Place::ClearOf(*k).label(&self.spec),
+                        &format!(
+                            "{at}, clear of {}_{}_drawer",
+                            self.spec.cabinet.0, LEVELS[*k].0
+                        ),
+                    );
+                }
             }
         }
         Some(name)
