@@ -467,6 +467,40 @@ impl Tabletop {
         }
     }
 
+    /// `target`, unless the empty gripper's open fingers still reach down beside an object
+    /// it is moving away from (the bowl or the cheese it just set down: the next skill starts
+    /// 7 cm from it, fingertips at its rim) and the move is sideways: then straight up first
+    /// until the fingertips are 2 cm over the object's top. Moving sideways from there, a
+    /// finger caught the rim and knocked the bowl over.
+    pub(super) fn leave_up(&self, s: &TabletopState, target: V3) -> V3 {
+        let eef = s.eef().p;
+        if dist_xy(eef, target) < 0.03 {
+            return target;
+        }
+        let mut rise = f64::NEG_INFINITY;
+        for (i, o) in self.spec.objects.iter().enumerate() {
+            let (r, h) = match o.category.as_str() {
+                "akita_black_bowl" => (0.056, 0.05),
+                "cream_cheese" => (0.036, 0.03),
+                _ => continue,
+            };
+            let p = s.object(i).p;
+            let reach = r + FINGER_OPEN + 0.01;
+            let top = p[2] + h;
+            if dist_xy(eef, p) < reach
+                && dist_xy(target, p) > dist_xy(eef, p)
+                && eef[2] - FINGERTIP_BELOW < top + 0.02
+            {
+                rise = rise.max(top + FINGERTIP_BELOW + 0.02);
+            }
+        }
+        if eef[2] < rise - 0.005 {
+            [eef[0], eef[1], rise]
+        } else {
+            target
+        }
+    }
+
     /// Drawer `k`'s footprint on the table (world x0, y0, x1, y1), handle to back wall, and
     /// the height of its tray's underside.
     fn drawer_box(&self, s: &TabletopState, k: usize) -> ([f64; 4], f64) {
@@ -679,6 +713,13 @@ impl Tabletop {
         } else {
             (add(at, scale(out, 0.08)), false)
         };
+        // Coming from an object just set down (the bowl on the table beside the gripper),
+        // up clear of it before going over to the handle.
+        let target = if s.held().is_none() {
+            self.leave_up(s, up_first(eef.p, target))
+        } else {
+            target
+        };
         servo_action(s, target, grip, close)
     }
 
@@ -802,7 +843,8 @@ fn bowl_wall(bowl: &Iso, toward: f64) -> (f64, V3) {
 /// `target`, or straight up to its height first when it is higher and more than 3 cm away
 /// sideways: an empty gripper leaving what it just set down (the next skill starts once it is
 /// 7 cm from it, fingertips still at a bowl's rim) goes up before it goes over, so that its
-/// fingers do not sweep sideways through the rim and drag the bowl off the plate.
+/// fingers do not sweep sideways through the rim and drag the bowl off the plate, or knock it
+/// over on the way to a drawer's handle.
 fn up_first(eef: V3, target: V3) -> V3 {
     if target[2] > eef[2] + 0.01 && dist_xy(eef, target) > 0.03 {
         [eef[0], eef[1], target[2]]
