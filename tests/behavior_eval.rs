@@ -28,6 +28,7 @@ type Fact = Vec<String>;
 
 struct Reference<'a> {
     formulas: &'a Arena<Formula>,
+    names: &'a ast::Names,
     /// (instance name, category) from `:objects`.
     objects: Vec<(String, String)>,
     facts: &'a HashSet<Fact>,
@@ -35,10 +36,11 @@ struct Reference<'a> {
 
 impl Reference<'_> {
     fn instances(&self, v: &TypedName) -> Vec<String> {
+        let names = self.names;
         let mut out: Vec<String> = Vec::new();
         for alt in v.ty.iter().flat_map(|t| t.alternatives.iter()) {
             for (name, cat) in &self.objects {
-                if *cat == alt.text && !out.contains(name) {
+                if *cat == names[alt.sym] && !out.contains(name) {
                     out.push(name.clone());
                 }
             }
@@ -54,6 +56,7 @@ impl Reference<'_> {
     }
 
     fn eval(&self, f: FId, env: &mut Vec<(String, String)>) -> bool {
+        let names = self.names;
         match &self.formulas[f].kind {
             FormulaKind::And(v) => {
                 let vals: Vec<bool> = v.iter().map(|&c| self.eval(c, env)).collect();
@@ -70,8 +73,8 @@ impl Reference<'_> {
                 !a || c
             }
             FormulaKind::Atom { pred, args } => {
-                let mut key = vec![pred.text.clone()];
-                key.extend(args.iter().map(|a| Self::lookup(env, &a.text)));
+                let mut key = vec![names[pred.sym].to_string()];
+                key.extend(args.iter().map(|a| Self::lookup(env, &names[a.sym])));
                 self.facts.contains(&key)
             }
             FormulaKind::Quant { kind, vars, body } => {
@@ -89,7 +92,7 @@ impl Reference<'_> {
                 for combo in combos {
                     let n = env.len();
                     for (v, e) in vars.iter().zip(combo) {
-                        env.push((v.name.text.clone(), e));
+                        env.push((names[v.name.sym].to_string(), e));
                     }
                     if self.eval(*body, env) {
                         count += 1;
@@ -114,8 +117,8 @@ impl Reference<'_> {
                             continue;
                         }
                         let k = env.len();
-                        env.push((a.name.text.clone(), r.clone()));
-                        env.push((b.name.text.clone(), c.clone()));
+                        env.push((names[a.name.sym].to_string(), r.clone()));
+                        env.push((names[b.name.sym].to_string(), c.clone()));
                         let v = self.eval(*body, env);
                         env.truncate(k);
                         if v {
@@ -152,8 +155,8 @@ fn objects_of(p: &Problem) -> Vec<(String, String)> {
         .iter()
         .filter_map(|tn| {
             Some((
-                tn.name.text.clone(),
-                tn.ty.as_ref()?.alternatives.first()?.text.clone(),
+                p.names[tn.name.sym].to_string(),
+                p.names[tn.ty.as_ref()?.alternatives.first()?.sym].to_string(),
             ))
         })
         .collect()
@@ -206,6 +209,7 @@ fn check_case(case: &Case, trials: usize, rng: &mut Rng, report: &mut Vec<String
         let got = interp.goal(&st, Profile::Libero);
         let want = Reference {
             formulas: &case.problem.formulas,
+            names: &case.problem.names,
             objects: objects.clone(),
             facts: &set,
         }

@@ -2,18 +2,21 @@
 //!
 //! This stage knows the shape of each section but nothing about domains or types. Every
 //! malformed part is reported and skipped (or replaced by [`FormulaKind::Error`]), so one run
-//! reports every structural error a file has. Names are lower-cased here (BDDL is
-//! case-insensitive); spans point at the original text.
+//! reports every structural error a file has. Names are interned here, lower-cased (BDDL is
+//! case-insensitive), into the file's [`Names`] table (`Problem::names`, `Domain::names`);
+//! spans point at the original text.
 
 use crate::arena::{Arena, Handle};
 use crate::diag::{suggest, Diagnostic};
+pub use crate::intern::{Names, Sym};
 use crate::span::Span;
-use crate::syntax::{classify, AtomClass, SId, SKind, SyntaxTree};
+use crate::syntax::{classify, is_plain_name, AtomClass, SId, SKind, SyntaxTree};
 
-#[derive(Clone, Debug, PartialEq)]
+/// A name as written at `span`: its symbol in the file's [`Names`] table, whose text is the
+/// lower-cased name (a leading `?` is kept for variables). Read the text with `names[n.sym]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Name {
-    /// Lower-cased text; a leading `?` is kept for variables.
-    pub text: String,
+    pub sym: Sym,
     pub span: Span,
 }
 
@@ -24,10 +27,15 @@ pub struct TypedName {
     pub ty: Option<TypeRef>,
 }
 
+/// Names held inline up to `N` (a type has one alternative, an atom one to three arguments),
+/// so reading a typed name or an atom allocates nothing. Reads like a slice.
+pub type TypeAlts = smallvec::SmallVec<[Name; 1]>;
+pub type Args = smallvec::SmallVec<[Name; 3]>;
+
 /// `t` or `(either t1 t2 ...)`.
 #[derive(Clone, Debug)]
 pub struct TypeRef {
-    pub alternatives: Vec<Name>,
+    pub alternatives: TypeAlts,
     pub span: Span,
 }
 
@@ -115,7 +123,7 @@ pub enum FormulaKind {
     },
     Atom {
         pred: Name,
-        args: Vec<Name>,
+        args: Args,
     },
     Temporal {
         op: TemporalOp,
@@ -159,6 +167,8 @@ pub struct Problem {
     pub constraints: Vec<FId>,
     pub verifier: Vec<VerifierOption>,
     pub formulas: Arena<Formula>,
+    /// The text of every [`Name`] above.
+    pub names: Names,
     pub span: Span,
 }
 
@@ -183,6 +193,8 @@ pub struct Domain {
     pub predicates: Vec<PredicateDecl>,
     pub derived: Vec<DerivedDecl>,
     pub formulas: Arena<Formula>,
+    /// The text of every [`Name`] above.
+    pub names: Names,
     pub span: Span,
 }
 
@@ -218,11 +230,18 @@ struct Reader<'a> {
     tree: &'a SyntaxTree,
     src: &'a str,
     diags: &'a mut Vec<Diagnostic>,
+    names: Names,
 }
 
 /// Read a parsed file as a problem or a domain. `None` when it is neither (reported).
 pub fn read_file(tree: &SyntaxTree, src: &str, diags: &mut Vec<Diagnostic>) -> Option<File> {
-    let mut r = Reader { tree, src, diags };
+    let mut r = Reader {
+        tree,
+        src,
+        diags,
+        // About one distinct name per 40 bytes of a task file.
+        names: Names::with_capacity(src.len() / 40 + 16),
+    };
     let roots = tree.root_items();
     let Some(&first) = roots.first() else {
         r.diags.push(
@@ -288,9 +307,21 @@ impl<'a> Reader<'a> {
             return None;
         }
         let text = self.text(id);
+        // A spelling met before was a name then (the table holds only names read here and
+        // their lower-cased forms, and `classify` does not depend on case): no need to
+        // classify it again.
+        if let Some(sym) = self.names.find_spelling(text) {
+            return Some(Name { sym, span });
+        }
+        if is_plain_name(text) {
+            return Some(Name {
+                sym: self.names.intern(text),
+                span,
+            });
+        }
         match classify(text) {
             AtomClass::Ident | AtomClass::Variable => Some(Name {
-                text: text.to_ascii_lowercase(),
+                sym: self.names.intern(text),
                 span,
             }),
             AtomClass::Invalid(c) => {
@@ -389,7 +420,11 @@ impl<'a> Reader<'a> {
     }
 
     /// Split `(:name ...)` into (lower-cased name without `:`, head span, rest items).
-    fn section(&mut self, id: SId, allowed: &[&str]) -> Option<(String, Span, Vec<SId>)> {
+    fn section(
+        &mut self,
+        id: SId,
+        allowed: &[&'static str],
+    ) -> Option<(&'static str, Span, std::borrow::Cow<'a, [SId]>)> {
         if self.tree.is_error(id) {
             return None;
         }
@@ -398,11 +433,15 @@ impl<'a> Reader<'a> {
         let head = items.first().copied();
         let word = head.and_then(|h| self.word(h));
         match word.as_deref().and_then(|w| w.strip_prefix(':')) {
-            Some(w) if allowed.contains(&w) => Some((
-                w.to_string(),
-                self.tree.span(head.unwrap()),
-                items[1..].to_vec(),
-            )),
+            Some(w) if allowed.contains(&w) => {
+                let name = allowed.iter().copied().find(|a| *a == w).unwrap_or("");
+                // The items after the head, borrowed from the tree when it holds no comments.
+                let rest = match items {
+                    std::borrow::Cow::Borrowed(s) => std::borrow::Cow::Borrowed(&s[1..]),
+                    std::borrow::Cow::Owned(v) => std::borrow::Cow::Owned(v[1..].to_vec()),
+                };
+                Some((name, self.tree.span(head.unwrap()), rest))
+            }
             Some(w) => {
                 let mut d = Diagnostic::error(
                     "E0202",
@@ -443,7 +482,7 @@ impl<'a> Reader<'a> {
             span,
             ..Default::default()
         };
-        let mut seen: Vec<(String, Span)> = Vec::new();
+        let mut seen: Vec<(&str, Span)> = Vec::new();
         for &s in sections {
             let Some((sec, head, rest)) = self.section(s, PROBLEM_SECTIONS) else {
                 continue;
@@ -461,9 +500,9 @@ impl<'a> Reader<'a> {
                 );
                 continue;
             }
-            seen.push((sec.clone(), head));
+            seen.push((sec, head));
             let sspan = self.tree.span(s);
-            match sec.as_str() {
+            match sec {
                 "domain" => {
                     if rest.len() == 1 {
                         p.domain = self.name(rest[0], "a domain name");
@@ -493,7 +532,7 @@ impl<'a> Reader<'a> {
                 }
                 "requirements" | "scene_properties" => {}
                 "regions" => {
-                    for r in rest {
+                    for &r in rest.iter() {
                         if let Some(reg) = self.region(r) {
                             p.regions.push(reg);
                         }
@@ -508,7 +547,7 @@ impl<'a> Reader<'a> {
                         .collect()
                 }
                 "init" => {
-                    for &r in &rest {
+                    for &r in rest.iter() {
                         let f = self.literal(&mut p.formulas, r);
                         p.init.push(f);
                     }
@@ -532,13 +571,13 @@ impl<'a> Reader<'a> {
                     }
                 }
                 "constraints" => {
-                    for &r in &rest {
+                    for &r in rest.iter() {
                         let f = self.formula(&mut p.formulas, r);
                         p.constraints.push(f);
                     }
                 }
                 "verifier" => {
-                    for &r in &rest {
+                    for &r in rest.iter() {
                         let items = self.tree.items(r);
                         if self.tree.is_list(r) && items.len() == 2 {
                             if let (Some(key), Some(value)) = (
@@ -564,7 +603,7 @@ impl<'a> Reader<'a> {
                 _ => unreachable!("section names are checked against PROBLEM_SECTIONS"),
             }
         }
-        if p.domain.is_none() && !seen.iter().any(|(n, _)| n == "domain") {
+        if p.domain.is_none() && !seen.iter().any(|(n, _)| *n == "domain") {
             self.err(
                 "E0205",
                 "missing `(:domain ...)`",
@@ -572,7 +611,7 @@ impl<'a> Reader<'a> {
                 "this problem names no domain",
             );
         }
-        if !seen.iter().any(|(n, _)| n == "goal") {
+        if !seen.iter().any(|(n, _)| *n == "goal") {
             self.diags.push(
                 Diagnostic::error(
                     "E0204",
@@ -583,6 +622,7 @@ impl<'a> Reader<'a> {
                 .with_help("add `(:goal (and ...))`"),
             );
         }
+        p.names = std::mem::take(&mut self.names);
         p
     }
 
@@ -592,7 +632,7 @@ impl<'a> Reader<'a> {
             span,
             ..Default::default()
         };
-        let mut seen: Vec<String> = Vec::new();
+        let mut seen: Vec<&str> = Vec::new();
         for &s in sections {
             let Some((sec, head, rest)) = self.section(s, DOMAIN_SECTIONS) else {
                 continue;
@@ -607,14 +647,14 @@ impl<'a> Reader<'a> {
                     );
                     continue;
                 }
-                seen.push(sec.clone());
+                seen.push(sec);
             }
-            match sec.as_str() {
+            match sec {
                 "requirements" => {}
                 "types" => d.types = self.typed_list(&rest, false, "a type name"),
                 "constants" => d.constants = self.typed_list(&rest, false, "a constant name"),
                 "predicates" => {
-                    for &r in &rest {
+                    for &r in rest.iter() {
                         if let Some(p) = self.predicate_decl(r) {
                             d.predicates.push(p);
                         }
@@ -638,6 +678,7 @@ impl<'a> Reader<'a> {
                 _ => unreachable!("section names are checked against DOMAIN_SECTIONS"),
             }
         }
+        d.names = std::mem::take(&mut self.names);
         d
     }
 
@@ -673,7 +714,7 @@ impl<'a> Reader<'a> {
         )?;
         let params = self.typed_list(&rest, false, "a parameter");
         for p in &params {
-            if !p.name.text.starts_with('?') {
+            if !self.names[p.name.sym].starts_with('?') {
                 self.err(
                     "E0213",
                     "parameters are variables written `?name`",
@@ -730,11 +771,11 @@ impl<'a> Reader<'a> {
                 self.diags.push(
                     Diagnostic::error(
                         "E0208",
-                        format!("`{}` has no category", n.text),
+                        format!("`{}` has no category", &self.names[n.sym]),
                         n.span,
                         "missing `- category`",
                     )
-                    .with_help(format!("write `{} - CATEGORY`", n.text)),
+                    .with_help(format!("write `{} - CATEGORY`", &self.names[n.sym])),
                 );
             }
             out.push(TypedName { name: n, ty: None });
@@ -746,7 +787,7 @@ impl<'a> Reader<'a> {
         let span = self.tree.span(id);
         if self.tree.is_atom(id) {
             return self.name(id, "a type name").map(|n| TypeRef {
-                alternatives: vec![n],
+                alternatives: smallvec::smallvec![n],
                 span,
             });
         }
@@ -754,7 +795,7 @@ impl<'a> Reader<'a> {
         if items.first().and_then(|&h| self.word(h)).as_deref() == Some("either")
             && items.len() >= 2
         {
-            let alternatives: Vec<Name> = items[1..]
+            let alternatives: TypeAlts = items[1..]
                 .iter()
                 .filter_map(|&t| self.name(t, "a type name"))
                 .collect();
@@ -1086,13 +1127,16 @@ impl<'a> Reader<'a> {
                 let Some(pred) = self.name(head, "a predicate name") else {
                     return FormulaKind::Error;
                 };
-                let mut names = Vec::new();
+                let mut names = Args::new();
                 let mut ok = true;
                 for &a in args {
                     if self.tree.is_list(a) {
                         self.err(
                             "E0212",
-                            format!("arguments of `{}` are names, found a formula", pred.text),
+                            format!(
+                                "arguments of `{}` are names, found a formula",
+                                &self.names[pred.sym]
+                            ),
                             self.tree.span(a),
                             "nested formula in an atom",
                         );
@@ -1230,26 +1274,24 @@ impl<'a> Reader<'a> {
         }
         let mut ok = true;
         for v in &vars {
-            if !v.name.text.starts_with('?') {
-                self.err(
+            let text = &self.names[v.name.sym];
+            if !text.starts_with('?') {
+                self.diags.push(Diagnostic::error(
                     "E0213",
-                    format!(
-                        "quantified variables are written `?name`, found `{}`",
-                        v.name.text
-                    ),
+                    format!("quantified variables are written `?name`, found `{text}`"),
                     v.name.span,
                     "expected `?name`",
-                );
+                ));
                 ok = false;
             } else if v.ty.is_none() {
                 self.diags.push(
                     Diagnostic::error(
                         "E0213",
-                        format!("variable `{}` has no type", v.name.text),
+                        format!("variable `{text}` has no type"),
                         v.name.span,
                         "missing `- type`",
                     )
-                    .with_help(format!("write `({} - CATEGORY)`", v.name.text)),
+                    .with_help(format!("write `({text} - CATEGORY)`")),
                 );
                 ok = false;
             }

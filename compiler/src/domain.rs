@@ -7,6 +7,7 @@
 use crate::arena::Arena;
 use crate::ast::{self, DerivedDecl, FId, Formula, FormulaKind, TypeRef};
 use crate::diag::{suggest, Diagnostic};
+use crate::intern::Names;
 use crate::span::Span;
 use crate::syntax;
 use std::collections::{BTreeMap, BTreeSet};
@@ -43,6 +44,8 @@ pub struct DomainModel {
     pub predicates: BTreeMap<String, PredicateSig>,
     pub derived: Vec<DerivedDecl>,
     pub formulas: Arena<Formula>,
+    /// The text of every name in `derived` and `formulas`.
+    pub names: Names,
     /// Named constants of the domain (symbols), with their type.
     pub constants: Vec<(String, String)>,
     /// Ancestors (the type itself included) of every declared type, sorted; computed once.
@@ -155,9 +158,13 @@ impl DomainSet {
     }
 }
 
-fn type_list(r: &Option<TypeRef>) -> Option<Vec<String>> {
-    r.as_ref()
-        .map(|t| t.alternatives.iter().map(|n| n.text.clone()).collect())
+fn type_list(names: &Names, r: &Option<TypeRef>) -> Option<Vec<String>> {
+    r.as_ref().map(|t| {
+        t.alternatives
+            .iter()
+            .map(|n| names[n.sym].to_string())
+            .collect()
+    })
 }
 
 fn build(
@@ -166,23 +173,22 @@ fn build(
     text: &str,
     diags: &mut Vec<Diagnostic>,
 ) -> Option<DomainModel> {
-    let name = d.name.as_ref()?.text.clone();
+    let names = &d.names;
+    let name = names[d.name.as_ref()?.sym].to_string();
     let mut types: BTreeMap<String, Vec<String>> = BTreeMap::new();
     for t in &d.types {
-        let parents = type_list(&t.ty).unwrap_or_else(|| vec!["entity".to_string()]);
-        if BUILTIN_TYPES.contains(&t.name.text.as_str()) {
+        let parents = type_list(names, &t.ty).unwrap_or_else(|| vec!["entity".to_string()]);
+        let tname = &names[t.name.sym];
+        if BUILTIN_TYPES.contains(&tname) {
             diags.push(Diagnostic::error(
                 "E0304",
-                format!("`{}` is a built-in type", t.name.text),
+                format!("`{tname}` is a built-in type"),
                 t.name.span,
                 "cannot be redeclared",
             ));
             continue;
         }
-        types
-            .entry(t.name.text.clone())
-            .or_default()
-            .extend(parents);
+        types.entry(tname.to_string()).or_default().extend(parents);
     }
     let mut model = DomainModel {
         name,
@@ -192,6 +198,7 @@ fn build(
         predicates: BTreeMap::new(),
         derived: Vec::new(),
         formulas: d.formulas,
+        names: d.names,
         constants: Vec::new(),
         closure: BTreeMap::new(),
         checks_categories: false,
@@ -218,17 +225,20 @@ fn build(
     for t in &d.types {
         if let Some(ty) = &t.ty {
             for alt in &ty.alternatives {
-                if !model.has_type(&alt.text) {
-                    diags.push(unknown_type(&model, &alt.text, alt.span));
+                let alt_text = &model.names[alt.sym];
+                if !model.has_type(alt_text) {
+                    diags.push(unknown_type(&model, alt_text, alt.span));
                 }
             }
         }
     }
     for c in &d.constants {
-        let ty = type_list(&c.ty)
+        let ty = type_list(&model.names, &c.ty)
             .and_then(|v| v.into_iter().next())
             .unwrap_or_else(|| "symbol".into());
-        model.constants.push((c.name.text.clone(), ty));
+        model
+            .constants
+            .push((model.names[c.name.sym].to_string(), ty));
     }
     let add = |model: &mut DomainModel,
                sig: &ast::PredicateDecl,
@@ -238,24 +248,26 @@ fn build(
             .params
             .iter()
             .map(|p| Param {
-                name: p.name.text.clone(),
-                types: type_list(&p.ty),
+                name: model.names[p.name.sym].to_string(),
+                types: type_list(&model.names, &p.ty),
             })
             .collect();
         for p in &sig.params {
             if let Some(ty) = &p.ty {
                 for alt in &ty.alternatives {
-                    if !model.has_type(&alt.text) {
-                        diags.push(unknown_type(model, &alt.text, alt.span));
+                    let alt_text = &model.names[alt.sym];
+                    if !model.has_type(alt_text) {
+                        diags.push(unknown_type(model, alt_text, alt.span));
                     }
                 }
             }
         }
-        if let Some(prev) = model.predicates.get(&sig.name.text) {
+        let pname = model.names[sig.name.sym].to_string();
+        if let Some(prev) = model.predicates.get(&pname) {
             diags.push(
                 Diagnostic::error(
                     "E0304",
-                    format!("predicate `{}` is declared twice", sig.name.text),
+                    format!("predicate `{pname}` is declared twice"),
                     sig.name.span,
                     "second declaration",
                 )
@@ -264,9 +276,9 @@ fn build(
             return;
         }
         model.predicates.insert(
-            sig.name.text.clone(),
+            pname.clone(),
             PredicateSig {
-                name: sig.name.text.clone(),
+                name: pname,
                 params,
                 derived,
                 span: sig.name.span,
@@ -282,7 +294,12 @@ fn build(
     model.derived = d.derived;
     // Derived bodies: closed over their parameters, predicates exist with the right arity.
     for dd in &model.derived {
-        let mut bound: Vec<String> = dd.sig.params.iter().map(|p| p.name.text.clone()).collect();
+        let mut bound: Vec<String> = dd
+            .sig
+            .params
+            .iter()
+            .map(|p| model.names[p.name.sym].to_string())
+            .collect();
         check_closed(&model, dd.body, &mut bound, diags);
     }
     // No recursion among derived predicates.
@@ -291,12 +308,15 @@ fn build(
         if derived_cycle(&model, i, &mut stack) {
             let names: Vec<&str> = stack
                 .iter()
-                .map(|&k| model.derived[k].sig.name.text.as_str())
+                .map(|&k| &model.names[model.derived[k].sig.name.sym])
                 .collect();
             diags.push(
                 Diagnostic::error(
                     "E0310",
-                    format!("derived predicate `{}` is recursive", dd.sig.name.text),
+                    format!(
+                        "derived predicate `{}` is recursive",
+                        &model.names[dd.sig.name.sym]
+                    ),
                     dd.sig.name.span,
                     "defined in terms of itself",
                 )
@@ -337,7 +357,11 @@ fn derived_uses(model: &DomainModel, f: FId, out: &mut Vec<usize>) {
             derived_uses(model, *body, out)
         }
         FormulaKind::Atom { pred, .. } => {
-            if let Some(i) = model.predicates.get(&pred.text).and_then(|p| p.derived) {
+            if let Some(i) = model
+                .predicates
+                .get(&model.names[pred.sym])
+                .and_then(|p| p.derived)
+            {
                 out.push(i);
             }
         }
@@ -389,7 +413,7 @@ fn check_closed(model: &DomainModel, f: FId, bound: &mut Vec<String>, diags: &mu
             let n = bound.len();
             for v in vars {
                 check_var_type(model, v, diags);
-                bound.push(v.name.text.clone());
+                bound.push(model.names[v.name.sym].to_string());
             }
             check_closed(model, *body, bound, diags);
             bound.truncate(n);
@@ -398,23 +422,22 @@ fn check_closed(model: &DomainModel, f: FId, bound: &mut Vec<String>, diags: &mu
             let n = bound.len();
             for v in [a, b] {
                 check_var_type(model, v, diags);
-                bound.push(v.name.text.clone());
+                bound.push(model.names[v.name.sym].to_string());
             }
             check_closed(model, *body, bound, diags);
             bound.truncate(n);
         }
         FormulaKind::Atom { pred, args } => {
-            match model.predicates.get(&pred.text) {
+            let ptext = &model.names[pred.sym];
+            match model.predicates.get(ptext) {
                 None => {
                     let mut d = Diagnostic::error(
                         "E0301",
-                        format!("unknown predicate `{}`", pred.text),
+                        format!("unknown predicate `{ptext}`"),
                         pred.span,
                         "not declared in this domain",
                     );
-                    if let Some(s) =
-                        suggest(&pred.text, model.predicates.keys().map(|k| k.as_str()))
-                    {
+                    if let Some(s) = suggest(ptext, model.predicates.keys().map(|k| k.as_str())) {
                         d = d.with_help(format!("did you mean `{s}`?"));
                     }
                     diags.push(d);
@@ -423,7 +446,7 @@ fn check_closed(model: &DomainModel, f: FId, bound: &mut Vec<String>, diags: &mu
                     "E0302",
                     format!(
                         "`{}` takes {} argument(s), found {}",
-                        pred.text,
+                        ptext,
                         sig.params.len(),
                         args.len()
                     ),
@@ -433,13 +456,14 @@ fn check_closed(model: &DomainModel, f: FId, bound: &mut Vec<String>, diags: &mu
                 Some(_) => {}
             }
             for a in args {
-                let is_const = model.constants.iter().any(|(c, _)| *c == a.text);
-                if !bound.contains(&a.text) && !is_const {
+                let atext = &model.names[a.sym];
+                let is_const = model.constants.iter().any(|(c, _)| c == atext);
+                if !bound.iter().any(|b| b == atext) && !is_const {
                     diags.push(Diagnostic::error(
                         "E0307",
                         format!(
                             "`{}` is not a parameter or bound variable of this derived predicate",
-                            a.text
+                            atext
                         ),
                         a.span,
                         "unbound",
@@ -454,8 +478,9 @@ fn check_closed(model: &DomainModel, f: FId, bound: &mut Vec<String>, diags: &mu
 fn check_var_type(model: &DomainModel, v: &ast::TypedName, diags: &mut Vec<Diagnostic>) {
     if let Some(t) = &v.ty {
         for alt in &t.alternatives {
-            if !model.has_type(&alt.text) {
-                diags.push(unknown_type(model, &alt.text, alt.span));
+            let alt_text = &model.names[alt.sym];
+            if !model.has_type(alt_text) {
+                diags.push(unknown_type(model, alt_text, alt.span));
             }
         }
     }

@@ -20,6 +20,7 @@ pub mod domain;
 pub mod emit;
 pub mod fmt;
 pub mod graph;
+pub mod intern;
 pub mod lower;
 pub mod resolve;
 pub mod span;

@@ -7,9 +7,9 @@
 //! checking found no error, and so never meets an unresolved name.
 
 use crate::arena::Arena;
-use crate::ast::{FId, Formula, FormulaKind, Name, Problem, TypedName};
+use crate::ast::{FId, Formula, FormulaKind, Name, Names, Problem, Sym, TypedName};
 use crate::diag::{suggest, Diagnostic};
-use crate::domain::{DomainModel, DomainSet, Param};
+use crate::domain::{DomainModel, DomainSet, Param, PredicateSig};
 use crate::graph::*;
 use crate::span::Span;
 use rustc_hash::FxHashMap as HashMap;
@@ -85,7 +85,7 @@ impl Builder {
 
 /// A variable in scope during checking: its name and the instances it ranges over.
 struct Scope {
-    name: String,
+    name: Sym,
     instances: Vec<EntityId>,
 }
 
@@ -97,8 +97,15 @@ struct Ctx {
 
 struct Resolver<'a> {
     dom: &'a DomainModel,
+    /// The problem's names (its formulas' symbols index this table).
+    names: &'a Names,
     diags: &'a mut Vec<Diagnostic>,
     b: Builder,
+    /// `by_name[names[s]]` for every problem symbol `s`, kept in step with `by_name`.
+    entity_of: Vec<Option<EntityId>>,
+    /// The domain's signature for problem symbol `s`, looked up the first time `s` is a
+    /// predicate (`None`: not looked up yet; `Some(None)`: not a predicate of the domain).
+    sig_of: Vec<Option<Option<&'a PredicateSig>>>,
     too_big: bool,
     /// Instances of each type asked about so far. Every object, fixture and region is declared
     /// before any formula is read, and symbols are never instances, so entries stay valid.
@@ -120,14 +127,15 @@ pub fn resolve_with(
     build: bool,
 ) -> Option<Graph> {
     let dname = p.domain.as_ref()?;
-    let Some(dom) = domains.get(&dname.text) else {
+    let dtext = &p.names[dname.sym];
+    let Some(dom) = domains.get(dtext) else {
         let mut d = Diagnostic::error(
             "E0300",
-            format!("unknown domain `{}`", dname.text),
+            format!("unknown domain `{dtext}`"),
             dname.span,
             "no such domain",
         );
-        if let Some(s) = suggest(&dname.text, domains.domains.keys().map(|k| k.as_str())) {
+        if let Some(s) = suggest(dtext, domains.domains.keys().map(|k| k.as_str())) {
             d = d.with_help(format!("did you mean `{s}`?"));
         } else {
             let known: Vec<&str> = domains.domains.keys().map(|k| k.as_str()).collect();
@@ -141,6 +149,9 @@ pub fn resolve_with(
     };
     let mut r = Resolver {
         dom,
+        names: &p.names,
+        entity_of: vec![None; p.names.len()],
+        sig_of: vec![None; p.names.len()],
         diags,
         b: Builder {
             entities: Arena::default(),
@@ -163,7 +174,7 @@ pub fn resolve_with(
         .obj_of_interest
         .iter()
         .filter_map(|n| {
-            let e = r.b.by_name.get(&n.text).copied();
+            let e = r.entity_of[n.sym.index()];
             if e.is_none() {
                 r.unknown_entity(n, "not declared in this problem");
             }
@@ -220,7 +231,7 @@ pub fn resolve_with(
             .chain(&p.constraints)
             .chain([&goal])
             .fold(0u64, |n, &f| {
-                n.saturating_add(r.ground_bound(&p.formulas, f))
+                n.saturating_add(r.ground_bound(&p.formulas, &p.names, f))
             });
         if bound <= MAX_NODES as u64 {
             return None;
@@ -232,13 +243,13 @@ pub fn resolve_with(
     let init: Vec<NodeId> = p
         .init
         .iter()
-        .filter_map(|&f| r.ground(&p.formulas, f, &mut env, None))
+        .filter_map(|&f| r.ground(&p.formulas, &p.names, f, &mut env, None))
         .collect();
-    let goal = r.ground(&p.formulas, goal, &mut env, None);
+    let goal = r.ground(&p.formulas, &p.names, goal, &mut env, None);
     let constraints: Vec<NodeId> = p
         .constraints
         .iter()
-        .filter_map(|&f| r.ground(&p.formulas, f, &mut env, None))
+        .filter_map(|&f| r.ground(&p.formulas, &p.names, f, &mut env, None))
         .collect();
     if r.too_big {
         r.diags.push(Diagnostic::error(
@@ -251,7 +262,11 @@ pub fn resolve_with(
     }
     let goal = goal?;
     Some(Graph {
-        problem: p.name.as_ref().map(|n| n.text.clone()).unwrap_or_default(),
+        problem: p
+            .name
+            .as_ref()
+            .map(|n| p.names[n.sym].to_string())
+            .unwrap_or_default(),
         domain: dom.name.clone(),
         language: p.language.as_ref().map(|l| l.0.clone()),
         entities: r.b.entities,
@@ -279,7 +294,10 @@ impl<'a> Resolver<'a> {
         v
     }
 
-    fn add_entity(&mut self, e: Entity, span: Span) -> Option<EntityId> {
+    /// Declare `e`. `sym` is the problem symbol spelled like its name, when the caller knows it
+    /// (a declared or symbol name); otherwise the table is asked (a region's instance name may
+    /// also be written in the problem).
+    fn add_entity(&mut self, e: Entity, span: Span, sym: Option<Sym>) -> Option<EntityId> {
         if let Some(&prev) = self.b.by_name.get(&e.name) {
             let prev_span = self.b.entities.span(prev);
             let earlier = &self.b.entities[prev];
@@ -312,9 +330,12 @@ impl<'a> Resolver<'a> {
             );
             return None;
         }
-        let name = e.name.clone();
         let h = self.b.entities.append(e, span);
-        self.b.by_name.insert(name, h);
+        let name = &self.b.entities[h].name;
+        if let Some(s) = sym.or_else(|| self.names.find_spelling(name)) {
+            self.entity_of[s.index()] = Some(h);
+        }
+        self.b.by_name.insert(name.clone(), h);
         Some(h)
     }
 
@@ -328,7 +349,7 @@ impl<'a> Resolver<'a> {
                     .ty
                     .as_ref()
                     .and_then(|t| t.alternatives.first())
-                    .map(|n| n.text.clone());
+                    .map(|n| self.names[n.sym].to_string());
                 if let (Some(c), Some(t)) = (&category, &tn.ty) {
                     if self.dom.checks_categories() && !self.dom.is_category(c) {
                         let mut d = Diagnostic::warning("W0309", format!("unknown category `{c}`"), t.span, format!("not a category of domain `{}`", self.dom.name))
@@ -348,7 +369,7 @@ impl<'a> Resolver<'a> {
                 let types = self.types_of(kind, category.as_deref());
                 self.add_entity(
                     Entity {
-                        name: tn.name.text.clone(),
+                        name: self.names[tn.name.sym].to_string(),
                         kind: ekind,
                         category,
                         types,
@@ -356,19 +377,22 @@ impl<'a> Resolver<'a> {
                         region: None,
                     },
                     tn.name.span,
+                    Some(tn.name.sym),
                 );
             }
         }
         for reg in &p.regions {
             let Some(target) = &reg.target else {
                 self.diags.push(
-                    Diagnostic::error("E0209", format!("region `{}` has no `:target`", reg.name.text), reg.name.span, "missing `(:target NAME)`")
+                    Diagnostic::error("E0209", format!("region `{}` has no `:target`", &self.names[reg.name.sym]), reg.name.span, "missing `(:target NAME)`")
                         .with_help("regions are named `<target>_<region>`; say which object or fixture the region belongs to"),
                 );
                 continue;
             };
-            let instance = format!("{}_{}", target.text, reg.name.text);
-            let target_entity = self.b.by_name.get(&target.text).copied();
+            let names = self.names;
+            let (ttext, rtext) = (&names[target.sym], &names[reg.name.sym]);
+            let instance = format!("{ttext}_{rtext}");
+            let target_entity = self.entity_of[target.sym.index()];
             let mut types: BTreeSet<String> = ["entity".to_string(), "region".to_string()]
                 .into_iter()
                 .collect();
@@ -385,7 +409,7 @@ impl<'a> Resolver<'a> {
                         "W0306",
                         format!(
                             "region `{instance}` targets `{}`, which is not declared",
-                            target.text
+                            ttext
                         ),
                         target.span,
                         "not in `:fixtures` or `:objects`",
@@ -398,7 +422,7 @@ impl<'a> Resolver<'a> {
                         .filter(|e| e.kind != EntityKind::Region)
                         .map(|e| e.name.clone())
                         .collect();
-                    if let Some(s) = suggest(&target.text, names.iter().map(|s| s.as_str())) {
+                    if let Some(s) = suggest(ttext, names.iter().map(|s| s.as_str())) {
                         d = d.with_help(format!("did you mean `{s}`?"));
                     }
                     self.diags.push(d);
@@ -411,8 +435,8 @@ impl<'a> Resolver<'a> {
                 None
             };
             let info = RegionInfo {
-                local_name: reg.name.text.clone(),
-                target: target.text.clone(),
+                local_name: rtext.to_string(),
+                target: ttext.to_string(),
                 ranges: reg.ranges.clone(),
                 yaw_rotation: reg.yaw_rotation.clone(),
                 rgba: reg.rgba,
@@ -427,6 +451,7 @@ impl<'a> Resolver<'a> {
                     region: Some(info),
                 },
                 reg.name.span,
+                None,
             );
         }
     }
@@ -435,7 +460,7 @@ impl<'a> Resolver<'a> {
         let mut cfg: VerifierConfig = VERIFIER_OPTIONS.iter().map(|(k, v, _)| (*k, *v)).collect();
         let mut seen: HashMap<String, Span> = HashMap::default();
         for opt in &p.verifier {
-            let key = opt.key.text.as_str();
+            let key = &self.names[opt.key.sym];
             if !cfg.contains_key(key) {
                 let mut d = Diagnostic::error(
                     "E0403",
@@ -496,8 +521,9 @@ impl<'a> Resolver<'a> {
     }
 
     fn unknown_entity(&mut self, n: &Name, label: &str) {
-        let mut d = Diagnostic::error("E0303", format!("unknown name `{}`", n.text), n.span, label);
-        let bare = n.text.trim_start_matches('?');
+        let text = &self.names[n.sym];
+        let mut d = Diagnostic::error("E0303", format!("unknown name `{text}`"), n.span, label);
+        let bare = text.trim_start_matches('?');
         let names: Vec<String> = self.b.by_name.keys().cloned().collect();
         if let Some(s) = suggest(bare, names.iter().map(|s| s.as_str())) {
             d = d.with_help(format!("did you mean `{s}`?"));
@@ -531,7 +557,8 @@ impl<'a> Resolver<'a> {
             let mut instances = Vec::new();
             if let Some(t) = &v.ty {
                 for alt in &t.alternatives {
-                    if !self.type_exists(&alt.text) {
+                    let alt_text = &self.names[alt.sym];
+                    if !self.type_exists(alt_text) {
                         let cats: Vec<String> = self
                             .dom
                             .type_names()
@@ -546,27 +573,30 @@ impl<'a> Resolver<'a> {
                             .collect();
                         let mut d = Diagnostic::error(
                             "E0305",
-                            format!("unknown type `{}`", alt.text),
+                            format!("unknown type `{alt_text}`"),
                             alt.span,
                             "no declared instance has this category",
                         );
-                        if let Some(s) = suggest(&alt.text, cats.iter().map(|s| s.as_str())) {
+                        if let Some(s) = suggest(alt_text, cats.iter().map(|s| s.as_str())) {
                             d = d.with_help(format!("did you mean `{s}`?"));
                         }
                         self.diags.push(d);
                     }
-                    for &e in self.instances_of(&alt.text).iter() {
+                    for &e in self.instances_of(alt_text).iter() {
                         if !instances.contains(&e) {
                             instances.push(e);
                         }
                     }
                 }
             }
-            if scope.iter().any(|s| s.name == v.name.text) {
+            if scope.iter().any(|s| s.name == v.name.sym) {
                 self.diags.push(
                     Diagnostic::warning(
                         "W0308",
-                        format!("`{}` shadows a variable of the same name", v.name.text),
+                        format!(
+                            "`{}` shadows a variable of the same name",
+                            &self.names[v.name.sym]
+                        ),
                         v.name.span,
                         "shadows the outer variable",
                     )
@@ -574,7 +604,7 @@ impl<'a> Resolver<'a> {
                 );
             }
             scope.push(Scope {
-                name: v.name.text.clone(),
+                name: v.name.sym,
                 instances,
             });
         }
@@ -734,16 +764,49 @@ impl<'a> Resolver<'a> {
         }
     }
 
+    /// The domain's signature of problem predicate `pred`, looked up once per symbol.
+    fn sig(&mut self, pred: Sym) -> Option<&'a PredicateSig> {
+        if let Some(s) = self.sig_of[pred.index()] {
+            return s;
+        }
+        let s = self.dom.predicates.get(&self.names[pred]);
+        self.sig_of[pred.index()] = Some(s);
+        s
+    }
+
+    /// The domain's signature of predicate `pred` of the formulas whose names are `names`: from
+    /// the cache that checking filled when they are the problem's, else looked up by text.
+    fn known_sig(&self, names: &Names, pred: Sym) -> Option<&'a PredicateSig> {
+        if std::ptr::eq(names, self.names) {
+            if let Some(Some(s)) = self.sig_of.get(pred.index()) {
+                return *s;
+            }
+        }
+        self.dom.predicates.get(&names[pred])
+    }
+
+    /// What problem symbol `arg` names when no variable in scope has that name: the entity
+    /// declared under it, or under its name without the `?`.
+    fn entity_named(&self, arg: Sym) -> Option<EntityId> {
+        let text = &self.names[arg];
+        if text.starts_with('?') {
+            self.b.by_name.get(text.trim_start_matches('?')).copied()
+        } else {
+            self.entity_of[arg.index()]
+        }
+    }
+
     fn check_atom(&mut self, pred: &Name, args: &[Name], span: Span, scope: &mut [Scope]) {
-        let dom = self.dom;
-        let Some(sig) = dom.predicates.get(&pred.text) else {
+        let names = self.names;
+        let ptext = &names[pred.sym];
+        let Some(sig) = self.sig(pred.sym) else {
             let mut d = Diagnostic::error(
                 "E0301",
-                format!("unknown predicate `{}`", pred.text),
+                format!("unknown predicate `{ptext}`"),
                 pred.span,
                 format!("not a predicate of domain `{}`", self.dom.name),
             );
-            if let Some(s) = suggest(&pred.text, self.dom.predicates.keys().map(|k| k.as_str())) {
+            if let Some(s) = suggest(ptext, self.dom.predicates.keys().map(|k| k.as_str())) {
                 d = d.with_help(format!("did you mean `{s}`?"));
             }
             self.diags.push(d);
@@ -756,7 +819,7 @@ impl<'a> Resolver<'a> {
                     "E0302",
                     format!(
                         "`{}` takes {} argument{}, found {}",
-                        pred.text,
+                        ptext,
                         sig.params.len(),
                         if sig.params.len() == 1 { "" } else { "s" },
                         args.len()
@@ -764,50 +827,46 @@ impl<'a> Resolver<'a> {
                     span,
                     "wrong number of arguments",
                 )
-                .with_note(format!(
-                    "signature: ({} {})",
-                    pred.text,
-                    want.join(" ")
-                )),
+                .with_note(format!("signature: ({} {})", ptext, want.join(" "))),
             );
             return;
         }
         let params = &sig.params;
-        let pname = pred.text.as_str();
+        let pname = ptext;
         for (i, (param, arg)) in params.iter().zip(args).enumerate() {
             // A bound variable (innermost first).
-            if let Some(s) = scope.iter().rev().find(|s| s.name == arg.text) {
+            if let Some(s) = scope.iter().rev().find(|s| s.name == arg.sym) {
                 let bad = s
                     .instances
                     .iter()
                     .copied()
                     .find(|&e| !self.accepts(param, &self.b.entities[e]));
                 if let Some(e) = bad {
-                    let var = s.name.clone();
-                    self.type_error(pname, i, param, arg, e, Some(&var));
+                    let var = &names[s.name];
+                    self.type_error(pname, i, param, arg, e, Some(var));
                 }
                 continue;
             }
-            let bare = arg.text.trim_start_matches('?');
-            match self.b.by_name.get(bare).copied() {
+            let atext = &names[arg.sym];
+            match self.entity_named(arg.sym) {
                 Some(e) => {
                     if !self.accepts(param, &self.b.entities[e]) {
                         self.type_error(pname, i, param, arg, e, None);
                     }
                 }
-                None if arg.text.starts_with('?') => {
+                None if atext.starts_with('?') => {
                     let mut d = Diagnostic::error(
                         "E0307",
-                        format!("`{}` is not bound", arg.text),
+                        format!("`{atext}` is not bound"),
                         arg.span,
                         "no quantifier declares it and no instance has this name",
                     );
                     let names: Vec<String> = scope
                         .iter()
-                        .map(|s| s.name.clone())
+                        .map(|s| names[s.name].to_string())
                         .chain(self.b.by_name.keys().map(|k| format!("?{k}")))
                         .collect();
-                    if let Some(s) = suggest(&arg.text, names.iter().map(|s| s.as_str())) {
+                    if let Some(s) = suggest(atext, names.iter().map(|s| s.as_str())) {
                         d = d.with_help(format!("did you mean `{s}`?"));
                     }
                     self.diags.push(d);
@@ -817,14 +876,14 @@ impl<'a> Resolver<'a> {
                         let mut types: BTreeSet<String> = self.dom.ancestors(&ty);
                         types.insert("symbol".into());
                         let e = Entity {
-                            name: arg.text.clone(),
+                            name: atext.to_string(),
                             kind: EntityKind::Symbol,
                             category: None,
                             types: types.into_iter().collect(),
                             parent: None,
                             region: None,
                         };
-                        self.add_entity(e, arg.span);
+                        self.add_entity(e, arg.span, Some(arg.sym));
                     }
                     None => {
                         self.unknown_entity(
@@ -848,29 +907,31 @@ impl<'a> Resolver<'a> {
     }
 
     /// Ground a checked formula. `at` replaces node spans for formulas that come from a domain
-    /// (derived predicates), so every span in the graph points into the problem's text.
-    fn ground<'x>(
+    /// (derived predicates), so every span in the graph points into the problem's text; it is
+    /// `Some` exactly for a domain's formulas, whose names are in the domain's table (`names`).
+    fn ground(
         &mut self,
-        arena: &'x Arena<Formula>,
+        arena: &Arena<Formula>,
+        names: &Names,
         f: FId,
-        env: &mut Vec<(&'x str, EntityId)>,
+        env: &mut Vec<(Sym, EntityId)>,
         at: Option<Span>,
     ) -> Option<NodeId> {
         let span = at.unwrap_or_else(|| arena.span(f));
         let node = match &arena[f].kind {
             FormulaKind::Error => return None,
             FormulaKind::And(v) => Node::And {
-                args: self.ground_all(arena, v, env, at)?,
+                args: self.ground_all(arena, names, v, env, at)?,
             },
             FormulaKind::Or(v) => Node::Or {
-                args: self.ground_all(arena, v, env, at)?,
+                args: self.ground_all(arena, names, v, env, at)?,
             },
             FormulaKind::Not(a) => Node::Not {
-                arg: self.ground(arena, *a, env, at)?,
+                arg: self.ground(arena, names, *a, env, at)?,
             },
             FormulaKind::Imply(a, c) => {
-                let antecedent = self.ground(arena, *a, env, at)?;
-                let consequent = self.ground(arena, *c, env, at)?;
+                let antecedent = self.ground(arena, names, *a, env, at)?;
+                let consequent = self.ground(arena, names, *c, env, at)?;
                 Node::Imply {
                     antecedent,
                     consequent,
@@ -878,15 +939,15 @@ impl<'a> Resolver<'a> {
             }
             FormulaKind::Quant { kind, vars, body } => {
                 let domains: Vec<Vec<EntityId>> =
-                    vars.iter().map(|v| self.var_instances(v)).collect();
+                    vars.iter().map(|v| self.var_instances(names, v)).collect();
                 let mut bindings = Vec::new();
                 let mut bodies = Vec::new();
                 for combo in cartesian(&domains) {
                     let n = env.len();
                     for (v, &e) in vars.iter().zip(&combo) {
-                        env.push((v.name.text.as_str(), e));
+                        env.push((v.name.sym, e));
                     }
-                    let b = self.ground(arena, *body, env, at);
+                    let b = self.ground(arena, names, *body, env, at);
                     env.truncate(n);
                     bodies.push(b?);
                     bindings.push(combo);
@@ -896,14 +957,14 @@ impl<'a> Resolver<'a> {
                 }
                 Node::Quant {
                     kind: *kind,
-                    vars: vars.iter().map(|v| v.name.text.clone()).collect(),
+                    vars: vars.iter().map(|v| names[v.name.sym].to_string()).collect(),
                     bindings,
                     body: bodies,
                 }
             }
             FormulaKind::Pairs { n, a, b, body } => {
-                let rows = self.var_instances(a);
-                let cols = self.var_instances(b);
+                let rows = self.var_instances(names, a);
+                let cols = self.var_instances(names, b);
                 let mut cells = Vec::with_capacity(rows.len() * cols.len());
                 for &r in &rows {
                     for &c in &cols {
@@ -912,16 +973,16 @@ impl<'a> Resolver<'a> {
                             continue;
                         }
                         let k = env.len();
-                        env.push((a.name.text.as_str(), r));
-                        env.push((b.name.text.as_str(), c));
-                        let g = self.ground(arena, *body, env, at);
+                        env.push((a.name.sym, r));
+                        env.push((b.name.sym, c));
+                        let g = self.ground(arena, names, *body, env, at);
                         env.truncate(k);
                         cells.push(Some(g?));
                     }
                 }
                 Node::Pairs {
                     n: *n,
-                    vars: [a.name.text.clone(), b.name.text.clone()],
+                    vars: [names[a.name.sym].to_string(), names[b.name.sym].to_string()],
                     rows,
                     cols,
                     cells,
@@ -930,39 +991,47 @@ impl<'a> Resolver<'a> {
             FormulaKind::Temporal { op, bounds, args } => Node::Temporal {
                 temporal: *op,
                 bounds: bounds.iter().map(|(v, _)| Seconds::new(*v)).collect(),
-                args: self.ground_all(arena, args, env, at)?,
+                args: self.ground_all(arena, names, args, env, at)?,
             },
             FormulaKind::Atom { pred, args } => {
                 let mut ents = Vec::with_capacity(args.len());
+                let from_domain = at.is_some();
                 for a in args {
-                    let e = env
-                        .iter()
-                        .rev()
-                        .find(|(n, _)| *n == a.text)
-                        .map(|(_, e)| *e);
-                    ents.push(
-                        e.or_else(|| self.b.by_name.get(a.text.trim_start_matches('?')).copied())?,
-                    );
+                    let e = match env.iter().rev().find(|(n, _)| *n == a.sym) {
+                        Some(&(_, e)) => Some(e),
+                        None if from_domain => self
+                            .b
+                            .by_name
+                            .get(names[a.sym].trim_start_matches('?'))
+                            .copied(),
+                        None => self.entity_named(a.sym),
+                    };
+                    ents.push(e?);
                 }
-                let sig = self.dom.predicates.get(&pred.text)?;
+                let sig = if from_domain {
+                    self.dom.predicates.get(&names[pred.sym])?
+                } else {
+                    self.sig(pred.sym)?
+                };
                 if let Some(di) = sig.derived {
                     let dom = self.dom;
                     let dd = &dom.derived[di];
-                    let mut inner: Vec<(&str, EntityId)> = dd
+                    let mut inner: Vec<(Sym, EntityId)> = dd
                         .sig
                         .params
                         .iter()
-                        .map(|p| p.name.text.as_str())
+                        .map(|p| p.name.sym)
                         .zip(ents.iter().copied())
                         .collect();
-                    let body = self.ground(&dom.formulas, dd.body, &mut inner, Some(span))?;
+                    let body =
+                        self.ground(&dom.formulas, &dom.names, dd.body, &mut inner, Some(span))?;
                     Node::Derived {
-                        predicate: pred.text.clone(),
+                        predicate: names[pred.sym].to_string(),
                         args: ents,
                         body,
                     }
                 } else {
-                    let atom = self.b.intern_atom(&pred.text, ents, span);
+                    let atom = self.b.intern_atom(&names[pred.sym], ents, span);
                     Node::Atom { atom }
                 }
             }
@@ -976,36 +1045,39 @@ impl<'a> Resolver<'a> {
 
     /// An upper bound on the graph nodes grounding `f` appends: every node it would make,
     /// before hash-consing merges equal ones (saturating).
-    fn ground_bound(&self, arena: &Arena<Formula>, f: FId) -> u64 {
+    fn ground_bound(&self, arena: &Arena<Formula>, names: &Names, f: FId) -> u64 {
         let sum = |v: &[FId]| {
-            v.iter()
-                .fold(1u64, |n, &c| n.saturating_add(self.ground_bound(arena, c)))
+            v.iter().fold(1u64, |n, &c| {
+                n.saturating_add(self.ground_bound(arena, names, c))
+            })
         };
         match &arena[f].kind {
             FormulaKind::Error => 1,
             FormulaKind::And(v) | FormulaKind::Or(v) => sum(v),
             FormulaKind::Temporal { args, .. } => sum(args),
-            FormulaKind::Not(a) => 1 + self.ground_bound(arena, *a),
+            FormulaKind::Not(a) => 1 + self.ground_bound(arena, names, *a),
             FormulaKind::Imply(a, c) => sum(&[*a, *c]),
             FormulaKind::Quant { vars, body, .. } => {
                 let combos = vars
                     .iter()
-                    .fold(1u64, |n, v| n.saturating_mul(self.var_count(v)));
+                    .fold(1u64, |n, v| n.saturating_mul(self.var_count(names, v)));
                 combos
-                    .saturating_mul(self.ground_bound(arena, *body))
+                    .saturating_mul(self.ground_bound(arena, names, *body))
                     .saturating_add(1)
             }
             FormulaKind::Pairs { a, b, body, .. } => {
-                let cells = self.var_count(a).saturating_mul(self.var_count(b));
+                let cells = self
+                    .var_count(names, a)
+                    .saturating_mul(self.var_count(names, b));
                 cells
-                    .saturating_mul(self.ground_bound(arena, *body))
+                    .saturating_mul(self.ground_bound(arena, names, *body))
                     .saturating_add(1)
             }
-            FormulaKind::Atom { pred, .. } => match self.dom.predicates.get(&pred.text) {
+            FormulaKind::Atom { pred, .. } => match self.known_sig(names, pred.sym) {
                 Some(sig) => match sig.derived {
                     Some(di) => {
                         let dom = self.dom;
-                        1 + self.ground_bound(&dom.formulas, dom.derived[di].body)
+                        1 + self.ground_bound(&dom.formulas, &dom.names, dom.derived[di].body)
                     }
                     None => 1,
                 },
@@ -1014,28 +1086,31 @@ impl<'a> Resolver<'a> {
         }
     }
 
-    fn ground_all<'x>(
+    fn ground_all(
         &mut self,
-        arena: &'x Arena<Formula>,
+        arena: &Arena<Formula>,
+        names: &Names,
         v: &[FId],
-        env: &mut Vec<(&'x str, EntityId)>,
+        env: &mut Vec<(Sym, EntityId)>,
         at: Option<Span>,
     ) -> Option<Vec<NodeId>> {
-        v.iter().map(|&c| self.ground(arena, c, env, at)).collect()
+        v.iter()
+            .map(|&c| self.ground(arena, names, c, env, at))
+            .collect()
     }
 
     /// `var_instances(v).len()`, without building the list when `v` has one type.
-    fn var_count(&self, v: &TypedName) -> u64 {
+    fn var_count(&self, names: &Names, v: &TypedName) -> u64 {
         match v.ty.as_ref().map(|t| t.alternatives.as_slice()) {
-            Some([one]) => self.instances_of(&one.text).len() as u64,
-            _ => self.var_instances(v).len() as u64,
+            Some([one]) => self.instances_of(&names[one.sym]).len() as u64,
+            _ => self.var_instances(names, v).len() as u64,
         }
     }
 
-    fn var_instances(&self, v: &TypedName) -> Vec<EntityId> {
+    fn var_instances(&self, names: &Names, v: &TypedName) -> Vec<EntityId> {
         let mut out = Vec::new();
         for alt in v.ty.iter().flat_map(|t| t.alternatives.iter()) {
-            for &e in self.instances_of(&alt.text).iter() {
+            for &e in self.instances_of(&names[alt.sym]).iter() {
                 if !out.contains(&e) {
                     out.push(e);
                 }

@@ -312,6 +312,20 @@ pub enum AtomClass {
     Invalid(char),
 }
 
+/// True when [`classify`] says `Ident` or `Variable` and `text` starts with a letter (or `?`
+/// then more): the common case, decided in one pass over the bytes without trying the text
+/// as a number.
+#[inline]
+pub fn is_plain_name(text: &str) -> bool {
+    let b = text.as_bytes();
+    let rest = match b.first() {
+        Some(c) if c.is_ascii_alphabetic() => &b[1..],
+        Some(b'?') if b.len() > 1 => &b[1..],
+        _ => return false,
+    };
+    rest.iter().all(|&c| IDENT_BYTE[c as usize])
+}
+
 pub fn classify(text: &str) -> AtomClass {
     let first = text.as_bytes().first().copied().unwrap_or(b'?');
     if first.is_ascii_digit() || matches!(first, b'-' | b'+' | b'.') {
@@ -388,6 +402,61 @@ pub fn parse_number(text: &str) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `classify` does not depend on ASCII case (the name table's fast path in the ast reader
+    /// relies on it: a lower-cased name is still a name).
+    #[test]
+    fn classify_ignores_ascii_case() {
+        for t in [
+            "Bowl_1", "?X", "1E3", "1e3", "-1E-3", "1Ex", "INF", "-INF", "NaN", "-Nan", ".5E1",
+            ":GOAL", "A(B", "?", "Ab\\", "X-Y*Z", "1.E", "+1e+", "É", "?É1",
+        ] {
+            let (a, b) = (classify(t), classify(&t.to_ascii_lowercase()));
+            assert_eq!(
+                std::mem::discriminant(&a),
+                std::mem::discriminant(&b),
+                "{t:?}"
+            );
+            if let (AtomClass::Number(x), AtomClass::Number(y)) = (a, b) {
+                assert_eq!(x.to_bits(), y.to_bits(), "{t:?}");
+            }
+        }
+    }
+
+    /// The fast path agrees with `classify`: a plain name is an `Ident` or a `Variable`.
+    #[test]
+    fn plain_names_are_classified_names() {
+        for t in [
+            "bowl_1",
+            "?x",
+            "?1",
+            "Bowl.n.01_1",
+            "a",
+            "?",
+            ":goal",
+            "1e3",
+            "-",
+            "-x",
+            ".5",
+            "x\\",
+            "é",
+            "a(b",
+            "?é",
+            "",
+            "_a",
+            "+1",
+            "a-b*c/d'e",
+            "?-1",
+        ] {
+            if is_plain_name(t) {
+                assert!(
+                    matches!(classify(t), AtomClass::Ident | AtomClass::Variable),
+                    "{t:?}"
+                );
+            }
+        }
+        assert!(is_plain_name("bottle.n.01_1") && is_plain_name("?x") && !is_plain_name("?"));
+    }
 
     /// The byte tables say what the predicates they replace say, for every byte.
     #[test]

@@ -190,12 +190,13 @@ impl Analysis {
     }
 
     fn index(&mut self, p: &Problem, domains: &Domains) {
-        self.domain = p.domain.as_ref().map(|d| d.text.clone());
+        let names = &p.names;
+        self.domain = p.domain.as_ref().map(|d| names[d.sym].to_string());
         let model = self.domain.as_deref().and_then(|d| domains.set.get(d));
         if let Some(d) = &p.domain {
             self.occs.push(Occ {
                 span: d.span,
-                target: Target::Domain(d.text.clone()),
+                target: Target::Domain(names[d.sym].to_string()),
                 decl: false,
             });
         }
@@ -221,18 +222,18 @@ impl Analysis {
                     .ty
                     .as_ref()
                     .and_then(|t| t.alternatives.first())
-                    .map(|n| n.text.clone());
-                self.type_occs(tn);
+                    .map(|n| names[n.sym].to_string());
+                self.type_occs(names, tn);
                 let i = self.decls.len();
                 self.decls.push(Decl {
-                    name: tn.name.text.clone(),
+                    name: names[tn.name.sym].to_string(),
                     kind: ekind,
                     types: types_of(kind, category.as_deref()),
                     category,
                     span: tn.name.span,
                     region: None,
                 });
-                let first = *by_name.entry(tn.name.text.clone()).or_insert(i);
+                let first = *by_name.entry(names[tn.name.sym].to_string()).or_insert(i);
                 self.occs.push(Occ {
                     span: tn.name.span,
                     target: Target::Entity(first),
@@ -242,9 +243,9 @@ impl Analysis {
         }
         for reg in &p.regions {
             let Some(target) = &reg.target else { continue };
-            let name = format!("{}_{}", target.text, reg.name.text);
+            let name = format!("{}_{}", &names[target.sym], &names[reg.name.sym]);
             let mut types: BTreeSet<String> = ["entity".to_string(), "region".to_string()].into();
-            let target_decl = by_name.get(&target.text).copied();
+            let target_decl = by_name.get(&names[target.sym]).copied();
             if let (Some(t), Some(m)) = (target_decl, model) {
                 for (base, rt) in m.region_types() {
                     if self.decls[t].has_type(base) {
@@ -256,7 +257,7 @@ impl Analysis {
                 span: target.span,
                 target: match target_decl {
                     Some(t) => Target::Entity(t),
-                    None => Target::Unknown(target.text.clone()),
+                    None => Target::Unknown(names[target.sym].to_string()),
                 },
                 decl: false,
             });
@@ -268,8 +269,8 @@ impl Analysis {
                 types: types.into_iter().collect(),
                 span: reg.name.span,
                 region: Some(RegionDecl {
-                    local: reg.name.text.clone(),
-                    target: target.text.clone(),
+                    local: names[reg.name.sym].to_string(),
+                    target: names[target.sym].to_string(),
                     ranges: reg.ranges.clone(),
                     yaw_rotation: reg.yaw_rotation.clone(),
                     rgba: reg.rgba,
@@ -284,9 +285,9 @@ impl Analysis {
             });
         }
         for n in &p.obj_of_interest {
-            let target = match by_name.get(&n.text) {
+            let target = match by_name.get(&names[n.sym]) {
                 Some(&i) => Target::Entity(i),
-                None => Target::Unknown(n.text.clone()),
+                None => Target::Unknown(names[n.sym].to_string()),
             };
             self.occs.push(Occ {
                 span: n.span,
@@ -297,7 +298,7 @@ impl Analysis {
         for opt in &p.verifier {
             self.occs.push(Occ {
                 span: opt.key.span,
-                target: Target::Verifier(opt.key.text.clone()),
+                target: Target::Verifier(names[opt.key.sym].to_string()),
                 decl: false,
             });
         }
@@ -315,12 +316,12 @@ impl Analysis {
         self.occs.extend(occs);
     }
 
-    fn type_occs(&mut self, tn: &TypedName) {
+    fn type_occs(&mut self, names: &ast::Names, tn: &TypedName) {
         if let Some(t) = &tn.ty {
             for alt in &t.alternatives {
                 self.occs.push(Occ {
                     span: alt.span,
-                    target: Target::Type(alt.text.clone()),
+                    target: Target::Type(names[alt.sym].to_string()),
                     decl: false,
                 });
             }
@@ -339,9 +340,15 @@ struct Walker<'a> {
 
 impl Walker<'_> {
     fn declare(&mut self, v: &TypedName) {
+        let names = &self.p.names;
         let types: Vec<String> =
             v.ty.as_ref()
-                .map(|t| t.alternatives.iter().map(|n| n.text.clone()).collect())
+                .map(|t| {
+                    t.alternatives
+                        .iter()
+                        .map(|n| names[n.sym].to_string())
+                        .collect()
+                })
                 .unwrap_or_default();
         for (alt, t) in v.ty.iter().flat_map(|t| &t.alternatives).zip(&types) {
             self.occs.push(Occ {
@@ -353,17 +360,19 @@ impl Walker<'_> {
         self.occs.push(Occ {
             span: v.name.span,
             target: Target::Variable {
-                name: v.name.text.clone(),
+                name: names[v.name.sym].to_string(),
                 decl: v.name.span,
                 types: types.clone(),
             },
             decl: true,
         });
-        self.scope.push((v.name.text.clone(), v.name.span, types));
+        self.scope
+            .push((names[v.name.sym].to_string(), v.name.span, types));
     }
 
     /// Formulas nest at most `syntax::MAX_DEPTH` deep, so this recursion is bounded.
     fn formula(&mut self, f: FId) {
+        let names = &self.p.names;
         match &self.p.formulas[f].kind {
             FormulaKind::And(v) | FormulaKind::Or(v) => {
                 for &c in v {
@@ -398,31 +407,33 @@ impl Walker<'_> {
             FormulaKind::Atom { pred, args } => {
                 self.occs.push(Occ {
                     span: pred.span,
-                    target: Target::Predicate(pred.text.clone()),
+                    target: Target::Predicate(names[pred.sym].to_string()),
                     decl: false,
                 });
-                let sig = self.model.and_then(|m| m.predicates.get(&pred.text));
+                let sig = self.model.and_then(|m| m.predicates.get(&names[pred.sym]));
                 for (i, arg) in args.iter().enumerate() {
                     let target = if let Some((name, decl, types)) =
-                        self.scope.iter().rev().find(|s| s.0 == arg.text)
+                        self.scope.iter().rev().find(|s| s.0 == names[arg.sym])
                     {
                         Target::Variable {
                             name: name.clone(),
                             decl: *decl,
                             types: types.clone(),
                         }
-                    } else if let Some(&e) = self.by_name.get(arg.text.trim_start_matches('?')) {
+                    } else if let Some(&e) =
+                        self.by_name.get(names[arg.sym].trim_start_matches('?'))
+                    {
                         Target::Entity(e)
                     } else if let Some(ty) = sig
                         .and_then(|s| s.params.get(i))
                         .and_then(|p| symbol_type(self.model?, p.types.as_deref()?))
                     {
                         Target::Symbol {
-                            name: arg.text.clone(),
+                            name: names[arg.sym].to_string(),
                             ty,
                         }
                     } else {
-                        Target::Unknown(arg.text.clone())
+                        Target::Unknown(names[arg.sym].to_string())
                     };
                     self.occs.push(Occ {
                         span: arg.span,

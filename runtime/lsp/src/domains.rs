@@ -124,12 +124,15 @@ impl DomainFile {
         let Some(ast::File::Domain(d)) = file else {
             return out;
         };
+        let names = &d.names;
         if let Some(n) = &d.name {
-            out.name = Some(n.text.clone());
+            out.name = Some(names[n.sym].to_string());
             out.name_span = n.span;
         }
         for t in &d.types {
-            out.types.entry(t.name.text.clone()).or_insert(t.name.span);
+            out.types
+                .entry(names[t.name.sym].to_string())
+                .or_insert(t.name.span);
         }
         let sigs = d
             .predicates
@@ -145,7 +148,7 @@ impl DomainFile {
             let decl_text = text[tree.span(decl).range()].to_string();
             let doc = doc_comment(&tree, text, decl, parent, !derived);
             out.predicates
-                .entry(sig.name.text.clone())
+                .entry(names[sig.name.sym].to_string())
                 .or_insert(PredicateInfo {
                     decl: decl_text,
                     doc,

@@ -271,7 +271,7 @@ pub fn hover(a: &Analysis, domains: &Domains, offset: usize) -> Option<lsp::Hove
             let set = a
                 .problem
                 .as_ref()
-                .and_then(|p| p.verifier.iter().find(|o| &o.key.text == k))
+                .and_then(|p| p.verifier.iter().find(|o| &p.names[o.key.sym] == k))
                 .map(|o| format!("; set here to {}", o.value))
                 .unwrap_or_default();
             format!("**verifier option** `{k}`\n\n{meaning}\n\ndefault {default}{set}")
@@ -619,8 +619,7 @@ pub fn completion(a: &Analysis, domains: &Domains, off: usize) -> Vec<lsp::Compl
             let set: Vec<String> = a
                 .problem
                 .iter()
-                .flat_map(|p| &p.verifier)
-                .map(|o| o.key.text.clone())
+                .flat_map(|p| p.verifier.iter().map(|o| p.names[o.key.sym].to_string()))
                 .collect();
             for (k, default, meaning) in VERIFIER_OPTIONS {
                 if set.iter().any(|s| s == k) {
@@ -919,7 +918,7 @@ pub fn document_symbols(a: &Analysis) -> Vec<lsp::DocumentSymbol> {
                 for o in p.verifier.iter().filter(|o| inside(o.span)) {
                     kids.push(symbol(
                         a,
-                        o.key.text.clone(),
+                        p.names[o.key.sym].to_string(),
                         Some(o.value.to_string()),
                         lsp::SymbolKind::PROPERTY,
                         o.span,
