@@ -12,6 +12,9 @@
 # A floor beside them: `cat FILES >/dev/null`, a process that only opens and reads the files.
 # In-process: the criterion bench `behavior_full` (compile_files, and read_files as the floor),
 # pinned to core 0, against `bddl_compile.py --reps N` on both Pythons, alternating too.
+# Set IN_PROCESS=0 to skip that part. To compare two builds of evwm in the same sitting, set
+# EVWM_BASE_BIN (another `evwm` binary) and, for the in-process part, EVWM_BASE_BENCH (another
+# build's compile bench executable): each runs in every round beside the current one.
 # Set IN_PROCESS=0 to skip that part. Network is used only to fetch the bddl sdist and `future`
 # (bddl imports it) into ~/.cache/evwm/peers the first time.
 set -euo pipefail
@@ -64,9 +67,14 @@ echo "load before: $(cut -d' ' -f1-3 /proc/loadavg)"
 "$evwm" compile --format none "${files[@]}" >/dev/null 2>&1
 /usr/bin/python3 "$peer" "${files[@]}" >/dev/null 2>&1
 
-declare -a E P D C Ec Pc Dc Cc
+base="${EVWM_BASE_BIN:-}"
+[ -z "$base" ] || echo "base evwm: $base ($("$base" --version))"
+declare -a E P D C Ec Pc Dc Cc B Bc
 for ((r = 0; r < rounds; r++)); do
   read -r w c < <(run1 taskset -c 0 "$evwm" compile --format none "${files[@]}"); E+=("$w"); Ec+=("$c")
+  if [ -n "$base" ]; then
+    read -r w c < <(run1 taskset -c 0 "$base" compile --format none "${files[@]}"); B+=("$w"); Bc+=("$c")
+  fi
   read -r w c < <(run1 taskset -c 0 /usr/bin/python3 "$peer" "${files[@]}"); P+=("$w"); Pc+=("$c")
   read -r w c < <(run1 taskset -c 0 "$defpy" "$peer" "${files[@]}"); D+=("$w"); Dc+=("$c")
   read -r w c < <(run1 taskset -c 0 cat "${files[@]}"); C+=("$w"); Cc+=("$c")
@@ -76,6 +84,7 @@ echo
 echo "whole process, one core, ${#files[@]} files once, $rounds alternating rounds, ms (min / median / max):"
 printf '  %-36s %-26s %s\n' "" "wall" "CPU (user + sys)"
 printf '  %-36s %-26s %s\n' "evwm compile --format none" "$(stats "${E[@]}")" "$(stats "${Ec[@]}")"
+[ -z "$base" ] || printf '  %-36s %-26s %s\n' "base: EVWM_BASE_BIN" "$(stats "${B[@]}")" "$(stats "${Bc[@]}")"
 printf '  %-36s %-26s %s\n' "bddl on /usr/bin/python3" "$(stats "${P[@]}")" "$(stats "${Pc[@]}")"
 printf '  %-36s %-26s %s\n' "bddl on $defpy" "$(stats "${D[@]}")" "$(stats "${Dc[@]}")"
 printf '  %-36s %-26s %s\n' "floor: cat FILES >/dev/null" "$(stats "${C[@]}")" "$(stats "${Cc[@]}")"
@@ -83,6 +92,10 @@ em=$(median "${E[@]}")
 emc=$(median "${Ec[@]}")
 echo "  ratio of medians, wall: $(ratio "$em" "${P[@]}")x the optimised CPython, $(ratio "$em" "${D[@]}")x the default one"
 echo "  ratio of medians, CPU:  $(ratio "$emc" "${Pc[@]}")x the optimised CPython, $(ratio "$emc" "${Dc[@]}")x the default one"
+if [ -n "$base" ]; then
+  echo "  base / current, ratio of medians: wall $(echo "scale=2; $(median "${B[@]}") / $em" | bc)x," \
+    "CPU $(echo "scale=2; $(median "${Bc[@]}") / $emc" | bc)x"
+fi
 echo "  evwm's median wall time is $(echo "scale=1; $em / $(median "${C[@]}")" | bc)x the floor's"
 echo "load after: $(cut -d' ' -f1-3 /proc/loadavg)"
 
@@ -91,14 +104,19 @@ if [ "${IN_PROCESS:-1}" = 1 ]; then
     grep -o '"executable":"[^"]*"' | cut -d'"' -f4 | tail -1)
   [ -x "$bench" ] || { echo "could not build the compile bench" >&2; exit 1; }
   thrpt() { # the median throughput criterion prints for one bench id, in files/s
-    EVWM_BEHAVIOR_BDDL="$acts" taskset -c 0 "$bench" --bench --warm-up-time 1 \
+    EVWM_BEHAVIOR_BDDL="$acts" taskset -c 0 "${BENCH:-$bench}" --bench --warm-up-time 1 \
       --measurement-time 3 --noplot "^behavior_full/$1\$" 2>/dev/null |
       awk '/thrpt:/ {v=$4; u=$5; gsub(/\[/,"",v); m=(u ~ /^K/ ? 1e3 : (u ~ /^M/ ? 1e6 : 1)); printf "%.0f\n", v*m; exit}'
   }
-  declare -a IE IC IF IP ID
+  bbench="${EVWM_BASE_BENCH:-}"
+  declare -a IE IC IF IP ID BE BC
   for ((r = 0; r < rounds; r++)); do
     IE+=("$(thrpt compile_files)")
     IC+=("$(thrpt check_files)")
+    if [ -n "$bbench" ]; then
+      BE+=("$(BENCH="$bbench" thrpt compile_files)")
+      BC+=("$(BENCH="$bbench" thrpt check_files)")
+    fi
     # bddl prints a line of its own on stdout (it meets the stray `\` of one activity).
     IP+=("$(taskset -c 0 /usr/bin/python3 "$peer" --reps 3 "${files[@]}" 2>/dev/null | tail -1 | cut -d' ' -f1)")
     ID+=("$(taskset -c 0 "$defpy" "$peer" --reps 3 "${files[@]}" 2>/dev/null | tail -1 | cut -d' ' -f1)")
@@ -109,6 +127,10 @@ if [ "${IN_PROCESS:-1}" = 1 ]; then
   echo "evwm builds the whole graph here (compile, not check), as bddl builds its goal:"
   echo "  evwm_compiler::compile (criterion behavior_full/compile_files)  $(stats "${IE[@]}")"
   echo "  evwm_compiler::check (behavior_full/check_files; --format none) $(stats "${IC[@]}")"
+  if [ -n "$bbench" ]; then
+    echo "  base (EVWM_BASE_BENCH): compile_files                           $(stats "${BE[@]}")"
+    echo "  base (EVWM_BASE_BENCH): check_files                             $(stats "${BC[@]}")"
+  fi
   echo "  bddl parse_problem + compile_state(goal), /usr/bin/python3     $(stats "${IP[@]}")"
   echo "  the same on $defpy                            $(stats "${ID[@]}")"
   echo "  floor: open + read every file (behavior_full/read_files)       $(stats "${IF[@]}")"
@@ -117,5 +139,9 @@ if [ "${IN_PROCESS:-1}" = 1 ]; then
     "$(echo "scale=1; $iem / $(median "${ID[@]}")" | bc)x the default one"
   echo "  ratio of medians, check:   $(echo "scale=1; $(median "${IC[@]}") / $(median "${IP[@]}")" | bc)x the optimised CPython," \
     "$(echo "scale=1; $(median "${IC[@]}") / $(median "${ID[@]}")" | bc)x the default one"
+  if [ -n "$bbench" ]; then
+    echo "  current / base, ratio of medians: compile $(echo "scale=2; $iem / $(median "${BE[@]}")" | bc)x," \
+      "check $(echo "scale=2; $(median "${IC[@]}") / $(median "${BC[@]}")" | bc)x"
+  fi
   echo "load after: $(cut -d' ' -f1-3 /proc/loadavg)"
 fi
