@@ -457,7 +457,11 @@ impl<'a> Resolver<'a> {
     }
 
     fn verifier(&mut self, p: &Problem) -> VerifierConfig {
-        let mut cfg: VerifierConfig = VERIFIER_OPTIONS.iter().map(|(k, v, _)| (*k, *v)).collect();
+        // The defaults, built (collected and sorted) once per process and cloned per file.
+        static DEFAULTS: std::sync::OnceLock<VerifierConfig> = std::sync::OnceLock::new();
+        let mut cfg: VerifierConfig = DEFAULTS
+            .get_or_init(|| VERIFIER_OPTIONS.iter().map(|(k, v, _)| (*k, *v)).collect())
+            .clone();
         let mut seen: HashMap<String, Span> = HashMap::default();
         for opt in &p.verifier {
             let key = &self.names[opt.key.sym];
