@@ -15,7 +15,7 @@
 //! plus rendering every diagnostic (what the CLI prints); `read` is parsing and reading into the
 //! ast only (where names are interned).
 
-use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use criterion::{criterion_group, Criterion, Throughput};
 
 #[global_allocator]
 static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
