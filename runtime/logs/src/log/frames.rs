@@ -75,10 +75,16 @@ pub fn with_decoded<R>(
             if let Some(proj) = first_projection(d, &file, &plan) {
                 // Binary frames decode in about the time the checking thread takes to
                 // evaluate them, so with `threads` CPUs one fewer decodes and the caller's
-                // thread, evaluating, is the last (docs/PERFORMANCE.md, binary frames: with
-                // two decoders beside it, two CPUs checked no faster than one).
+                // thread, evaluating, is the last; with two CPUs, none: on the 2-core machine
+                // of docs/PERFORMANCE.md (binary frames), two decoders beside the checking
+                // thread and one both checked slower than decoding on the checking thread
+                // itself (the hand-off costs more than the decoding it moves).
                 let workers = if plan.binary_frames() {
-                    d.threads.saturating_sub(1)
+                    if d.threads > 2 {
+                        d.threads - 1
+                    } else {
+                        0
+                    }
                 } else {
                     d.threads
                 };
