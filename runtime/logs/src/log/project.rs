@@ -508,6 +508,22 @@ fn contacts(c: &mut Cursor, proj: &Projection) -> Scan<ContactSet> {
     }
 }
 
+/// Add the fact `words` (predicate, then arguments) to `set` if the layout knows its predicate
+/// and every argument; otherwise no atom can read it.
+fn insert_fact(set: &mut FactSet, layout: &Layout, words: &[impl AsRef<str>]) {
+    if let Some((p, args)) = words.split_first() {
+        if let Some(p) = layout.predicate_slot(p.as_ref()) {
+            let args: Option<Vec<Slot>> = args
+                .iter()
+                .map(|a| layout.slot(a.as_ref().trim_start_matches('?')))
+                .collect();
+            if let Some(args) = args {
+                set.insert(p, &args);
+            }
+        }
+    }
+}
+
 /// As `Layout::state`: every fact whose predicate and arguments the layout knows.
 fn facts(c: &mut Cursor, layout: &Layout) -> Scan<FactSet> {
     let mut set = FactSet::default();
@@ -526,17 +542,7 @@ fn facts(c: &mut Cursor, layout: &Layout) -> Scan<FactSet> {
                 }
             }
         }
-        if let Some((p, args)) = fact.split_first() {
-            if let Some(p) = layout.predicate_slot(p) {
-                let args: Option<Vec<Slot>> = args
-                    .iter()
-                    .map(|a| layout.slot(a.trim_start_matches('?')))
-                    .collect();
-                if let Some(args) = args {
-                    set.insert(p, &args);
-                }
-            }
-        }
+        insert_fact(&mut set, layout, &fact);
         if !c.more(b']')? {
             return Ok(set);
         }
@@ -730,17 +736,7 @@ impl<'a> binary::Tail<'a> for ProjTail<'_, '_> {
         let Some(set) = self.f.state.facts.as_mut() else {
             return;
         };
-        if let Some((p, args)) = words.split_first() {
-            if let Some(p) = layout.predicate_slot(p) {
-                let args: Option<Vec<Slot>> = args
-                    .iter()
-                    .map(|a| layout.slot(a.trim_start_matches('?')))
-                    .collect();
-                if let Some(args) = args {
-                    set.insert(p, &args);
-                }
-            }
-        }
+        insert_fact(set, layout, words);
     }
     fn action(&mut self, _: &'a [u8]) {}
     fn label(&mut self, key: &'a str, v: Label) {
