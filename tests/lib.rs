@@ -158,3 +158,30 @@ pub fn episode_logs(task_dir: &Path) -> Vec<PathBuf> {
     files.sort();
     files
 }
+
+/// The LIBERO fixture episode the log tests and the check bench cycle
+/// (`open_the_top_drawer_and_put_the_bowl_inside`, scripted, init 0).
+pub fn fixture_episode() -> evwm_logs::log::Episode {
+    evwm_logs::log::read_episode(
+        shared()
+            .join("fixtures/libero-logs")
+            .join("open_the_top_drawer_and_put_the_bowl_inside")
+            .join("episode_00_init_scripted.mcap"),
+    )
+    .expect("the fixture episode")
+}
+
+/// Frame `i` of `ep`'s frames cycled: frame `i % len`, with time `i` × 0.05 s and number `i`.
+pub fn cycled_frame(ep: &evwm_logs::log::Episode, i: usize) -> evwm_verify::state::Frame {
+    let mut f = ep.frames[i % ep.frames.len()].clone();
+    f.t = i as f64 * 0.05;
+    f.frame = Some(i as u64);
+    f
+}
+
+/// The fixture episode's scene and `n` of its frames cycled ([`cycled_frame`]).
+pub fn fixture_frames(n: usize) -> (evwm_verify::state::Scene, Vec<evwm_verify::state::Frame>) {
+    let ep = fixture_episode();
+    let frames = (0..n).map(|i| cycled_frame(&ep, i)).collect();
+    (ep.scene.clone().expect("the fixture has a scene"), frames)
+}

@@ -17,7 +17,7 @@ use evwm_logs::log::binary;
 use evwm_logs::log::project::{decode_state, decode_state_bin, Projection};
 use evwm_logs::log::{read_episode, FrameEncoding, LogReader, RecordKind};
 use evwm_logs::record::{LogInfo, McapLogWriter};
-use evwm_tests::{episode_logs, shared, temp_dir, Rng};
+use evwm_tests::{episode_logs, fixture_frames, shared, temp_dir, Rng};
 use evwm_verify::eval::Interpreter;
 use evwm_verify::state::{Frame, Label, Pose, Record, Scene};
 use proptest::prelude::*;
@@ -394,26 +394,6 @@ fn simulated_episodes_read_back_bit_for_bit() {
 }
 
 // ---- MCAP logs with bad binary messages ----
-
-fn fixture_frames(n: usize) -> (Scene, Vec<Frame>) {
-    let task = "open_the_top_drawer_and_put_the_bowl_inside";
-    let ep = read_episode(
-        shared()
-            .join("fixtures/libero-logs")
-            .join(task)
-            .join("episode_00_init_scripted.mcap"),
-    )
-    .unwrap();
-    let frames = (0..n)
-        .map(|i| {
-            let mut f = ep.frames[i % ep.frames.len()].clone();
-            f.t = i as f64 * 0.05;
-            f.frame = Some(i as u64);
-            f
-        })
-        .collect();
-    (ep.scene.unwrap(), frames)
-}
 
 /// An MCAP log (small chunks, with a summary) whose frame `i` is `data(i)` on the channel of
 /// encoding `enc(i)` (`json` or binary; a channel per encoding used).

@@ -20,7 +20,7 @@ use evwm_logs::check::{CheckOptions, Checker, LogReport};
 use evwm_logs::log::indexed;
 use evwm_logs::log::project::{decode_state, decode_state_or_full, Projection, StateFrame};
 use evwm_logs::log::{Decoded, LogError, LogReader, RecordKind};
-use evwm_tests::{episode_logs, shared, temp_dir, Rng};
+use evwm_tests::{episode_logs, fixture_frames, shared, temp_dir, Rng};
 use evwm_verify::eval::Interpreter;
 use evwm_verify::state::{Frame, Record, Scene};
 use evwm_verify::world::WorldState;
@@ -531,26 +531,6 @@ fn malformed_frames_report_the_byte_position() {
 }
 
 // ---- the indexed MCAP path ----
-
-fn fixture_frames(n: usize) -> (Scene, Vec<Frame>) {
-    let task = "open_the_top_drawer_and_put_the_bowl_inside";
-    let ep = evwm_logs::log::read_episode(
-        shared()
-            .join("fixtures/libero-logs")
-            .join(task)
-            .join("episode_00_init_scripted.mcap"),
-    )
-    .unwrap();
-    let frames = (0..n)
-        .map(|i| {
-            let mut f = ep.frames[i % ep.frames.len()].clone();
-            f.t = i as f64 * 0.05;
-            f.frame = Some(i as u64);
-            f
-        })
-        .collect();
-    (ep.scene.unwrap(), frames)
-}
 
 /// An evwm MCAP log with small chunks (so there are many), with or without a summary.
 fn write_mcap(scene: &Scene, frames: &[Frame], chunk: u64, summary: bool) -> Vec<u8> {

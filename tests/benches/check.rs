@@ -46,9 +46,9 @@ use evwm_logs::check::{CheckOptions, Checker};
 #[global_allocator]
 static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
 use evwm_logs::log::FrameEncoding;
-use evwm_logs::log::{read_episode, LogReader};
+use evwm_logs::log::LogReader;
 use evwm_logs::record::{JsonlLogWriter, LogInfo, McapLogWriter};
-use evwm_tests::shared;
+use evwm_tests::{cycled_frame, fixture_episode, shared};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
@@ -60,13 +60,7 @@ fn repo() -> PathBuf {
 }
 
 fn generate(n: usize, mcap: &Path, jsonl: &Path) {
-    let ep = read_episode(
-        shared()
-            .join("fixtures/libero-logs")
-            .join(TASK)
-            .join("episode_00_init_scripted.mcap"),
-    )
-    .expect("fixture");
+    let ep = fixture_episode();
     let scene = ep.scene.clone().expect("scene");
     let info = LogInfo {
         task: Some(TASK.into()),
@@ -80,10 +74,8 @@ fn generate(n: usize, mcap: &Path, jsonl: &Path) {
     mw.scene(&scene).unwrap();
     jw.scene(&scene).unwrap();
     for i in 0..n {
-        let mut f = ep.frames[i % ep.frames.len()].clone();
+        let mut f = cycled_frame(&ep, i);
         f.labels.clear();
-        f.t = i as f64 * 0.05;
-        f.frame = Some(i as u64);
         mw.frame(&f).unwrap();
         jw.frame(&f).unwrap();
     }
@@ -93,13 +85,7 @@ fn generate(n: usize, mcap: &Path, jsonl: &Path) {
 
 /// The frames of [`generate`] in the binary frame encoding, into `bin`.
 fn generate_binary(n: usize, bin: &Path) {
-    let ep = read_episode(
-        shared()
-            .join("fixtures/libero-logs")
-            .join(TASK)
-            .join("episode_00_init_scripted.mcap"),
-    )
-    .expect("fixture");
+    let ep = fixture_episode();
     let scene = ep.scene.clone().expect("scene");
     let info = LogInfo {
         task: Some(TASK.into()),
@@ -110,10 +96,8 @@ fn generate_binary(n: usize, bin: &Path) {
     let mut w = McapLogWriter::with_encoding(out, &info, FrameEncoding::Binary).unwrap();
     w.scene(&scene).unwrap();
     for i in 0..n {
-        let mut f = ep.frames[i % ep.frames.len()].clone();
+        let mut f = cycled_frame(&ep, i);
         f.labels.clear();
-        f.t = i as f64 * 0.05;
-        f.frame = Some(i as u64);
         w.frame(&f).unwrap();
     }
     w.finish().unwrap();

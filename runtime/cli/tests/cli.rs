@@ -105,6 +105,17 @@ fn golden() {
     );
 }
 
+/// `evwm ARGS` from the repository root, without colour or standard input.
+fn evwm(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_evwm"))
+        .args(args)
+        .current_dir(repo())
+        .env("NO_COLOR", "1")
+        .stdin(Stdio::null())
+        .output()
+        .unwrap()
+}
+
 /// `evwm check SPEC DIR` on an `evwm dataset` directory judges each episode's log, not the
 /// dataset's `states.jsonl` (every episode back to back); without per-episode logs it says so.
 #[test]
@@ -113,15 +124,6 @@ fn check_of_a_dataset_directory_reads_its_episode_logs() {
         .prefix("evwm-cli-ds-")
         .tempdir()
         .unwrap();
-    let evwm = |args: &[&str]| {
-        Command::new(env!("CARGO_BIN_EXE_evwm"))
-            .args(args)
-            .current_dir(repo())
-            .env("NO_COLOR", "1")
-            .stdin(Stdio::null())
-            .output()
-            .unwrap()
-    };
     let spec = "specs/navigation/wall_single.bddl";
     let with = tmp.path().join("with");
     let without = tmp.path().join("without");
@@ -176,15 +178,6 @@ fn train_reports_progress_as_lines_when_stderr_is_not_a_terminal() {
         .prefix("evwm-cli-train-")
         .tempdir()
         .unwrap();
-    let evwm = |args: &[&str]| {
-        Command::new(env!("CARGO_BIN_EXE_evwm"))
-            .args(args)
-            .current_dir(repo())
-            .env("NO_COLOR", "1")
-            .stdin(Stdio::null())
-            .output()
-            .unwrap()
-    };
     let spec = "specs/navigation/wall_single.bddl";
     let data = tmp.path().join("data");
     let model = tmp.path().join("m.safetensors");
