@@ -362,3 +362,66 @@ fn navigation_region_goals_are_reached() {
         assert!(ok >= 9, "{file}: {ok}/10");
     }
 }
+
+/// `GoalMode::Region` (PointMaze, a region goal): every start lies outside the goal's region,
+/// the goal marker inside it, and the expert still reaches the region; a marker goal and
+/// Wall-Single refuse the mode.
+#[test]
+fn region_goal_mode_starts_outside_the_region() {
+    let compile = |file: &str| {
+        let text = std::fs::read_to_string(evwm_tests::repo().join(file)).unwrap();
+        evwm_compiler::compile(&text, &evwm_tests::stdlib())
+            .graph
+            .unwrap()
+    };
+    let region = EnvOptions {
+        goal_mode: GoalMode::Region,
+    };
+    let g = compile("specs/goals/pointmaze_reach_the_left_corridor.bddl");
+    let mut env = env_for_spec(&g, region).unwrap();
+    let judge = evwm_verify::eval::Interpreter::new(&g, Some(&env.scene()));
+    let holds = |f: &evwm_stdlib::Frame| {
+        judge
+            .goal(&judge.state(f), evwm_stdlib::Profile::Libero)
+            .truth
+            == evwm_stdlib::Truth::True
+    };
+    let (mut reached, mut markers_inside) = (0, 0);
+    let steps = env.default_steps();
+    for seed in 0..30 {
+        let ep = sim::run_episode(
+            env.as_mut(),
+            PolicyKind::Expert { noise: 0.1 }.build().as_mut(),
+            seed,
+            steps,
+        );
+        assert!(
+            !holds(&ep.frames[0]),
+            "seed {seed}: the start is inside the goal region"
+        );
+        // the marker (goal_1) inside the region's box x 0.5..1.1, y 0.5..3.1
+        let m = ep.frames[0]
+            .poses
+            .get("goal_1")
+            .expect("the goal marker")
+            .pos;
+        markers_inside += usize::from((0.5..=1.1).contains(&m[0]) && (0.5..=3.1).contains(&m[1]));
+        reached += usize::from(holds(ep.frames.last().unwrap()));
+    }
+    assert_eq!(markers_inside, 30);
+    assert!(reached >= 27, "{reached}/30");
+    // the same seed without the mode may start inside the region: the mode is what moved it
+    let mut plain = env_for_spec(&g, EnvOptions::default()).unwrap();
+    let inside = (0..30).filter(|&s| holds(&plain.reset(s))).count();
+    assert!(
+        inside > 0,
+        "no default start inside the region: the test shows nothing"
+    );
+    for file in [
+        "specs/navigation/pointmaze_umaze.bddl",
+        "specs/goals/wall_reach_the_right_room.bddl",
+    ] {
+        let e = env_for_spec(&compile(file), region).err().expect("refused");
+        assert!(e.to_string().contains("goal mode `region`"), "{file}: {e}");
+    }
+}

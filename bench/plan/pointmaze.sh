@@ -4,6 +4,8 @@
 #   bash bench/plan/pointmaze.sh wf       # the same models, bench/plan/pointmaze_wf.toml
 #   bash bench/plan/pointmaze.sh 50       # the same models, 50 goals per source and seed
 #                                         # (bench/plan/pointmaze_50.toml; the paper's count)
+#   bash bench/plan/pointmaze.sh h10 blur    # (blur only) dataset goals at goal H = 10 (pointmaze_h10_blur.toml)
+#   bash bench/plan/pointmaze.sh region blur # (blur only) a region goal, no goal image (pointmaze_region_blur.toml)
 #   bash bench/plan/pointmaze.sh main blur   # the blurred-PCA encoder (pointmaze_train_blur.json,
 #                                            # models under target/bench-plan/pointmaze_blur)
 # The blur models are trained on one thread (--jobs 1: bit-identical on any machine).
@@ -30,5 +32,6 @@ done
 case "${1:-main}" in
   wf) "$EVWM" bench-plan "bench/plan/pointmaze_wf$SUFFIX.toml" -o "$OUT/table_wf" ;;
   50) "$EVWM" bench-plan "bench/plan/pointmaze_50$SUFFIX.toml" -o "$OUT/table_50" ;;
+  h10|region) "$EVWM" bench-plan "bench/plan/pointmaze_$1$SUFFIX.toml" -o "$OUT/table_$1" ;;
   *) "$EVWM" bench-plan "bench/plan/pointmaze$SUFFIX.toml" -o "$OUT/table" ;;
 esac

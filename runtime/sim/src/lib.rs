@@ -293,6 +293,14 @@ pub enum GoalMode {
     Dataset,
     /// Start and goal drawn independently, uniform over free space.
     RandomState,
+    /// The state `n` random-action steps after the start (`Dataset` is `n` = 25; DINO-WM's
+    /// goal H = 10 is 50).
+    DatasetSteps(usize),
+    /// For a spec whose goal is a region (`(in AGENT REGION)`): the start uniform over the
+    /// free space outside the goal's region box, the goal marker at the centre of the box's
+    /// largest free part (the marker is only what a goal image shows; the spec's goal is the
+    /// region). PointMaze only.
+    Region,
 }
 
 /// The entity names a navigation task needs from its spec.
@@ -456,6 +464,13 @@ fn nav_goal(
 }
 
 impl NavNames {
+    /// The goal's region box when the goal is a bounded region (`(in AGENT REGION)`).
+    pub fn goal_region(&self) -> Option<[f64; 4]> {
+        match &self.goal_plan {
+            Ok(NavGoal::Region { rect, .. }) if rect.iter().all(|v| v.is_finite()) => Some(*rect),
+            _ => None,
+        }
+    }
     /// Read them from a compiled navigation spec: the agent (an object of type `agent`), the
     /// goal marker (a `landmark` object) and the fixture of type `fixture_type`.
     pub fn from_graph(g: &Graph, fixture_type: &str) -> Result<NavNames, SimError> {
@@ -579,11 +594,24 @@ impl TaskSpec {
                 .iter()
                 .any(|e| e.kind == EntityKind::Fixture && e.has_type(t))
         };
+        if opts.goal_mode == GoalMode::Region && !has("maze") {
+            return Err(SimError(
+                "goal mode `region` places the start outside a goal region of PointMaze; \
+                 this spec has no `maze` fixture"
+                    .into(),
+            ));
+        }
         if has("maze") {
-            Ok(TaskSpec::PointMaze(
-                NavNames::from_graph(g, "maze")?,
-                opts.goal_mode,
-            ))
+            let names = NavNames::from_graph(g, "maze")?;
+            if opts.goal_mode == GoalMode::Region && names.goal_region().is_none() {
+                return Err(SimError(
+                    "goal mode `region` needs a spec whose goal is a region of the maze \
+                     (`(in AGENT REGION)` with a `:ranges` box); this spec's goal is the marker \
+                     or cannot be planned"
+                        .into(),
+                ));
+            }
+            Ok(TaskSpec::PointMaze(names, opts.goal_mode))
         } else if has("wall") {
             Ok(TaskSpec::WallSingle(NavNames::from_graph(g, "wall")?))
         } else {

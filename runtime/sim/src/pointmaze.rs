@@ -13,8 +13,10 @@
 //!   ±5 per axis (as D4RL does before simulating), then runs 5 rapier steps of 0.01 s with the
 //!   force applied. MuJoCo's joint damping 1 (a force −v) is rapier's linear damping 1/m.
 //! - Start: uniform over free space with a velocity uniform in ±5.2 per axis. Goal: the state
-//!   25 uniform-random-action steps later ([`GoalMode::Dataset`], reachable in 25 steps) or an
-//!   independent uniform free-space point ([`GoalMode::RandomState`]).
+//!   25 uniform-random-action steps later ([`GoalMode::Dataset`], reachable in 25 steps; `n`
+//!   steps with [`GoalMode::DatasetSteps`]), an independent uniform free-space point
+//!   ([`GoalMode::RandomState`]), or, for a region goal, a start outside the region and the
+//!   marker at its free centre ([`GoalMode::Region`]).
 //! - Frames: the ball, the goal marker (z = 0), the maze fixture, the spec's region sites, and
 //!   the contacts of rapier's narrow phase (`[maze, agent]` while the ball touches a wall).
 //!   Success is the spec's goal (`at`: within τ_g = 0.5), decided by the verifier alone.
@@ -235,17 +237,43 @@ impl Task for PointMaze {
     }
     fn reset(&self, seed: u64) -> MazeState {
         let mut rng = Rng::new(derive(seed, 0));
-        let start = sample_free(&mut rng);
+        let mut start = sample_free(&mut rng);
+        let region = match self.goal_mode {
+            GoalMode::Region => self.names.goal_region(),
+            _ => None,
+        };
+        if let Some(r) = region {
+            // outside the goal's box (a box covering all free space keeps the last draw)
+            for _ in 0..1000 {
+                if !in_box(start, &r, 0.0) {
+                    break;
+                }
+                start = sample_free(&mut rng);
+            }
+        }
         let vel = [
             rng.uniform(-START_SPEED, START_SPEED),
             rng.uniform(-START_SPEED, START_SPEED),
         ];
         let goal = match self.goal_mode {
             GoalMode::RandomState => sample_free(&mut rng),
-            GoalMode::Dataset => {
+            GoalMode::Region => {
+                let free_centre = self
+                    .names
+                    .goal_plan
+                    .as_ref()
+                    .ok()
+                    .and_then(|g| g.target(start, &PIECES));
+                free_centre.unwrap_or(start)
+            }
+            GoalMode::Dataset | GoalMode::DatasetSteps(_) => {
+                let n = match self.goal_mode {
+                    GoalMode::DatasetSteps(n) => n,
+                    _ => DATASET_HORIZON,
+                };
                 let (mut w, b) = build_world(&self.names, start, vel);
                 let mut arng = Rng::new(derive(seed, 1));
-                for _ in 0..DATASET_HORIZON {
+                for _ in 0..n {
                     let a = [arng.uniform(-1.0, 1.0), arng.uniform(-1.0, 1.0)];
                     physics_step(&mut w, b, &a);
                 }

@@ -63,8 +63,12 @@ const ROW_KEYS: &[&str] = &[
 const PAPER_KEYS: &[&str] = &[
     "dataset",
     "random-state",
+    "dataset-h10",
+    "region",
     "dataset_distance",
     "random-state_distance",
+    "dataset-h10_distance",
+    "region_distance",
 ];
 
 /// A config error: where and what.
@@ -245,15 +249,15 @@ pub fn parse_config(text: &str, file: &str, base: &Path) -> Result<Config, Confi
         None => vec![GoalArg::Dataset, GoalArg::RandomState],
         Some(toml::Value::Array(a)) => a
             .iter()
-            .map(|v| match v.as_str() {
-                Some("dataset") => Ok(GoalArg::Dataset),
-                Some("random-state") => Ok(GoalArg::RandomState),
-                Some(s) => Err(err(
+            .map(|v| match v.as_str().map(|s| (s, GoalArg::from_name(s))) {
+                Some((_, Some(g))) => Ok(g),
+                Some((s, None)) => Err(err(
                     key_span(&["goals"]),
                     format!(
-                        "unknown goal source `{s}`{}; known: dataset, random-state",
-                        nearest(s, &["dataset", "random-state"])
-                            .map_or(String::new(), |n| format!(" (did you mean `{n}`?)"))
+                        "unknown goal source `{s}`{}; known: {}",
+                        nearest(s, &GoalArg::NAMES)
+                            .map_or(String::new(), |n| format!(" (did you mean `{n}`?)")),
+                        GoalArg::NAMES.join(", ")
                     ),
                 )),
                 None => Err(ty(&["goals"], "a list of strings")),

@@ -76,19 +76,35 @@ pub enum GoalArg {
     Dataset,
     /// Uniform over free space, independent of the start.
     RandomState,
+    /// The state 50 random steps after the start (DINO-WM's goal H = 10).
+    DatasetH10,
+    /// A spec whose goal is a region (PointMaze): the start outside it, the goal marker (what
+    /// a goal image shows) at the centre of its free part.
+    Region,
 }
 
 impl GoalArg {
+    pub const NAMES: [&'static str; 4] = ["dataset", "random-state", "dataset-h10", "region"];
     pub fn name(self) -> &'static str {
         match self {
             GoalArg::Dataset => "dataset",
             GoalArg::RandomState => "random-state",
+            GoalArg::DatasetH10 => "dataset-h10",
+            GoalArg::Region => "region",
         }
+    }
+    pub fn from_name(s: &str) -> Option<GoalArg> {
+        GoalArg::value_variants()
+            .iter()
+            .copied()
+            .find(|g| g.name() == s)
     }
     pub fn mode(self) -> GoalMode {
         match self {
             GoalArg::Dataset => GoalMode::Dataset,
             GoalArg::RandomState => GoalMode::RandomState,
+            GoalArg::DatasetH10 => GoalMode::DatasetSteps(50),
+            GoalArg::Region => GoalMode::Region,
         }
     }
 }
@@ -612,7 +628,16 @@ impl Plant for Run<'_> {
 
 /// Drives a fork onto the goal with the scripted expert and encodes the nearest frame:
 /// the goal observation (features, proprio) and its distance to the goal.
-fn goal_observation(setup: &Setup, env: &dyn Env, first: &Frame) -> Option<(Vec<f32>, f64)> {
+///
+/// With `settle` (a region goal), the expert heads for the centre of the region's free part,
+/// and the goal observation is where it comes to rest inside the region (its first frame inside
+/// would put the goal image on the region's edge).
+fn goal_observation(
+    setup: &Setup,
+    env: &dyn Env,
+    first: &Frame,
+    settle: bool,
+) -> Option<(Vec<f32>, f64)> {
     let v = &setup.binding.verifier;
     let dist_c = channel(v, "dist(")?;
     let s0 = v.state(first);
@@ -620,6 +645,30 @@ fn goal_observation(setup: &Setup, env: &dyn Env, first: &Frame) -> Option<(Vec<
     let mut best: Option<(f64, Vec<f32>)> = None;
     let mut img = Image::observation();
     let mut cur = first.clone();
+    if settle {
+        let pos = |e: &dyn Env| {
+            let p = e.proprio();
+            [
+                p.first().copied().unwrap_or(0.0),
+                p.get(1).copied().unwrap_or(0.0),
+            ]
+        };
+        let mut last = pos(e.as_ref());
+        for _ in 0..400 {
+            let a = e.expert_action();
+            cur = e.step(&a);
+            let p = pos(e.as_ref());
+            let moved = (p[0] - last[0]).hypot(p[1] - last[1]);
+            last = p;
+            if v.labels(&s0, &v.state(&cur))[dist_c] < 0.01 && moved < 1e-3 {
+                break;
+            }
+        }
+        let d = v.labels(&s0, &v.state(&cur))[dist_c];
+        e.render_view(0, &mut img);
+        let p: Vec<f32> = e.proprio().iter().map(|&x| x as f32).collect();
+        return Some((setup.model.encode(&img.rgb, &p, 1), d));
+    }
     for _ in 0..400 {
         let d = v.labels(&s0, &v.state(&cur))[dist_c];
         if best.as_ref().is_none_or(|(bd, _)| d < *bd) {
@@ -646,7 +695,8 @@ pub fn run_episode(setup: &Setup, settings: &Settings, seed: u64) -> Result<Epis
     let uses_features = matches!(settings.planner, PlannerArg::Feature)
         || matches!(settings.planner, PlannerArg::Evwm | PlannerArg::Hybrid) && settings.w_f != 0.0;
     let (goal_state, goal_err) = if uses_features {
-        let (z, d) = goal_observation(setup, env.as_ref(), &first).ok_or_else(|| {
+        let settle = matches!(setup.task, TaskSpec::PointMaze(_, GoalMode::Region));
+        let (z, d) = goal_observation(setup, env.as_ref(), &first, settle).ok_or_else(|| {
             "the feature objective needs a goal observation, and this spec's goal has no \
              distance channel to reach one by (plan with --planner evwm --w-f 0)"
                 .to_string()

@@ -2,6 +2,7 @@
 //! policy, record MCAP, and (for `run`) check the log with the compiled verifier, exactly as
 //! `evwm check` would.
 
+use super::plan::GoalArg;
 use super::{read_source, JudgeArgs, Source, EXIT_FAIL, EXIT_OK, EXIT_USAGE};
 use clap::ValueEnum;
 use evwm_logs::check::{render, CheckOptions, Checker, Outcome};
@@ -27,14 +28,6 @@ enum PolicyArg {
     Expert,
     /// Uniform random actions in [-1, 1].
     Random,
-}
-
-#[derive(Clone, Copy, PartialEq, ValueEnum)]
-enum GoalArg {
-    /// The state 25 random steps after the start (reachable in 25 steps).
-    Dataset,
-    /// Uniform over free space, independent of the start.
-    RandomState,
 }
 
 #[derive(Clone, Copy, PartialEq, ValueEnum)]
@@ -188,10 +181,7 @@ impl Common {
     }
     fn env_options(&self) -> EnvOptions {
         EnvOptions {
-            goal_mode: match self.goal {
-                None | Some(GoalArg::Dataset) => GoalMode::Dataset,
-                Some(GoalArg::RandomState) => GoalMode::RandomState,
-            },
+            goal_mode: self.goal.map_or(GoalMode::Dataset, GoalArg::mode),
         }
     }
     /// `--goal` means something to the navigation tasks only.
