@@ -425,3 +425,54 @@ fn region_goal_mode_starts_outside_the_region() {
         assert!(e.to_string().contains("goal mode `region`"), "{file}: {e}");
     }
 }
+
+/// `--perturb`: rate 0 is the plain expert, step for step; a positive rate replaces whole
+/// bursts of [`sim::policy::BURST_STEPS`] actions by random ones, and the same seed repeats them.
+#[test]
+fn perturbation_bursts_replace_whole_runs_of_expert_actions() {
+    let (_, graph) = spec("pointmaze_umaze.bddl");
+    let mut env = env_for_spec(&graph, EnvOptions::default()).unwrap();
+    let mut actions = |kind: PolicyKind| {
+        sim::run_episode(env.as_mut(), kind.build().as_mut(), 7, 200).actions
+    };
+    let plain = actions(PolicyKind::Expert { noise: 0.0 });
+    let zero = actions(PolicyKind::Perturbed {
+        noise: 0.0,
+        burst_rate: 0.0,
+    });
+    assert_eq!(plain, zero);
+    let kind = PolicyKind::Perturbed {
+        noise: 0.0,
+        burst_rate: 0.02,
+    };
+    let burst = actions(kind);
+    assert_eq!(burst, actions(kind), "the same seed gives the same bursts");
+    // the noiseless expert's PD actions, replayed on the perturbed episode's states, differ
+    // from the recorded actions exactly in the bursts: runs of BURST_STEPS (the last may be cut)
+    let mut e = env_for_spec(&graph, EnvOptions::default()).unwrap();
+    e.reset(7);
+    let mut random = Vec::new();
+    for a in &burst {
+        let x = e.expert_action();
+        random.push(x != *a);
+        e.step(a);
+    }
+    let mut runs = Vec::new();
+    let mut k = 0;
+    for (i, &r) in random.iter().enumerate() {
+        if r {
+            k += 1;
+        }
+        if (!r || i + 1 == random.len()) && k > 0 {
+            runs.push((k, i + 1 == random.len() && r));
+            k = 0;
+        }
+    }
+    assert!(!runs.is_empty(), "no burst in 200 steps at rate 0.02");
+    for (len, at_end) in runs {
+        assert!(
+            len % sim::policy::BURST_STEPS == 0 || at_end,
+            "a burst of {len} steps"
+        );
+    }
+}

@@ -8,7 +8,7 @@ use clap::ValueEnum;
 use evwm_logs::check::{render, CheckOptions, Checker, Outcome};
 use evwm_logs::record::LogInfo;
 use evwm_sim::dataset::{collect, Collect, ObsFile};
-use evwm_sim::policy::PolicyKind;
+use evwm_sim::policy::{PolicyKind, BURST_STEPS};
 use evwm_sim::render::Image;
 use evwm_sim::{env_for_spec, Env, EnvOptions, GoalMode, TaskSpec};
 use std::io::IsTerminal;
@@ -47,6 +47,11 @@ pub struct Common {
     /// (default: the task's, 0.1; 0.02 for the rope, whose actions span the table).
     #[arg(long, value_name = "SIGMA")]
     noise: Option<f64>,
+    /// Perturb the expert: each step starts, with probability RATE, a burst of 20 uniform
+    /// random actions, after which the expert resumes from where the burst left the world
+    /// (failure and recovery windows for training a verifier; default 0: none).
+    #[arg(long, value_name = "RATE")]
+    perturb: Option<f64>,
     /// Goal sampler of the navigation tasks (PointMaze, Wall-Single; default: dataset). Other
     /// tasks take their goal from the spec, and refuse the flag.
     #[arg(long, value_enum)]
@@ -168,15 +173,34 @@ impl Common {
                 "error: --noise {noise}: a noise level is a non-negative number"
             ));
         }
-        Ok(match self.policy {
-            PolicyArg::Expert => PolicyKind::Expert { noise },
-            PolicyArg::Random => PolicyKind::Random,
+        Ok(match (self.policy, self.perturb) {
+            (PolicyArg::Expert, None) => PolicyKind::Expert { noise },
+            (PolicyArg::Expert, Some(r)) if (0.0..=1.0).contains(&r) => PolicyKind::Perturbed {
+                noise,
+                burst_rate: r,
+            },
+            (PolicyArg::Expert, Some(r)) => {
+                return Err(format!(
+                    "error: --perturb {r}: a rate is a probability per step, in [0, 1]"
+                ))
+            }
+            (PolicyArg::Random, Some(_)) => {
+                return Err(
+                    "error: --perturb perturbs the expert; --policy random has nothing to perturb"
+                        .into(),
+                )
+            }
+            (PolicyArg::Random, None) => PolicyKind::Random,
         })
     }
     fn policy_name(&self, env: &dyn Env) -> String {
-        match self.policy {
-            PolicyArg::Expert => format!("expert (noise {})", self.noise(env)),
-            PolicyArg::Random => "random".into(),
+        match (self.policy, self.perturb) {
+            (PolicyArg::Expert, None) => format!("expert (noise {})", self.noise(env)),
+            (PolicyArg::Expert, Some(r)) => format!(
+                "expert (noise {}, random bursts of {BURST_STEPS} steps at rate {r})",
+                self.noise(env)
+            ),
+            (PolicyArg::Random, _) => "random".into(),
         }
     }
     fn env_options(&self) -> EnvOptions {
