@@ -432,9 +432,8 @@ fn region_goal_mode_starts_outside_the_region() {
 fn perturbation_bursts_replace_whole_runs_of_expert_actions() {
     let (_, graph) = spec("pointmaze_umaze.bddl");
     let mut env = env_for_spec(&graph, EnvOptions::default()).unwrap();
-    let mut actions = |kind: PolicyKind| {
-        sim::run_episode(env.as_mut(), kind.build().as_mut(), 7, 200).actions
-    };
+    let mut actions =
+        |kind: PolicyKind| sim::run_episode(env.as_mut(), kind.build().as_mut(), 7, 200).actions;
     let plain = actions(PolicyKind::Expert { noise: 0.0 });
     let zero = actions(PolicyKind::Perturbed {
         noise: 0.0,

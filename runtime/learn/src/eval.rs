@@ -57,6 +57,9 @@ pub struct EvalOptions {
     pub horizon: usize,
     /// The rollout-error curve's longest horizon (model steps; at least `horizon`).
     pub curve_horizon: usize,
+    /// Compare each window's recorded actions with Gaussian, zero and shuffled ones from the
+    /// same start, on at most this many windows (0: not at all) ([`contrast`]).
+    pub contrast: usize,
 }
 
 fn round(x: f64) -> serde_json::Value {
@@ -163,6 +166,8 @@ pub fn evaluate(
     let mut encoded = Acc::new();
     let mut state_acc: Vec<Acc> = (0..c).map(|_| Acc::new()).collect();
     let mut state_success = Acc::new();
+    let mut ranked = Acc::new();
+    let mut scored = Acc::new();
     let schema = binding.verifier.schema();
     let margin_goal = schema.index("margin(goal)");
     let head_index: Vec<usize> = schema
@@ -208,6 +213,17 @@ pub fn evaluate(
         } else {
             None
         };
+        // the supervised verifier's S on the predicted events, and the ranked scorer
+        let totals: Option<Vec<f64>> = pred.as_ref().map(|(pr, _)| {
+            let ev = model.to_event_batch(&pr.values, &pr.uncertainty);
+            model.score_events(&ev).iter().map(|sc| sc.total).collect()
+        });
+        let ranks: Option<Vec<f32>> = model
+            .model
+            .ranked
+            .as_ref()
+            .filter(|_| model.heads_valid)
+            .map(|r| r.score(&x));
         // state head: decode ŝ_t (true z_t) and ŝ_{t+H} (rollout)
         let mut zs = Vec::with_capacity(2 * nb * s);
         for (r, _) in chunk.iter().enumerate() {
@@ -237,6 +253,14 @@ pub fn evaluate(
                                 if Some(j) == success {
                                     encoded.scores.push(pe.values.get(r, j) as f64);
                                     encoded.labels.push(y == 1.0);
+                                    if let Some(t) = &totals {
+                                        scored.scores.push(t[r]);
+                                        scored.labels.push(y == 1.0);
+                                    }
+                                    if let Some(rk) = &ranks {
+                                        ranked.scores.push(rk[r] as f64);
+                                        ranked.labels.push(y == 1.0);
+                                    }
                                     if start_lab.is_some_and(|l| l[j] == 0.0) {
                                         start_false.scores.push(v);
                                         start_false.labels.push(y == 1.0);
@@ -364,9 +388,27 @@ pub fn evaluate(
             .map(|(x, &n)| round(x / n.max(1) as f64))
             .collect()
     };
+    let contrast_report = if opts.contrast > 0 && model.heads_valid {
+        contrast(model, &eps, &st, h, opts.contrast)
+    } else {
+        serde_json::Value::Null
+    };
     progress(1.0);
     let success_auc =
         |acc: &Acc| auc(&acc.scores, &acc.labels).map_or(serde_json::Value::Null, round);
+    let gap = |acc: &Acc| {
+        let mean = |want: bool| {
+            let v: Vec<f64> = acc
+                .scores
+                .iter()
+                .zip(&acc.labels)
+                .filter(|(x, &l)| l == want && x.is_finite())
+                .map(|(x, _)| *x)
+                .collect();
+            v.iter().sum::<f64>() / v.len().max(1) as f64
+        };
+        round(mean(true) - mean(false))
+    };
     Ok(serde_json::json!({
         "schema": SCHEMA,
         "problem": model.meta.problem,
@@ -388,6 +430,22 @@ pub fn evaluate(
             "windows": start_false.labels.len(),
         },
         "success_on_encoded_future": {"auc": success_auc(&encoded)},
+        "verifier_score": {
+            "measure": "S = S_task + λ_s S_sem + λ_p S_phys − λ_u U of the predicted events (the spec's :verifier weights)",
+            "success_auc": success_auc(&scored),
+            "gap": gap(&scored),
+            "windows": scored.labels.len(),
+        },
+        "ranked": if model.model.ranked.is_some() && model.heads_valid {
+            serde_json::json!({
+                "success_auc": success_auc(&ranked),
+                "gap": gap(&ranked),
+                "windows": ranked.labels.len(),
+            })
+        } else {
+            serde_json::Value::Null
+        },
+        "contrast": contrast_report,
         "state_head": {
             "success_auc_from_margin": success_auc(&state_success),
             "channels": state_chans,
@@ -401,6 +459,108 @@ pub fn evaluate(
             "linear": norm(&curve.2),
         },
     }))
+}
+
+/// The recorded ("demonstration") action window of each of at most `max` windows (a seeded
+/// subset) against three alternatives from the same start, rolled out by the model and
+/// scored at horizon `h` by the supervised verifier (S of the predicted events) and by the
+/// ranked scorer when the model has one: `gaussian` (i.i.d. N(0, 1) actions clipped to
+/// [−1, 1]), `zero` (all zero) and `shuffled` (the recorded window of another start, a seeded
+/// derangement). Reported: the fraction of windows where the demonstration scores strictly
+/// higher, the ties, and the mean score gap demonstration − alternative.
+pub fn contrast(
+    model: &SpecModel,
+    eps: &[EpisodeArrays],
+    st: &[Start],
+    h: usize,
+    max: usize,
+) -> serde_json::Value {
+    use crate::data::model_action;
+    use crate::rng::Rng;
+    let (s, k, fs) = (model.state_dim(), model.history(), model.meta.frameskip);
+    let a_env = model.meta.env_action_dim;
+    let a = model.action_dim();
+    let mut rng = Rng::new(0x5eed_c0de);
+    let mut pick: Vec<usize> = (0..st.len()).collect();
+    rng.shuffle(&mut pick);
+    pick.truncate(max);
+    pick.sort_unstable();
+    let n = pick.len();
+    if n < 2 {
+        return serde_json::Value::Null;
+    }
+    // each picked window's recorded actions
+    let demo: Vec<Vec<f32>> = pick
+        .iter()
+        .map(|&i| {
+            let p = st[i];
+            let mut v = Vec::with_capacity(h * a);
+            for j in 0..h {
+                model_action(&eps[p.episode].actions, a_env, p.t, j, fs, &mut v);
+            }
+            v
+        })
+        .collect();
+    // a derangement: window r takes the actions of window perm[r] != r
+    let perm: Vec<usize> = (0..n).map(|r| (r + 1 + rng.below(n - 1)) % n).collect();
+    const NAMES: [&str; 3] = ["gaussian", "zero", "shuffled"];
+    let mut wins = [[0usize; 3]; 2];
+    let mut ties = [[0usize; 3]; 2];
+    let mut gaps = [[0f64; 3]; 2];
+    let mut ws = crate::dynamics::RolloutWorkspace::default();
+    let has_ranked = model.model.ranked.is_some();
+    for (r, &i) in pick.iter().enumerate() {
+        let p = st[i];
+        let ep = &eps[p.episode];
+        let mut hist = Vec::with_capacity(k * s);
+        for j in 0..k {
+            let f = p.t - (k - 1 - j) * fs;
+            hist.extend_from_slice(&ep.states[f * s..(f + 1) * s]);
+        }
+        let mut acts = demo[r].clone();
+        acts.extend((0..h * a).map(|_| rng.normal().clamp(-1.0, 1.0) as f32));
+        acts.extend(std::iter::repeat_n(0.0, h * a));
+        acts.extend_from_slice(&demo[perm[r]]);
+        let preds = model.rollout(&hist, &acts, 4, h, &mut ws);
+        let now = &ep.states[p.t * s..(p.t + 1) * s];
+        let x = model.head_inputs(now, &preds, &acts, 4, h, h, &ep.goal);
+        let pr = model.model.heads.predict(&x);
+        let ev = model.to_event_batch(&pr.values, &pr.uncertainty);
+        let sv: Vec<f64> = model.score_events(&ev).iter().map(|c| c.total).collect();
+        let rk: Option<Vec<f64>> = model
+            .model
+            .ranked
+            .as_ref()
+            .map(|m| m.score(&x).into_iter().map(f64::from).collect());
+        for (v, scores) in [Some(sv), rk].into_iter().enumerate() {
+            let Some(sc) = scores else { continue };
+            for alt in 0..3 {
+                let d = sc[0] - sc[alt + 1];
+                wins[v][alt] += usize::from(d > 0.0);
+                ties[v][alt] += usize::from(d == 0.0);
+                gaps[v][alt] += d;
+            }
+        }
+    }
+    let side = |v: usize| {
+        let mut o = serde_json::Map::new();
+        for (alt, name) in NAMES.iter().enumerate() {
+            o.insert(
+                (*name).into(),
+                serde_json::json!({
+                    "demo_higher": round(wins[v][alt] as f64 / n as f64),
+                    "ties": ties[v][alt],
+                    "mean_gap": round(gaps[v][alt] / n as f64),
+                }),
+            );
+        }
+        serde_json::Value::Object(o)
+    };
+    serde_json::json!({
+        "windows": n,
+        "verifier_score": side(0),
+        "ranked": if has_ranked { side(1) } else { serde_json::Value::Null },
+    })
 }
 
 /// The rollout-error curves of a report as an SVG line plot (log scale).

@@ -22,8 +22,11 @@
 //! probability instead (the paper allows either).
 //!
 //! **Ranked scorer.** An MLP from the same kind of input row to one score, trained with the
-//! pairwise ranking loss so that each positive window (a demonstration) scores above its
-//! paired negative (Gaussian-noise, zero-action or shuffled windows).
+//! pairwise ranking loss so that each positive window scores above its paired negative: the
+//! world model's (`TrainConfig::ranked_steps`) on (success, failure) windows of the training
+//! set, PPO's hybrid on its labelled windows (`rl::eval::fit_scorer`). `evwm eval-model
+//! --contrast` then measures how often it scores a recorded window above Gaussian, zero and
+//! shuffled actions from the same start.
 
 use crate::dynamics::Standardiser;
 use crate::nn::{

@@ -22,10 +22,10 @@ use crate::data::{
 use crate::dynamics::{Dynamics, DynamicsConfig, DynamicsTrainer, RolloutWorkspace, Windows};
 use crate::encoder::{Blur, Encoder, LinearEncoder, PcaConfig};
 use crate::heads::{
-    Channel, ChannelKind, EventHead, EventHeadConfig, EventHeadTrainer, InputBlock,
+    Channel, ChannelKind, EventHead, EventHeadConfig, EventHeadTrainer, InputBlock, RankedScorer,
 };
 use crate::model::WorldModel;
-use crate::nn::{Activation, AdamWConfig, Matrix};
+use crate::nn::{Activation, AdamW, AdamWConfig, Matrix, Params, RankLoss};
 use crate::rng::{derive_seed, Rng};
 use crate::spec_model::{head_rows, ModelMeta, SpecModel};
 use std::path::Path;
@@ -67,6 +67,10 @@ pub struct TrainConfig {
     pub max_head_samples: usize,
     /// Threads of the matrix products (0: all cores).
     pub threads: usize,
+    /// AdamW steps of the ranked success scorer (0: none is trained). It reads the event
+    /// heads' input rows and is trained with the pairwise logistic loss on (success, failure)
+    /// pairs of the training windows.
+    pub ranked_steps: usize,
 }
 
 impl Default for TrainConfig {
@@ -96,6 +100,7 @@ impl Default for TrainConfig {
             weight_decay: 0.01,
             max_head_samples: 200_000,
             threads: 0,
+            ranked_steps: 0,
         }
     }
 }
@@ -120,7 +125,7 @@ fn usizes(v: &serde_json::Value) -> Option<Vec<usize>> {
 
 impl TrainConfig {
     pub fn to_json(&self) -> serde_json::Value {
-        serde_json::json!({
+        let mut v = serde_json::json!({
             "input": self.input.name(),
             "encoder": self.encoder,
             "latent_dim": self.latent_dim,
@@ -145,7 +150,11 @@ impl TrainConfig {
             "weight_decay": f32_json(self.weight_decay),
             "max_head_samples": self.max_head_samples,
             "threads": self.threads,
-        })
+        });
+        if self.ranked_steps > 0 {
+            v["ranked_steps"] = self.ranked_steps.into();
+        }
+        v
     }
 
     /// Reads a configuration object over the defaults; unknown keys and bad values are errors.
@@ -194,6 +203,7 @@ impl TrainConfig {
                 "weight_decay" => c.weight_decay = fl()?,
                 "max_head_samples" => c.max_head_samples = uz()?,
                 "threads" => c.threads = uz()?,
+                "ranked_steps" => c.ranked_steps = uz()?,
                 _ => return Err(format!("unknown key `{k}`")),
             }
         }
@@ -882,6 +892,7 @@ fn train_heads_on(
         tr,
         "heads",
     );
+    model.model.ranked = fit_ranked(model, &ev, cfg, derive_seed(seed, 10));
     if with_state_head {
         tr.phase(0.90, 0.10);
         if !model.state_spec.dynamic.is_empty() {
@@ -897,6 +908,70 @@ fn train_heads_on(
             );
         }
     }
+}
+
+/// The ranked success scorer over the event heads' input rows: `ranked_steps` AdamW steps of
+/// the pairwise logistic loss on minibatches of 256 (success, failure) pairs drawn uniformly
+/// from the training rows whose success label is known. None when `ranked_steps` is 0 or the
+/// rows hold no pair.
+fn fit_ranked(
+    model: &SpecModel,
+    ev: &(Matrix, Matrix, Matrix),
+    cfg: &TrainConfig,
+    seed: u64,
+) -> Option<RankedScorer> {
+    let (x, y, m) = ev;
+    let j = model
+        .model
+        .heads
+        .channels()
+        .iter()
+        .position(|c| c.name == "success")?;
+    if cfg.ranked_steps == 0 {
+        return None;
+    }
+    let (mut pos, mut neg) = (Vec::new(), Vec::new());
+    for r in 0..x.rows() {
+        if m.get(r, j) == 1.0 {
+            if y.get(r, j) == 1.0 {
+                pos.push(r);
+            } else {
+                neg.push(r);
+            }
+        }
+    }
+    if pos.is_empty() || neg.is_empty() {
+        return None;
+    }
+    let (s, g, a, hm) = (
+        model.state_dim(),
+        model.state_spec.goal.len(),
+        model.action_dim(),
+        model.meta.hmax,
+    );
+    let mut scorer = RankedScorer::new(
+        event_inputs(s, g, a, hm),
+        cfg.head_hidden.clone(),
+        Activation::Gelu,
+        RankLoss::Logistic,
+        seed,
+    );
+    scorer.fit_statistics(&select_rows(x, &pos), &select_rows(x, &neg));
+    let mut opt = AdamW::new(AdamWConfig {
+        lr: cfg.head_lr,
+        weight_decay: cfg.weight_decay,
+        ..AdamWConfig::default()
+    });
+    let mut grads = scorer.mlp.zeros_like();
+    let mut rng = Rng::new(derive_seed(seed, 1));
+    for _ in 0..cfg.ranked_steps {
+        let pi: Vec<usize> = (0..256).map(|_| pos[rng.below(pos.len())]).collect();
+        let ni: Vec<usize> = (0..256).map(|_| neg[rng.below(neg.len())]).collect();
+        grads.zero();
+        scorer.loss_and_grad(&select_rows(x, &pi), &select_rows(x, &ni), &mut grads);
+        opt.step(&mut scorer.mlp, &grads);
+    }
+    Some(scorer)
 }
 
 /// `--heads-only`: keeps `init`'s encoder, dynamics and state head, relabels the dataset

@@ -102,6 +102,7 @@ fn train_overfit_reload_refuse_retrain_evaluate() {
         EvalOptions {
             horizon: 1,
             curve_horizon: 3,
+            contrast: 0,
         },
         &mut |_| {},
     )
@@ -163,6 +164,7 @@ fn train_overfit_reload_refuse_retrain_evaluate() {
         EvalOptions {
             horizon: 1,
             curve_horizon: 2,
+            contrast: 0,
         },
         &mut |_| {},
     )
@@ -213,6 +215,7 @@ fn train_overfit_reload_refuse_retrain_evaluate() {
         EvalOptions {
             horizon: 1,
             curve_horizon: 2,
+            contrast: 0,
         },
         &mut |_| {},
     )
@@ -226,9 +229,63 @@ fn train_overfit_reload_refuse_retrain_evaluate() {
         EvalOptions {
             horizon: 1,
             curve_horizon: 2,
+            contrast: 0,
         },
         &mut |_| {},
     )
     .unwrap_err();
     assert!(e.0.contains("dataset.json") && e.0.contains("scene"), "{e}");
+}
+
+/// `ranked_steps`: the ranked success scorer is trained, saved with the model, ranks the
+/// training windows' successes above their failures, and the evaluation reports it beside the
+/// verifier's S; `contrast` scores the recorded windows against Gaussian, zero and shuffled
+/// actions from the same starts.
+#[test]
+fn the_ranked_scorer_and_the_contrast_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("train");
+    write_dataset(&data, POINTMAZE, 6, 40, 300);
+    let plain = tiny_config();
+    let (m0, _) = train(binding(POINTMAZE), &data, &plain, 3, &mut |_| {}).unwrap();
+    assert!(m0.model.ranked.is_none(), "no scorer without ranked_steps");
+    let cfg = TrainConfig {
+        ranked_steps: 300,
+        ..tiny_config()
+    };
+    let (m, _) = train(binding(POINTMAZE), &data, &cfg, 3, &mut |_| {}).unwrap();
+    assert!(m.model.ranked.is_some());
+    // the scorer is extra: the dynamics and the heads are the plain model's
+    assert!(m.model.dynamics == m0.model.dynamics && m.model.heads == m0.model.heads);
+    let path = dir.path().join("m.safetensors");
+    m.save(&path).unwrap();
+    let loaded = SpecModel::load(&path).unwrap();
+    assert!(
+        loaded.model.ranked == m.model.ranked,
+        "the scorer did not round-trip"
+    );
+    let opts = |contrast| EvalOptions {
+        horizon: 1,
+        curve_horizon: 2,
+        contrast,
+    };
+    let report = evaluate(&loaded, &data, opts(50), &mut |_| {}).unwrap();
+    let ranked = report["ranked"]["success_auc"].as_f64().unwrap();
+    assert!(ranked > 0.8, "training-set ranked AUC {ranked}");
+    let s = report["verifier_score"]["success_auc"].as_f64().unwrap();
+    assert!(
+        s > 0.5,
+        "the verifier's S does not rank successes first: {s}"
+    );
+    let c = &report["contrast"];
+    assert_eq!(c["windows"], 50);
+    for side in ["verifier_score", "ranked"] {
+        for alt in ["gaussian", "zero", "shuffled"] {
+            let r = c[side][alt]["demo_higher"].as_f64().unwrap();
+            assert!((0.0..=1.0).contains(&r), "{side} {alt} {r}");
+        }
+    }
+    // the plain model reports no ranked scorer, and no contrast when not asked
+    let r0 = evaluate(&m0, &data, opts(0), &mut |_| {}).unwrap();
+    assert!(r0["ranked"].is_null() && r0["contrast"].is_null());
 }

@@ -33,6 +33,11 @@ pub struct Args {
     /// Write the rollout-error curve as an SVG plot.
     #[arg(long, value_name = "FILE")]
     plot: Option<PathBuf>,
+    /// Compare each window's recorded actions with Gaussian, zero and shuffled actions from the
+    /// same start (how often the verifier scores the recording higher), on N windows (a seeded
+    /// subset; 0: not at all).
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    contrast: usize,
     #[command(flatten)]
     judge: JudgeArgs,
     /// Threads of the matrix products (default: all CPUs).
@@ -81,6 +86,7 @@ fn run_inner(args: Args, color: bool) -> Result<(), String> {
     let opts = EvalOptions {
         horizon: args.horizon,
         curve_horizon: args.curve_horizon,
+        contrast: args.contrast,
     };
     let report = evaluate(&model, &args.data, opts, &mut |_| {}).map_err(|e| e.to_string())?;
     if let Some(p) = &args.plot {
@@ -148,6 +154,36 @@ fn table(r: &serde_json::Value) -> String {
         num(&r["success_on_encoded_future"]["auc"]),
         num(&r["state_head"]["success_auc_from_margin"])
     ));
+    let vs = &r["verifier_score"];
+    s.push_str(&format!(
+        "success AUC of the verifier's S on the predicted events: {} (gap {})",
+        num(&vs["success_auc"]),
+        num(&vs["gap"])
+    ));
+    if r["ranked"].is_object() {
+        s.push_str(&format!(
+            "; of the ranked scorer: {} (gap {})",
+            num(&r["ranked"]["success_auc"]),
+            num(&r["ranked"]["gap"])
+        ));
+    }
+    s.push('\n');
+    let c = &r["contrast"];
+    if c.is_object() {
+        for side in ["verifier_score", "ranked"] {
+            if !c[side].is_object() {
+                continue;
+            }
+            s.push_str(&format!(
+                "{}: the recorded window scores higher than gaussian {} / zero {} / shuffled {} ({} windows)\n",
+                if side == "ranked" { "ranked scorer" } else { "verifier S" },
+                num(&c[side]["gaussian"]["demo_higher"]),
+                num(&c[side]["zero"]["demo_higher"]),
+                num(&c[side]["shuffled"]["demo_higher"]),
+                c["windows"]
+            ));
+        }
+    }
     let re = &r["rollout_error"];
     s.push_str("rollout error (normalised MSE) by horizon: h model copy-last linear\n");
     if let Some(hs) = re["horizons"].as_array() {

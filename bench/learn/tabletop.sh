@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# The tabletop world-model report (issue 11; docs/LEARN.md "The tabletop"), from a clean checkout,
+# in one command from the repository root:
+#   bash bench/learn/tabletop.sh
+# For each of the ten libero_goal specs: a training set of expert episodes with action noise and
+# random-action bursts (`--perturb`, failures and recoveries), a held-out set of the same kind
+# (other seeds), one model per goal (bench/learn/tabletop_train.json), and the held-out
+# evaluation at H = 4 model steps (20 environment steps: the paper's H = 20 windows) as
+# `evwm.model-eval/1` JSON. Every step is skipped when its output exists, so an interrupted run
+# resumes. EPISODES (default 40) training and HELD (default 10) held-out episodes per goal.
+set -euo pipefail
+OUT=${OUT:-target/bench-learn/tabletop}
+EPISODES=${EPISODES:-40}
+HELD=${HELD:-10}
+PERTURB=${PERTURB:-0.02}
+JOBS=${JOBS:-2}
+cargo build --release -p evwm-cli
+EVWM=${CARGO_TARGET_DIR:-target}/release/evwm
+mkdir -p "$OUT"
+for spec in specs/libero_goal/*.bddl; do
+  name=$(basename "$spec" .bddl)
+  d="$OUT/$name"
+  mkdir -p "$d"
+  if [ ! -f "$d/train/dataset.json" ]; then
+    "$EVWM" dataset "$spec" --episodes "$EPISODES" --seed 0 --perturb "$PERTURB" --images --jobs "$JOBS" -o "$d/train"
+  fi
+  if [ ! -f "$d/held/dataset.json" ]; then
+    "$EVWM" dataset "$spec" --episodes "$HELD" --seed 100000 --perturb "$PERTURB" --images --jobs "$JOBS" -o "$d/held"
+  fi
+  if [ ! -f "$d/model.safetensors" ]; then
+    "$EVWM" train "$spec" --data "$d/train" -o "$d/model.safetensors" --seed 0 --jobs "$JOBS" --config bench/learn/tabletop_train.json
+  fi
+  if [ ! -f "$d/eval_h4.json" ]; then
+    "$EVWM" eval-model "$d/model.safetensors" --data "$d/held" --horizon 4 --format json > "$d/eval_h4.tmp"
+    mv "$d/eval_h4.tmp" "$d/eval_h4.json"
+  fi
+done
