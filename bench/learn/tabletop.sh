@@ -31,7 +31,19 @@ for spec in specs/libero_goal/*.bddl; do
     "$EVWM" train "$spec" --data "$d/train" -o "$d/model.safetensors" --seed 0 --jobs "$JOBS" --config bench/learn/tabletop_train.json
   fi
   if [ ! -f "$d/eval_h4.json" ]; then
-    "$EVWM" eval-model "$d/model.safetensors" --data "$d/held" --horizon 4 --format json > "$d/eval_h4.tmp"
+    "$EVWM" eval-model "$d/model.safetensors" --data "$d/held" --horizon 4 --contrast 1000 --format json > "$d/eval_h4.tmp"
     mv "$d/eval_h4.tmp" "$d/eval_h4.json"
   fi
 done
+# the table (docs/LEARN.md): one row per goal, from the eval JSON
+{
+  echo "| goal | windows (positive) | success AUC, heads | goal false at start | encoded true future | verifier S | ranked | S gap | ranked gap | demo > Gaussian / zero / shuffled (S) | (ranked) |"
+  echo "|---|---|---|---|---|---|---|---|---|---|---|"
+  for f in "$OUT"/*/eval_h4.json; do
+    jq -r --arg g "$(basename "$(dirname "$f")")" '
+      def r: if . == null then "—" else (. * 1000 | round / 1000 | tostring) end;
+      def c(s): if .contrast == null or .contrast[s] == null then "—" else
+        "\(.contrast[s].gaussian.demo_higher | r) / \(.contrast[s].zero.demo_higher | r) / \(.contrast[s].shuffled.demo_higher | r)" end;
+      "| \($g) | \(.channels.success.windows) (\(.channels.success.positives)) | \(.channels.success.auc | r) | \(.success_goal_false_at_start.auc | r) | \(.success_on_encoded_future.auc | r) | \(.verifier_score.success_auc | r) | \(.ranked.success_auc | r) | \(.verifier_score.gap | r) | \(.ranked.gap | r) | \(c("verifier_score")) | \(c("ranked")) |"' "$f"
+  done
+} | tee "$OUT/table.md"
