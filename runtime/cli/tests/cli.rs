@@ -231,3 +231,112 @@ fn train_reports_progress_as_lines_when_stderr_is_not_a_terminal() {
         "a progress line repeated:\n{stderr}"
     );
 }
+
+/// The tabletop's H = 20 windows through `evwm bench-plan`: each episode starts `window` steps
+/// before the noisy expert meets the goal, the budget counts from there, the hybrid gate is
+/// fitted on training windows (`gate_fit`) and written to gates.json, and a gate that never
+/// accepts CEM (`gate_margin = inf`) never executes its window.
+#[test]
+fn bench_plan_runs_tabletop_windows_with_a_fitted_gate() {
+    let tmp = tempfile::Builder::new()
+        .prefix("evwm-cli-goal10-")
+        .tempdir()
+        .unwrap();
+    let spec = "specs/libero_goal/put_the_bowl_on_the_plate.bddl";
+    let data = tmp.path().join("data");
+    let model = tmp.path().join("m.safetensors");
+    let cfg = tmp.path().join("m.json");
+    std::fs::write(
+        &cfg,
+        r#"{"input": "images+proprio", "latent_dim": 8, "encoder_samples": 256, "hidden": [32], "head_hidden": [32], "state_hidden": [16], "epochs": 1, "head_epochs": 1, "threads": 1}"#,
+    )
+    .unwrap();
+    let ok = |out: std::process::Output| {
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        out
+    };
+    let d = data.to_str().unwrap();
+    ok(evwm(&[
+        "dataset",
+        spec,
+        "--images",
+        "--episodes",
+        "2",
+        "--jobs",
+        "1",
+        "-o",
+        d,
+    ]));
+    ok(evwm(&[
+        "train",
+        spec,
+        "--data",
+        d,
+        "-o",
+        model.to_str().unwrap(),
+        "--config",
+        cfg.to_str().unwrap(),
+    ]));
+    let toml = format!(
+        r#"title = "goal10 test"
+spec = "{}"
+models = ["{}"]
+goals = ["dataset"]
+episodes = 2
+budget = 20
+window = 20
+seed_base = 1000000
+[cem]
+samples = 20
+elites = 4
+iterations = 2
+horizon = 4
+[[row]]
+name = "demonstration replay"
+planner = "hybrid"
+w_f = 0
+gate_margin = inf
+[[row]]
+name = "hybrid, fitted"
+planner = "hybrid"
+w_f = 0
+gate_fit = 3
+"#,
+        repo().join(spec).display(),
+        model.display()
+    );
+    let bench = tmp.path().join("g.toml");
+    std::fs::write(&bench, toml).unwrap();
+    let out_dir = tmp.path().join("out");
+    ok(evwm(&[
+        "bench-plan",
+        bench.to_str().unwrap(),
+        "-o",
+        out_dir.to_str().unwrap(),
+        "--jobs",
+        "1",
+    ]));
+    let gates: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("gates.json")).unwrap())
+            .unwrap();
+    assert_eq!(gates["r1_m0"]["windows"], 3);
+    let results: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("results.json")).unwrap())
+            .unwrap();
+    assert!(results.to_string().contains("demonstration replay"));
+    for e in std::fs::read_dir(out_dir.join("episodes")).unwrap() {
+        let p = e.unwrap().path();
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+        // the window's budget: one 4-step plan of 5 environment steps each
+        assert_eq!(v["env_steps"], 20, "{}", p.display());
+        assert!(v["seed"].as_u64().unwrap() > 1_000_000);
+        if v["row"] == 0 {
+            assert_eq!(v["cem_executed"], 0, "the demo-only gate executed CEM");
+        }
+    }
+}

@@ -9,11 +9,11 @@
 //! Episodes use DINO-WM's evaluation seeds 99·n + 1. A config error (an unknown key, a wrong
 //! type, an impossible value) is reported with the file, the line and the nearest known key.
 
-use super::plan::{run_episode, setup, GoalArg, PlannerArg, Settings};
+use super::plan::{run_episode, setup, training_window, GoalArg, PlannerArg, Settings};
 use super::{JudgeArgs, EXIT_OK, EXIT_USAGE};
 use evwm_learn::plan::bench::{bootstrap_mean, mean_std, wilson};
 use evwm_learn::plan::cem::{Archive, CemConfig};
-use evwm_learn::plan::gate::Gate;
+use evwm_learn::plan::gate::{self, Choice, Gate, TrainingWindow};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::io::IsTerminal;
@@ -47,6 +47,8 @@ const TOP_KEYS: &[&str] = &[
     "cem",
     "row",
     "paper_note",
+    "window",
+    "seed_base",
 ];
 const CEM_KEYS: &[&str] = &["samples", "elites", "iterations", "horizon", "sigma0"];
 const ROW_KEYS: &[&str] = &[
@@ -58,6 +60,7 @@ const ROW_KEYS: &[&str] = &[
     "episodes",
     "gate_margin",
     "gate_max_u",
+    "gate_fit",
     "paper",
 ];
 const PAPER_KEYS: &[&str] = &[
@@ -94,6 +97,9 @@ pub struct Row {
     pub archive: Option<Archive>,
     pub episodes: Option<usize>,
     pub gate: Gate,
+    /// Fit the hybrid gate on this many training windows (seeds 0..N, the model's training
+    /// set's) instead of taking `gate_margin` / `gate_max_u`.
+    pub gate_fit: Option<usize>,
     /// The paper's numbers by goal source (rates) and `<goal>_distance`.
     pub paper: BTreeMap<String, f64>,
 }
@@ -110,6 +116,10 @@ pub struct Config {
     pub cem: CemConfig,
     pub rows: Vec<Row>,
     pub paper_note: String,
+    /// Episodes start as windows this many steps before the expert meets the goal.
+    pub window: Option<usize>,
+    /// Added to every evaluation seed (99·n + 1), to keep them off a training set's seeds.
+    pub seed_base: u64,
 }
 
 fn line_of(text: &str, offset: usize) -> usize {
@@ -429,6 +439,16 @@ pub fn parse_config(text: &str, file: &str, base: &Path) -> Result<Config, Confi
                 margin: num("gate_margin")?.unwrap_or(0.05),
                 max_uncertainty: num("gate_max_u")?.unwrap_or(0.2),
             },
+            gate_fit: match t.get("gate_fit") {
+                None => None,
+                Some(toml::Value::Integer(n)) if *n >= 1 && planner == PlannerArg::Hybrid => {
+                    Some(*n as usize)
+                }
+                Some(toml::Value::Integer(n)) if *n >= 1 => {
+                    return Err(rerr("`gate_fit` fits the hybrid planner's gate".into()))
+                }
+                Some(_) => return Err(rerr("`gate_fit` must be a whole number ≥ 1".into())),
+            },
             paper,
         });
     }
@@ -443,6 +463,8 @@ pub fn parse_config(text: &str, file: &str, base: &Path) -> Result<Config, Confi
         cem,
         rows,
         paper_note: get_str(root, "paper_note", &["paper_note"])?.unwrap_or_default(),
+        window: get_count(root, "window", &["window"], 0)?,
+        seed_base: get_count(root, "seed_base", &["seed_base"], 0)?.unwrap_or(0) as u64,
     })
 }
 
@@ -566,8 +588,9 @@ fn run_inner(args: Args, color: bool) -> Result<(), String> {
         }
         b
     });
-    let done = AtomicUsize::new(0);
     let started = Instant::now();
+    let gates = fit_gates(&cfg, &setups, &pool, &args.out)?;
+    let done = AtomicUsize::new(0);
     let failures: Vec<String> = pool.install(|| {
         todo.par_iter()
             .filter_map(|&(ri, g, mi, n)| {
@@ -581,10 +604,11 @@ fn run_inner(args: Args, color: bool) -> Result<(), String> {
                     budget: cfg.budget,
                     execute: cfg.cem.horizon,
                     archive: row.archive,
-                    gate: row.gate,
+                    gate: gates.get(&(ri, mi)).copied().unwrap_or(row.gate),
+                    window: cfg.window,
                 };
                 evwm_learn::nn::set_threads(1);
-                let res = run_episode(s, &settings, eval_seed(n));
+                let res = run_episode(s, &settings, cfg.seed_base + eval_seed(n));
                 let k = done.fetch_add(1, Ordering::Relaxed) + 1;
                 if let Some(b) = &bar {
                     b.set_position(k as u64);
@@ -630,6 +654,110 @@ fn run_inner(args: Args, color: bool) -> Result<(), String> {
     summarise(&cfg, &cells, &eps_dir, &args.out, wall)
 }
 
+/// The fitted gate of every `gate_fit` row and model: `DIR/gates.json` when an earlier run
+/// wrote it, else fitted now on training windows (seeds 0..N) and written there.
+fn fit_gates(
+    cfg: &Config,
+    setups: &BTreeMap<(usize, &'static str), super::plan::Setup>,
+    pool: &rayon::ThreadPool,
+    out: &Path,
+) -> Result<BTreeMap<(usize, usize), Gate>, String> {
+    let mut gates = BTreeMap::new();
+    let path = out.join("gates.json");
+    let saved: serde_json::Value = std::fs::read_to_string(&path)
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or(serde_json::Value::Null);
+    let mut doc = serde_json::Map::new();
+    for (ri, row) in cfg.rows.iter().enumerate() {
+        let Some(n) = row.gate_fit else { continue };
+        for mi in 0..cfg.models.len() {
+            let key = format!("r{ri}_m{mi}");
+            let old = &saved[&key];
+            if let (Some(m), Some(u), Some(k)) = (
+                old["margin"]
+                    .as_f64()
+                    .or(old["margin"].is_null().then_some(f64::INFINITY)),
+                old["max_uncertainty"].as_f64().or(old["max_uncertainty"]
+                    .is_null()
+                    .then_some(f64::NEG_INFINITY)),
+                old["windows"].as_u64(),
+            ) {
+                if k as usize == n && old.is_object() {
+                    gates.insert(
+                        (ri, mi),
+                        Gate {
+                            margin: m,
+                            max_uncertainty: u,
+                        },
+                    );
+                    doc.insert(key, old.clone());
+                    continue;
+                }
+            }
+            let g = cfg.goals[0];
+            let s = &setups[&(mi, g.name())];
+            let settings = Settings {
+                planner: row.planner,
+                cem: cfg.cem.clone(),
+                w_f: row.w_f,
+                alpha: row.alpha,
+                budget: cfg.budget,
+                execute: cfg.cem.horizon,
+                archive: row.archive,
+                gate: row.gate,
+                window: cfg.window,
+            };
+            eprintln!(
+                "row `{}`, model {mi}: fitting the gate on {n} training windows (seeds 0..{n})",
+                row.name
+            );
+            let windows: Vec<TrainingWindow> = pool.install(|| {
+                (0..n as u64)
+                    .into_par_iter()
+                    .map(|seed| {
+                        evwm_learn::nn::set_threads(1);
+                        training_window(s, &settings, seed)
+                    })
+                    .collect::<Result<Vec<_>, String>>()
+            })?;
+            let gate = gate::fit(&windows);
+            let count =
+                |f: &dyn Fn(&TrainingWindow) -> bool| windows.iter().filter(|w| f(w)).count();
+            let finite = |x: f64| {
+                if x.is_finite() {
+                    serde_json::json!(x)
+                } else {
+                    serde_json::Value::Null
+                }
+            };
+            doc.insert(
+                key,
+                serde_json::json!({
+                    "windows": n,
+                    "margin": finite(gate.margin),
+                    "max_uncertainty": finite(gate.max_uncertainty),
+                    "demo_success": count(&|w| w.demo_success),
+                    "cem_success": count(&|w| w.cem_success),
+                    "gated_success": count(&|w| match gate.decide(&w.candidates) {
+                        Choice::Cem => w.cem_success,
+                        Choice::Demo => w.demo_success,
+                    }),
+                }),
+            );
+            gates.insert((ri, mi), gate);
+        }
+    }
+    if !doc.is_empty() {
+        std::fs::write(
+            &path,
+            serde_json::to_string_pretty(&doc).unwrap_or_default(),
+        )
+        .map_err(|e| format!("cannot write `{}`: {e}", path.display()))?;
+    }
+    Ok(gates)
+}
+
 /// Reads every episode file and writes results.json, results.md and the SVG.
 fn summarise(
     cfg: &Config,
@@ -648,13 +776,14 @@ fn summarise(
     }
     let mut rows_json = Vec::new();
     let mut md = format!(
-        "# {}\n\n{} model seeds × episodes (seeds 99·n + 1), budget {} env steps, CEM {}×{} (top {}), {} iterations, horizon {}.\n\
+        "# {}\n\n{} model seeds × episodes (seeds {}99·n + 1), budget {} env steps, CEM {}×{} (top {}), {} iterations, horizon {}.\n\
          Success = the compiled goal at the end of the budget (headline); DINO-WM's any-boundary rule beside it.\n\
          95% Wilson intervals over the pooled episodes; ± = the seed-to-seed standard deviation of the per-model rates; distances: mean with a 95% bootstrap interval.\n\n\
          | method | goal | episodes | success [95% CI] | ± seeds | any-boundary | mean distance [95% CI] | paper success | paper distance | plan s/replan | verifier share |\n\
          |---|---|---|---|---|---|---|---|---|---|---|\n",
         cfg.title,
         cfg.models.len(),
+        if cfg.seed_base > 0 { format!("{} + ", cfg.seed_base) } else { String::new() },
         cfg.budget,
         cfg.cem.samples,
         cfg.cem.horizon,
@@ -751,6 +880,40 @@ fn summarise(
     md.push_str(&format!(
         "\nWall time of this run: {wall:.0} s (resumed episodes excluded).\n"
     ));
+    for ((r, g), eps) in &groups {
+        let n: Vec<u64> = eps
+            .iter()
+            .filter_map(|e| e["cem_executed"].as_u64())
+            .collect();
+        if !n.is_empty() {
+            md.push_str(&format!(
+                "\n`{}` ({g}): the gate executed CEM's window in {} of {} episodes' plans.\n",
+                cfg.rows[*r].name,
+                n.iter().sum::<u64>(),
+                eps.iter()
+                    .map(|e| e["replans"].as_u64().unwrap_or(0))
+                    .sum::<u64>()
+            ));
+        }
+    }
+    if let Some(g) = std::fs::read_to_string(out.join("gates.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v.as_object().cloned())
+    {
+        md.push_str("\nGates fitted on training windows (`gate_fit`; seeds 0..N, simulator verdicts of both windows):\n\n");
+        for (k, v) in g {
+            let num = |x: &serde_json::Value, inf: &str| {
+                x.as_f64().map_or(inf.to_string(), |f| format!("{f:.4}"))
+            };
+            md.push_str(&format!(
+                "- {k}: margin {}, max U {}; on its {} training windows demo {} / CEM {} / gated {} succeed\n",
+                num(&v["margin"], "+∞ (never CEM)"),
+                num(&v["max_uncertainty"], "−∞"),
+                v["windows"], v["demo_success"], v["cem_success"], v["gated_success"]
+            ));
+        }
+    }
     if !cfg.paper_note.is_empty() {
         md.push_str(&format!("\n{}\n", cfg.paper_note));
     }
@@ -835,6 +998,26 @@ mod tests {
         assert_eq!(c.cem.samples, 30);
         assert_eq!(c.rows[1].w_f, 10.0);
         assert_eq!(c.goals.len(), 2);
+    }
+
+    /// The tabletop window keys: `window` and `seed_base` at the top, `gate_fit` on a hybrid
+    /// row only, the goal sources by name.
+    #[test]
+    fn window_seed_base_and_gate_fit_parse() {
+        let t = OK.replace(
+            "[cem]",
+            "window = 20\nseed_base = 1000000\ngoals = [\"region\", \"dataset-h10\"]\n[cem]",
+        ) + "[[row]]\nplanner = \"hybrid\"\ngate_fit = 20\ngate_margin = inf\n";
+        let c = parse(&t).unwrap();
+        assert_eq!((c.window, c.seed_base), (Some(20), 1_000_000));
+        assert_eq!(c.goals, vec![GoalArg::Region, GoalArg::DatasetH10]);
+        assert_eq!(c.rows[2].gate_fit, Some(20));
+        assert_eq!(c.rows[2].gate.margin, f64::INFINITY);
+        assert_eq!(c.rows[0].gate_fit, None);
+        let e = parse(&(OK.to_string() + "gate_fit = 5\n")).unwrap_err();
+        assert!(e.message.contains("hybrid"), "{e}");
+        let e = parse(&OK.replace("[cem]", "goals = [\"regoin\"]\n[cem]")).unwrap_err();
+        assert!(e.message.contains("did you mean `region`"), "{e}");
     }
 
     #[test]

@@ -24,7 +24,7 @@ use clap::ValueEnum;
 use evwm_learn::data::TaskBinding;
 use evwm_learn::dynamics::RolloutWorkspace;
 use evwm_learn::plan::cem::{self, Archive, CemConfig, Init};
-use evwm_learn::plan::gate::{Candidates, Choice, Gate};
+use evwm_learn::plan::gate::{Candidates, Choice, Gate, TrainingWindow};
 use evwm_learn::plan::mpc::{self, MpcConfig, Plant};
 use evwm_learn::plan::objective::{FeatureGoal, Objective, ObjectiveKind};
 use evwm_learn::plan::{Evaluation, EventBatch, PlanWorld};
@@ -32,6 +32,7 @@ use evwm_learn::rng::{derive_seed, Rng};
 use evwm_learn::spec_model::SpecModel;
 use evwm_logs::check::{render, CheckOptions, Checker, Outcome};
 use evwm_logs::record::LogInfo;
+use evwm_sim::policy::{policy_seed, ScriptedExpert};
 use evwm_sim::render::Image;
 use evwm_sim::{Env, EnvOptions, GoalMode, TaskSpec};
 use evwm_stdlib::state::Frame;
@@ -153,6 +154,10 @@ pub struct Args {
     /// them with the model at the end (`early,keep`, e.g. `10,50`).
     #[arg(long, value_name = "EARLY,KEEP")]
     archive: Option<String>,
+    /// Start as a window: this many environment steps before the noisy scripted expert first
+    /// meets the goal on this seed (the tabletop's H = 20 windows: `--window 20 --budget 20`).
+    #[arg(long, value_name = "STEPS")]
+    window: Option<usize>,
     /// The hybrid gate's margin and uncertainty bound.
     #[arg(long, default_value_t = 0.05)]
     gate_margin: f64,
@@ -184,6 +189,10 @@ pub struct Settings {
     pub execute: usize,
     pub archive: Option<Archive>,
     pub gate: Gate,
+    /// Start the episode as a window: `lead` environment steps before the noisy scripted
+    /// expert first meets the goal on this seed (the paper's tabletop H = 20 windows); the
+    /// prefix is the expert's, recorded, and the budget counts from the window's start.
+    pub window: Option<usize>,
 }
 
 /// One plan of an episode.
@@ -250,6 +259,9 @@ impl EpisodeResult {
             "env_steps": self.env_steps,
             "plan_seconds": self.plan_seconds,
             "scoring_seconds": self.scoring_seconds,
+            "cem_executed": self.plans.iter().any(|p| p.cem_executed.is_some()).then(|| {
+                self.plans.iter().filter(|p| p.cem_executed == Some(true)).count()
+            }),
         })
     }
 }
@@ -374,6 +386,30 @@ impl PlanWorld for SpecWorld<'_> {
     }
 }
 
+/// The hybrid gate's inputs: the verifier's S of the CEM window's and the demonstration's
+/// predicted events, and the CEM window's predicted uncertainty.
+fn score_pair(
+    w: &mut SpecWorld<'_>,
+    obj: &mut Objective<'_>,
+    v: &Verifier,
+    cem: &[f32],
+    demo: &[f32],
+    horizon: usize,
+) -> Candidates {
+    let both = [cem, demo].concat();
+    let mut ev = Evaluation::default();
+    w.events = true;
+    w.evaluate(&both, 2, horizon, &mut ev);
+    let mut s = Vec::new();
+    obj.scores(&ev, &mut s);
+    let u = channel(v, "uncertainty").map_or(0.0, |c| ev.events.get(c, 0));
+    Candidates {
+        cem_score: s[0],
+        demo_score: s[1],
+        cem_uncertainty: u,
+    }
+}
+
 fn labels_batch(v: &Verifier, s0: &WorldState, sts: &[WorldState]) -> EventBatch {
     let n = sts.len();
     let c = v.schema().len();
@@ -445,9 +481,75 @@ struct Run<'a> {
     img: Image,
     plans: Vec<PlanRecord>,
     env_steps: usize,
+    /// The last hybrid decision's inputs and both windows (for fitting the gate).
+    last_candidates: Option<(Candidates, Vec<f32>, Vec<f32>)>,
 }
 
 impl Run<'_> {
+    /// Replays the noisy expert up to the window's start (`lead` steps before it first meets
+    /// the goal on a fork; when it never does, `lead` steps before its plan's end), recording
+    /// the frames and encoding the model-step boundaries that end at the start.
+    fn window_prefix(&mut self, lead: usize) {
+        let v = &self.setup.binding.verifier;
+        let Some(sc) = channel(v, "success") else {
+            return;
+        };
+        let s0 = v.state(&self.frames[0]);
+        let mut probe = self.env.fork();
+        let mut expert = ScriptedExpert::new(probe.default_noise());
+        expert.reset(policy_seed(self.seed));
+        let steps = probe.default_steps();
+        let mut actions = Vec::new();
+        let mut first = None;
+        for t in 0..steps {
+            let a = expert.act(probe.as_mut());
+            let f = probe.step(&a);
+            actions.push(a);
+            if v.labels(&s0, &v.state(&f))[sc] >= 1.0 {
+                first = Some(t + 1);
+                break;
+            }
+        }
+        let start = first.unwrap_or(steps).saturating_sub(lead);
+        let fs = self.setup.model.frameskip();
+        self.boundary.clear();
+        if start % fs == 0 {
+            let z = self.encode_now();
+            self.boundary.push(z);
+        }
+        for (j, a) in actions[..start].iter().enumerate() {
+            self.frames.push(self.env.step(a));
+            if (start - (j + 1)) % fs == 0 {
+                let z = self.encode_now();
+                self.boundary.push(z);
+            }
+        }
+    }
+
+    /// Executes `plan` (normalised) on a fork of the environment for at most `limit`
+    /// environment steps and says whether the goal then holds (fitting the gate: training
+    /// windows only).
+    fn succeeds_on_fork(&self, plan: &[f32], limit: usize) -> bool {
+        let m = &self.setup.model;
+        let (a, ea) = (m.action_dim(), m.meta.env_action_dim);
+        let mut raw = Vec::new();
+        to_raw(m, plan, &mut raw);
+        let mut e = self.env.fork();
+        let mut last = None;
+        for step in raw
+            .chunks_exact(ea)
+            .take(limit.min(plan.len() / a * m.frameskip()))
+        {
+            let act: Vec<f64> = step.iter().map(|&x| x as f64).collect();
+            last = Some(e.step(&act));
+        }
+        let v = &self.setup.binding.verifier;
+        let (Some(f), Some(c)) = (last, channel(v, "success")) else {
+            return false;
+        };
+        v.labels(&v.state(&self.frames[0]), &v.state(&f))[c] >= 1.0
+    }
+
     fn encode_now(&mut self) -> Vec<f32> {
         self.img = Image::observation();
         self.env.render_view(0, &mut self.img);
@@ -553,21 +655,15 @@ impl Plant for Run<'_> {
             rec.archive_pick = p.archive_pick;
             if st.planner == PlannerArg::Hybrid {
                 let demo = self.demo_window(replan);
-                let both = [p.actions.clone(), demo.clone()].concat();
-                let mut ev = Evaluation::default();
-                w.events = true;
-                w.evaluate(&both, 2, cfg.horizon, &mut ev);
-                let mut s = Vec::new();
-                obj.scores(&ev, &mut s);
-                let u = channel(v, "uncertainty").map_or(0.0, |c| ev.events.get(c, 0));
-                let cands = Candidates {
-                    cem_score: s[0],
-                    demo_score: s[1],
-                    cem_uncertainty: u,
-                };
+                let cands = score_pair(&mut w, &mut obj, v, &p.actions, &demo, cfg.horizon);
+                self.last_candidates = Some((cands, p.actions.clone(), demo.clone()));
                 let (choice, _) = st.gate.select(&cands, &p.actions, &demo);
                 rec.cem_executed = Some(choice == Choice::Cem);
-                rec.score = if choice == Choice::Cem { s[0] } else { s[1] };
+                rec.score = if choice == Choice::Cem {
+                    cands.cem_score
+                } else {
+                    cands.demo_score
+                };
                 rec.cost = p.cost;
                 rec.best_cost = p.best_cost;
                 rec.seconds = t.elapsed().as_secs_f64();
@@ -685,6 +781,52 @@ fn goal_observation(
     best.map(|(d, z)| (z, d))
 }
 
+/// One training window for fitting the hybrid gate ([`evwm_learn::plan::gate::fit`]): the
+/// episode's first plan as the hybrid planner makes it (both predicted scores, the CEM
+/// window's U), then each window executed on its own fork of the simulator for the budget and
+/// judged by the compiled goal. Only for seeds of the model's training set: the simulator's
+/// verdicts are what a deployable gate must not see at test time.
+pub fn training_window(
+    setup: &Setup,
+    settings: &Settings,
+    seed: u64,
+) -> Result<TrainingWindow, String> {
+    if settings.planner != PlannerArg::Hybrid {
+        return Err("fitting the gate needs the hybrid planner".into());
+    }
+    let mut env = setup.task.build();
+    let first = env.reset(seed);
+    let mut run = Run {
+        setup,
+        settings,
+        seed,
+        env,
+        frames: vec![first.clone()],
+        boundary: Vec::new(),
+        goal_vec: setup.model.goal_from_frame(&first),
+        goal_state: None,
+        img: Image::observation(),
+        plans: Vec::new(),
+        env_steps: 0,
+        last_candidates: None,
+    };
+    let z0 = run.encode_now();
+    run.boundary.push(z0);
+    if let Some(lead) = settings.window {
+        run.window_prefix(lead);
+    }
+    run.plan(0, &[]);
+    let (candidates, cem, demo) = run
+        .last_candidates
+        .take()
+        .ok_or("the hybrid planner made no decision")?;
+    Ok(TrainingWindow {
+        candidates,
+        cem_success: run.succeeds_on_fork(&cem, settings.budget),
+        demo_success: run.succeeds_on_fork(&demo, settings.budget),
+    })
+}
+
 /// Runs one episode.
 pub fn run_episode(setup: &Setup, settings: &Settings, seed: u64) -> Result<EpisodeResult, String> {
     let m = &setup.model;
@@ -740,9 +882,13 @@ pub fn run_episode(setup: &Setup, settings: &Settings, seed: u64) -> Result<Epis
         img: Image::observation(),
         plans: Vec::new(),
         env_steps: 0,
+        last_candidates: None,
     };
     let z0 = run.encode_now();
     run.boundary.push(z0);
+    if let Some(lead) = settings.window {
+        run.window_prefix(lead);
+    }
     let report = mpc::run(
         &mut run,
         &MpcConfig {
@@ -841,6 +987,7 @@ fn run_inner(args: Args, color: bool) -> Result<u8, String> {
             margin: args.gate_margin,
             max_uncertainty: args.gate_max_u,
         },
+        window: args.window,
     };
     let started = Instant::now();
     let r = run_episode(&setup, &settings, args.seed)?;
