@@ -118,7 +118,7 @@ enum OutFormat {
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// The task spec (a navigation spec: PointMaze, Wall-Single).
+    /// The task spec (PointMaze, Wall-Single, the tabletop: any simulated spec with a model).
     #[arg(value_name = "SPEC")]
     spec: PathBuf,
     /// The world model (`evwm train`).
