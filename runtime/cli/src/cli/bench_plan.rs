@@ -596,17 +596,8 @@ fn run_inner(args: Args, color: bool) -> Result<(), String> {
             .filter_map(|&(ri, g, mi, n)| {
                 let row = &cfg.rows[ri];
                 let s = &setups[&(mi, g.name())];
-                let settings = Settings {
-                    planner: row.planner,
-                    cem: cfg.cem.clone(),
-                    w_f: row.w_f,
-                    alpha: row.alpha,
-                    budget: cfg.budget,
-                    execute: cfg.cem.horizon,
-                    archive: row.archive,
-                    gate: gates.get(&(ri, mi)).copied().unwrap_or(row.gate),
-                    window: cfg.window,
-                };
+                let settings =
+                    row_settings(&cfg, row, gates.get(&(ri, mi)).copied().unwrap_or(row.gate));
                 evwm_learn::nn::set_threads(1);
                 let res = run_episode(s, &settings, cfg.seed_base + eval_seed(n));
                 let k = done.fetch_add(1, Ordering::Relaxed) + 1;
@@ -654,6 +645,21 @@ fn run_inner(args: Args, color: bool) -> Result<(), String> {
     summarise(&cfg, &cells, &eps_dir, &args.out, wall)
 }
 
+/// One row's episode settings under `gate`.
+fn row_settings(cfg: &Config, row: &Row, gate: Gate) -> Settings {
+    Settings {
+        planner: row.planner,
+        cem: cfg.cem.clone(),
+        w_f: row.w_f,
+        alpha: row.alpha,
+        budget: cfg.budget,
+        execute: cfg.cem.horizon,
+        archive: row.archive,
+        gate,
+        window: cfg.window,
+    }
+}
+
 /// The fitted gate of every `gate_fit` row and model: `DIR/gates.json` when an earlier run
 /// wrote it, else fitted now on training windows (seeds 0..N) and written there.
 fn fit_gates(
@@ -697,17 +703,7 @@ fn fit_gates(
             }
             let g = cfg.goals[0];
             let s = &setups[&(mi, g.name())];
-            let settings = Settings {
-                planner: row.planner,
-                cem: cfg.cem.clone(),
-                w_f: row.w_f,
-                alpha: row.alpha,
-                budget: cfg.budget,
-                execute: cfg.cem.horizon,
-                archive: row.archive,
-                gate: row.gate,
-                window: cfg.window,
-            };
+            let settings = row_settings(cfg, row, row.gate);
             eprintln!(
                 "row `{}`, model {mi}: fitting the gate on {n} training windows (seeds 0..{n})",
                 row.name

@@ -485,7 +485,39 @@ struct Run<'a> {
     last_candidates: Option<(Candidates, Vec<f32>, Vec<f32>)>,
 }
 
-impl Run<'_> {
+impl<'a> Run<'a> {
+    /// An episode at its start: frame 0 encoded, then the window's prefix when
+    /// `settings.window` asks for one.
+    fn start(
+        setup: &'a Setup,
+        settings: &'a Settings,
+        seed: u64,
+        env: Box<dyn Env>,
+        first: Frame,
+        goal_state: Option<FeatureGoal>,
+    ) -> Run<'a> {
+        let mut run = Run {
+            setup,
+            settings,
+            seed,
+            env,
+            goal_vec: setup.model.goal_from_frame(&first),
+            frames: vec![first],
+            boundary: Vec::new(),
+            goal_state,
+            img: Image::observation(),
+            plans: Vec::new(),
+            env_steps: 0,
+            last_candidates: None,
+        };
+        let z0 = run.encode_now();
+        run.boundary.push(z0);
+        if let Some(lead) = settings.window {
+            run.window_prefix(lead);
+        }
+        run
+    }
+
     /// Replays the noisy expert up to the window's start (`lead` steps before it first meets
     /// the goal on a fork; when it never does, `lead` steps before its plan's end), recording
     /// the frames and encoding the model-step boundaries that end at the start.
@@ -796,25 +828,7 @@ pub fn training_window(
     }
     let mut env = setup.task.build();
     let first = env.reset(seed);
-    let mut run = Run {
-        setup,
-        settings,
-        seed,
-        env,
-        frames: vec![first.clone()],
-        boundary: Vec::new(),
-        goal_vec: setup.model.goal_from_frame(&first),
-        goal_state: None,
-        img: Image::observation(),
-        plans: Vec::new(),
-        env_steps: 0,
-        last_candidates: None,
-    };
-    let z0 = run.encode_now();
-    run.boundary.push(z0);
-    if let Some(lead) = settings.window {
-        run.window_prefix(lead);
-    }
+    let mut run = Run::start(setup, settings, seed, env, first, None);
     run.plan(0, &[]);
     let (candidates, cem, demo) = run
         .last_candidates
@@ -833,7 +847,6 @@ pub fn run_episode(setup: &Setup, settings: &Settings, seed: u64) -> Result<Epis
     let mut env = setup.task.build();
     let first = env.reset(seed);
     let v = &setup.binding.verifier;
-    let goal_vec = m.goal_from_frame(&first);
     let uses_features = matches!(settings.planner, PlannerArg::Feature)
         || matches!(settings.planner, PlannerArg::Evwm | PlannerArg::Hybrid) && settings.w_f != 0.0;
     let (goal_state, goal_err) = if uses_features {
@@ -870,25 +883,7 @@ pub fn run_episode(setup: &Setup, settings: &Settings, seed: u64) -> Result<Epis
     } else {
         (None, None)
     };
-    let mut run = Run {
-        setup,
-        settings,
-        seed,
-        env,
-        frames: vec![first],
-        boundary: Vec::new(),
-        goal_vec,
-        goal_state,
-        img: Image::observation(),
-        plans: Vec::new(),
-        env_steps: 0,
-        last_candidates: None,
-    };
-    let z0 = run.encode_now();
-    run.boundary.push(z0);
-    if let Some(lead) = settings.window {
-        run.window_prefix(lead);
-    }
+    let mut run = Run::start(setup, settings, seed, env, first, goal_state);
     let report = mpc::run(
         &mut run,
         &MpcConfig {
