@@ -6,7 +6,8 @@
 # random-action bursts (`--perturb`, failures and recoveries), a held-out set of the same kind
 # (other seeds), one model per goal (bench/learn/tabletop_train.json), and the held-out
 # evaluation at H = 4 model steps (20 environment steps: the paper's H = 20 windows) as
-# `evwm.model-eval/1` JSON. Every step is skipped when its output exists, so an interrupted run
+# `evwm.model-eval/1` JSON; the contrast rates (the recorded window against Gaussian, zero and
+# shuffled actions) on held-out demonstrations without bursts (seeds 300000..). Every step is skipped when its output exists, so an interrupted run
 # resumes. EPISODES (default 40) training and HELD (default 10) held-out episodes per goal.
 set -euo pipefail
 OUT=${OUT:-target/bench-learn/tabletop}
@@ -31,8 +32,16 @@ for spec in specs/libero_goal/*.bddl; do
     "$EVWM" train "$spec" --data "$d/train" -o "$d/model.safetensors" --seed 0 --jobs "$JOBS" --config bench/learn/tabletop_train.json
   fi
   if [ ! -f "$d/eval_h4.json" ]; then
-    "$EVWM" eval-model "$d/model.safetensors" --data "$d/held" --horizon 4 --contrast 1000 --format json > "$d/eval_h4.tmp"
+    "$EVWM" eval-model "$d/model.safetensors" --data "$d/held" --horizon 4 --format json > "$d/eval_h4.tmp"
     mv "$d/eval_h4.tmp" "$d/eval_h4.json"
+  fi
+  # demonstrations without bursts (the expert with its noise only), for the contrast rates
+  if [ ! -f "$d/demo/dataset.json" ]; then
+    "$EVWM" dataset "$spec" --episodes "$HELD" --seed 300000 --images --jobs "$JOBS" -o "$d/demo"
+  fi
+  if [ ! -f "$d/contrast_h4.json" ]; then
+    "$EVWM" eval-model "$d/model.safetensors" --data "$d/demo" --horizon 4 --contrast 1000 --format json > "$d/contrast_h4.tmp"
+    mv "$d/contrast_h4.tmp" "$d/contrast_h4.json"
   fi
 done
 # the table (docs/LEARN.md): one row per goal, from the eval JSON
@@ -40,7 +49,8 @@ done
   echo "| goal | windows (positive) | success AUC, heads | goal false at start | encoded true future | verifier S | ranked | S gap | ranked gap | demo > Gaussian / zero / shuffled (S) | (ranked) |"
   echo "|---|---|---|---|---|---|---|---|---|---|---|"
   for f in "$OUT"/*/eval_h4.json; do
-    jq -r --arg g "$(basename "$(dirname "$f")")" '
+    jq -r --arg g "$(basename "$(dirname "$f")")" --slurpfile k "$(dirname "$f")/contrast_h4.json" '
+      .contrast = $k[0].contrast |
       def r: if . == null then "—" else (. * 1000 | round / 1000 | tostring) end;
       def c(s): if .contrast == null or .contrast[s] == null then "—" else
         "\(.contrast[s].gaussian.demo_higher | r) / \(.contrast[s].zero.demo_higher | r) / \(.contrast[s].shuffled.demo_higher | r)" end;
