@@ -59,6 +59,8 @@ pub use spec::*;
 
 /// Height of the table top (m).
 pub const TABLE_TOP: f64 = 0.9;
+/// The table top's half-sizes along world x and y (centred on the origin).
+pub const TABLE_HALF: [f64; 2] = [0.5, 0.6];
 /// Height of the workspace zones' site centres (LIBERO's: 5 mm under the top).
 pub const ZONE_Z: f64 = 0.895;
 /// Physics step (s).
@@ -470,7 +472,11 @@ impl Tabletop {
         p.insert(
             &s.table,
             RigidBodyBuilder::fixed(),
-            vec![cuboid([0.5, 0.6, 0.025], Iso::at([0.0, 0.0, TABLE_TOP - 0.025])).friction(1.0)],
+            vec![cuboid(
+                [TABLE_HALF[0], TABLE_HALF[1], 0.025],
+                Iso::at([0.0, 0.0, TABLE_TOP - 0.025]),
+            )
+            .friction(1.0)],
         );
         let place = |rng: &mut Rng, pl: &Placement, z: f64| {
             let (x, y, a) = sample(rng, pl);
