@@ -223,7 +223,7 @@ impl Tabletop {
                     .apply([CAB_C[0], y, LEVELS[*k].1 - 0.027 + 0.001])
             }
             Place::Table(x, y) => [*x, *y, TABLE_TOP + 0.001],
-            Place::Away | Place::ClearOf(_) => {
+            Place::Away | Place::ClearOf(_) | Place::Edge => {
                 let p = s.eef().p;
                 [p[0], p[1], TABLE_TOP + 0.001]
             }
@@ -770,13 +770,16 @@ impl Tabletop {
     /// The gripper, fingers open and turned so they lie across the push, stands behind the
     /// plate with both fingertips on its rim (the plate nests between them) and moves on along
     /// the line to the waypoint; off the line it lifts, goes round and comes down behind it
-    /// again. Done inside the zone with a centimetre to spare: it lifts away.
+    /// again. Done inside the zone with a centimetre to spare: it lifts away. `precise` (out
+    /// over the table's edge, where a plate sliding on would fall): the last few centimetres
+    /// slowly enough that the plate, let go, slides less than what is left to go.
     pub(super) fn push_expert(
         &self,
         s: &TabletopState,
         plate: usize,
         centre: [f64; 2],
         rect: [f64; 4],
+        precise: bool,
     ) -> Vec<f64> {
         let eef = s.eef();
         let p = s.object(plate).p;
@@ -784,9 +787,30 @@ impl Tabletop {
             && p[0] < rect[2] - 0.01
             && p[1] > rect[1] + 0.01
             && p[1] < rect[3] - 0.01;
+        // Pushed slowly, the plate can stall with the fingertips on its rim short of the box
+        // (without noise to unstick it): within 1.5 cm of the centre and at rest is done.
+        let still = norm(s.physics.linvel(s.objects[plate])) < 0.005;
+        let inside =
+            inside || (precise && still && (centre[0] - p[0]).hypot(centre[1] - p[1]) < 0.015);
         let high = PUSH_Z + 0.08;
         let level = yaw(yaw_of(eef.q));
+        if precise && p[2] < TABLE_TOP {
+            // Off the table: nothing left to push.
+            return servo_action(s, [eef.p[0], eef.p[1], high + 0.1], level, false);
+        }
         if inside {
+            if precise && eef.p[2] < PUSH_Z + 0.02 && dist_xy(eef.p, p) < PLATE_R + 0.02 {
+                // Back off level first: lifting straight from the rim, the fingertips (still
+                // pressing it) drag that side up, and the plate tips over the edge.
+                let away = [eef.p[0] - p[0], eef.p[1] - p[1]];
+                let n = away[0].hypot(away[1]).max(1e-9);
+                let t = [
+                    p[0] + away[0] / n * (PLATE_R + 0.03),
+                    p[1] + away[1] / n * (PLATE_R + 0.03),
+                    eef.p[2],
+                ];
+                return servo_action(s, t, level, false);
+            }
             return servo_action(s, [eef.p[0], eef.p[1], high + 0.1], level, false);
         }
         let first = [centre[0] + 0.12, centre[1]];
@@ -812,7 +836,13 @@ impl Tabletop {
         let target = if low && along < contact + 0.01 && along > contact - 0.03 && lat.abs() < 0.012
         {
             // On the line behind the plate: push on, no further than the waypoint.
-            let step = dist.min(0.04);
+            // The gripper leads the plate by `step` and moves at up to 30 times that per
+            // second; a plate let go at v slides v² / 2μg (μ = 1) further.
+            let step = if precise {
+                dist.min(0.04).min(0.1 * dist.sqrt())
+            } else {
+                dist.min(0.04)
+            };
             let t = add([p[0], p[1], PUSH_Z], scale(d, contact + step));
             add(t, scale(n, -lat * 0.5))
         } else if low && norm(sub(eef.p, behind)) > 0.015 {
@@ -823,6 +853,345 @@ impl Tabletop {
             behind
         };
         servo_action(s, target, grip, false)
+    }
+}
+
+/// Lifting a flat disc wider than the gripper's opening (the plate, 14 cm across, 1.6 cm
+/// thick) by its rim: the rim's centre this far inside the table's edge when it is pushed out
+/// over it ([`Tabletop::edge_target`]), the least overhang the pinch needs (the lower
+/// finger's tip 1.2 cm clear of the table's edge, 4 mm of rim between the fingers), how far
+/// the rim overhangs the fixture top's edge where it is set down (the lower finger passes
+/// down beside that edge), how far inside the rim the gripper's origin closes at most, and
+/// how high over its resting place it lets go.
+pub const EDGE_INSET: f64 = 0.025;
+pub const OVERHANG_MIN: f64 = 0.026;
+const TOP_OVERHANG: f64 = 0.045;
+const RIM_GRIP_IN: f64 = 0.015;
+const RIM_RELEASE: f64 = 0.005;
+/// The plate's half thickness.
+const PLATE_HALF_H: f64 = 0.008;
+
+/// The gripper's orientation for pinching a flat rim from the side: rolled a quarter turn so
+/// that the fingers close along world z (its y axis up), coming in along the horizontal unit
+/// vector `d` (its z axis along −d: the fingertips point along `d`).
+pub(super) fn rim_grip(d: V3) -> Q {
+    let z = v3(scale(d, -1.0));
+    let y = v3([0.0, 0.0, 1.0]);
+    let x = y.cross(&z);
+    UnitQuaternion::from_rotation_matrix(&na::Rotation3::from_basis_unchecked(&[x, y, z]))
+}
+
+/// The horizontal unit vector along `v` (world x when `v` is vertical).
+fn horizontal(v: V3) -> V3 {
+    let n = v[0].hypot(v[1]);
+    if n < 1e-6 {
+        [1.0, 0.0, 0.0]
+    } else {
+        [v[0] / n, v[1] / n, 0.0]
+    }
+}
+
+/// How far the point `p` (x, y) lies outside the rectangle `half` around `c` in `frame`'s
+/// x–y plane (negative inside).
+fn box_distance(frame: &Iso, c: [f64; 2], half: [f64; 2], p: [f64; 2]) -> f64 {
+    let l = frame.inverse().apply([p[0], p[1], frame.p[2]]);
+    let dx = (l[0] - c[0]).abs() - half[0];
+    let dy = (l[1] - c[1]).abs() - half[1];
+    if dx > 0.0 || dy > 0.0 {
+        dx.max(0.0).hypot(dy.max(0.0))
+    } else {
+        dx.max(dy)
+    }
+}
+
+impl Tabletop {
+    /// Whether object `obj` is lifted by its rim: a flat disc wider than the gripper's opening
+    /// (the plate: 14 cm across, the fingers open to 9 cm), which no grip from above closes
+    /// across.
+    pub(super) fn lifted_by_rim(&self, obj: usize) -> bool {
+        self.spec.objects[obj].category == "plate"
+    }
+
+    /// Whether a rim-lifted object can be set down at `place`: a fixture's flat top with free
+    /// sides below its edge, where the lower finger passes down beside the edge (the cabinet's
+    /// top side). Not the stove (its top stands 1.5 cm over the table: no room for the lower
+    /// finger under the rim), a drawer's tray (walls), the rack, or another object.
+    pub(super) fn rim_top(&self, place: &Place) -> bool {
+        match place {
+            Place::Site(i) => matches!(
+                &self.spec.sites[*i].kind,
+                SiteKind::Fixture { parent, drawer: None, .. } if *parent == self.spec.cabinet.0
+            ),
+            _ => false,
+        }
+    }
+
+    /// How far the point `p` (x, y) lies from everything standing on the table but object
+    /// `skip`: the other objects' footprints, the cabinet (its drawers as they are), the
+    /// stove and the rack.
+    fn clearance(&self, s: &TabletopState, p: [f64; 2], skip: usize) -> f64 {
+        let mut d = f64::INFINITY;
+        for i in 0..self.spec.objects.len() {
+            if i != skip {
+                let o = s.object(i).p;
+                d = d.min((o[0] - p[0]).hypot(o[1] - p[1]) - self.footprint_radius(i));
+            }
+        }
+        d = d.min(box_distance(&s.cabinet_pose, CAB_C, CAB_HALF, p));
+        for k in 0..LEVELS.len() {
+            let (b, _) = self.drawer_box(s, k);
+            let c = [(b[0] + b[2]) / 2.0, (b[1] + b[3]) / 2.0];
+            let h = [(b[2] - b[0]) / 2.0, (b[3] - b[1]) / 2.0];
+            d = d.min(box_distance(&Iso::id(), c, h, p));
+        }
+        d = d.min(box_distance(&s.stove_pose, [0.10, 0.0], [0.16, 0.11], p));
+        d.min(box_distance(&s.iso(s.rack), [0.0, 0.0], [0.12, 0.12], p))
+    }
+
+    /// Where object `obj` is pushed so that it overhangs the table's edge: of the four edges,
+    /// the nearest one whose straight push path keeps the object's footprint 1 cm clear of
+    /// everything else (closer than it starts), the centre [`EDGE_INSET`] inside the edge
+    /// (the rim 4.5 cm over it), level with where the object is along the edge; and the box the
+    /// push must end in (2 cm either way across the edge, 3 cm along it).
+    pub(super) fn edge_target(&self, s: &TabletopState, obj: usize) -> ([f64; 2], [f64; 4]) {
+        let p = s.object(obj).p;
+        let r = self.footprint_radius(obj);
+        let start = self.clearance(s, [p[0], p[1]], obj);
+        let mut best = (f64::INFINITY, [p[0], p[1]], [0.02; 2]);
+        for (axis, sign) in [(0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0)] {
+            let other = 1 - axis;
+            let lim = TABLE_HALF[other] - r - 0.05;
+            let mut c = [0.0; 2];
+            c[axis] = sign * (TABLE_HALF[axis] - EDGE_INSET);
+            c[other] = p[other].clamp(-lim, lim);
+            let len = (c[0] - p[0]).hypot(c[1] - p[1]);
+            let blocked = (1..=16).any(|k| {
+                let t = k as f64 / 16.0;
+                let q = [p[0] + t * (c[0] - p[0]), p[1] + t * (c[1] - p[1])];
+                let d = self.clearance(s, q, obj);
+                d < r + 0.01 && d < start - 0.002
+            });
+            let cost = len + if blocked { 10.0 } else { 0.0 };
+            if cost < best.0 {
+                let mut half = [0.03; 2];
+                half[axis] = 0.02;
+                best = (cost, c, half);
+            }
+        }
+        let (_, c, h) = best;
+        (c, [c[0] - h[0], c[1] - h[1], c[0] + h[0], c[1] + h[1]])
+    }
+
+    /// The outward normal of the table edge object `obj` overhangs by at least
+    /// [`OVERHANG_MIN`] while it rests level on the table (its centre still over it), and by
+    /// how much.
+    pub(super) fn table_overhang(&self, s: &TabletopState, obj: usize) -> Option<(V3, f64)> {
+        if s.held() == Some(Held::Object(obj)) {
+            return None;
+        }
+        let o = s.object(obj);
+        let up = qrot(o.q, [0.0, 0.0, 1.0]);
+        if (o.p[2] - (TABLE_TOP + PLATE_HALF_H)).abs() > 0.006 || up[2] < 0.98 {
+            return None;
+        }
+        let r = self.footprint_radius(obj);
+        let mut best: Option<(V3, f64)> = None;
+        for (axis, sign) in [(0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0)] {
+            let out = sign * o.p[axis] + r - TABLE_HALF[axis];
+            if out >= OVERHANG_MIN && out < r && best.is_none_or(|b| out > b.1) {
+                let mut n = [0.0; 3];
+                n[axis] = sign;
+                best = Some((n, out));
+            }
+        }
+        best
+    }
+
+    /// Where a rim-lifted object's centre rests on the fixture top `place`, and the outward
+    /// normal of the side it is set down at: of the top's free sides (the cabinet's two sides
+    /// and its back; its front carries the drawers), the one needing the least turn from the
+    /// gripper's approach `d` whose outside is clear for the gripper (3 cm from everything),
+    /// the rim [`TOP_OVERHANG`] over that edge, the centre kept 2 cm inside the site's box.
+    fn rim_place(&self, s: &TabletopState, obj: usize, place: &Place, d: V3) -> (V3, V3) {
+        let cab = s.cabinet_pose;
+        let r = self.footprint_radius(obj);
+        let z = self.rest_point(s, obj, place, [0.0; 2], 0.0)[2];
+        let (site_c, site_h) = match place {
+            Place::Site(i) => match &self.spec.sites[*i].kind {
+                SiteKind::Fixture { local, half, .. } => ([local.p[0], local.p[1]], *half),
+                _ => (CAB_C, [CAB_HALF[0], CAB_HALF[1], 0.0]),
+            },
+            _ => (CAB_C, [CAB_HALF[0], CAB_HALF[1], 0.0]),
+        };
+        let mut best = (f64::INFINITY, [0.0; 3], [1.0, 0.0, 0.0]);
+        for (axis, sign) in [(0, 1.0), (0, -1.0), (1, 1.0)] {
+            let mut l = CAB_C;
+            l[axis] += sign * (CAB_HALF[axis] - (r - TOP_OVERHANG));
+            for k in 0..2 {
+                let m = site_h[k] - 0.02;
+                l[k] = l[k].clamp(site_c[k] - m, site_c[k] + m);
+            }
+            let c = cab.apply([l[0], l[1], 0.0]);
+            let mut nl = [0.0; 3];
+            nl[axis] = sign;
+            let n = qrot(cab.q, nl);
+            let turn = (-dot(d, n)).clamp(-1.0, 1.0).acos();
+            let blocked = [0.0, 0.04, 0.08, 0.12].iter().any(|t| {
+                let q = add(c, scale(n, r + t));
+                self.clearance(s, [q[0], q[1]], obj) < 0.03
+            });
+            let cost = turn + if blocked { 10.0 } else { 0.0 };
+            if cost < best.0 {
+                best = (cost, [c[0], c[1], z], n);
+            }
+        }
+        (best.1, best.2)
+    }
+
+    /// Whether rim-lifted object `obj` rests on the fixture top `place`: level, at its resting
+    /// height, its centre over the top.
+    fn rests_on_top(&self, s: &TabletopState, obj: usize, place: &Place) -> bool {
+        let o = s.object(obj);
+        let z = self.rest_point(s, obj, place, [0.0; 2], 0.0)[2];
+        let l = s.cabinet_pose.inverse().apply(o.p);
+        (o.p[2] - z).abs() < 0.012
+            && qrot(o.q, [0.0, 0.0, 1.0])[2] > 0.98
+            && (l[0] - CAB_C[0]).abs() < CAB_HALF[0]
+            && (l[1] - CAB_C[1]).abs() < CAB_HALF[1]
+    }
+
+    /// The rim expert: a flat disc wider than the gripper (the plate) onto a fixture top.
+    /// Resting on the table without overhanging its edge, it is pushed out over the nearest
+    /// clear edge ([`Tabletop::edge_target`], the push expert); overhanging it, the gripper,
+    /// rolled so its fingers close along world z ([`rim_grip`]), goes over a point 4.5 cm
+    /// outside the rim, comes down level with the disc, comes in along the edge's normal
+    /// until its origin is up to [`RIM_GRIP_IN`] inside the rim (the lower finger's tip 1.2 cm
+    /// clear of the table's edge) and closes on the rim, top and bottom. Held, it rises
+    /// 9 cm over where it lets go, turns (only up there) to the side of the top it is set
+    /// down at ([`Tabletop::rim_place`]: the rim overhangs that edge and the lower finger
+    /// passes down beside it), keeping the disc level, comes straight down once within 8 mm
+    /// sideways and lets go [`RIM_RELEASE`] over its resting place; then it opens, backs off
+    /// horizontally away from the disc, and rises. Stateless, as the other experts.
+    pub(super) fn rim_expert(
+        &self,
+        s: &TabletopState,
+        obj: usize,
+        place: &Place,
+        off: [f64; 2],
+    ) -> Vec<f64> {
+        let eef = s.eef();
+        let o = s.object(obj);
+        let r = self.footprint_radius(obj);
+        let rot_err = |q: Q| norm(qlog(qmul(q, qconj(eef.q))));
+        // The gripper's approach: where its fingertips point, horizontally.
+        let d_now = horizontal(qrot(eef.q, [0.0, 0.0, -1.0]));
+        if s.held() == Some(Held::Object(obj)) {
+            let (c, n) = self.rim_place(s, obj, place, d_now);
+            let mut q_star = rim_grip(scale(n, -1.0));
+            // Keep the disc level as held (a finger landing first tilts it a few degrees).
+            let held_axis = qrot(qconj(eef.q), qrot(o.q, [0.0, 0.0, 1.0]));
+            q_star = qmul(
+                rotation_between(qrot(q_star, held_axis), [0.0, 0.0, 1.0]),
+                q_star,
+            );
+            let rel = eef.inverse().mul(&o);
+            let drop = [c[0] + off[0], c[1] + off[1], c[2] + RIM_RELEASE];
+            let want = sub(drop, qrot(q_star, rel.p));
+            let carry = want[2] + 0.09;
+            let xy = dist_xy(want, eef.p);
+            let low = eef.p[2] < carry - 0.01;
+            let (target, rot, close) = if (xy < 0.006 || (low && xy < 0.012))
+                && rot_err(q_star) < 0.15
+                && eef.p[2] < carry + 0.02
+            {
+                // Over the place: straight down (the lower finger beside the top's edge),
+                // let go there, or once the disc sits on the top.
+                let there = norm(sub(want, eef.p)) < 0.006 || o.p[2] < c[2] + 0.002;
+                (want, q_star, !there)
+            } else if xy < 0.05 && eef.p[2] < carry + 0.02 && eef.p[2] > want[2] - 0.005 {
+                // Close: correct sideways without coming lower.
+                ([want[0], want[1], eef.p[2]], q_star, true)
+            } else if eef.p[2] < carry - 0.03 {
+                // Straight up first, as held (beside the table's edge, the disc still over
+                // the table).
+                ([eef.p[0], eef.p[1], carry], rim_grip(d_now), true)
+            } else {
+                ([want[0], want[1], carry], q_star, true)
+            };
+            return servo_action(s, target, rot, close);
+        }
+        if self.rests_on_top(s, obj, place) {
+            // Open where it let go, back off horizontally away from the disc, then rise.
+            let out = horizontal(sub(eef.p, o.p));
+            let along = dot(sub(eef.p, o.p), out);
+            let q = rim_grip(scale(out, -1.0));
+            let target = if s.finger < FINGER_OPEN - 0.002 && along < r + 0.03 {
+                eef.p
+            } else if along < r + 0.10 {
+                let t = add(o.p, scale(out, r + 0.12));
+                [t[0], t[1], eef.p[2]]
+            } else {
+                [eef.p[0], eef.p[1], eef.p[2].max(o.p[2] + 0.15)]
+            };
+            return servo_action(s, target, q, false);
+        }
+        if o.p[2] > TABLE_TOP + 0.03 || o.p[2] < TABLE_TOP - 0.02 {
+            // Neither on the table nor on the top (leaning, fallen): nothing to pinch; wait
+            // above, open.
+            let t = [eef.p[0], eef.p[1], eef.p[2].max(o.p[2] + 0.15)];
+            return servo_action(s, t, eef.q, false);
+        }
+        let Some((n, overhang)) = self.table_overhang(s, obj) else {
+            if qrot(eef.q, [0.0, 0.0, 1.0])[2] < 0.95 {
+                // Rolled from a pinch: up and level first, then push.
+                let t = [eef.p[0], eef.p[1], eef.p[2].max(o.p[2] + 0.12)];
+                return servo_action(s, t, yaw(yaw_of(eef.q)), false);
+            }
+            let (c, rect) = self.edge_target(s, obj);
+            return self.push_expert(s, obj, c, rect, true);
+        };
+        let q = rim_grip(scale(n, -1.0));
+        let t = [-n[1], n[0], 0.0];
+        let rim = add(o.p, scale(n, r));
+        let grip_in = (overhang - 0.022).clamp(0.004, RIM_GRIP_IN);
+        let grip = sub(rim, scale(n, grip_in));
+        let pre = add(rim, scale(n, 0.045));
+        let rel = sub(eef.p, grip);
+        let (along, lat, up) = (dot(rel, n), dot(rel, t).abs(), rel[2].abs());
+        let closing = s.finger < FINGER_OPEN - 0.0005;
+        let (target, close) = if closing && s.finger < PLATE_HALF_H - 0.003 {
+            // Closed past the rim without holding it: open and try again.
+            (eef.p, false)
+        } else if (along > -0.01 && along < 0.10 && lat < 0.005 && up < 0.005 && rot_err(q) < 0.15)
+            || (along > -0.01 && along < 0.065 && lat < 0.012 && up < 0.012)
+            || (closing && along < 0.012 && lat < 0.012 && up < 0.012)
+        {
+            // In line with the rim (entering the lane takes 5 mm of alignment, staying in it
+            // 12 mm: the open fingers clear the disc by 2.5 cm each side): in along the normal,
+            // 1.5 cm per step; close once there.
+            let there = along.abs() < 0.005 && lat < 0.006 && up < 0.003;
+            (
+                add(grip, scale(n, (along - 0.015).max(0.0))),
+                there || closing,
+            )
+        } else if along > -0.03 && along < 0.08 && lat < 0.06 && up < 0.04 {
+            // The open fingers around the rim but out of line: back out along the normal,
+            // level with the disc (going up, the lower finger would lift the rim).
+            ([pre[0], pre[1], grip[2]], false)
+        } else if dist_xy(pre, eef.p) < 0.01 && (rot_err(q) < 0.15 || eef.p[2] < o.p[2] + 0.1) {
+            // Outside the rim: down level with the disc (the fingers straddle it).
+            (pre, false)
+        } else if eef.p[2] < o.p[2] + 0.10 && dist_xy(pre, eef.p) > 0.03 {
+            // Low beside the disc (where the push left it): straight up first, not turning
+            // (rolling there, a finger would swing down onto the rim).
+            let t = [eef.p[0], eef.p[1], o.p[2] + 0.12];
+            return servo_action(s, t, eef.q, false);
+        } else {
+            // Over the point outside the rim, high enough that the rolled fingers clear the
+            // disc and what stands by it.
+            ([pre[0], pre[1], eef.p[2].max(o.p[2] + 0.12)], false)
+        };
+        servo_action(s, target, q, close)
     }
 }
 

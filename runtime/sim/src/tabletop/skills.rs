@@ -50,6 +50,10 @@ pub enum Place {
     /// an opening drawer would push, or that would lie under it, is set down before the drawer
     /// is opened.
     ClearOf(usize),
+    /// Out over the table's edge, so that a disc wider than the gripper overhangs it and its
+    /// rim can be pinched from the side (the edge and the point are
+    /// [`Tabletop::edge_target`]'s, from the object's current position).
+    Edge,
 }
 
 impl Place {
@@ -60,6 +64,7 @@ impl Place {
                 "a table point clear of {}_{}_drawer",
                 sp.cabinet.0, LEVELS[*k].0
             ),
+            Place::Edge => "an overhang off the table's edge".into(),
             _ => String::new(),
         }
     }
@@ -179,7 +184,7 @@ impl Skill {
             Place::Drawer(k) => format!("{}_{}_drawer", sp.cabinet.0, LEVELS[*k].0),
             Place::Table(x, y) => format!("table ({x:.3}, {y:.3})"),
             Place::Away => "a free table point".into(),
-            Place::ClearOf(_) => p.label(sp),
+            Place::ClearOf(_) | Place::Edge => p.label(sp),
         };
         match self {
             Skill::PickPlace { obj: o, place: p } => {
@@ -350,16 +355,20 @@ impl Tabletop {
                          (name one of a fixture's regions)"
                     ));
                 };
-                if self.cat(x) == "plate" {
+                if self.lifted_by_rim(x) {
                     return match place {
                         Place::Site(i) if matches!(sp.sites[i].kind, SiteKind::Zone(_)) => {
                             Ok((Skill::Push { obj: x, place }, self.clear(x, None)))
                         }
-                        _ => no(
-                            "no skill lifts the plate (14 cm across, wider than the gripper's \
-                             9 cm opening): it is only pushed across the table into a table zone"
-                                .into(),
-                        ),
+                        // Pushed out over the table's edge first (`plan_branch`), then lifted
+                        // by its rim.
+                        _ if self.rim_top(&place) => Ok((Skill::PickPlace { obj: x, place }, pre)),
+                        _ => no(format!(
+                            "the plate (14 cm across, wider than the gripper's 9 cm opening) \
+                             is only pushed across the table into a table zone, or lifted by \
+                             its rim over the table's edge onto a fixture top with free sides \
+                             (the cabinet's top side); no skill sets it on `{b}`"
+                        )),
                     };
                 }
                 if self.cat(x) == "wine_bottle" && matches!(place, Place::Drawer(_)) {
@@ -585,6 +594,42 @@ impl Tabletop {
             }
             steps.push(c);
         }
+        // A disc wider than the gripper going onto a fixture top, resting on the table
+        // without overhanging its edge: pushed out over the edge first, so that its rim can be
+        // pinched from the side. Its target, that the disc is not yet where it goes, holds
+        // throughout; the step ends once the disc overhangs the edge ([`Tabletop::cleared`]),
+        // and the lift waits for it (the literal is added to the lift's preconditions, which
+        // orders it first).
+        let mut edges = Vec::new();
+        for (i, st) in steps.iter().enumerate() {
+            let Skill::PickPlace { obj, ref place } = st.skill else {
+                continue;
+            };
+            if !self.lifted_by_rim(obj)
+                || !self.rim_top(place)
+                || s.held() == Some(Held::Object(obj))
+                || self.table_overhang(s, obj).is_some()
+            {
+                continue;
+            }
+            let skill = Skill::Push {
+                obj,
+                place: Place::Edge,
+            };
+            edges.push((
+                i,
+                Step {
+                    budget: skill.budget(),
+                    skill,
+                    target: st.target.negate(),
+                    pre: self.clear(obj, None),
+                },
+            ));
+        }
+        for (i, e) in edges {
+            steps[i].pre.push(e.target.clone());
+            steps.push(e);
+        }
         Ok((self.order(steps)?, satisfied))
     }
 
@@ -780,6 +825,14 @@ impl Tabletop {
                 }
             }
         };
+        // The edge a disc is pushed out over, and the side of a top it is set down at, follow
+        // from where it is ([`Tabletop::edge_target`], [`Tabletop::rim_expert`]).
+        if place == Place::Edge || (self.lifted_by_rim(obj) && self.rim_top(&place)) {
+            return Params {
+                place: Some(place),
+                off: [0.0; 2],
+            };
+        }
         let mut best = (f64::NEG_INFINITY, place.clone(), [0.0; 2]);
         let consider = |p: Place, off: [f64; 2], best: &mut (f64, Place, [f64; 2])| {
             let at = self.resting_pose(s, obj, &p, off);
@@ -861,6 +914,8 @@ impl Tabletop {
                 let place = p.place.clone().unwrap_or(Place::Away);
                 if self.cat(*obj) == "wine_bottle" {
                     self.bottle_expert(s, *obj, &place, p.off)
+                } else if self.lifted_by_rim(*obj) {
+                    self.rim_expert(s, *obj, &place, p.off)
                 } else {
                     self.bowl_expert(s, *obj, &place, p.off)
                 }
@@ -879,9 +934,10 @@ impl Tabletop {
                         _ => ([0.0; 2], [0.0; 4]),
                     },
                     Place::Table(x, y) => ([*x, *y], [x - 0.025, y - 0.025, x + 0.025, y + 0.025]),
+                    Place::Edge => self.edge_target(s, *obj),
                     _ => ([0.0; 2], [0.0; 4]),
                 };
-                self.push_expert(s, *obj, centre, rect)
+                self.push_expert(s, *obj, centre, rect, place == Place::Edge)
             }
             Skill::Drawer { k, open } => self.drawer_expert(s, *k, *open),
             Skill::Knob { on } => self.knob_expert(s, *on),
@@ -909,9 +965,14 @@ impl Tabletop {
     }
 
     /// What a step ends on beyond its target literal: a step setting an object clear of a
-    /// drawer's way ends once the object rests on the table clear of it.
+    /// drawer's way ends once the object rests on the table clear of it; a push out over the
+    /// table's edge once the object overhangs it.
     fn cleared(&self, s: &TabletopState, st: &Step) -> bool {
         match st.skill {
+            Skill::Push {
+                obj,
+                place: Place::Edge,
+            } => self.table_overhang(s, obj).is_some(),
             Skill::PickPlace {
                 obj,
                 place: Place::ClearOf(k),
@@ -925,7 +986,7 @@ impl Tabletop {
     }
 
     /// The radius of object `obj`'s footprint on the table.
-    fn footprint_radius(&self, obj: usize) -> f64 {
+    pub(super) fn footprint_radius(&self, obj: usize) -> f64 {
         match self.cat(obj) {
             "plate" => 0.07,
             "akita_black_bowl" => 0.056,
