@@ -634,6 +634,102 @@ fn the_push_expert_pushes_the_plate_to_the_stove_front() {
     }
 }
 
+const PLATE_CABINET: &str = "specs/goals/put_the_plate_on_top_of_the_cabinet.bddl";
+
+/// The plate (14 cm across, wider than the gripper's 9 cm opening) onto the cabinet's top:
+/// the plan pushes it out over the table's edge, then lifts it by its rim. Run on a clone,
+/// the push ends with the plate overhanging the edge, resting level on the table, never
+/// grasped; the lift holds it (the grasp constraint) well clear of the table and ends with it
+/// let go on the cabinet's top as the verifier judges (LIBERO's On for a fixture's site: the
+/// centre inside the site's box, touching the cabinet); the original state is untouched.
+#[test]
+fn the_plate_is_pushed_over_the_edge_then_lifted_by_its_rim_onto_the_cabinet() {
+    use evwm_sim::tabletop::{TABLE_HALF, TABLE_TOP};
+    let (_, g) = spec(PLATE_CABINET);
+    let t = Tabletop::new(TabletopSpec::from_graph(&g).unwrap());
+    let plan = t.plan(5).unwrap();
+    assert_eq!(
+        skills(&plan),
+        [
+            "push(plate_1 -> an overhang off the table's edge)",
+            "pick_place(plate_1 -> wooden_cabinet_1_top_side)"
+        ],
+        "{}",
+        plan.explain()
+    );
+    assert!(
+        plan.steps[1]
+            .pre
+            .iter()
+            .any(|p| p == "(not (on plate_1 wooden_cabinet_1_top_side))"),
+        "the lift waits for the push: {}",
+        plan.explain()
+    );
+    let plate = index(&t, "plate_1");
+    let judge = Interpreter::new(&g, Some(&t.scene()));
+    let on_top = |s: &TabletopState| {
+        judge
+            .atom_text(
+                &judge.state(&t.frame(s)),
+                Profile::Libero,
+                "(on plate_1 wooden_cabinet_1_top_side)",
+            )
+            .unwrap()
+            .truth
+    };
+    let s = t.reset(5);
+    let mut c = s.clone();
+    let mut e = t.expert(&c, 5);
+    let mut k = 0;
+    while t.skill(&e).as_deref() != Some("pick_place(plate_1 -> wooden_cabinet_1_top_side)") {
+        assert!(k < 150, "the push did not end");
+        let a = t.expert_act(&mut e, &c);
+        t.step(&mut c, &a);
+        k += 1;
+        assert_eq!(c.grasped(), None, "pushing never grasps");
+    }
+    let p = c.object(plate).p;
+    let overhang = (p[0].abs() + 0.07 - TABLE_HALF[0]).max(p[1].abs() + 0.07 - TABLE_HALF[1]);
+    assert!(
+        overhang > 0.026 && overhang < 0.07,
+        "after the push the rim overhangs the edge by {overhang:.3} (centre {p:?})"
+    );
+    assert!(
+        (p[2] - (TABLE_TOP + 0.008)).abs() < 0.003,
+        "the plate rests on the table"
+    );
+    let mut lifted = f64::NEG_INFINITY;
+    for _ in k..t.default_steps() {
+        let a = t.expert_act(&mut e, &c);
+        t.step(&mut c, &a);
+        if c.grasped() == Some(plate) {
+            lifted = lifted.max(c.object(plate).p[2]);
+        }
+    }
+    assert!(
+        lifted > TABLE_TOP + 0.2,
+        "held by its rim, the plate rose to {lifted:.3}"
+    );
+    assert_eq!(
+        on_top(&c),
+        Truth::True,
+        "the lift's postcondition on the clone"
+    );
+    assert_eq!(c.grasped(), None, "let go");
+    assert_eq!(on_top(&s), Truth::False, "the original is untouched");
+    assert_eq!(t.frame(&s), t.frame(&t.reset(5)));
+}
+
+/// The same plan over seeds, judged by the compiled goal on the recorded logs; random
+/// actions never do it.
+#[test]
+fn the_plate_on_the_cabinet_plan_reaches_the_goal() {
+    let (ok, failed) = successes(PLATE_CABINET, PolicyKind::Expert { noise: 0.1 }, 0..10, 0);
+    assert!(ok >= 9, "{ok}/10 (failed seeds {failed:?})");
+    let (ok, _) = successes(PLATE_CABINET, PolicyKind::Random, 0..3, 150);
+    assert_eq!(ok, 0);
+}
+
 /// The tabletop renders two views; the front one (robot side, −y to the right, z up) is
 /// deterministic, differs from the top-down one, and shows what moves: the gripper rising moves
 /// its pixels up, a drawer pulled out changes the pixels in front of the cabinet.
@@ -832,7 +928,8 @@ fn plans_order_skills_by_their_preconditions() {
 #[test]
 fn unplannable_goals_are_refused_with_the_atom_and_the_reason() {
     let cases = [
-        ("(On plate_1 wooden_cabinet_1_top_side)", "(on plate_1 wooden_cabinet_1_top_side)", "lifts the plate"),
+        ("(On plate_1 flat_stove_1_cook_region)", "(on plate_1 flat_stove_1_cook_region)", "lifted by its rim"),
+        ("(On plate_1 akita_black_bowl_1)", "(on plate_1 akita_black_bowl_1)", "no skill sets it on"),
         (
             "(And (On akita_black_bowl_1 plate_1) (Not (On akita_black_bowl_1 plate_1)))",
             "(on akita_black_bowl_1 plate_1)",
@@ -946,6 +1043,7 @@ fn every_skill_leaves_the_world_physically_sane() {
         ),
         ("(And (On cream_cheese_1 plate_1) (Turnon flat_stove_1))", ""),
         ("(Not (On plate_1 main_table_plate_region))", ""),
+        ("(On plate_1 wooden_cabinet_1_top_side)", ""),
         ("(Close wooden_cabinet_1_top_region)", "\n    (Open wooden_cabinet_1_top_region)"),
         ("(In akita_black_bowl_1 wooden_cabinet_1_middle_region)", ""),
     ] {
