@@ -857,9 +857,10 @@ impl Tabletop {
 }
 
 /// Lifting a flat disc wider than the gripper's opening (the plate, 14 cm across, 1.6 cm
-/// thick) by its rim: the rim's centre this far inside the table's edge when it is pushed out
-/// over it ([`Tabletop::edge_target`]), the least overhang the pinch needs (the lower
-/// finger's tip 1.2 cm clear of the table's edge, 4 mm of rim between the fingers), how far
+/// thick) by its rim: the disc's centre this far inside the table's edge when it is pushed
+/// out over it ([`Tabletop::edge_target`]), the least overhang the pinch needs (the gripper's
+/// origin then 4 mm inside the rim, the fingertips 1.4 cm over it, the lower finger's tip
+/// 1.2 cm clear of the table's edge), how far
 /// the rim overhangs the fixture top's edge where it is set down (the lower finger passes
 /// down beside that edge), how far inside the rim the gripper's origin closes at most, and
 /// how high over its resting place it lets go.
@@ -1069,7 +1070,7 @@ impl Tabletop {
     /// clear of the table's edge) and closes on the rim, top and bottom. Held, it rises
     /// 9 cm over where it lets go, turns (only up there) to the side of the top it is set
     /// down at ([`Tabletop::rim_place`]: the rim overhangs that edge and the lower finger
-    /// passes down beside it), keeping the disc level, comes straight down once within 8 mm
+    /// passes down beside it), keeping the disc level, comes straight down once within 6 mm
     /// sideways and lets go [`RIM_RELEASE`] over its resting place; then it opens, backs off
     /// horizontally away from the disc, and rises. Stateless, as the other experts.
     pub(super) fn rim_expert(
