@@ -32,7 +32,9 @@ fn successes(policy: PolicyKind, seeds: std::ops::Range<u64>, steps: usize) -> (
     let mut env = env_for_spec(&graph, EnvOptions::default()).unwrap();
     let tag = match policy {
         PolicyKind::Random => "random".to_string(),
-        PolicyKind::Expert { .. } => format!("expert{}", seeds.start),
+        PolicyKind::Expert { .. } | PolicyKind::Perturbed { .. } => {
+            format!("expert{}", seeds.start)
+        }
     };
     let tmp = temp_dir(&format!("rope-{tag}"));
     let dir = tmp.path();
