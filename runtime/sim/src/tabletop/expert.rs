@@ -40,9 +40,8 @@ pub const KNOB_OFF_DONE: f64 = -0.002;
 /// The gripper's origin holds the knob this high over the knob's base.
 const KNOB_GRIP_Z: f64 = 0.015;
 /// The pushing expert: the gripper's origin over the table while pushing (fingertips 4 mm
-/// above it, the open fingers' fronts on the plate's rim) and the plate's radius.
+/// above it, the open fingers' fronts on the plate's rim).
 const PUSH_Z: f64 = TABLE_TOP + 0.014;
-const PLATE_R: f64 = 0.07;
 
 /// The bowl expert's grip: the height of the gripper's origin above the bowl's base (the
 /// fingers then overlap the wall's upper 19 mm), the wall's radius, and the height it carries
@@ -869,8 +868,6 @@ pub const OVERHANG_MIN: f64 = 0.026;
 const TOP_OVERHANG: f64 = 0.045;
 const RIM_GRIP_IN: f64 = 0.015;
 const RIM_RELEASE: f64 = 0.005;
-/// The plate's half thickness.
-const PLATE_HALF_H: f64 = 0.008;
 
 /// The gripper's orientation for pinching a flat rim from the side: rolled a quarter turn so
 /// that the fingers close along world z (its y axis up), coming in along the horizontal unit
@@ -945,8 +942,8 @@ impl Tabletop {
             let h = [(b[2] - b[0]) / 2.0, (b[3] - b[1]) / 2.0];
             d = d.min(box_distance(&Iso::id(), c, h, p));
         }
-        d = d.min(box_distance(&s.stove_pose, [0.10, 0.0], [0.16, 0.11], p));
-        d.min(box_distance(&s.iso(s.rack), [0.0, 0.0], [0.12, 0.12], p))
+        d = d.min(box_distance(&s.stove_pose, STOVE_C, STOVE_HALF, p));
+        d.min(box_distance(&s.iso(s.rack), [0.0, 0.0], RACK_HALF, p))
     }
 
     /// Where object `obj` is pushed so that it overhangs the table's edge: of the four edges,

@@ -111,6 +111,13 @@ const KNOB_LOCAL: [f64; 3] = [-0.03, 0.07, 0.01];
 const CAB_C: [f64; 2] = [0.0035, 0.013];
 const CAB_HALF: [f64; 2] = [0.125, 0.095];
 const CAB_TOP: f64 = 0.2215;
+/// The plate: a flat disc, radius and half thickness.
+const PLATE_R: f64 = 0.07;
+const PLATE_HALF_H: f64 = 0.008;
+/// The stove's plate in its frame (xy): centre and half-sizes; the rack's footprint half-size.
+const STOVE_C: [f64; 2] = [0.10, 0.0];
+const STOVE_HALF: [f64; 2] = [0.16, 0.11];
+const RACK_HALF: [f64; 2] = [0.12, 0.12];
 /// The wine rack's top-region site in the rack frame: position and tilt about x (rad).
 const RACK_SITE: [f64; 3] = [0.0, -0.08003, 0.21745];
 const RACK_TILT: f64 = -1.091_383; // atan2(−0.887011, 0.461749)
@@ -392,7 +399,10 @@ fn object_shape(cat: &str) -> (Vec<ColliderBuilder>, f64) {
             }
             (v, 0.0)
         }
-        "plate" => (vec![fr(zcyl(0.008, 0.07, [0.0; 3]), 800.0)], 0.008),
+        "plate" => (
+            vec![fr(zcyl(PLATE_HALF_H, PLATE_R, [0.0; 3]), 800.0)],
+            PLATE_HALF_H,
+        ),
         _ => (
             vec![fr(cuboid([0.03, 0.02, 0.012], Iso::id()), 500.0)],
             0.012,
@@ -569,7 +579,11 @@ impl Tabletop {
         let (stove, _) = p.insert(
             &s.stove.0,
             fixed_body(&stove_at),
-            vec![cuboid([0.16, 0.11, 0.0075], Iso::at([0.10, 0.0, 0.0025])).friction(1.0)],
+            vec![cuboid(
+                [STOVE_HALF[0], STOVE_HALF[1], 0.0075],
+                Iso::at([STOVE_C[0], STOVE_C[1], 0.0025]),
+            )
+            .friction(1.0)],
         );
         let kq = q0(&mut rng, &format!("{}_button", s.stove.0)).clamp(KNOB_RANGE[0], KNOB_RANGE[1]);
         let knob_at = stove_at.mul(&Iso::new(KNOB_LOCAL, yaw(kq)));
@@ -1024,14 +1038,8 @@ impl Render for Tabletop {
             );
         };
         rect(img, &s.iso(s.cabinet), CAB_HALF, CAB_C, palette::WALL);
-        rect(
-            img,
-            &s.iso(s.stove),
-            [0.16, 0.11],
-            [0.10, 0.0],
-            [60, 60, 60],
-        );
-        rect(img, &s.iso(s.rack), [0.12, 0.12], [0.0, 0.0], [140, 90, 40]);
+        rect(img, &s.iso(s.stove), STOVE_HALF, STOVE_C, [60, 60, 60]);
+        rect(img, &s.iso(s.rack), RACK_HALF, [0.0, 0.0], [140, 90, 40]);
         for (o, &b) in self.spec.objects.iter().zip(&s.objects) {
             let at = s.iso(b);
             let k = OBJECT_CATEGORIES
@@ -1039,7 +1047,7 @@ impl Render for Tabletop {
                 .position(|c| *c == o.category)
                 .unwrap_or(0);
             let r = match o.category.as_str() {
-                "plate" => 0.07,
+                "plate" => PLATE_R,
                 "akita_black_bowl" => 0.055,
                 "wine_bottle" => BOTTLE[0],
                 _ => 0.025,

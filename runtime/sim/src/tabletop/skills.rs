@@ -988,7 +988,7 @@ impl Tabletop {
     /// The radius of object `obj`'s footprint on the table.
     pub(super) fn footprint_radius(&self, obj: usize) -> f64 {
         match self.cat(obj) {
-            "plate" => 0.07,
+            "plate" => PLATE_R,
             "akita_black_bowl" => 0.056,
             "wine_bottle" => BOTTLE[0],
             _ => 0.036,
