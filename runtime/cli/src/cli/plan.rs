@@ -522,11 +522,6 @@ impl<'a> Run<'a> {
     /// the goal on a fork; when it never does, `lead` steps before its plan's end), recording
     /// the frames and encoding the model-step boundaries that end at the start.
     fn window_prefix(&mut self, lead: usize) {
-        let v = &self.setup.binding.verifier;
-        let Some(sc) = channel(v, "success") else {
-            return;
-        };
-        let s0 = v.state(&self.frames[0]);
         let mut probe = self.env.fork();
         let mut expert = ScriptedExpert::new(probe.default_noise());
         expert.reset(policy_seed(self.seed));
@@ -537,7 +532,7 @@ impl<'a> Run<'a> {
             let a = expert.act(probe.as_mut());
             let f = probe.step(&a);
             actions.push(a);
-            if v.labels(&s0, &v.state(&f))[sc] >= 1.0 {
+            if self.holds_at(&f) {
                 first = Some(t + 1);
                 break;
             }
@@ -575,11 +570,15 @@ impl<'a> Run<'a> {
             let act: Vec<f64> = step.iter().map(|&x| x as f64).collect();
             last = Some(e.step(&act));
         }
+        last.is_some_and(|f| self.holds_at(&f))
+    }
+
+    /// Whether the compiled goal holds at `frame` of this episode (its events labelled from
+    /// the episode's first frame).
+    fn holds_at(&self, frame: &Frame) -> bool {
         let v = &self.setup.binding.verifier;
-        let (Some(f), Some(c)) = (last, channel(v, "success")) else {
-            return false;
-        };
-        v.labels(&v.state(&self.frames[0]), &v.state(&f))[c] >= 1.0
+        let ev = v.labels(&v.state(&self.frames[0]), &v.state(frame));
+        channel(v, "success").is_some_and(|c| ev[c] >= 1.0)
     }
 
     fn encode_now(&mut self) -> Vec<f32> {
@@ -746,11 +745,7 @@ impl Plant for Run<'_> {
         taken
     }
     fn goal_holds(&mut self) -> bool {
-        let v = &self.setup.binding.verifier;
-        let s0 = v.state(&self.frames[0]);
-        let st = self.true_state();
-        let ev = v.labels(&s0, &st);
-        channel(v, "success").is_some_and(|c| ev[c] >= 1.0)
+        self.frames.last().is_some_and(|f| self.holds_at(f))
     }
 }
 
