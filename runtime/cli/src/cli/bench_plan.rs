@@ -680,26 +680,15 @@ fn fit_gates(
         for mi in 0..cfg.models.len() {
             let key = format!("r{ri}_m{mi}");
             let old = &saved[&key];
-            if let (Some(m), Some(u), Some(k)) = (
-                old["margin"]
-                    .as_f64()
-                    .or(old["margin"].is_null().then_some(f64::INFINITY)),
-                old["max_uncertainty"].as_f64().or(old["max_uncertainty"]
-                    .is_null()
-                    .then_some(f64::NEG_INFINITY)),
-                old["windows"].as_u64(),
-            ) {
-                if k as usize == n && old.is_object() {
-                    gates.insert(
-                        (ri, mi),
-                        Gate {
-                            margin: m,
-                            max_uncertainty: u,
-                        },
-                    );
-                    doc.insert(key, old.clone());
-                    continue;
-                }
+            // an earlier run's fit for the same count (null: the infinite demo-only bounds)
+            if old["windows"].as_u64() == Some(n as u64) {
+                let gate = Gate {
+                    margin: old["margin"].as_f64().unwrap_or(f64::INFINITY),
+                    max_uncertainty: old["max_uncertainty"].as_f64().unwrap_or(f64::NEG_INFINITY),
+                };
+                gates.insert((ri, mi), gate);
+                doc.insert(key, old.clone());
+                continue;
             }
             let g = cfg.goals[0];
             let s = &setups[&(mi, g.name())];
