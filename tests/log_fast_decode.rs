@@ -465,6 +465,54 @@ fn mutated_frames_agree_with_serde() {
     assert!(rejected * 4 > n, "mutations are caught ({rejected} of {n})");
 }
 
+/// Frames exactly as our writer writes them (`serde_json`, no whitespace: the form the
+/// scanner's whole-pose and whole-array fast paths read), from the fixture episode, as they
+/// are and mutated: the scanner agrees with serde on every one.
+#[test]
+fn writer_form_frames_agree_with_serde() {
+    let (g, scene) = drawer_setup();
+    let it = Interpreter::new(&g, Some(&scene));
+    let proj = Projection::new(&g, Some(&scene), false);
+    let all = Projection::new(&g, Some(&scene), true);
+    let task = "open_the_top_drawer_and_put_the_bowl_inside";
+    let (_, raws) = raw_frames(
+        &shared()
+            .join("fixtures/libero-logs")
+            .join(task)
+            .join("episode_00_init_scripted.mcap"),
+    );
+    let written: Vec<Vec<u8>> = raws
+        .iter()
+        .map(|b| serde_json::to_vec(&serde_json::from_slice::<Frame>(b).unwrap()).unwrap())
+        .collect();
+    for b in &written {
+        let (a, e) = agree(&it, &g, &proj, &all, b);
+        assert!(a && e, "{}", String::from_utf8_lossy(b));
+    }
+    let mut r = Rng::new(23);
+    let alphabet = b"{}[]:,\"0123456789.-eE ";
+    let (mut rejected, mut n) = (0, 0);
+    for _ in 0..20_000 {
+        let mut b = written[r.below(written.len() as u64) as usize].clone();
+        for _ in 0..1 + r.below(2) {
+            // Mostly inside the poses, where the fast paths are.
+            let end = b.len().min(2000);
+            let i = r.below(end as u64) as usize;
+            match r.below(3) {
+                0 => b[i] = alphabet[r.below(alphabet.len() as u64) as usize],
+                1 => {
+                    b.remove(i);
+                }
+                _ => b.insert(i, alphabet[r.below(alphabet.len() as u64) as usize]),
+            }
+        }
+        let (a, _) = agree(&it, &g, &proj, &all, &b);
+        rejected += usize::from(!a);
+        n += 1;
+    }
+    assert!(rejected * 4 > n, "mutations are caught ({rejected} of {n})");
+}
+
 #[test]
 fn malformed_frames_report_the_byte_position() {
     let (g, scene) = drawer_setup();

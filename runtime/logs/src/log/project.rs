@@ -403,8 +403,12 @@ fn floats<const N: usize>(c: &mut Cursor, keep: bool) -> Scan<[f64; N]> {
     Ok(v)
 }
 
-/// A pose; its position converted when `keep`, its orientation when `keep_rot`.
+/// A pose; its position converted when `keep`, its orientation when `keep_rot`. The writer's
+/// form is read by [`pose_written`]; anything else by the grammar below.
 fn pose(c: &mut Cursor, keep: bool, keep_rot: bool) -> Scan<Pose> {
+    if let Some(p) = pose_written(c, keep, keep_rot) {
+        return Ok(p);
+    }
     let mut p = Pose::default();
     let mut seen = 0u8;
     c.eat(b'{', "expected an object")?;
@@ -444,6 +448,51 @@ fn pose(c: &mut Cursor, keep: bool, keep_rot: bool) -> Scan<Pose> {
         return c.err("missing field");
     }
     Ok(p)
+}
+
+/// A pose exactly as the writer writes it: `{"pos":[x,y,z]}`, then optionally
+/// `,"quat_wxyz":[4 numbers]` and optionally `,"rot":[9 numbers]`, then `}`, with no
+/// whitespace and every array as [`Cursor::common_array`] reads it. The same [`Pose`] as the
+/// grammar of [`pose`] gives for that text (values converted as there: the position when
+/// `keep`, the orientation when `keep_rot`, else zeros); `None` for anything else, the cursor
+/// where it was (the grammar then reads it: whitespace, other orders, `null`, other numbers,
+/// other members, errors).
+#[inline(always)]
+fn pose_written(c: &mut Cursor, keep: bool, keep_rot: bool) -> Option<Pose> {
+    let start = c.i;
+    let p = pose_written_at(c, keep, keep_rot);
+    if p.is_none() {
+        c.i = start;
+    }
+    p
+}
+
+#[inline(always)]
+fn pose_written_at(c: &mut Cursor, keep: bool, keep_rot: bool) -> Option<Pose> {
+    const POS: &[u8] = b"{\"pos\":";
+    const QUAT: &[u8] = b",\"quat_wxyz\":";
+    const ROT: &[u8] = b",\"rot\":";
+    if !c.b[c.i..].starts_with(POS) {
+        return None;
+    }
+    c.i += POS.len();
+    let mut p = Pose {
+        pos: c.common_array_if::<3>(keep)?,
+        ..Pose::default()
+    };
+    if c.b[c.i..].starts_with(QUAT) {
+        c.i += QUAT.len();
+        p.quat_wxyz = Some(c.common_array_if::<4>(keep_rot)?);
+    }
+    if c.b[c.i..].starts_with(ROT) {
+        c.i += ROT.len();
+        p.rot = Some(c.common_array_if::<9>(keep_rot)?);
+    }
+    if c.b.get(c.i) != Some(&b'}') {
+        return None;
+    }
+    c.i += 1;
+    Some(p)
 }
 
 /// A pose's member name as its bit (0: another name). The writer's three names are matched

@@ -227,6 +227,76 @@ impl Cursor<'_> {
         Some(end)
     }
 
+    /// A whole array of exactly `N` numbers in the writer's form at the cursor: `[x,x,...,x]`
+    /// with no whitespace and every number in the common shape (as
+    /// [`Cursor::common_decimal`]: `-?D{1,7}.D{1,7}`, no leading zero, no exponent). Its values
+    /// (converted as [`decimal_fast`] converts them when `CONVERT`, else zeros) with the cursor
+    /// moved past `]`; `None` for anything else, nothing consumed (the general path then reads
+    /// it and decides). One loop with the cursor in registers: each number is read from a
+    /// 32-byte window at its start (it and the byte after it fit in 17), as two eight-byte
+    /// loads and the byte after it, which must be the `,` or `]` that follows (so an exponent,
+    /// an eighth digit or whitespace all leave it to the general path). Out of line, one copy
+    /// per length and mode, so its constants stay in registers.
+    #[inline(never)]
+    pub fn common_array<const N: usize, const CONVERT: bool>(&mut self) -> Option<[f64; N]> {
+        /// Eight bytes of the window from `a` (< 16: the mask is a no-op for every offset
+        /// used, and lets the bound be proved).
+        #[inline(always)]
+        fn at8(win: &[u8; 32], a: usize) -> u64 {
+            let a = a & 15;
+            let mut w = [0u8; 8];
+            w.copy_from_slice(&win[a..a + 8]);
+            u64::from_le_bytes(w)
+        }
+        let b = self.b;
+        let mut i = self.i;
+        if b.get(i) != Some(&b'[') {
+            return None;
+        }
+        i += 1;
+        let mut out = [0.0; N];
+        for (k, x) in out.iter_mut().enumerate() {
+            let win: &[u8; 32] = b.get(i..i + 32)?.try_into().ok()?;
+            let neg = win[0] == b'-';
+            let i0 = usize::from(neg);
+            let v = at8(win, i0);
+            let ni = leading_digits(v);
+            if ni == 0 || ni == 8 || win[(i0 + ni) & 31] != b'.' || (ni > 1 && v as u8 == b'0') {
+                return None;
+            }
+            let f0 = i0 + ni + 1;
+            let w = at8(win, f0);
+            let nf = leading_digits(w);
+            let end = f0 + nf;
+            let close = if k + 1 == N { b']' } else { b',' };
+            if nf == 0 || nf == 8 || win[end & 31] != close {
+                return None;
+            }
+            if CONVERT {
+                let int = if ni == 1 {
+                    u64::from(v as u8 - b'0')
+                } else {
+                    digits_value(v, ni)
+                };
+                let sig = int * POW10_U64[nf & 7] + digits_value(w, nf);
+                *x = decimal_fast(neg, sig, nf);
+            }
+            i += end + 1;
+        }
+        self.i = i;
+        Some(out)
+    }
+
+    /// [`Cursor::common_array`], converting when `convert`.
+    #[inline(always)]
+    pub fn common_array_if<const N: usize>(&mut self, convert: bool) -> Option<[f64; N]> {
+        if convert {
+            self.common_array::<N, true>()
+        } else {
+            self.common_array::<N, false>()
+        }
+    }
+
     /// A number, converted exactly as `serde_json` converts it.
     #[inline]
     pub fn number(&mut self) -> Scan<Num> {

@@ -263,3 +263,90 @@ fn strings_unescape() {
     assert_eq!(c.str().unwrap(), "a\u{e9}\u{1F600}\n");
     assert_eq!(c.str().unwrap(), "plain");
 }
+
+/// `common_array` (the writer's whole arrays, no whitespace) against serde on arrays of the
+/// writer's numbers and near misses (an eighth digit, a leading zero, an exponent, a missing
+/// digit, whitespace, a wrong length, a wrong closing byte): when it reads an array it reads
+/// serde's values bit for bit and stops where the array ends; whatever serde rejects as
+/// `[f64; N]` it leaves alone (`None`, nothing consumed).
+#[test]
+fn common_arrays_match_serde_json() {
+    let mut x = 0x2545_f491_4f6c_dd1du64;
+    let mut next = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    fn check<const N: usize>(text: &str) -> bool {
+        // Followed by more of a record, as in a frame (the fast path needs 32 bytes).
+        let long = format!("{text},\"next\":00000000000000000000000000000000");
+        let serde: Option<Vec<f64>> = serde_json::from_str::<Vec<f64>>(text)
+            .ok()
+            .filter(|v| v.len() == N);
+        for convert in [true, false] {
+            let mut c = Cursor::new(long.as_bytes());
+            let got = c.common_array_if::<N>(convert);
+            match got {
+                Some(v) => {
+                    let want = serde.clone().unwrap_or_else(|| panic!("accepted {text}"));
+                    assert_eq!(c.i, text.len(), "{text}");
+                    if convert {
+                        let bits = |a: &[f64]| a.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                        assert_eq!(bits(&v), bits(&want), "{text}");
+                    }
+                }
+                None => assert_eq!(c.i, 0, "{text}"),
+            }
+        }
+        let mut c = Cursor::new(long.as_bytes());
+        c.common_array_if::<N>(true).is_some()
+    }
+    let mut taken = 0;
+    let n = 60_000;
+    for k in 0..n {
+        let len = [3, 4, 9][k % 3] + usize::from(next() % 20 == 0) - usize::from(next() % 20 == 0);
+        let nums: Vec<String> = (0..len)
+            .map(|_| {
+                let r = next();
+                let ni = 1 + (r % 8) as usize;
+                let nf = 1 + ((r >> 8) % 8) as usize;
+                let mut s: String = if r >> 60 == 0 { "-".into() } else { "".into() };
+                for j in 0..ni {
+                    let d = ((r >> (16 + 3 * j)) % 10) as u8;
+                    let d = if j == 0 && ni > 1 && (r >> 40) % 16 != 0 {
+                        d.max(1)
+                    } else {
+                        d
+                    };
+                    s.push((b'0' + d) as char);
+                }
+                match (r >> 44) % 32 {
+                    0 => return s,                   // no point
+                    1 => return format!("{s}."),     // no fraction digit
+                    2 => return format!("{s}.5e-3"), // an exponent
+                    3 => return format!(" {s}.0"),   // whitespace
+                    4 => return format!("{s}.0 "),
+                    5 => return "-".into(),
+                    _ => {}
+                }
+                s.push('.');
+                for j in 0..nf {
+                    s.push((b'0' + ((r >> (2 + 5 * j)) % 10) as u8) as char);
+                }
+                s
+            })
+            .collect();
+        let close = if next() % 50 == 0 { "}" } else { "]" };
+        let text = format!("[{}{close}", nums.join(","));
+        let read = match len {
+            3 => check::<3>(&text),
+            4 => check::<4>(&text),
+            9 => check::<9>(&text),
+            _ => check::<3>(&text) || check::<4>(&text) || check::<9>(&text),
+        };
+        taken += usize::from(read);
+    }
+    // Most arrays of the writer's numbers are read by the fast path itself.
+    assert!(taken * 10 > n, "{taken} of {n}");
+}
