@@ -151,12 +151,14 @@ impl Pose {
             rot: None,
         }
     }
+    #[inline]
     pub fn position(&self) -> Vector3<f64> {
         Vector3::from(self.pos)
     }
     /// The orientation matrix: `rot` when given (used as is, as LIBERO uses MuJoCo's site
     /// matrix), else the normalised quaternion, else `None`. A zero or non-finite quaternion
     /// gives `None`.
+    #[inline]
     pub fn rotation(&self) -> Option<Matrix3<f64>> {
         if let Some(r) = self.rot {
             return Some(Matrix3::from_row_slice(&r));

@@ -526,6 +526,7 @@ impl WorldState {
             facts: None,
         }
     }
+    #[inline]
     pub fn set_pose(&mut self, s: Slot, pos: Vector3<f64>, rot: Option<Matrix3<f64>>) {
         if let Some(p) = self.pos.get_mut(s as usize) {
             *p = Some(pos);

@@ -113,17 +113,21 @@ impl NameSet {
     }
 
     /// A member name at the cursor, looked up: first compared on its bytes with the name after
-    /// the last one found (`next`; the writer writes names sorted, as `names` is), else
-    /// scanned by [`Cursor::key`] and hashed. `next` moves past the name found.
+    /// the last one found (`next`; the writer writes names sorted, as `names` is) and the two
+    /// after that, else scanned by [`Cursor::key`] and hashed. `next` moves past the name
+    /// found.
     #[inline]
     fn key_in_order(&self, c: &mut Cursor, next: &mut usize) -> Scan<Option<u32>> {
         c.ws();
-        if let Some(Some(q)) = self.quoted.get(*next) {
-            if c.b[c.i..].starts_with(q) {
-                c.i += q.len();
-                let v = self.names[*next].1;
-                *next += 1;
-                return Ok(Some(v));
+        // The next name, or one of the two after it (a name of the layout the frame does not
+        // write, such as a fixture without a pose, is passed over).
+        for k in *next..(*next + 3).min(self.quoted.len()) {
+            if let Some(q) = &self.quoted[k] {
+                if c.b[c.i..].starts_with(q) {
+                    c.i += q.len();
+                    *next = k + 1;
+                    return Ok(Some(self.names[k].1));
+                }
             }
         }
         let k = self.index(&c.key()?);
@@ -136,6 +140,8 @@ impl NameSet {
 
 /// Set in a [`Projection`]'s entity value when the entity's orientation is read.
 const ROT: u32 = 1 << 31;
+/// Set in a [`Projection`]'s entity value when nothing of the entity is kept.
+const SKIP: u32 = 1 << 30;
 
 /// What a frame decoder must keep for one compiled spec and scene, and the layout it writes.
 #[derive(Clone, Debug)]
@@ -219,15 +225,18 @@ impl Projection {
                 }
             }
         }
-        let entities = NameSet::new(keep.iter().enumerate().filter(|(_, k)| k.0).map(|(s, k)| {
-            let v = s as u32 | if k.1 { ROT } else { 0 };
+        // Every entity of the layout, those not kept marked [`SKIP`]: the writer's poses are
+        // all matched in order on their bytes, the skipped ones too.
+        let entities = NameSet::new(keep.iter().enumerate().map(|(s, k)| {
+            let v = s as u32 | if k.1 { ROT } else { 0 } | if k.0 { 0 } else { SKIP };
             (layout.entity(s as Slot).name.as_str(), v)
         }));
-        let joints = NameSet::new(joints.iter().filter_map(|&j| {
-            layout
-                .joint_names()
-                .get(j as usize)
-                .map(|n| (n.as_str(), j))
+        // Every joint of the layout, those not kept marked [`SKIP`] (matched in order, as the
+        // poses).
+        let kept: std::collections::BTreeSet<u32> = joints.iter().copied().collect();
+        let joints = NameSet::new(layout.joint_names().iter().enumerate().map(|(j, n)| {
+            let j = j as u32;
+            (n.as_str(), if kept.contains(&j) { j } else { j | SKIP })
         }));
         Projection {
             layout,
@@ -246,11 +255,11 @@ impl Projection {
     /// The slot of a kept entity, with [`ROT`] set when its orientation is read.
     #[inline]
     fn entity(&self, name: &[u8]) -> Option<u32> {
-        self.entities.get(name)
+        self.entities.get(name).filter(|v| v & SKIP == 0)
     }
     #[inline]
     fn joint(&self, name: &[u8]) -> Option<u32> {
-        self.joints.get(name)
+        self.joints.get(name).filter(|v| v & SKIP == 0)
     }
 }
 
@@ -278,7 +287,8 @@ const F_LABELS: u16 = 256;
 /// Decode a frame record into a state of `proj`'s layout, keeping what `proj` names. Fails
 /// (never panics) on anything the full decoder might reject; see [`decode_state_or_full`].
 pub fn decode_state(data: &[u8], proj: &Projection) -> Scan<StateFrame> {
-    let mut c = Cursor::new(data);
+    let mut cursor = Cursor::new(data);
+    let c = &mut cursor;
     let mut f = StateFrame {
         frame: None,
         t: 0.0,
@@ -286,19 +296,11 @@ pub fn decode_state(data: &[u8], proj: &Projection) -> Scan<StateFrame> {
         labels: BTreeMap::new(),
     };
     let mut seen = 0u16;
-    c.members(|c, key| {
-        let bit = match &*key {
-            b"type" => F_TYPE,
-            b"t" => F_T,
-            b"frame" => F_FRAME,
-            b"poses" => F_POSES,
-            b"joints" => F_JOINTS,
-            b"contacts" => F_CONTACTS,
-            b"facts" => F_FACTS,
-            b"action" => F_ACTION,
-            b"labels" => F_LABELS,
-            _ => 0,
-        };
+    c.eat(b'{', "expected an object")?;
+    let empty = c.empty(b'}');
+    while !empty {
+        let bit = field_key(c)?;
+        c.eat(b':', "expected `:`")?;
         if bit != 0 {
             if seen & bit != 0 {
                 return c.err("duplicate field");
@@ -347,14 +349,54 @@ pub fn decode_state(data: &[u8], proj: &Projection) -> Scan<StateFrame> {
             F_LABELS => labels(c, proj.labels, &mut f.labels)?,
             _ => c.skip_value()?,
         }
-        Ok(())
-    })?;
+        if !c.more(b'}')? {
+            break;
+        }
+    }
     c.end()?;
     if seen & F_TYPE == 0 || seen & F_T == 0 {
         return c.err("missing field");
     }
     f.state.t = f.t;
     Ok(f)
+}
+
+/// A frame record's member name as its `F_` bit (0: another name): the writer's names matched
+/// on their bytes, quotes included, as [`pose_key`] does; any other spelling through
+/// [`Cursor::key`].
+#[inline(always)]
+fn field_key(c: &mut Cursor) -> Scan<u16> {
+    const NAMES: [(&[u8], u16); 9] = [
+        (b"\"poses\"", F_POSES),
+        (b"\"joints\"", F_JOINTS),
+        (b"\"contacts\"", F_CONTACTS),
+        (b"\"action\"", F_ACTION),
+        (b"\"type\"", F_TYPE),
+        (b"\"t\"", F_T),
+        (b"\"frame\"", F_FRAME),
+        (b"\"facts\"", F_FACTS),
+        (b"\"labels\"", F_LABELS),
+    ];
+    c.ws();
+    let r = &c.b[c.i..];
+    for (lit, bit) in NAMES {
+        if r.starts_with(lit) {
+            c.i += lit.len();
+            return Ok(bit);
+        }
+    }
+    Ok(match &*c.key()? {
+        b"type" => F_TYPE,
+        b"t" => F_T,
+        b"frame" => F_FRAME,
+        b"poses" => F_POSES,
+        b"joints" => F_JOINTS,
+        b"contacts" => F_CONTACTS,
+        b"facts" => F_FACTS,
+        b"action" => F_ACTION,
+        b"labels" => F_LABELS,
+        _ => 0,
+    })
 }
 
 fn poses(c: &mut Cursor, proj: &Projection, st: &mut WorldState) -> Scan<()> {
@@ -366,7 +408,7 @@ fn poses(c: &mut Cursor, proj: &Projection, st: &mut WorldState) -> Scan<()> {
     loop {
         let v = proj.entities.key_in_order(c, &mut next)?;
         c.eat(b':', "expected `:`")?;
-        match v {
+        match v.filter(|v| v & SKIP == 0) {
             Some(v) => {
                 let (s, rot) = (v & !ROT, v & ROT != 0);
                 let p = pose(c, true, rot)?;
@@ -522,16 +564,25 @@ fn pose_key(c: &mut Cursor) -> Scan<u8> {
 }
 
 fn joints(c: &mut Cursor, proj: &Projection, st: &mut WorldState) -> Scan<()> {
-    c.members(|c, name| {
-        match proj.joint(&name) {
+    c.eat(b'{', "expected an object")?;
+    if c.empty(b'}') {
+        return Ok(());
+    }
+    let mut next = 0;
+    loop {
+        let j = proj.joints.key_in_order(c, &mut next)?;
+        c.eat(b':', "expected `:`")?;
+        match j.filter(|j| j & SKIP == 0) {
             Some(j) => {
                 let q = c.f64()?;
                 st.joints[j as usize] = Some(q);
             }
             None => c.skip_f64()?,
         }
-        Ok(())
-    })
+        if !c.more(b'}')? {
+            return Ok(());
+        }
+    }
 }
 
 /// As `Layout::state`: pairs naming an entity the projection does not keep are dropped.
