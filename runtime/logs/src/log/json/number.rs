@@ -71,6 +71,40 @@ pub(super) fn decimal_fast(neg: bool, sig: u64, nf: usize) -> f64 {
     f64::from_bits(q.to_bits() | (u64::from(neg) << 63))
 }
 
+/// A bit per byte of `b` (bit `k` for `b[k]`) that is set when the byte is not an ASCII digit:
+/// SSE2 on x86-64 (five instructions for the sixteen bytes), [`non_digits16_scalar`]
+/// elsewhere.
+#[inline(always)]
+pub(super) fn non_digits16(b: &[u8; 16]) -> u32 {
+    #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+    {
+        use safe_arch::{
+            cmp_eq_mask_i8_m128i, load_unaligned_m128i, max_u8_m128i, move_mask_i8_m128i,
+            set_splat_i8_m128i, sub_i8_m128i,
+        };
+        let t = sub_i8_m128i(load_unaligned_m128i(b), set_splat_i8_m128i(b'0' as i8));
+        // A digit is a byte that `- '0'` takes to 0..=9: max(t, 9) == 9.
+        let nine = set_splat_i8_m128i(9);
+        let digit = cmp_eq_mask_i8_m128i(max_u8_m128i(t, nine), nine);
+        !(move_mask_i8_m128i(digit) as u32) & 0xFFFF
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "sse2")))]
+    {
+        non_digits16_scalar(b)
+    }
+}
+
+/// [`non_digits16`] byte by byte (the other targets' path, and the reference it is tested
+/// against).
+#[cfg_attr(all(target_arch = "x86_64", target_feature = "sse2"), allow(dead_code))]
+pub(super) fn non_digits16_scalar(b: &[u8; 16]) -> u32 {
+    let mut m = 0u32;
+    for (k, &c) in b.iter().enumerate() {
+        m |= u32::from(!c.is_ascii_digit()) << k;
+    }
+    m
+}
+
 /// A number's grammar: negative, the integer digits' span, the fraction digits' span (if a
 /// point), whether it has an exponent.
 type Shape = (bool, (usize, usize), Option<(usize, usize)>, bool);
@@ -259,29 +293,33 @@ impl Cursor<'_> {
             let win: &[u8; 32] = b.get(i..i + 32)?.try_into().ok()?;
             let neg = win[0] == b'-';
             let i0 = usize::from(neg);
-            let v = at8(win, i0);
-            let ni = leading_digits(v);
-            if ni == 0 || ni == 8 || win[(i0 + ni) & 31] != b'.' || (ni > 1 && v as u8 == b'0') {
-                return None;
-            }
-            let f0 = i0 + ni + 1;
-            let w = at8(win, f0);
-            let nf = leading_digits(w);
-            let end = f0 + nf;
+            // Of the sixteen bytes after the sign, the first that is not a digit must be the
+            // point (after 1 to 7 digits), the second the `,` or `]` (after 1 to 7 more).
+            let mut w16 = [0u8; 16];
+            w16.copy_from_slice(&win[(i0 & 1)..(i0 & 1) + 16]);
+            let m = non_digits16(&w16);
+            let ni = m.trailing_zeros() as usize;
+            let end = (m & m.wrapping_sub(1)).trailing_zeros() as usize;
+            let nf = end.wrapping_sub(ni + 1);
             let close = if k + 1 == N { b']' } else { b',' };
-            if nf == 0 || nf == 8 || win[end & 31] != close {
+            if ni.wrapping_sub(1) >= 7
+                || nf.wrapping_sub(1) >= 7
+                || w16[ni & 15] != b'.'
+                || w16[end & 15] != close
+                || (ni > 1 && w16[0] == b'0')
+            {
                 return None;
             }
             if CONVERT {
                 let int = if ni == 1 {
-                    u64::from(v as u8 - b'0')
+                    u64::from(w16[0] - b'0')
                 } else {
-                    digits_value(v, ni)
+                    digits_value(at8(win, i0), ni)
                 };
-                let sig = int * POW10_U64[nf & 7] + digits_value(w, nf);
-                *x = decimal_fast(neg, sig, nf);
+                let frac = digits_value(at8(win, i0 + ni + 1), nf);
+                *x = decimal_fast(neg, int * POW10_U64[nf & 7] + frac, nf);
             }
-            i += end + 1;
+            i += i0 + end + 1;
         }
         self.i = i;
         Some(out)

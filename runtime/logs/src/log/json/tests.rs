@@ -264,6 +264,35 @@ fn strings_unescape() {
     assert_eq!(c.str().unwrap(), "plain");
 }
 
+/// The sixteen-byte digit classifier (SSE2 on x86-64) against the byte-by-byte one, on every
+/// byte value at every position and on random windows.
+#[test]
+fn non_digit_masks_agree() {
+    use super::number::{non_digits16, non_digits16_scalar};
+    for v in 0..=255u8 {
+        for k in 0..16 {
+            let mut w = *b"0123456789012345";
+            w[k] = v;
+            assert_eq!(non_digits16(&w), non_digits16_scalar(&w), "{w:?}");
+        }
+    }
+    let mut x = 0x1234_5678_9abc_def1u64;
+    for _ in 0..100_000 {
+        let mut w = [0u8; 16];
+        for b in w.iter_mut() {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            *b = if x % 3 == 0 {
+                (x >> 8) as u8
+            } else {
+                b'0' + (x >> 8) as u8 % 12
+            };
+        }
+        assert_eq!(non_digits16(&w), non_digits16_scalar(&w), "{w:?}");
+    }
+}
+
 /// `common_array` (the writer's whole arrays, no whitespace) against serde on arrays of the
 /// writer's numbers and near misses (an eighth digit, a leading zero, an exponent, a missing
 /// digit, whitespace, a wrong length, a wrong closing byte): when it reads an array it reads
