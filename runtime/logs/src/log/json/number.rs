@@ -105,6 +105,163 @@ pub(super) fn non_digits16_scalar(b: &[u8; 16]) -> u32 {
     m
 }
 
+/// Masks of the bytes of a 64-byte window (bit `k` for byte `k`): digits, `.`, `,`, `]`,
+/// `-`, `0`.
+struct Masks {
+    digit: u64,
+    point: u64,
+    comma: u64,
+    close: u64,
+    minus: u64,
+    zero: u64,
+}
+
+/// [`Masks`] of `w`: SSE2 on x86-64 (sixteen bytes a step), byte by byte elsewhere; `half`
+/// only the first 32 bytes (the rest read as zero masks).
+#[inline(always)]
+fn masks(w: &[u8; 80], half: bool) -> Masks {
+    let mut m = Masks {
+        digit: 0,
+        point: 0,
+        comma: 0,
+        close: 0,
+        minus: 0,
+        zero: 0,
+    };
+    let blocks = if half { 2 } else { 4 };
+    #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+    {
+        use safe_arch::{
+            cmp_eq_mask_i8_m128i, load_unaligned_m128i, max_u8_m128i, move_mask_i8_m128i,
+            set_splat_i8_m128i, sub_i8_m128i,
+        };
+        let nine = set_splat_i8_m128i(9);
+        let splat = |c: u8| set_splat_i8_m128i(c as i8);
+        for k in 0..blocks {
+            let mut a = [0u8; 16];
+            a.copy_from_slice(&w[16 * k..16 * k + 16]);
+            let v = load_unaligned_m128i(&a);
+            let t = sub_i8_m128i(v, splat(b'0'));
+            let bits = |x| u64::from(move_mask_i8_m128i(x) as u32 & 0xFFFF) << (16 * k);
+            m.digit |= bits(cmp_eq_mask_i8_m128i(max_u8_m128i(t, nine), nine));
+            m.point |= bits(cmp_eq_mask_i8_m128i(v, splat(b'.')));
+            m.comma |= bits(cmp_eq_mask_i8_m128i(v, splat(b',')));
+            m.close |= bits(cmp_eq_mask_i8_m128i(v, splat(b']')));
+            m.minus |= bits(cmp_eq_mask_i8_m128i(v, splat(b'-')));
+            m.zero |= bits(cmp_eq_mask_i8_m128i(v, splat(b'0')));
+        }
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "sse2")))]
+    {
+        for (k, &c) in w[..16 * blocks].iter().enumerate() {
+            let bit = 1u64 << k;
+            m.digit |= if c.is_ascii_digit() { bit } else { 0 };
+            m.point |= if c == b'.' { bit } else { 0 };
+            m.comma |= if c == b',' { bit } else { 0 };
+            m.close |= if c == b']' { bit } else { 0 };
+            m.minus |= if c == b'-' { bit } else { 0 };
+            m.zero |= if c == b'0' { bit } else { 0 };
+        }
+    }
+    m
+}
+
+/// Bit `k` of the result: the parity of bits `0..=k` of `x`.
+#[inline(always)]
+fn prefix_xor(mut x: u64) -> u64 {
+    x ^= x << 1;
+    x ^= x << 2;
+    x ^= x << 4;
+    x ^= x << 8;
+    x ^= x << 16;
+    x ^= x << 32;
+    x
+}
+
+/// The body of a writer-form array of `N` numbers starting at `s` (just after its `[`), when
+/// its `]` is among the 64 bytes from `s` (and 80 bytes are left): `Some(None)` when it is not
+/// `N` numbers of the common shape separated by `,` (the caller then leaves it to the general
+/// grammar), `Some(Some((end, values)))` with the position after `]` when it is; `None` when
+/// the array is longer (or too near the end) for this path. The grammar is checked on the
+/// masks of the whole window at once: only digits, `.`, `,` and `-` before the `]`; `N - 1`
+/// commas; a `-` only where a number starts and a digit after it; a digit at the start of
+/// every integer part, on both sides of every point and before every `,` and the `]`; points
+/// and separators alternating (exactly one point in every number: the parity of the points and
+/// separators seen is odd at each point and even at each separator); no run of eight digits;
+/// no integer part that starts with `0` and goes on with a digit. Values are converted from
+/// the positions the masks give, as [`Cursor::common_array`]'s loop converts them.
+#[inline(always)]
+fn array_by_masks<const N: usize, const CONVERT: bool>(
+    b: &[u8],
+    s: usize,
+) -> Option<Option<(usize, [f64; N])>> {
+    let w: &[u8; 80] = b.get(s..s + 80)?.try_into().ok()?;
+    let mut m = masks(w, true);
+    if m.close & 0xFFFF_FFFF == 0 {
+        m = masks(w, false);
+    }
+    if m.close == 0 {
+        return None;
+    }
+    let cp = m.close.trailing_zeros();
+    let r = (1u64 << cp) - 1;
+    let sep = (m.comma & r) | (1u64 << cp);
+    let starts = (1 | (m.comma << 1)) & r;
+    let minus = m.minus & r;
+    let ints = (starts & !minus) | (minus << 1);
+    let point = m.point & r;
+    let parity = prefix_xor(point | sep);
+    let runs = {
+        let a = m.digit & (m.digit >> 1);
+        let a = a & (a >> 2);
+        a & (a >> 4)
+    };
+    let bad = ((m.digit | m.point | m.comma | m.minus) & r) ^ r
+        | (minus & !starts)
+        | (ints & !m.digit)
+        | ((point << 1) & !m.digit)
+        | ((point >> 1) & !m.digit)
+        | ((sep >> 1) & !m.digit)
+        | (point & !parity)
+        | (sep & parity)
+        | (runs & r)
+        | (ints & m.zero & (m.digit >> 1));
+    if bad != 0 || cp < 3 || (m.comma & r).count_ones() as usize != N - 1 {
+        return Some(None);
+    }
+    let mut out = [0.0; N];
+    if CONVERT {
+        let at8 = |a: u32| {
+            let a = (a & 63) as usize;
+            let mut x = [0u8; 8];
+            x.copy_from_slice(&w[a..a + 8]);
+            u64::from_le_bytes(x)
+        };
+        let (mut ints, mut point, mut sep) = (ints, point, sep);
+        for x in out.iter_mut() {
+            let (i0, pp, e) = (
+                ints.trailing_zeros(),
+                point.trailing_zeros(),
+                sep.trailing_zeros(),
+            );
+            ints &= ints.wrapping_sub(1);
+            point &= point.wrapping_sub(1);
+            sep &= sep.wrapping_sub(1);
+            let neg = i0 > 0 && (minus >> (i0 - 1)) & 1 == 1;
+            let ni = (pp - i0) as usize;
+            let nf = (e - pp - 1) as usize;
+            let int = if ni == 1 {
+                u64::from(w[(i0 & 63) as usize] - b'0')
+            } else {
+                digits_value(at8(i0), ni)
+            };
+            let frac = digits_value(at8(pp + 1), nf);
+            *x = decimal_fast(neg, int * POW10_U64[nf & 7] + frac, nf);
+        }
+    }
+    Some(Some((s + cp as usize + 1, out)))
+}
+
 /// A number's grammar: negative, the integer digits' span, the fraction digits' span (if a
 /// point), whether it has an exponent.
 type Shape = (bool, (usize, usize), Option<(usize, usize)>, bool);
@@ -288,6 +445,15 @@ impl Cursor<'_> {
             return None;
         }
         i += 1;
+        // Long arrays (a rotation matrix) that close within 64 bytes: the whole array at once,
+        // from its byte masks (for three or four numbers the loop below is cheaper).
+        if N >= 6 {
+            if let Some(r) = array_by_masks::<N, CONVERT>(b, i) {
+                let (end, out) = r?;
+                self.i = end;
+                return Some(out);
+            }
+        }
         let mut out = [0.0; N];
         for (k, x) in out.iter_mut().enumerate() {
             let win: &[u8; 32] = b.get(i..i + 32)?.try_into().ok()?;

@@ -308,8 +308,9 @@ fn common_arrays_match_serde_json() {
         x
     };
     fn check<const N: usize>(text: &str) -> bool {
-        // Followed by more of a record, as in a frame (the fast path needs 32 bytes).
-        let long = format!("{text},\"next\":00000000000000000000000000000000");
+        // Followed by more of a record, as in a frame (the loop needs 32 bytes left at each
+        // number, the byte-mask path 80 after the `[`).
+        let long = format!("{text},\"next\":{}", "0".repeat(96));
         let serde: Option<Vec<f64>> = serde_json::from_str::<Vec<f64>>(text)
             .ok()
             .filter(|v| v.len() == N);
@@ -331,6 +332,37 @@ fn common_arrays_match_serde_json() {
         let mut c = Cursor::new(long.as_bytes());
         c.common_array_if::<N>(true).is_some()
     }
+    // Hand-made near misses of nine numbers (the byte-mask path), and arrays too long for it.
+    let ok9 = "1.0,0.0,0.0,0.0,1.0,0.0,0.0,0.0,1.0";
+    for bad in [
+        "1.0,0.0,0.0,0.0,1.0,0.0,0.0,0.0,1.0,",
+        "1.0,0.0,0.0,0.0,1.0,0.0,0.0,0.0",
+        "1.0,0.0,0.0,0.0,1.2.0,0.0,0.0,0.0,1.0",
+        "1.0,0.0,0.0,0.0,10,0.0,0.0,0.0,1.0",
+        "1.0,0.0,0.0,0.0,-,0.0,0.0,0.0,1.0",
+        "1.0,0.0,0.0,0.0,1-0.0,0.0,0.0,0.0,1.0",
+        "1.0,0.0,0.0,0.0,--1.0,0.0,0.0,0.0,1.0",
+        "1.0,0.0,0.0,0.0,00.5,0.0,0.0,0.0,1.0",
+        "1.0,0.0,0.0,0.0,.5,0.0,0.0,0.0,1.0",
+        "1.0,0.0,0.0,0.0,5.,0.0,0.0,0.0,1.0",
+        "1.0,0.0,0.0,0.0,12345678.0,0.0,0.0,0.0,1.0",
+        "1.0,0.0,0.0,0.0,1.12345678,0.0,0.0,0.0,1.0",
+        "1.0,0.0,0.0,0.0,1.0e1,0.0,0.0,0.0,1.0",
+        "1.0,0.0,0.0,0.0,1.0 ,0.0,0.0,0.0,1.0",
+        "1.0,0.0,0.0,0.0,1.0,,0.0,0.0,1.0",
+        ",1.0,0.0,0.0,0.0,1.0,0.0,0.0,0.0,1.0",
+        "1.0,0.0,0.0,0.0,1.0,0.0,0.0,0.0,1.0-",
+        // Valid JSON, but not the common shape (the general path reads these).
+        "1.0,0.0,0.0,0.0,1.0,0.0,0.0,0.0,1",
+        "1,0.0,0.0,0.0,1.0,0.0,0.0,0.0,1.0",
+    ] {
+        assert!(!check::<9>(&format!("[{bad}]")), "{bad}");
+    }
+    assert!(check::<9>(&format!("[{ok9}]")));
+    assert!(check::<9>(
+        "[-0.0,-1.0,0.0,-0.461749,-0.887011,0.0,-0.887011,0.461749,1234567.7654321]"
+    ));
+    assert!(check::<9>("[-1234567.7654321,-1234567.7654321,-1234567.7654321,-1234567.7654321,-1234567.7654321,-1234567.7654321,-1234567.7654321,-1234567.7654321,-1234567.7654321]"));
     let mut taken = 0;
     let n = 60_000;
     for k in 0..n {
