@@ -1135,3 +1135,214 @@ fn the_skill_channel_records_which_skill_ran_at_each_frame() {
         assert!(svg.contains(&escaped), "`{name}` in the timeline");
     }
 }
+
+/// The goals the physical-sanity survey and test run: the sanity test's goals (on the push
+/// spec's scene, [`with_goal`]) and two libero_goal specs (the push to the stove's front, the
+/// bowl on the plate).
+fn sanity_goals() -> Vec<(String, evwm_compiler::graph::Graph)> {
+    let mut v: Vec<(String, evwm_compiler::graph::Graph)> = [
+        (
+            "(And (On wine_bottle_1 wine_rack_1_top_region) (On akita_black_bowl_1 flat_stove_1_cook_region) (Open wooden_cabinet_1_middle_region))",
+            "",
+        ),
+        ("(And (On cream_cheese_1 plate_1) (Turnon flat_stove_1))", ""),
+        ("(Not (On plate_1 main_table_plate_region))", ""),
+        ("(On plate_1 wooden_cabinet_1_top_side)", ""),
+        ("(Close wooden_cabinet_1_top_region)", "\n    (Open wooden_cabinet_1_top_region)"),
+        ("(In akita_black_bowl_1 wooden_cabinet_1_middle_region)", ""),
+    ]
+    .iter()
+    .map(|(goal, init)| (goal.to_string(), with_goal(goal, init).1))
+    .collect();
+    for path in [PLATE_PUSH, BOWL_PLATE] {
+        v.push((path.to_string(), spec(path).1));
+    }
+    v
+}
+
+/// One expert episode as `evwm run`/`dataset` run it (the policy's noise seeded from the
+/// episode's seed): the deepest contact over the episode (metres, the pair, the skill running,
+/// the step), and whether the compiled goal holds (the log checker on the frames).
+fn sanity_episode(
+    g: &evwm_compiler::graph::Graph,
+    seed: u64,
+    noise: f64,
+) -> (f64, Option<[String; 2]>, Option<String>, usize, bool, f64) {
+    let t = Tabletop::new(TabletopSpec::from_graph(g).unwrap());
+    let mut env = Sim::new(t);
+    let steps = env.default_steps();
+    let mut p = PolicyKind::Expert { noise }.build();
+    let mut frames = vec![env.reset(seed)];
+    p.reset(sim::policy::policy_seed(seed));
+    let mut worst = (0.0, None, None, 0);
+    let mut low = f64::INFINITY;
+    for k in 0..steps {
+        let a = p.act(&mut env);
+        let skill = env.skill();
+        frames.push(env.step(&a));
+        let s = env.state.as_ref().unwrap();
+        let (d, pair) = s.physics.max_penetration();
+        if d > worst.0 {
+            worst = (d, pair, skill, k);
+        }
+        for i in 0..env.task.spec().objects.len() {
+            low = low.min(s.object(i).p[2]);
+        }
+    }
+    let text = String::new();
+    let checker = Checker::new(g, &text, CheckOptions::default());
+    let ok = checker
+        .check_episode("survey", Some(&env.scene()), &frames, &mut |_| {})
+        .satisfied();
+    (worst.0, worst.1, worst.2, worst.3, ok, low)
+}
+
+/// The survey behind `every_skill_leaves_the_world_physically_sane`: for each of its goals,
+/// the expert over seeds 0..SURVEY_SEEDS (default 20) at each noise of SURVEY_NOISE (default
+/// "0.1 0": 0.1 is the expert's default, what `evwm run`/`dataset` use), the worst contact
+/// penetration (its seed, pair, skill), the episodes over 5 mm, and the successes. Run:
+/// `SURVEY_JOBS=2 cargo test --release -p evwm-tests --test sim_tabletop penetration_survey
+/// -- --ignored --nocapture`. SURVEY_SPECS=all surveys instead every tabletop spec of
+/// specs/goals/ and specs/libero_goal/ (success over the seeds, and the worst contact).
+#[test]
+#[ignore]
+fn penetration_survey() {
+    let env = |k: &str, d: &str| std::env::var(k).unwrap_or_else(|_| d.to_string());
+    let seeds: u64 = env("SURVEY_SEEDS", "20").parse().unwrap();
+    let noises: Vec<f64> = env("SURVEY_NOISE", "0.1 0")
+        .split_whitespace()
+        .map(|x| x.parse().unwrap())
+        .collect();
+    let jobs: usize = env("SURVEY_JOBS", "1").parse().unwrap();
+    let filter = env("SURVEY_FILTER", "");
+    let goals = if env("SURVEY_SPECS", "") == "all" {
+        let mut v = Vec::new();
+        for dir in ["specs/goals", "specs/libero_goal"] {
+            let mut paths: Vec<_> = std::fs::read_dir(evwm_tests::repo().join(dir))
+                .unwrap()
+                .map(|e| e.unwrap().path())
+                .collect();
+            paths.sort();
+            for p in paths {
+                let rel = format!("{dir}/{}", p.file_name().unwrap().to_string_lossy());
+                let (_, g) = spec(&rel);
+                if TabletopSpec::from_graph(&g).is_ok() {
+                    v.push((rel, g));
+                }
+            }
+        }
+        v
+    } else {
+        sanity_goals()
+    };
+    let goals: Vec<_> = goals
+        .into_iter()
+        .filter(|(n, _)| n.contains(&filter))
+        .collect();
+    for &noise in &noises {
+        println!("noise {noise}, seeds 0..{seeds}");
+        for (name, g) in &goals {
+            let t0 = std::time::Instant::now();
+            let next = std::sync::atomic::AtomicU64::new(0);
+            let out = std::sync::Mutex::new(Vec::new());
+            std::thread::scope(|sc| {
+                for _ in 0..jobs.max(1) {
+                    sc.spawn(|| loop {
+                        let seed = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                        if seed >= seeds {
+                            break;
+                        }
+                        let r = sanity_episode(g, seed, noise);
+                        out.lock().unwrap().push((seed, r));
+                    });
+                }
+            });
+            let mut out = out.into_inner().unwrap();
+            out.sort_by_key(|x| x.0);
+            let ok = out.iter().filter(|x| x.1 .4).count();
+            let over = out.iter().filter(|x| x.1 .0 >= 0.005).count();
+            let through = out.iter().filter(|x| x.1 .5 <= 0.89).count();
+            let w = out.iter().max_by(|a, b| a.1 .0.total_cmp(&b.1 .0)).unwrap();
+            let deep: Vec<String> = out
+                .iter()
+                .filter(|x| x.1 .0 >= 0.005)
+                .map(|x| format!("{}:{:.1}", x.0, x.1 .0 * 1000.0))
+                .collect();
+            println!(
+                "  {name}\n    success {ok}/{seeds}, worst {:.1} mm (seed {}, step {}, {:?}, {:?}), \
+                 {over} over 5 mm [{}], {through} through the table, {:.1} s",
+                w.1 .0 * 1000.0,
+                w.0,
+                w.1 .3,
+                w.1 .1,
+                w.1 .2,
+                deep.join(" "),
+                t0.elapsed().as_secs_f64()
+            );
+        }
+    }
+}
+
+/// One survey episode step by step (SURVEY_FILTER picks the goal, TRACE_SEED the seed,
+/// SURVEY_NOISE the noise): every step whose deepest contact exceeds TRACE_MM (default 2).
+#[test]
+#[ignore]
+fn penetration_trace() {
+    let env = |k: &str, d: &str| std::env::var(k).unwrap_or_else(|_| d.to_string());
+    let seed: u64 = env("TRACE_SEED", "0").parse().unwrap();
+    let noise: f64 = env("SURVEY_NOISE", "0.1").parse().unwrap();
+    let mm: f64 = env("TRACE_MM", "2").parse().unwrap();
+    let filter = env("SURVEY_FILTER", "");
+    let (name, g) = sanity_goals()
+        .into_iter()
+        .find(|(n, _)| n.contains(&filter))
+        .unwrap();
+    println!("{name} seed {seed} noise {noise}");
+    let t = Tabletop::new(TabletopSpec::from_graph(&g).unwrap());
+    let names: Vec<String> = t.spec().objects.iter().map(|o| o.name.clone()).collect();
+    let mut env = Sim::new(t);
+    let steps = env.default_steps();
+    let mut p = PolicyKind::Expert { noise }.build();
+    env.reset(seed);
+    p.reset(sim::policy::policy_seed(seed));
+    let mut last = None;
+    for k in 0..steps {
+        let a = p.act(&mut env);
+        let skill = env.skill();
+        if skill != last {
+            println!("{k}: skill {skill:?}");
+            last = skill.clone();
+        }
+        env.step(&a);
+        let s = env.state.as_ref().unwrap();
+        let (d, pair) = s.physics.max_penetration();
+        if d * 1000.0 > mm {
+            let e = s.eef().p;
+            let objs: Vec<String> = names
+                .iter()
+                .enumerate()
+                .map(|(i, n)| {
+                    let p = s.object(i).p;
+                    format!("{n}({:.3},{:.3},{:.3})", p[0], p[1], p[2])
+                })
+                .collect();
+            println!(
+                "{k}: {:.1} mm {:?} eef ({:.3},{:.3},{:.3}) held {:?} a [{}] {}",
+                d * 1000.0,
+                pair,
+                e[0],
+                e[1],
+                e[2],
+                s.held(),
+                a.iter()
+                    .map(|x| format!("{x:.2}"))
+                    .collect::<Vec<_>>()
+                    .join(","),
+                objs.join(" ")
+            );
+            if std::env::var("TRACE_CONTACTS").is_ok() {
+                println!("    contacts {:?} eef yaw {:.3}", s.physics.contacts(), 2.0 * s.eef().q.k.atan2(s.eef().q.w));
+            }
+        }
+    }
+}
