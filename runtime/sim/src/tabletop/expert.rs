@@ -763,13 +763,15 @@ impl Tabletop {
         servo_action(s, target, rot, close)
     }
 
-    /// The pushing expert: the plate is pushed in two straight legs — from where it starts
-    /// along y to the zone's centre line at 12 cm past the zone on +x (away from the stove and
-    /// the cream cheese, which sits right beside the zone), then along x to the zone's centre.
-    /// The gripper, fingers open and turned so they lie across the push, stands behind the
-    /// plate with both fingertips on its rim (the plate nests between them) and moves on along
-    /// the line to the waypoint; off the line it lifts, goes round and comes down behind it
-    /// again. Done inside the zone with a centimetre to spare: it lifts away. `precise` (out
+    /// The pushing expert: the plate is pushed along straight legs to `centre`, the next one
+    /// chosen each step ([`Tabletop::push_waypoint`]: straight there when the plate's and the
+    /// pusher's footprints keep clear of everything else on the way, else through the
+    /// shortest clear waypoint). The gripper, fingers open and turned so they lie across the
+    /// push, stands behind the plate with both fingertips on its rim (the plate nests between
+    /// them) and moves on along the line to the waypoint; off the line it lifts (over whatever
+    /// stands on the way, [`Tabletop::travel_z`]), goes round and comes down behind it again.
+    /// Done inside the zone with a centimetre to spare (or `settled`: the plan is done and its
+    /// literal holds): it backs off level, away from the plate, and lifts away. `precise` (out
     /// over the table's edge, where a plate sliding on would fall): the last few centimetres
     /// slowly enough that the plate, let go, slides less than what is left to go.
     pub(super) fn push_expert(
@@ -779,13 +781,15 @@ impl Tabletop {
         centre: [f64; 2],
         rect: [f64; 4],
         precise: bool,
+        settled: bool,
     ) -> Vec<f64> {
         let eef = s.eef();
         let p = s.object(plate).p;
-        let inside = p[0] > rect[0] + 0.01
-            && p[0] < rect[2] - 0.01
-            && p[1] > rect[1] + 0.01
-            && p[1] < rect[3] - 0.01;
+        let inside = settled
+            || p[0] > rect[0] + 0.01
+                && p[0] < rect[2] - 0.01
+                && p[1] > rect[1] + 0.01
+                && p[1] < rect[3] - 0.01;
         // Pushed slowly, the plate can stall with the fingertips on its rim short of the box
         // (without noise to unstick it): within 1.5 cm of the centre and at rest is done.
         let still = norm(s.physics.linvel(s.objects[plate])) < 0.005;
@@ -798,9 +802,10 @@ impl Tabletop {
             return servo_action(s, [eef.p[0], eef.p[1], high + 0.1], level, false);
         }
         if inside {
-            if precise && eef.p[2] < PUSH_Z + 0.02 && dist_xy(eef.p, p) < PLATE_R + 0.02 {
+            if eef.p[2] < PUSH_Z + 0.02 && dist_xy(eef.p, p) < PLATE_R + 0.02 {
                 // Back off level first: lifting straight from the rim, the fingertips (still
-                // pressing it) drag that side up, and the plate tips over the edge.
+                // pressing it) drag that side up: over the table's edge the plate tips over,
+                // against something beside it the plate rides up onto it.
                 let away = [eef.p[0] - p[0], eef.p[1] - p[1]];
                 let n = away[0].hypot(away[1]).max(1e-9);
                 let t = [
@@ -812,12 +817,7 @@ impl Tabletop {
             }
             return servo_action(s, [eef.p[0], eef.p[1], high + 0.1], level, false);
         }
-        let first = [centre[0] + 0.12, centre[1]];
-        let way = if (p[1] - first[1]).abs() > 0.015 && p[0] > centre[0] + 0.06 {
-            first
-        } else {
-            centre
-        };
+        let way = self.push_waypoint(s, plate, centre);
         let (dx, dy) = (way[0] - p[0], way[1] - p[1]);
         let dist = (dx * dx + dy * dy).sqrt().max(1e-9);
         let d = [dx / dist, dy / dist, 0.0];
@@ -847,13 +847,235 @@ impl Tabletop {
         } else if low && norm(sub(eef.p, behind)) > 0.015 {
             [eef.p[0], eef.p[1], high]
         } else if !low && (dist_xy(eef.p, behind) > 0.01 || rot_err > 0.1) {
-            [behind[0], behind[1], high]
+            // Round to behind the plate, over what stands on the way (straight up first).
+            let z = self.travel_z(s, plate, eef.p, behind, high);
+            up_first(eef.p, [behind[0], behind[1], z])
         } else {
             behind
         };
         servo_action(s, target, grip, false)
     }
+
+    /// Where the pushed object `obj` goes next on its way to `goal` (x, y): `goal` itself when
+    /// the straight leg there is clear, else the waypoint whose two legs are the shortest clear
+    /// way. A leg is clear when, all along it, the object's footprint keeps 1 cm from
+    /// everything else standing on the table ([`Tabletop::push_clearance`]; less only where an
+    /// end of the leg is closer already) and so does the pusher behind it
+    /// ([`Tabletop::pusher_clearance`]), and the pusher has room to come down behind the object
+    /// at the leg's start (unless it is pushing along that leg already). Turning to a new
+    /// direction costs 5 cm (the gripper lifts and goes round), so a push in progress keeps
+    /// its line.
+    pub(super) fn push_waypoint(&self, s: &TabletopState, obj: usize, goal: [f64; 2]) -> [f64; 2] {
+        let o = s.object(obj).p;
+        let p = [o[0], o[1]];
+        let r = self.footprint_radius(obj);
+        let eef = s.eef().p;
+        // The direction the gripper pushes in now, if it is on the rim pushing.
+        let back = [o[0] - eef[0], o[1] - eef[1]];
+        let bn = back[0].hypot(back[1]);
+        let pushing =
+            (eef[2] < PUSH_Z + 0.02 && bn > PUSH_BEHIND - 0.02 && bn < PUSH_BEHIND + 0.03)
+                .then(|| [back[0] / bn, back[1] / bn]);
+        let unit = |a: [f64; 2], b: [f64; 2]| {
+            let l = (b[0] - a[0]).hypot(b[1] - a[1]).max(1e-9);
+            ([(b[0] - a[0]) / l, (b[1] - a[1]) / l], l)
+        };
+        // The cost of starting a leg along `d` from `p`.
+        let start = |d: [f64; 2]| {
+            let on = pushing.is_some_and(|c| c[0] * d[0] + c[1] * d[1] > 0.98);
+            if on {
+                0.0
+            } else {
+                0.05 + if self.pusher_clearance(s, obj, p, d) < 0.005 {
+                    10.0
+                } else {
+                    0.0
+                }
+            }
+        };
+        let leg = |a: [f64; 2], b: [f64; 2]| -> f64 {
+            let (d, len) = unit(a, b);
+            if len < 1e-4 {
+                return 0.0;
+            }
+            let need_o = (r + 0.01)
+                .min(self.push_clearance(s, a, obj))
+                .min(self.push_clearance(s, b, obj))
+                - 0.002;
+            let need_g = 0.01f64
+                .min(self.pusher_clearance(s, obj, a, d))
+                .min(self.pusher_clearance(s, obj, b, d))
+                - 0.002;
+            let n = ((len / 0.02).ceil() as usize).clamp(2, 12);
+            let blocked = (1..n).any(|k| {
+                let t = k as f64 / n as f64;
+                let q = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
+                self.push_clearance(s, q, obj) < need_o
+                    || self.pusher_clearance(s, obj, q, d) < need_g
+            });
+            len + if blocked { 10.0 } else { 0.0 }
+        };
+        let (d0, _) = unit(p, goal);
+        let direct = leg(p, goal) + start(d0);
+        if direct < 1.0 || (goal[0] - p[0]).hypot(goal[1] - p[1]) < 0.015 {
+            return goal;
+        }
+        let mut best = (direct, goal);
+        let lim = [TABLE_HALF[0] - r - 0.02, TABLE_HALF[1] - r - 0.02];
+        // Waypoints round the goal and round the object: every 22.5°, and a little off the
+        // straight line (an object just behind it then sits between the pusher's fingers).
+        let a0 = d0[1].atan2(d0[0]);
+        let angles: Vec<f64> = (0..16)
+            .map(|k| k as f64 * PI / 8.0)
+            .chain([-0.4, -0.25, -0.15, -0.08, 0.08, 0.15, 0.25, 0.4].map(|x| a0 + x))
+            .collect();
+        for (c, radii) in [
+            (goal, [0.06, 0.10, 0.14, 0.18]),
+            (p, [0.06, 0.10, 0.14, 0.18]),
+        ] {
+            for rad in radii {
+                for &a in &angles {
+                    let w = [c[0] + rad * a.cos(), c[1] + rad * a.sin()];
+                    if w[0].abs() > lim[0] || w[1].abs() > lim[1] {
+                        continue;
+                    }
+                    let (d1, l1) = unit(p, w);
+                    if l1 < 0.015 {
+                        continue;
+                    }
+                    let (d2, _) = unit(w, goal);
+                    // The pusher comes down behind the object at the waypoint too.
+                    let turn = if self.pusher_clearance(s, obj, w, d2) < 0.005 {
+                        10.0
+                    } else {
+                        0.05
+                    };
+                    let cost = start(d1);
+                    if cost >= best.0 {
+                        continue;
+                    }
+                    let cost = cost + turn + leg(p, w);
+                    if cost >= best.0 {
+                        continue;
+                    }
+                    let cost = cost + leg(w, goal);
+                    if cost < best.0 {
+                        best = (cost, w);
+                    }
+                }
+            }
+        }
+        best.1
+    }
+
+    /// How much a pushed object `obj` resting at `q` (x, y) would crowd what stands by it: 0
+    /// with its footprint 5 mm clear of everything else ([`Tabletop::push_clearance`]), else
+    /// 0.5 plus the shortfall.
+    pub(super) fn push_crowding(&self, s: &TabletopState, obj: usize, q: [f64; 2]) -> f64 {
+        let c = self.push_clearance(s, q, obj) - self.footprint_radius(obj);
+        if c < 0.005 {
+            0.5 + (0.005 - c)
+        } else {
+            0.0
+        }
+    }
+
+    /// How far the point `p` (x, y) lies from everything standing on the table but object
+    /// `skip`, as [`Tabletop::clearance`] but with the cream cheese's box as it lies (not its
+    /// circumscribed circle): what a push path keeps clear of.
+    pub(super) fn push_clearance(&self, s: &TabletopState, p: [f64; 2], skip: usize) -> f64 {
+        let mut d = self.fixture_clearance(s, p);
+        for i in 0..self.spec.objects.len() {
+            if i == skip {
+                continue;
+            }
+            let o = s.iso(s.objects[i]);
+            d = d.min(match self.cat(i) {
+                "cream_cheese" => box_distance(&o, [0.0, 0.0], [0.03, 0.02], p),
+                _ => (o.p[0] - p[0]).hypot(o.p[1] - p[1]) - self.footprint_radius(i),
+            });
+        }
+        d
+    }
+
+    /// How far the pusher (the gripper behind object `obj` at `q`, pushing it along the unit
+    /// vector `d`) lies from everything standing on the table but `obj`: its two fingers
+    /// (2 by 1.2 cm, 10.2 cm apart, reaching down to 4 mm over the table) from everything, its
+    /// palm (4 by 12 cm, 5 to 7 cm over its origin) from what stands taller than that.
+    pub(super) fn pusher_clearance(
+        &self,
+        s: &TabletopState,
+        obj: usize,
+        q: [f64; 2],
+        d: [f64; 2],
+    ) -> f64 {
+        let c = [q[0] - d[0] * PUSH_BEHIND, q[1] - d[1] * PUSH_BEHIND];
+        let n = [-d[1], d[0]];
+        let at = |t: f64| [c[0] + n[0] * t, c[1] + n[1] * t];
+        let fingers = [-1.0, 1.0]
+            .iter()
+            .map(|side| self.push_clearance(s, at(side * (FINGER_OPEN + 0.006)), obj) - 0.012)
+            .fold(f64::INFINITY, f64::min);
+        let palm_z = PUSH_Z + 0.05;
+        let mut palm = f64::INFINITY;
+        for t in [-0.06, -0.03, 0.0, 0.03, 0.06] {
+            let x = at(t);
+            palm = palm.min(box_distance(&s.cabinet_pose, CAB_C, CAB_HALF, x));
+            palm = palm.min(box_distance(&s.iso(s.rack), [0.0, 0.0], RACK_HALF, x));
+            for i in 0..self.spec.objects.len() {
+                if i != obj && self.object_top(s, i) > palm_z {
+                    let o = s.object(i).p;
+                    palm = palm.min((o[0] - x[0]).hypot(o[1] - x[1]) - self.footprint_radius(i));
+                }
+            }
+        }
+        fingers.min(palm - 0.02)
+    }
+
+    /// The height the empty gripper travels at from `from` to `to` beside object `skip`: at
+    /// least `low`, and with its fingertips 2 cm over every other object whose footprint comes
+    /// within 7 cm of the way (the bottle stands 28 cm tall).
+    pub(super) fn travel_z(
+        &self,
+        s: &TabletopState,
+        skip: usize,
+        from: V3,
+        to: V3,
+        low: f64,
+    ) -> f64 {
+        let mut z = low;
+        for i in 0..self.spec.objects.len() {
+            if i == skip {
+                continue;
+            }
+            let o = s.object(i).p;
+            let near = segment_distance(
+                [o[0], o[1], 0.0],
+                [from[0], from[1], 0.0],
+                [to[0], to[1], 0.0],
+            );
+            if near < self.footprint_radius(i) + 0.07 {
+                z = z.max(self.object_top(s, i) + FINGERTIP_BELOW + 0.02);
+            }
+        }
+        z.min(SAFE_Z)
+    }
+
+    /// The height of object `i`'s top.
+    pub(super) fn object_top(&self, s: &TabletopState, i: usize) -> f64 {
+        let z = s.object(i).p[2];
+        match self.cat(i) {
+            "wine_bottle" => z + BOTTLE[3],
+            "akita_black_bowl" => z + 0.05,
+            "plate" => z + PLATE_HALF_H,
+            _ => z + 0.012,
+        }
+    }
 }
+
+/// How far behind the pushed plate's centre the gripper's origin comes down: where the
+/// fingertips touch its rim (6.4 cm), 4 mm further back.
+const PUSH_BEHIND: f64 = 0.0636 + 0.004;
 
 /// Lifting a flat disc wider than the gripper's opening (the plate, 14 cm across, 1.6 cm
 /// thick) by its rim: the disc's centre this far inside the table's edge when it is pushed
@@ -928,14 +1150,20 @@ impl Tabletop {
     /// `skip`: the other objects' footprints, the cabinet (its drawers as they are), the
     /// stove and the rack.
     fn clearance(&self, s: &TabletopState, p: [f64; 2], skip: usize) -> f64 {
-        let mut d = f64::INFINITY;
+        let mut d = self.fixture_clearance(s, p);
         for i in 0..self.spec.objects.len() {
             if i != skip {
                 let o = s.object(i).p;
                 d = d.min((o[0] - p[0]).hypot(o[1] - p[1]) - self.footprint_radius(i));
             }
         }
-        d = d.min(box_distance(&s.cabinet_pose, CAB_C, CAB_HALF, p));
+        d
+    }
+
+    /// How far the point `p` (x, y) lies from the fixtures standing on the table: the cabinet
+    /// (its drawers as they are), the stove and the rack.
+    fn fixture_clearance(&self, s: &TabletopState, p: [f64; 2]) -> f64 {
+        let mut d = box_distance(&s.cabinet_pose, CAB_C, CAB_HALF, p);
         for k in 0..LEVELS.len() {
             let (b, _) = self.drawer_box(s, k);
             let c = [(b[0] + b[2]) / 2.0, (b[1] + b[3]) / 2.0];
@@ -1146,7 +1374,7 @@ impl Tabletop {
                 return servo_action(s, t, yaw(yaw_of(eef.q)), false);
             }
             let (c, rect) = self.edge_target(s, obj);
-            return self.push_expert(s, obj, c, rect, true);
+            return self.push_expert(s, obj, c, rect, true, false);
         };
         let q = rim_grip(scale(n, -1.0));
         let t = [-n[1], n[0], 0.0];

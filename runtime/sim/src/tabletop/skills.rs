@@ -236,7 +236,7 @@ impl Tabletop {
     fn site_index(&self, name: &str) -> Option<usize> {
         self.spec.sites.iter().position(|s| s.name == name)
     }
-    fn cat(&self, i: usize) -> &str {
+    pub(super) fn cat(&self, i: usize) -> &str {
         &self.spec.objects[i].category
     }
     /// The drawer a region of the cabinet rides on.
@@ -834,9 +834,16 @@ impl Tabletop {
             };
         }
         let mut best = (f64::NEG_INFINITY, place.clone(), [0.0; 2]);
+        let push = matches!(st.skill, Skill::Push { .. });
         let consider = |p: Place, off: [f64; 2], best: &mut (f64, Place, [f64; 2])| {
             let at = self.resting_pose(s, obj, &p, off);
-            let score = self.try_placement(s, obj, at, &st.target);
+            let mut score = self.try_placement(s, obj, at, &st.target);
+            if push {
+                // A pushed object stops where it is pushed: a point where its footprint
+                // would meet another object or a fixture scores lower (it would shove that
+                // one on and, once it jams, ride up onto it).
+                score -= self.push_crowding(s, obj, [at.p[0], at.p[1]]);
+            }
             // The centre (first candidate) keeps its place unless another beats it clearly.
             if score > best.0 + 0.002 {
                 *best = (score, p, off);
@@ -892,7 +899,30 @@ impl Tabletop {
                 _ => 0.0,
             };
             consider(place.clone(), [0.0; 2], &mut best);
-            if r > 0.0 {
+            let zone = match &place {
+                Place::Site(i) => match &self.spec.sites[*i].kind {
+                    SiteKind::Zone(z) => Some(*z),
+                    _ => None,
+                },
+                _ => None,
+            };
+            if let (true, Some(z)) = (push, zone) {
+                // A push into a zone: a 5 × 5 grid over the zone, its points 1.5 cm inside
+                // the zone's edges (the push ends 1 cm inside them).
+                let h = [
+                    ((z[2] - z[0]) / 2.0 - 0.015).max(0.0),
+                    ((z[3] - z[1]) / 2.0 - 0.015).max(0.0),
+                ];
+                for i in 0..5 {
+                    for j in 0..5 {
+                        if i == 2 && j == 2 {
+                            continue;
+                        }
+                        let f = |k: usize| k as f64 / 2.0 - 1.0;
+                        consider(place.clone(), [f(i) * h[0], f(j) * h[1]], &mut best);
+                    }
+                }
+            } else if r > 0.0 {
                 for _ in 1..CANDIDATES {
                     let off = [rng.uniform(-r, r), rng.uniform(-r, r)];
                     consider(place.clone(), off, &mut best);
@@ -907,8 +937,11 @@ impl Tabletop {
 
     // ---- execution ----
 
-    /// The controller's action for a running skill.
-    fn control(&self, s: &TabletopState, st: &Step, p: &Params) -> Vec<f64> {
+    /// The controller's action for a running skill. `settled`: the plan is done and the
+    /// skill's target literal holds (a finished push then only backs off: its own box is
+    /// stricter than the literal, and pushing on there once went round the plate and came down
+    /// on what stood beside it).
+    fn control(&self, s: &TabletopState, st: &Step, p: &Params, settled: bool) -> Vec<f64> {
         match &st.skill {
             Skill::PickPlace { obj, .. } => {
                 let place = p.place.clone().unwrap_or(Place::Away);
@@ -937,7 +970,7 @@ impl Tabletop {
                     Place::Edge => self.edge_target(s, *obj),
                     _ => ([0.0; 2], [0.0; 4]),
                 };
-                self.push_expert(s, *obj, centre, rect, place == Place::Edge)
+                self.push_expert(s, *obj, centre, rect, place == Place::Edge, settled)
             }
             Skill::Drawer { k, open } => self.drawer_expert(s, *k, *open),
             Skill::Knob { on } => self.knob_expert(s, *on),
@@ -1080,7 +1113,7 @@ impl Scripted for Tabletop {
                 let f = self.frame(s);
                 let m = self.judge.margins(&f, &e.goal);
                 let idle = |e: &TabletopExpert| match &e.last {
-                    Some((st, p)) => self.control(s, st, p),
+                    Some((st, p)) => self.control(s, st, p, self.judge.holds(&f, &st.target)),
                     None => self.hold(s),
                 };
                 let Some(k) = m.iter().position(|&x| x <= 0.0) else {
@@ -1128,7 +1161,7 @@ impl Scripted for Tabletop {
                 place: None,
                 off: [0.0; 2],
             });
-            return self.control(s, &st, &p);
+            return self.control(s, &st, &p, false);
         }
         self.hold(s)
     }
