@@ -1341,7 +1341,11 @@ fn penetration_trace() {
                 objs.join(" ")
             );
             if std::env::var("TRACE_CONTACTS").is_ok() {
-                println!("    contacts {:?} eef yaw {:.3}", s.physics.contacts(), 2.0 * s.eef().q.k.atan2(s.eef().q.w));
+                println!(
+                    "    contacts {:?} eef yaw {:.3}",
+                    s.physics.contacts(),
+                    2.0 * s.eef().q.k.atan2(s.eef().q.w)
+                );
             }
         }
     }

@@ -842,6 +842,12 @@ impl Tabletop {
             } else {
                 dist.min(0.04)
             };
+            // Slower where the plate passes within 3 cm of something (the noise's sideways
+            // error then has time to be corrected, and a touch does not shove).
+            let ahead = [p[0] + d[0] * 0.03, p[1] + d[1] * 0.03];
+            let near = self.push_clearance(s, ahead, plate) - PLATE_R < 0.03
+                || self.pusher_clearance(s, plate, ahead, [d[0], d[1]]) < 0.02;
+            let step = if near { step.min(0.015) } else { step };
             let t = add([p[0], p[1], PUSH_Z], scale(d, contact + step));
             add(t, scale(n, -lat * 0.5))
         } else if low && norm(sub(eef.p, behind)) > 0.015 {
@@ -886,8 +892,9 @@ impl Tabletop {
             if on {
                 0.0
             } else {
-                0.05 + if self.pusher_clearance(s, obj, p, d) < 0.005 {
-                    10.0
+                let c = self.pusher_clearance(s, obj, p, d);
+                0.05 + if c < 0.005 {
+                    10.0 + 100.0 * (0.005 - c)
                 } else {
                     0.0
                 }
@@ -898,22 +905,36 @@ impl Tabletop {
             if len < 1e-4 {
                 return 0.0;
             }
-            let need_o = (r + 0.01)
-                .min(self.push_clearance(s, a, obj))
-                .min(self.push_clearance(s, b, obj))
-                - 0.002;
-            let need_g = 0.01f64
-                .min(self.pusher_clearance(s, obj, a, d))
-                .min(self.pusher_clearance(s, obj, b, d))
-                - 0.002;
+            // What the leg must keep clear, `t` of the way along it: the margin, or less near
+            // an end that is closer already (the clearance growing by half the distance
+            // travelled from there).
+            let (oa, ob) = (
+                self.push_clearance(s, a, obj),
+                self.push_clearance(s, b, obj),
+            );
+            let (ga, gb) = (
+                self.pusher_clearance(s, obj, a, d),
+                self.pusher_clearance(s, obj, b, d),
+            );
+            let need = |m: f64, ca: f64, cb: f64, t: f64| {
+                m.min(ca + 0.5 * t * len).min(cb + 0.5 * (1.0 - t) * len) - 0.002
+            };
             let n = ((len / 0.02).ceil() as usize).clamp(2, 12);
-            let blocked = (1..n).any(|k| {
-                let t = k as f64 / n as f64;
-                let q = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
-                self.push_clearance(s, q, obj) < need_o
-                    || self.pusher_clearance(s, obj, q, d) < need_g
-            });
-            len + if blocked { 10.0 } else { 0.0 }
+            let short = (1..n)
+                .map(|k| {
+                    let t = k as f64 / n as f64;
+                    let q = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
+                    (need(r + 0.01, oa, ob, t) - self.push_clearance(s, q, obj))
+                        .max(need(0.01, ga, gb, t) - self.pusher_clearance(s, obj, q, d))
+                })
+                .fold(0.0f64, f64::max);
+            // A blocked leg costs 10, and more the deeper it cuts in (when every way is
+            // blocked, the one that cuts in least).
+            len + if short > 0.0 {
+                10.0 + 100.0 * short
+            } else {
+                0.0
+            }
         };
         let (d0, _) = unit(p, goal);
         let direct = leg(p, goal) + start(d0);
@@ -945,8 +966,9 @@ impl Tabletop {
                     }
                     let (d2, _) = unit(w, goal);
                     // The pusher comes down behind the object at the waypoint too.
-                    let turn = if self.pusher_clearance(s, obj, w, d2) < 0.005 {
-                        10.0
+                    let c = self.pusher_clearance(s, obj, w, d2);
+                    let turn = if c < 0.005 {
+                        10.0 + 100.0 * (0.005 - c)
                     } else {
                         0.05
                     };
