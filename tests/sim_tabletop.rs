@@ -1167,7 +1167,15 @@ fn sanity_episode(
     g: &evwm_compiler::graph::Graph,
     seed: u64,
     noise: f64,
-) -> (f64, Option<[String; 2]>, Option<String>, usize, bool, f64) {
+) -> (
+    f64,
+    Option<[String; 2]>,
+    Option<String>,
+    usize,
+    bool,
+    f64,
+    (f64, Option<[String; 2]>),
+) {
     let t = Tabletop::new(TabletopSpec::from_graph(g).unwrap());
     let mut env = Sim::new(t);
     let steps = env.default_steps();
@@ -1176,6 +1184,7 @@ fn sanity_episode(
     p.reset(sim::policy::policy_seed(seed));
     let mut worst = (0.0, None, None, 0);
     let mut low = f64::INFINITY;
+    let mut world = (0.0, None);
     for k in 0..steps {
         let a = p.act(&mut env);
         let skill = env.skill();
@@ -1184,6 +1193,10 @@ fn sanity_episode(
         let (d, pair) = s.physics.max_penetration();
         if d > worst.0 {
             worst = (d, pair, skill, k);
+        }
+        let w = s.physics.max_penetration_without(Some(EEF));
+        if w.0 > world.0 {
+            world = w;
         }
         for i in 0..env.task.spec().objects.len() {
             low = low.min(s.object(i).p[2]);
@@ -1194,7 +1207,7 @@ fn sanity_episode(
     let ok = checker
         .check_episode("survey", Some(&env.scene()), &frames, &mut |_| {})
         .satisfied();
-    (worst.0, worst.1, worst.2, worst.3, ok, low)
+    (worst.0, worst.1, worst.2, worst.3, ok, low, world)
 }
 
 /// The survey behind `every_skill_leaves_the_world_physically_sane`: for each of its goals,
@@ -1268,16 +1281,25 @@ fn penetration_survey() {
                 .filter(|x| x.1 .0 >= 0.005)
                 .map(|x| format!("{}:{:.1}", x.0, x.1 .0 * 1000.0))
                 .collect();
+            let ww = out
+                .iter()
+                .max_by(|a, b| a.1 .6 .0.total_cmp(&b.1 .6 .0))
+                .unwrap();
+            let wover = out.iter().filter(|x| x.1 .6 .0 >= 0.005).count();
             println!(
                 "  {name}\n    success {ok}/{seeds}, worst {:.1} mm (seed {}, step {}, {:?}, {:?}), \
-                 {over} over 5 mm [{}], {through} through the table, {:.1} s",
+                 {over} over 5 mm [{}], {through} through the table, {:.1} s\n    \
+                 without the gripper: worst {:.1} mm (seed {}, {:?}), {wover} over 5 mm",
                 w.1 .0 * 1000.0,
                 w.0,
                 w.1 .3,
                 w.1 .1,
                 w.1 .2,
                 deep.join(" "),
-                t0.elapsed().as_secs_f64()
+                t0.elapsed().as_secs_f64(),
+                ww.1 .6 .0 * 1000.0,
+                ww.0,
+                ww.1 .6 .1,
             );
         }
     }

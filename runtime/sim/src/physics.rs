@@ -145,6 +145,12 @@ impl Physics {
     /// The deepest penetration among active contacts between different bodies (metres, ≥ 0),
     /// with the two entities: what a physical-sanity check bounds.
     pub fn max_penetration(&self) -> (f64, Option<[String; 2]>) {
+        self.max_penetration_without(None)
+    }
+
+    /// [`Physics::max_penetration`] among the contacts that do not involve entity `skip` (the
+    /// gripper, say: what the world's objects and fixtures do to one another).
+    pub fn max_penetration_without(&self, skip: Option<&str>) -> (f64, Option<[String; 2]>) {
         let mut worst = (0.0f64, None);
         for pair in self.world.contact_pairs() {
             if !pair.has_any_active_contact() {
@@ -152,6 +158,12 @@ impl Physics {
             }
             let parent = |c| self.world.colliders.get(c).and_then(|c| c.parent());
             if parent(pair.collider1) == parent(pair.collider2) {
+                continue;
+            }
+            if skip.is_some()
+                && (self.entity_of(pair.collider1) == skip
+                    || self.entity_of(pair.collider2) == skip)
+            {
                 continue;
             }
             for m in pair.manifolds() {

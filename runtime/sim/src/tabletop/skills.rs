@@ -838,10 +838,20 @@ impl Tabletop {
         let consider = |p: Place, off: [f64; 2], best: &mut (f64, Place, [f64; 2])| {
             let at = self.resting_pose(s, obj, &p, off);
             let mut score = self.try_placement(s, obj, at, &st.target);
-            if push {
-                // A pushed object stops where it is pushed: a point where its footprint
-                // would meet another object or a fixture scores lower (it would shove that
-                // one on and, once it jams, ride up onto it).
+            // (Not the points clear of a drawer's way: those are few, and scored by what
+            // the drawer leaves free.)
+            let on_table = match &p {
+                Place::Table(..) => place == Place::Away,
+                Place::Site(i) => matches!(self.spec.sites[*i].kind, SiteKind::Zone(_)),
+                _ => false,
+            };
+            if push || on_table {
+                // A point on the table where the object's footprint would meet another
+                // object or a fixture scores lower: pushed there, it shoves that one on and,
+                // once it jams, rides up onto it; set down there, it lands on it (the bowl
+                // set down on the bottle's base, 24 mm deep). The settling on a clone does
+                // not see it: what is set down on another's edge is pushed off it, not moved
+                // 1.5 cm itself.
                 score -= self.push_crowding(s, obj, [at.p[0], at.p[1]]);
             }
             // The centre (first candidate) keeps its place unless another beats it clearly.
