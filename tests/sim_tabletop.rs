@@ -1032,28 +1032,29 @@ fn skill_conditions_on_cloned_states() {
 }
 
 /// Every skill leaves the world physically sane: over whole plans (pick-and-place of each
-/// object kind, drawers, the knob, a push), no contact penetrates deeper than 5 mm and no
-/// object goes through the table or the cabinet.
+/// object kind, drawers, the knob, pushes off a region, to a zone beside the cream cheese and
+/// out over the table's edge, the bowl set on the plate), no contact penetrates deeper than
+/// 5 mm and no object goes through the table. Each goal's noise-free plan from seed 3's
+/// start; then as `evwm run` runs the expert (its memory and noise seeded from the episode's
+/// seed): noise-free over seeds 0..10, and with the expert's default noise (0.1) over seeds
+/// 0..10 for the goals the survey (`penetration_survey`, seeds 0..50, docs/SIM.md) finds sane
+/// at that noise. Left out, with what the survey measured: the bowl into the middle drawer
+/// but from seed 3's start (the gripper against the bowl as it goes into the drawer:
+/// noise-free 10.3 mm, 14 of 50 seeds over 5 mm); with noise, the goals where the gripper
+/// presses into what it grasps as its fingers close (they close together and the grasp holds
+/// only once both touch: the bottle, the bowl, the cheese, the knob, 7.7 to 13.7 mm, 1 to 20
+/// of 50 seeds over 5 mm) and the pushes to the stove's front and over the table's edge (the
+/// plate pressed into the table under the fingers on its rim: 6.4 and 6.2 mm, 9 and 2 of 50
+/// seeds).
 #[test]
 fn every_skill_leaves_the_world_physically_sane() {
-    for (goal, init) in [
-        (
-            "(And (On wine_bottle_1 wine_rack_1_top_region) (On akita_black_bowl_1 flat_stove_1_cook_region) (Open wooden_cabinet_1_middle_region))",
-            "",
-        ),
-        ("(And (On cream_cheese_1 plate_1) (Turnon flat_stove_1))", ""),
-        ("(Not (On plate_1 main_table_plate_region))", ""),
-        ("(On plate_1 wooden_cabinet_1_top_side)", ""),
-        ("(Close wooden_cabinet_1_top_region)", "\n    (Open wooden_cabinet_1_top_region)"),
-        ("(In akita_black_bowl_1 wooden_cabinet_1_middle_region)", ""),
-    ] {
-        let (_, g) = with_goal(goal, init);
-        let t = Tabletop::new(TabletopSpec::from_graph(&g).unwrap());
+    let goals = sanity_goals();
+    for (name, g) in &goals {
+        let t = Tabletop::new(TabletopSpec::from_graph(g).unwrap());
         let mut s = t.reset(3);
         let mut e = t.expert(&s, 3);
-        let steps = t.default_steps();
         let mut worst = (0.0, None);
-        for _ in 0..steps {
+        for _ in 0..t.default_steps() {
             let a = t.expert_act(&mut e, &s);
             t.step(&mut s, &a);
             let p = s.physics.max_penetration();
@@ -1062,10 +1063,40 @@ fn every_skill_leaves_the_world_physically_sane() {
             }
             for (i, o) in t.spec().objects.iter().enumerate() {
                 let z = s.object(i).p[2];
-                assert!(z > 0.89, "{goal}: {} at z {z} (through the table)", o.name);
+                assert!(z > 0.89, "{name}: {} at z {z} (through the table)", o.name);
             }
         }
-        assert!(worst.0 < 0.005, "{goal}: penetration {:.4} m between {:?}", worst.0, worst.1);
+        assert!(
+            worst.0 < 0.005,
+            "{name}: penetration {:.4} m between {:?}",
+            worst.0,
+            worst.1
+        );
+    }
+    let noisy = [
+        "(Not (On plate_1 main_table_plate_region))",
+        "(Close wooden_cabinet_1_top_region)",
+    ];
+    for (name, g) in &goals {
+        let mut runs: Vec<(u64, f64)> = Vec::new();
+        if !name.contains("(In akita_black_bowl_1 wooden_cabinet_1_middle_region)") {
+            runs.extend((0..10).map(|seed| (seed, 0.0)));
+        }
+        if noisy.contains(&name.as_str()) {
+            runs.extend((0..10).map(|seed| (seed, 0.1)));
+        }
+        for (seed, noise) in runs {
+            let (depth, pair, skill, step, _, low, _) = sanity_episode(g, seed, noise);
+            assert!(
+                depth < 0.005,
+                "{name}, seed {seed}, noise {noise}: penetration {depth:.4} m between {pair:?} \
+                 at step {step} ({skill:?})"
+            );
+            assert!(
+                low > 0.89,
+                "{name}, seed {seed}, noise {noise}: an object at z {low} (through the table)"
+            );
+        }
     }
 }
 
