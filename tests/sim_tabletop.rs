@@ -1043,9 +1043,9 @@ fn skill_conditions_on_cloned_states() {
 /// noise-free 10.3 mm, 14 of 50 seeds over 5 mm); with noise, the goals where the gripper
 /// presses into what it grasps as its fingers close (they close together and the grasp holds
 /// only once both touch: the bottle, the bowl, the cheese, the knob, 7.7 to 13.7 mm, 1 to 20
-/// of 50 seeds over 5 mm) and the pushes to the stove's front and over the table's edge (the
-/// plate pressed into the table under the fingers on its rim: 6.4 and 6.2 mm, 9 and 2 of 50
-/// seeds).
+/// of 50 seeds over 5 mm; the plate's rim pinched for the lift onto the cabinet, 5.4 mm, 1 of
+/// 50) and the push to the stove's front (the plate pressed into the table under the fingers
+/// on its rim as the noise moves them: 6.4 mm, 7 of 50 seeds).
 #[test]
 fn every_skill_leaves_the_world_physically_sane() {
     let goals = sanity_goals();

@@ -835,12 +835,14 @@ impl Tabletop {
         let target = if low && along < contact + 0.01 && along > contact - 0.03 && lat.abs() < 0.012
         {
             // On the line behind the plate: push on, no further than the waypoint.
-            // The gripper leads the plate by `step` and moves at up to 30 times that per
-            // second; a plate let go at v slides v² / 2μg (μ = 1) further.
+            // The gripper leads the plate by `step` (at most 2.5 cm: leading by 4 cm, the
+            // fingers on the rim, moved down by the noise, pressed it up to 6 mm into the
+            // table more often) and moves at up to 30 times that per second; a plate let go at
+            // v slides v² / 2μg (μ = 1) further.
             let step = if precise {
-                dist.min(0.04).min(0.1 * dist.sqrt())
+                dist.min(0.025).min(0.1 * dist.sqrt())
             } else {
-                dist.min(0.04)
+                dist.min(0.025)
             };
             // Slower where the plate passes within 3 cm of something (the noise's sideways
             // error then has time to be corrected, and a touch does not shove).
