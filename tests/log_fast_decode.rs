@@ -422,19 +422,23 @@ fn random_frames_agree_with_serde() {
     assert!(accepted * 10 > n * 8, "{accepted} of {n}");
 }
 
+/// The raw frame records of the drawer task's first fixture episode.
+fn drawer_episode_frames() -> Vec<Vec<u8>> {
+    let task = "open_the_top_drawer_and_put_the_bowl_inside";
+    let path = shared()
+        .join("fixtures/libero-logs")
+        .join(task)
+        .join("episode_00_init_scripted.mcap");
+    raw_frames(&path).1
+}
+
 #[test]
 fn mutated_frames_agree_with_serde() {
     let (g, scene) = drawer_setup();
     let it = Interpreter::new(&g, Some(&scene));
     let proj = Projection::new(&g, Some(&scene), false);
     let all = Projection::new(&g, Some(&scene), true);
-    let task = "open_the_top_drawer_and_put_the_bowl_inside";
-    let (_, raws) = raw_frames(
-        &shared()
-            .join("fixtures/libero-logs")
-            .join(task)
-            .join("episode_00_init_scripted.mcap"),
-    );
+    let raws = drawer_episode_frames();
     let mut r = Rng::new(11);
     let alphabet = b"{}[]:,\"\\ 0123456789.eE+-tfnulrsa\x00\xff\xc3\xa9";
     let (mut rejected, mut n) = (0, 0);
@@ -474,13 +478,7 @@ fn writer_form_frames_agree_with_serde() {
     let it = Interpreter::new(&g, Some(&scene));
     let proj = Projection::new(&g, Some(&scene), false);
     let all = Projection::new(&g, Some(&scene), true);
-    let task = "open_the_top_drawer_and_put_the_bowl_inside";
-    let (_, raws) = raw_frames(
-        &shared()
-            .join("fixtures/libero-logs")
-            .join(task)
-            .join("episode_00_init_scripted.mcap"),
-    );
+    let raws = drawer_episode_frames();
     let written: Vec<Vec<u8>> = raws
         .iter()
         .map(|b| serde_json::to_vec(&serde_json::from_slice::<Frame>(b).unwrap()).unwrap())
