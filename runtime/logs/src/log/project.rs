@@ -385,30 +385,40 @@ fn field_key(c: &mut Cursor) -> Scan<u16> {
             return Ok(bit);
         }
     }
-    Ok(match &*c.key()? {
-        b"type" => F_TYPE,
-        b"t" => F_T,
-        b"frame" => F_FRAME,
-        b"poses" => F_POSES,
-        b"joints" => F_JOINTS,
-        b"contacts" => F_CONTACTS,
-        b"facts" => F_FACTS,
-        b"action" => F_ACTION,
-        b"labels" => F_LABELS,
-        _ => 0,
-    })
+    let key = c.key()?;
+    Ok(NAMES
+        .iter()
+        .find(|(lit, _)| lit[1..lit.len() - 1] == *key)
+        .map_or(0, |&(_, bit)| bit))
 }
 
-fn poses(c: &mut Cursor, proj: &Projection, st: &mut WorldState) -> Scan<()> {
+/// An object whose member names `names` looks up in the writer's order
+/// ([`NameSet::key_in_order`]): `member(c, value)` reads each value, with the name's value in
+/// `names` (`None`: a name it lacks, or one marked [`SKIP`]), the cursor just past the `:`.
+#[inline]
+fn members_in_order(
+    c: &mut Cursor,
+    names: &NameSet,
+    mut member: impl FnMut(&mut Cursor, Option<u32>) -> Scan<()>,
+) -> Scan<()> {
     c.eat(b'{', "expected an object")?;
     if c.empty(b'}') {
         return Ok(());
     }
     let mut next = 0;
     loop {
-        let v = proj.entities.key_in_order(c, &mut next)?;
+        let v = names.key_in_order(c, &mut next)?;
         c.eat(b':', "expected `:`")?;
-        match v.filter(|v| v & SKIP == 0) {
+        member(c, v.filter(|v| v & SKIP == 0))?;
+        if !c.more(b'}')? {
+            return Ok(());
+        }
+    }
+}
+
+fn poses(c: &mut Cursor, proj: &Projection, st: &mut WorldState) -> Scan<()> {
+    members_in_order(c, &proj.entities, |c, v| {
+        match v {
             Some(v) => {
                 let (s, rot) = (v & !ROT, v & ROT != 0);
                 let p = pose(c, true, rot)?;
@@ -420,10 +430,8 @@ fn poses(c: &mut Cursor, proj: &Projection, st: &mut WorldState) -> Scan<()> {
                 pose(c, false, false)?;
             }
         }
-        if !c.more(b'}')? {
-            return Ok(());
-        }
-    }
+        Ok(())
+    })
 }
 
 /// An array of exactly `N` numbers (converted when `keep`).
@@ -564,25 +572,13 @@ fn pose_key(c: &mut Cursor) -> Scan<u8> {
 }
 
 fn joints(c: &mut Cursor, proj: &Projection, st: &mut WorldState) -> Scan<()> {
-    c.eat(b'{', "expected an object")?;
-    if c.empty(b'}') {
-        return Ok(());
-    }
-    let mut next = 0;
-    loop {
-        let j = proj.joints.key_in_order(c, &mut next)?;
-        c.eat(b':', "expected `:`")?;
-        match j.filter(|j| j & SKIP == 0) {
-            Some(j) => {
-                let q = c.f64()?;
-                st.joints[j as usize] = Some(q);
-            }
+    members_in_order(c, &proj.joints, |c, j| {
+        match j {
+            Some(j) => st.joints[j as usize] = Some(c.f64()?),
             None => c.skip_f64()?,
         }
-        if !c.more(b'}')? {
-            return Ok(());
-        }
-    }
+        Ok(())
+    })
 }
 
 /// As `Layout::state`: pairs naming an entity the projection does not keep are dropped.

@@ -78,19 +78,35 @@ pub(super) fn decimal_fast(neg: bool, sig: u64, nf: usize) -> f64 {
 pub(super) fn non_digits16(b: &[u8; 16]) -> u32 {
     #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
     {
-        use safe_arch::{
-            cmp_eq_mask_i8_m128i, load_unaligned_m128i, max_u8_m128i, move_mask_i8_m128i,
-            set_splat_i8_m128i, sub_i8_m128i,
-        };
-        let t = sub_i8_m128i(load_unaligned_m128i(b), set_splat_i8_m128i(b'0' as i8));
-        // A digit is a byte that `- '0'` takes to 0..=9: max(t, 9) == 9.
-        let nine = set_splat_i8_m128i(9);
-        let digit = cmp_eq_mask_i8_m128i(max_u8_m128i(t, nine), nine);
-        !(move_mask_i8_m128i(digit) as u32) & 0xFFFF
+        !sse2::digits(safe_arch::load_unaligned_m128i(b)) & 0xFFFF
     }
     #[cfg(not(all(target_arch = "x86_64", target_feature = "sse2")))]
     {
         non_digits16_scalar(b)
+    }
+}
+
+/// The SSE2 byte tests of [`non_digits16`] and [`masks`].
+#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+mod sse2 {
+    use safe_arch::{
+        cmp_eq_mask_i8_m128i, m128i, max_u8_m128i, move_mask_i8_m128i, set_splat_i8_m128i,
+        sub_i8_m128i,
+    };
+
+    /// A bit per byte of `v` that is an ASCII digit: a byte that `- '0'` takes to 0..=9,
+    /// max(t, 9) == 9.
+    #[inline(always)]
+    pub(super) fn digits(v: m128i) -> u32 {
+        let t = sub_i8_m128i(v, set_splat_i8_m128i(b'0' as i8));
+        let nine = set_splat_i8_m128i(9);
+        move_mask_i8_m128i(cmp_eq_mask_i8_m128i(max_u8_m128i(t, nine), nine)) as u32 & 0xFFFF
+    }
+
+    /// A bit per byte of `v` that is `c`.
+    #[inline(always)]
+    pub(super) fn bytes(v: m128i, c: u8) -> u32 {
+        move_mask_i8_m128i(cmp_eq_mask_i8_m128i(v, set_splat_i8_m128i(c as i8))) as u32 & 0xFFFF
     }
 }
 
@@ -107,6 +123,7 @@ pub(super) fn non_digits16_scalar(b: &[u8; 16]) -> u32 {
 
 /// Masks of the bytes of a 64-byte window (bit `k` for byte `k`): digits, `.`, `,`, `]`,
 /// `-`, `0`.
+#[derive(Default)]
 struct Masks {
     digit: u64,
     point: u64,
@@ -116,45 +133,27 @@ struct Masks {
     zero: u64,
 }
 
-/// [`Masks`] of `w`: SSE2 on x86-64 (sixteen bytes a step), byte by byte elsewhere; `half`
-/// only the first 32 bytes (the rest read as zero masks).
+/// Adds to `m` the masks of `w`'s sixteen-byte blocks `blocks` (of 0..4): SSE2 on x86-64,
+/// byte by byte elsewhere.
 #[inline(always)]
-fn masks(w: &[u8; 80], half: bool) -> Masks {
-    let mut m = Masks {
-        digit: 0,
-        point: 0,
-        comma: 0,
-        close: 0,
-        minus: 0,
-        zero: 0,
-    };
-    let blocks = if half { 2 } else { 4 };
-    #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
-    {
-        use safe_arch::{
-            cmp_eq_mask_i8_m128i, load_unaligned_m128i, max_u8_m128i, move_mask_i8_m128i,
-            set_splat_i8_m128i, sub_i8_m128i,
-        };
-        let nine = set_splat_i8_m128i(9);
-        let splat = |c: u8| set_splat_i8_m128i(c as i8);
-        for k in 0..blocks {
-            let mut a = [0u8; 16];
-            a.copy_from_slice(&w[16 * k..16 * k + 16]);
-            let v = load_unaligned_m128i(&a);
-            let t = sub_i8_m128i(v, splat(b'0'));
-            let bits = |x| u64::from(move_mask_i8_m128i(x) as u32 & 0xFFFF) << (16 * k);
-            m.digit |= bits(cmp_eq_mask_i8_m128i(max_u8_m128i(t, nine), nine));
-            m.point |= bits(cmp_eq_mask_i8_m128i(v, splat(b'.')));
-            m.comma |= bits(cmp_eq_mask_i8_m128i(v, splat(b',')));
-            m.close |= bits(cmp_eq_mask_i8_m128i(v, splat(b']')));
-            m.minus |= bits(cmp_eq_mask_i8_m128i(v, splat(b'-')));
-            m.zero |= bits(cmp_eq_mask_i8_m128i(v, splat(b'0')));
+fn add_masks(m: &mut Masks, w: &[u8; 80], blocks: std::ops::Range<usize>) {
+    for k in blocks {
+        let mut a = [0u8; 16];
+        a.copy_from_slice(&w[16 * k..16 * k + 16]);
+        #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
+        {
+            let v = safe_arch::load_unaligned_m128i(&a);
+            let at = |x: u32| u64::from(x) << (16 * k);
+            m.digit |= at(sse2::digits(v));
+            m.point |= at(sse2::bytes(v, b'.'));
+            m.comma |= at(sse2::bytes(v, b','));
+            m.close |= at(sse2::bytes(v, b']'));
+            m.minus |= at(sse2::bytes(v, b'-'));
+            m.zero |= at(sse2::bytes(v, b'0'));
         }
-    }
-    #[cfg(not(all(target_arch = "x86_64", target_feature = "sse2")))]
-    {
-        for (k, &c) in w[..16 * blocks].iter().enumerate() {
-            let bit = 1u64 << k;
+        #[cfg(not(all(target_arch = "x86_64", target_feature = "sse2")))]
+        for (j, &c) in a.iter().enumerate() {
+            let bit = 1u64 << (16 * k + j);
             m.digit |= if c.is_ascii_digit() { bit } else { 0 };
             m.point |= if c == b'.' { bit } else { 0 };
             m.comma |= if c == b',' { bit } else { 0 };
@@ -163,7 +162,6 @@ fn masks(w: &[u8; 80], half: bool) -> Masks {
             m.zero |= if c == b'0' { bit } else { 0 };
         }
     }
-    m
 }
 
 /// Bit `k` of the result: the parity of bits `0..=k` of `x`.
@@ -196,9 +194,11 @@ fn array_by_masks<const N: usize, const CONVERT: bool>(
     s: usize,
 ) -> Option<Option<(usize, [f64; N])>> {
     let w: &[u8; 80] = b.get(s..s + 80)?.try_into().ok()?;
-    let mut m = masks(w, true);
-    if m.close & 0xFFFF_FFFF == 0 {
-        m = masks(w, false);
+    // The first 32 bytes, and the next 32 only when the `]` is not among them.
+    let mut m = Masks::default();
+    add_masks(&mut m, w, 0..2);
+    if m.close == 0 {
+        add_masks(&mut m, w, 2..4);
     }
     if m.close == 0 {
         return None;
