@@ -1008,18 +1008,7 @@ impl Tabletop {
     /// `skip`, as [`Tabletop::clearance`] but with the cream cheese's box as it lies (not its
     /// circumscribed circle): what a push path keeps clear of.
     pub(super) fn push_clearance(&self, s: &TabletopState, p: [f64; 2], skip: usize) -> f64 {
-        let mut d = self.fixture_clearance(s, p);
-        for i in 0..self.spec.objects.len() {
-            if i == skip {
-                continue;
-            }
-            let o = s.iso(s.objects[i]);
-            d = d.min(match self.cat(i) {
-                "cream_cheese" => box_distance(&o, [0.0, 0.0], [0.03, 0.02], p),
-                _ => (o.p[0] - p[0]).hypot(o.p[1] - p[1]) - self.footprint_radius(i),
-            });
-        }
-        d
+        self.clearance_of(s, p, skip, true)
     }
 
     /// How far the pusher (the gripper behind object `obj` at `q`, pushing it along the unit
@@ -1174,12 +1163,23 @@ impl Tabletop {
     /// `skip`: the other objects' footprints, the cabinet (its drawers as they are), the
     /// stove and the rack.
     fn clearance(&self, s: &TabletopState, p: [f64; 2], skip: usize) -> f64 {
+        self.clearance_of(s, p, skip, false)
+    }
+
+    /// [`Tabletop::clearance`] (`cheese_box` false: every object by its footprint's circle) and
+    /// [`Tabletop::push_clearance`] (true: the cream cheese by its box as it lies).
+    fn clearance_of(&self, s: &TabletopState, p: [f64; 2], skip: usize, cheese_box: bool) -> f64 {
         let mut d = self.fixture_clearance(s, p);
         for i in 0..self.spec.objects.len() {
-            if i != skip {
-                let o = s.object(i).p;
-                d = d.min((o[0] - p[0]).hypot(o[1] - p[1]) - self.footprint_radius(i));
+            if i == skip {
+                continue;
             }
+            let o = s.object(i);
+            d = d.min(if cheese_box && self.cat(i) == "cream_cheese" {
+                box_distance(&o, [0.0, 0.0], [0.03, 0.02], p)
+            } else {
+                (o.p[0] - p[0]).hypot(o.p[1] - p[1]) - self.footprint_radius(i)
+            });
         }
         d
     }
