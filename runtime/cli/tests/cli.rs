@@ -340,3 +340,135 @@ gate_fit = 3
         }
     }
 }
+
+/// `evwm plan --retrieval DIR`: every plan starts CEM around the window of the dataset
+/// trajectory whose encoded observation is nearest the current one. Planning from the start of
+/// a dataset episode (the same seed) retrieves that episode's first window at distance ≈ 0,
+/// and plans.json records which window each plan started from. A dataset of another scene is
+/// refused before planning, naming its file.
+#[test]
+fn plan_with_retrieval_starts_from_the_nearest_dataset_window() {
+    let tmp = tempfile::Builder::new()
+        .prefix("evwm-cli-retrieval-")
+        .tempdir()
+        .unwrap();
+    let spec = "specs/navigation/wall_single.bddl";
+    let data = tmp.path().join("data");
+    let model = tmp.path().join("m.safetensors");
+    let cfg = tmp.path().join("m.json");
+    std::fs::write(
+        &cfg,
+        r#"{"latent_dim": 8, "encoder_samples": 128, "hidden": [32], "head_hidden": [32], "state_hidden": [16], "hmax": 2, "epochs": 1, "head_epochs": 1, "threads": 1}"#,
+    )
+    .unwrap();
+    let ok = |out: std::process::Output| {
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        out
+    };
+    let d = data.to_str().unwrap();
+    let (steps, seed0) = (30, 40);
+    ok(evwm(&[
+        "dataset",
+        spec,
+        "--policy",
+        "random",
+        "--images",
+        "--episodes",
+        "3",
+        "--steps",
+        "30",
+        "--seed",
+        "40",
+        "--jobs",
+        "1",
+        "-o",
+        d,
+    ]));
+    ok(evwm(&[
+        "train",
+        spec,
+        "--data",
+        d,
+        "-o",
+        model.to_str().unwrap(),
+        "--config",
+        cfg.to_str().unwrap(),
+    ]));
+    let log = tmp.path().join("p.mcap");
+    let plan = |dir: &str| {
+        evwm(&[
+            "plan",
+            spec,
+            "--model",
+            model.to_str().unwrap(),
+            "--retrieval",
+            dir,
+            "--retrieval-sigma",
+            "0.01",
+            "--seed",
+            "42",
+            "--samples",
+            "8",
+            "--elites",
+            "2",
+            "--iterations",
+            "1",
+            "--horizon",
+            "2",
+            "--budget",
+            "20",
+            "-q",
+            "-o",
+            log.to_str().unwrap(),
+        ])
+    };
+    let out = plan(d);
+    assert!(
+        out.status.code() == Some(0) || out.status.code() == Some(1),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(log.with_extension("plans.json")).unwrap())
+            .unwrap();
+    let plans = doc["plans"].as_array().unwrap();
+    assert_eq!(plans.len(), 2, "20 steps in plans of 2 × 5");
+    // episode 2 of the dataset (seed 42), its window at t = 0; windows of 10 steps
+    let per_episode = steps - 2 * 5 + 1;
+    let r = &plans[0]["retrieved"];
+    assert_eq!(
+        r["window"].as_u64(),
+        Some(((42 - seed0) * per_episode) as u64),
+        "{r}"
+    );
+    assert!(r["distance2"].as_f64().unwrap() < 1e-6, "{r}");
+    assert!(plans[1]["retrieved"]["window"].is_u64());
+    // another scene's dataset: refused before planning
+    let pm = tmp.path().join("pm");
+    ok(evwm(&[
+        "dataset",
+        "specs/navigation/pointmaze_umaze.bddl",
+        "--policy",
+        "random",
+        "--images",
+        "--episodes",
+        "1",
+        "--steps",
+        "20",
+        "--jobs",
+        "1",
+        "-o",
+        pm.to_str().unwrap(),
+    ]));
+    let out = plan(pm.to_str().unwrap());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("dataset.json") && err.contains("scene"),
+        "{err}"
+    );
+}

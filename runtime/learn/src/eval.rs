@@ -356,6 +356,11 @@ pub fn evaluate(
         vec![0usize; hc],
     );
     for (i, p) in st.iter().enumerate() {
+        // linear extrapolation needs the model step before the start: a one-frame history's
+        // first window has none, and is left out of all three curves alike
+        if p.t < fs {
+            continue;
+        }
         let ep = &eps[p.episode];
         let n = ep.frames(s);
         let zt = &ep.states[p.t * s..(p.t + 1) * s];

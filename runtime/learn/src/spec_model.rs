@@ -20,12 +20,15 @@
 //! **U** is the ensemble's disagreement when the heads have several members, else the
 //! success head's binary entropy in bits.
 
-use crate::data::{describe_signature, head_channels, InputMode, StateSpec, TaskBinding};
+use crate::data::{
+    describe_signature, head_channels, open_dataset, DataError, InputMode, StateSpec, TaskBinding,
+};
 use crate::dynamics::RolloutWorkspace;
 use crate::encoder::{Encoder, LinearEncoder};
 use crate::heads::{binary_entropy, EventHead};
 use crate::model::WorldModel;
 use crate::nn::Matrix;
+use crate::plan::retrieval::Retrieval;
 use crate::store::{Component, ModelFileError, ParamSet};
 use evwm_stdlib::state::Frame;
 use evwm_stdlib::world::WorldState;
@@ -131,6 +134,61 @@ impl SpecModel {
     }
     pub fn hmax(&self) -> usize {
         self.meta.hmax
+    }
+
+    /// Raw environment actions (`n × A`, A = frameskip actions concatenated) z-scored by the
+    /// dynamics' action statistics: the units a planner searches in.
+    pub fn normalise_actions(&self, raw: &[f32]) -> Vec<f32> {
+        let an = &self.model.dynamics.action_norm;
+        let a = self.action_dim();
+        raw.iter()
+            .enumerate()
+            .map(|(i, r)| (r - an.mean[i % a]) / an.std[i % a])
+            .collect()
+    }
+
+    /// The retrieval table of a dataset of this model's scene (the paper's nearest-latent
+    /// initialisation): for every start `t` of every episode with `horizon` model steps of
+    /// recorded actions after it, the key is the encoded observation at `t` and the value the
+    /// recorded window's actions, normalised ([`Self::normalise_actions`]). A dataset of
+    /// another scene, without the images the model reads, or too short for one window is
+    /// refused, naming the file.
+    pub fn retrieval(&self, dir: &Path, horizon: usize) -> Result<Retrieval, DataError> {
+        let reader = open_dataset(dir, &self.binding, self.meta.input.uses_images())?;
+        let m = reader.meta().clone();
+        let (fs, ea) = (self.frameskip(), self.meta.env_action_dim);
+        if m.action_dim != ea {
+            return Err(DataError(format!(
+                "`{}`: actions of {} values, the model's have {ea}",
+                dir.join("dataset.json").display(),
+                m.action_dim
+            )));
+        }
+        let span = horizon * fs;
+        if horizon == 0 || m.steps < span {
+            return Err(DataError(format!(
+                "`{}`: episodes of {} steps hold no window of {horizon} model steps ({span} \
+                 environment steps)",
+                dir.join("dataset.json").display(),
+                m.steps
+            )));
+        }
+        let mut table = Retrieval::new(self.state_dim(), span * ea);
+        for e in 0..m.episodes {
+            let images = if self.meta.input.uses_images() {
+                reader.images(e, 0)?
+            } else {
+                Vec::new()
+            };
+            let (proprio, actions) = (reader.proprio(e)?, reader.actions(e)?);
+            let z = self.encode(&images, &proprio, m.frames());
+            let s = self.state_dim();
+            for t in 0..=m.steps - span {
+                let window = self.normalise_actions(&actions[t * ea..(t + span) * ea]);
+                table.push(&z[t * s..(t + 1) * s], &window);
+            }
+        }
+        Ok(table)
     }
 
     fn info(&self) -> serde_json::Value {

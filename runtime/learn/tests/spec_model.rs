@@ -289,3 +289,84 @@ fn the_ranked_scorer_and_the_contrast_report() {
     let r0 = evaluate(&m0, &data, opts(0), &mut |_| {}).unwrap();
     assert!(r0["ranked"].is_null() && r0["contrast"].is_null());
 }
+
+/// The retrieval table of a dataset (`SpecModel::retrieval`): every start with a whole window
+/// after it, keyed by its encoded observation, valued by the recorded actions normalised as a
+/// planner searches; a frame of the dataset finds its own window at distance ≈ 0. A dataset of
+/// another scene and one too short for a window are refused, naming the file.
+#[test]
+fn retrieval_table_keys_every_window_by_its_encoded_start() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("train");
+    let (episodes, steps) = (3, 30);
+    write_dataset(&data, POINTMAZE, episodes, steps, 300);
+    let cfg = TrainConfig {
+        epochs: 1,
+        head_epochs: 1,
+        ..tiny_config()
+    };
+    let (m, _) = train(binding(POINTMAZE), &data, &cfg, 3, &mut |_| {}).unwrap();
+    let horizon = 2;
+    let span = horizon * m.frameskip();
+    let table = m.retrieval(&data, horizon).unwrap();
+    let per_episode = steps - span + 1;
+    assert_eq!(table.len(), episodes * per_episode);
+    let reader = evwm_sim::dataset::read::DatasetReader::open(&data).unwrap();
+    let ea = reader.meta().action_dim;
+    let len = reader.meta().views[0].image_len();
+    let pd = reader.meta().proprio_dim;
+    for e in 0..episodes {
+        let (img, pro, act) = (
+            reader.images(e, 0).unwrap(),
+            reader.proprio(e).unwrap(),
+            reader.actions(e).unwrap(),
+        );
+        for t in [0, 7, steps - span] {
+            let z = m.encode(&img[t * len..(t + 1) * len], &pro[t * pd..(t + 1) * pd], 1);
+            let (i, d) = table.nearest(&z).unwrap();
+            // (0 up to the batched product's rounding: the table encodes a whole episode at once)
+            assert_eq!(i, e * per_episode + t, "episode {e}, start {t}");
+            assert!(d < 1e-6, "episode {e}, start {t}: distance {d}");
+            let want = m.normalise_actions(&act[t * ea..(t + span) * ea]);
+            assert_eq!(table.window(i), &want[..]);
+            // normalised by the dynamics' statistics: not the raw actions
+            assert_ne!(table.window(i), &act[t * ea..(t + span) * ea]);
+        }
+    }
+    let wall = dir.path().join("wall");
+    write_dataset(&wall, WALL, 1, 20, 0);
+    let e = m.retrieval(&wall, horizon).unwrap_err().to_string();
+    assert!(e.contains("dataset.json") && e.contains("scene"), "{e}");
+    let e = m.retrieval(&data, 7).unwrap_err().to_string();
+    assert!(e.contains("no window of 7 model steps"), "{e}");
+}
+
+/// A model of one frame of history and frameskip 1 (the rope's configuration) evaluates: its
+/// first windows have no model step before them for the linear baseline, and are left out of
+/// the rollout-error curves (they once indexed before the episode's start).
+#[test]
+fn a_one_frame_history_model_evaluates() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("train");
+    write_dataset(&data, POINTMAZE, 2, 12, 500);
+    let cfg = TrainConfig {
+        history: 1,
+        frameskip: 1,
+        epochs: 1,
+        head_epochs: 1,
+        ..tiny_config()
+    };
+    let (m, _) = train(binding(POINTMAZE), &data, &cfg, 3, &mut |_| {}).unwrap();
+    let opts = EvalOptions {
+        horizon: 1,
+        curve_horizon: 3,
+        contrast: 0,
+    };
+    let report = evaluate(&m, &data, opts, &mut |_| {}).unwrap();
+    let windows = report["channels"]["success"]["windows"].as_u64().unwrap();
+    // every start with one step of future: 12 per episode of 12 steps
+    assert_eq!(windows, 2 * 12, "{report}");
+    // the curves leave out each episode's first start (no step before it)
+    assert_eq!(report["rollout_error"]["windows"][0], 2 * 11, "{report}");
+    assert!(rollout_svg(&report, "t").unwrap().starts_with("<svg"));
+}

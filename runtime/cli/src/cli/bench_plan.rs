@@ -9,7 +9,9 @@
 //! Episodes use DINO-WM's evaluation seeds 99·n + 1. A config error (an unknown key, a wrong
 //! type, an impossible value) is reported with the file, the line and the nearest known key.
 
-use super::plan::{run_episode, setup, training_window, GoalArg, PlannerArg, Settings};
+use super::plan::{
+    run_episode, setup, training_window, GoalArg, PlannerArg, RetrievalInit, Settings,
+};
 use super::{JudgeArgs, EXIT_OK, EXIT_USAGE};
 use evwm_learn::plan::bench::{bootstrap_mean, mean_std, wilson};
 use evwm_learn::plan::cem::{Archive, CemConfig};
@@ -19,6 +21,7 @@ use std::collections::BTreeMap;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
 use std::time::Instant;
 
 #[derive(clap::Args)]
@@ -61,6 +64,8 @@ const ROW_KEYS: &[&str] = &[
     "gate_margin",
     "gate_max_u",
     "gate_fit",
+    "retrieval",
+    "retrieval_sigma",
     "paper",
 ];
 const PAPER_KEYS: &[&str] = &[
@@ -100,6 +105,9 @@ pub struct Row {
     /// Fit the hybrid gate on this many training windows (seeds 0..N, the model's training
     /// set's) instead of taking `gate_margin` / `gate_max_u`.
     pub gate_fit: Option<usize>,
+    /// Retrieval initialisation: the dataset directory and the σ₀ of the CEM around the
+    /// retrieved window.
+    pub retrieval: Option<(PathBuf, f32)>,
     /// The paper's numbers by goal source (rates) and `<goal>_distance`.
     pub paper: BTreeMap<String, f64>,
 }
@@ -449,6 +457,31 @@ pub fn parse_config(text: &str, file: &str, base: &Path) -> Result<Config, Confi
                 }
                 Some(_) => return Err(rerr("`gate_fit` must be a whole number ≥ 1".into())),
             },
+            retrieval: match (get_str(t, "retrieval", &["row"])?, num("retrieval_sigma")?) {
+                (None, None) => None,
+                (None, Some(_)) => {
+                    return Err(rerr(
+                        "`retrieval_sigma` is the σ₀ around a retrieved window: name the \
+                         dataset with `retrieval`"
+                            .into(),
+                    ))
+                }
+                (Some(_), Some(x)) if !(x > 0.0 && x.is_finite()) => {
+                    return Err(rerr(format!(
+                        "`retrieval_sigma` is {x}; it must be positive"
+                    )))
+                }
+                (Some(d), x) => {
+                    if planner == PlannerArg::Hybrid {
+                        return Err(rerr(
+                            "`retrieval` initialises CEM; the hybrid planner's alternative is \
+                             the demonstration"
+                                .into(),
+                        ));
+                    }
+                    Some((base.join(d), x.unwrap_or(0.1) as f32))
+                }
+            },
             paper,
         });
     }
@@ -545,6 +578,25 @@ fn run_inner(args: Args, color: bool) -> Result<(), String> {
         .map(|mi| setups[&(mi, cfg.goals[0].name())].model.hmax())
         .collect();
     check_horizons(&cfg, &hmax)?;
+    // retrieval tables, one per row and model, built once before any planning
+    let mut tables = BTreeMap::new();
+    for (ri, row) in cfg.rows.iter().enumerate() {
+        let Some((dir, sigma)) = &row.retrieval else {
+            continue;
+        };
+        for mi in 0..cfg.models.len() {
+            let s = &setups[&(mi, cfg.goals[0].name())];
+            let r = RetrievalInit::load(&s.model, dir, cfg.cem.horizon, *sigma)
+                .map_err(|e| format!("row `{}`: {e}", row.name))?;
+            eprintln!(
+                "row `{}`, model {mi}: {} retrieval windows from `{}`",
+                row.name,
+                r.table.len(),
+                dir.display()
+            );
+            tables.insert((ri, mi), Arc::new(r));
+        }
+    }
     let mut cells = Vec::new();
     for (ri, row) in cfg.rows.iter().enumerate() {
         for &g in &cfg.goals {
@@ -596,8 +648,9 @@ fn run_inner(args: Args, color: bool) -> Result<(), String> {
             .filter_map(|&(ri, g, mi, n)| {
                 let row = &cfg.rows[ri];
                 let s = &setups[&(mi, g.name())];
-                let settings =
+                let mut settings =
                     row_settings(&cfg, row, gates.get(&(ri, mi)).copied().unwrap_or(row.gate));
+                settings.retrieval = tables.get(&(ri, mi)).cloned();
                 evwm_learn::nn::set_threads(1);
                 let res = run_episode(s, &settings, cfg.seed_base + eval_seed(n));
                 let k = done.fetch_add(1, Ordering::Relaxed) + 1;
@@ -657,6 +710,7 @@ fn row_settings(cfg: &Config, row: &Row, gate: Gate) -> Settings {
         archive: row.archive,
         gate,
         window: cfg.window,
+        retrieval: None,
     }
 }
 
@@ -1003,6 +1057,27 @@ mod tests {
         assert!(e.message.contains("hybrid"), "{e}");
         let e = parse(&OK.replace("[cem]", "goals = [\"regoin\"]\n[cem]")).unwrap_err();
         assert!(e.message.contains("did you mean `region`"), "{e}");
+    }
+
+    /// `retrieval` names a dataset per row (relative to the base), `retrieval_sigma` its σ₀
+    /// (0.1 when left out); a σ₀ without a dataset, a σ₀ ≤ 0 and retrieval on the hybrid
+    /// planner are refused.
+    #[test]
+    fn retrieval_rows_parse() {
+        let t = OK.to_string() + "[[row]]\nplanner = \"evwm\"\nretrieval = \"data/r\"\nretrieval_sigma = 0.05\n[[row]]\nplanner = \"evwm\"\nretrieval = \"data/r\"\n";
+        let c = parse(&t).unwrap();
+        assert_eq!(c.rows[0].retrieval, None);
+        assert_eq!(c.rows[2].retrieval, Some((PathBuf::from("./data/r"), 0.05)));
+        assert_eq!(c.rows[3].retrieval.as_ref().map(|r| r.1), Some(0.1));
+        let e = parse(&(OK.to_string() + "retrieval_sigma = 0.1\n")).unwrap_err();
+        assert!(e.message.contains("name the dataset"), "{e}");
+        let e = parse(&(OK.to_string() + "retrieval = \"d\"\nretrieval_sigma = 0\n")).unwrap_err();
+        assert!(e.message.contains("must be positive"), "{e}");
+        let e = parse(&(OK.to_string() + "[[row]]\nplanner = \"hybrid\"\nretrieval = \"d\"\n"))
+            .unwrap_err();
+        assert!(e.message.contains("hybrid"), "{e}");
+        let e = parse(&(OK.to_string() + "retreival = \"d\"\n")).unwrap_err();
+        assert!(e.message.contains("did you mean `retrieval`"), "{e}");
     }
 
     #[test]

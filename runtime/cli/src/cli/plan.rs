@@ -27,6 +27,7 @@ use evwm_learn::plan::cem::{self, Archive, CemConfig, Init};
 use evwm_learn::plan::gate::{Candidates, Choice, Gate, TrainingWindow};
 use evwm_learn::plan::mpc::{self, MpcConfig, Plant};
 use evwm_learn::plan::objective::{FeatureGoal, Objective, ObjectiveKind};
+use evwm_learn::plan::retrieval::Retrieval;
 use evwm_learn::plan::{Evaluation, EventBatch, PlanWorld};
 use evwm_learn::rng::{derive_seed, Rng};
 use evwm_learn::spec_model::SpecModel;
@@ -40,6 +41,7 @@ use evwm_stdlib::world::WorldState;
 use evwm_verify::Verifier;
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, ValueEnum)]
@@ -158,6 +160,19 @@ pub struct Args {
     /// meets the goal on this seed (the tabletop's H = 20 windows: `--window 20 --budget 20`).
     #[arg(long, value_name = "STEPS")]
     window: Option<usize>,
+    /// Retrieval initialisation: start every plan's CEM around the action window of the
+    /// trajectory in this dataset (`evwm dataset` of the model's scene) whose encoded
+    /// observation is nearest the current one (the paper's deformable protocol).
+    #[arg(long, value_name = "DIR")]
+    retrieval: Option<PathBuf>,
+    /// σ₀ of the CEM started around a retrieved window (small: "conservative" CEM).
+    #[arg(
+        long,
+        default_value_t = 0.1,
+        value_name = "SIGMA",
+        requires = "retrieval"
+    )]
+    retrieval_sigma: f32,
     /// The hybrid gate's margin and uncertainty bound.
     #[arg(long, default_value_t = 0.05)]
     gate_margin: f64,
@@ -193,6 +208,34 @@ pub struct Settings {
     /// expert first meets the goal on this seed (the paper's tabletop H = 20 windows); the
     /// prefix is the expert's, recorded, and the budget counts from the window's start.
     pub window: Option<usize>,
+    /// Retrieval initialisation: every plan starts CEM around the window of the dataset
+    /// trajectory whose latent is nearest the current one, with σ₀ = `sigma0` ("conservative"
+    /// CEM when small); None: μ₀ = 0 (or the previous plan's tail), σ₀ = `cem.sigma0`.
+    pub retrieval: Option<Arc<RetrievalInit>>,
+}
+
+/// A retrieval table and the σ₀ of the CEM started around its windows.
+#[derive(Debug)]
+pub struct RetrievalInit {
+    pub table: Retrieval,
+    pub sigma0: f32,
+}
+
+impl RetrievalInit {
+    /// The table of `dir` (an `evwm dataset` directory of the model's scene) for plans of
+    /// `horizon` model steps.
+    pub fn load(
+        model: &SpecModel,
+        dir: &Path,
+        horizon: usize,
+        sigma0: f32,
+    ) -> Result<RetrievalInit, String> {
+        if !(sigma0.is_finite() && sigma0 > 0.0) {
+            return Err(format!("the retrieval σ₀ is {sigma0}; it must be positive"));
+        }
+        let table = model.retrieval(dir, horizon).map_err(|e| e.to_string())?;
+        Ok(RetrievalInit { table, sigma0 })
+    }
 }
 
 /// One plan of an episode.
@@ -209,6 +252,9 @@ pub struct PlanRecord {
     /// Hybrid: whether the CEM window was executed.
     pub cem_executed: Option<bool>,
     pub archive_pick: Option<usize>,
+    /// Retrieval initialisation: the retrieved window's index in the table and its key's
+    /// squared distance to the current latent.
+    pub retrieved: Option<(usize, f32)>,
 }
 
 impl PlanRecord {
@@ -225,6 +271,7 @@ impl PlanRecord {
             "best_cost": f(self.best_cost), "score": f(self.score), "seconds": self.seconds,
             "scoring_seconds": self.scoring_seconds, "cem_executed": self.cem_executed,
             "archive_pick": self.archive_pick,
+            "retrieved": self.retrieved.map(|(i, d)| serde_json::json!({"window": i, "distance2": d})),
         })
     }
 }
@@ -317,6 +364,12 @@ fn channel(v: &Verifier, prefix: &str) -> Option<usize> {
         .position(|c| c.name.starts_with(prefix))
 }
 
+/// The goal's distance channel: a navigation goal's `dist(agent, goal)`, the rope's
+/// `chamfer(rope, target)`.
+fn distance_channel(v: &Verifier) -> Option<usize> {
+    channel(v, "dist(").or_else(|| channel(v, "chamfer("))
+}
+
 /// The learned world: rollouts of the dynamics, events from the heads (or the state head's
 /// decoded states labelled by the verifier).
 struct SpecWorld<'m> {
@@ -340,15 +393,6 @@ fn to_raw(model: &SpecModel, actions: &[f32], out: &mut Vec<f32>) {
             .enumerate()
             .map(|(i, v)| (an.mean[i % a] + an.std[i % a] * v).clamp(-1.0, 1.0)),
     );
-}
-
-fn to_normalised(model: &SpecModel, raw: &[f32]) -> Vec<f32> {
-    let an = &model.model.dynamics.action_norm;
-    let a = model.action_dim();
-    raw.iter()
-        .enumerate()
-        .map(|(i, r)| (r - an.mean[i % a]) / an.std[i % a])
-        .collect()
 }
 
 impl PlanWorld for SpecWorld<'_> {
@@ -619,7 +663,7 @@ impl<'a> Run<'a> {
             e.step(&a);
             raw.extend(a.iter().map(|&x| x as f32));
         }
-        to_normalised(m, &raw)
+        m.normalise_actions(&raw)
     }
 }
 
@@ -638,14 +682,24 @@ impl Plant for Run<'_> {
         let mut cfg = st.cem.clone();
         cfg.seed = derive_seed(st.cem.seed ^ self.seed, replan as u64);
         let a = m.action_dim();
-        let init = (!warm.is_empty()).then(|| {
-            let mut mean = warm.to_vec();
-            mean.resize(cfg.horizon * a, 0.0);
-            Init {
-                mean,
-                sigma: vec![cfg.sigma0; cfg.horizon * a],
-            }
-        });
+        let mut retrieved = None;
+        let init = if let Some(r) = &st.retrieval {
+            // the nearest dataset latent's window, replacing the previous plan's tail
+            let now = self.boundary.last().cloned().unwrap_or_default();
+            r.table.nearest(&now).map(|(i, d)| {
+                retrieved = Some((i, d));
+                Init::around(r.table.window(i), r.sigma0)
+            })
+        } else {
+            (!warm.is_empty()).then(|| {
+                let mut mean = warm.to_vec();
+                mean.resize(cfg.horizon * a, 0.0);
+                Init {
+                    mean,
+                    sigma: vec![cfg.sigma0; cfg.horizon * a],
+                }
+            })
+        };
         let kind = match st.planner {
             PlannerArg::Feature => ObjectiveKind::Feature,
             PlannerArg::Evwm | PlannerArg::Hybrid => ObjectiveKind::EvWm { w_f: st.w_f },
@@ -654,6 +708,7 @@ impl Plant for Run<'_> {
         let mut rec = PlanRecord {
             replan,
             env_step: self.env_steps,
+            retrieved,
             ..PlanRecord::default()
         };
         let plan = if st.planner == PlannerArg::Oracle {
@@ -762,7 +817,7 @@ fn goal_observation(
     settle: bool,
 ) -> Option<(Vec<f32>, f64)> {
     let v = &setup.binding.verifier;
-    let dist_c = channel(v, "dist(")?;
+    let dist_c = distance_channel(v)?;
     let s0 = v.state(first);
     let mut e = env.fork();
     let mut best: Option<(f64, Vec<f32>)> = None;
@@ -888,7 +943,7 @@ pub fn run_episode(setup: &Setup, settings: &Settings, seed: u64) -> Result<Epis
     );
     let s0 = v.state(&run.frames[0]);
     let ev = v.labels(&s0, &run.true_state());
-    let final_distance = channel(v, "dist(").map_or(f64::NAN, |c| ev[c]);
+    let final_distance = distance_channel(v).map_or(f64::NAN, |c| ev[c]);
     Ok(EpisodeResult {
         seed,
         success: report.success,
@@ -978,6 +1033,12 @@ fn run_inner(args: Args, color: bool) -> Result<u8, String> {
             max_uncertainty: args.gate_max_u,
         },
         window: args.window,
+        retrieval: args
+            .retrieval
+            .as_deref()
+            .map(|d| RetrievalInit::load(&setup.model, d, args.horizon, args.retrieval_sigma))
+            .transpose()?
+            .map(Arc::new),
     };
     let started = Instant::now();
     let r = run_episode(&setup, &settings, args.seed)?;
