@@ -579,21 +579,30 @@ fn run_inner(args: Args, color: bool) -> Result<(), String> {
         .collect();
     check_horizons(&cfg, &hmax)?;
     // retrieval tables, one per row and model, built once before any planning
+    // (rows that retrieve from the same dataset share its table)
     let mut tables = BTreeMap::new();
+    let mut by_dir = BTreeMap::new();
     for (ri, row) in cfg.rows.iter().enumerate() {
         let Some((dir, sigma)) = &row.retrieval else {
             continue;
         };
         for mi in 0..cfg.models.len() {
-            let s = &setups[&(mi, cfg.goals[0].name())];
-            let r = RetrievalInit::load(&s.model, dir, cfg.cem.horizon, *sigma)
+            let key = (dir.clone(), mi);
+            if !by_dir.contains_key(&key) {
+                let s = &setups[&(mi, cfg.goals[0].name())];
+                let t = s
+                    .model
+                    .retrieval(dir, cfg.cem.horizon)
+                    .map_err(|e| format!("row `{}`: {e}", row.name))?;
+                eprintln!(
+                    "model {mi}: {} retrieval windows from `{}`",
+                    t.len(),
+                    dir.display()
+                );
+                by_dir.insert(key.clone(), Arc::new(t));
+            }
+            let r = RetrievalInit::new(by_dir[&key].clone(), *sigma)
                 .map_err(|e| format!("row `{}`: {e}", row.name))?;
-            eprintln!(
-                "row `{}`, model {mi}: {} retrieval windows from `{}`",
-                row.name,
-                r.table.len(),
-                dir.display()
-            );
             tables.insert((ri, mi), Arc::new(r));
         }
     }

@@ -217,7 +217,8 @@ pub struct Settings {
 /// A retrieval table and the σ₀ of the CEM started around its windows.
 #[derive(Debug)]
 pub struct RetrievalInit {
-    pub table: Retrieval,
+    /// Shared between the rows of a bench that retrieve from the same dataset.
+    pub table: Arc<Retrieval>,
     pub sigma0: f32,
 }
 
@@ -230,10 +231,13 @@ impl RetrievalInit {
         horizon: usize,
         sigma0: f32,
     ) -> Result<RetrievalInit, String> {
+        let table = model.retrieval(dir, horizon).map_err(|e| e.to_string())?;
+        RetrievalInit::new(Arc::new(table), sigma0)
+    }
+    pub fn new(table: Arc<Retrieval>, sigma0: f32) -> Result<RetrievalInit, String> {
         if !(sigma0.is_finite() && sigma0 > 0.0) {
             return Err(format!("the retrieval σ₀ is {sigma0}; it must be positive"));
         }
-        let table = model.retrieval(dir, horizon).map_err(|e| e.to_string())?;
         Ok(RetrievalInit { table, sigma0 })
     }
 }
