@@ -345,7 +345,8 @@ gate_fit = 3
 /// trajectory whose encoded observation is nearest the current one. Planning from the start of
 /// a dataset episode (the same seed) retrieves that episode's first window at distance ≈ 0,
 /// and plans.json records which window each plan started from. A dataset of another scene is
-/// refused before planning, naming its file.
+/// refused before planning, naming its file. `--demo-sigma` starts around the expert's window
+/// instead (the paper's demo-local sanity check).
 #[test]
 fn plan_with_retrieval_starts_from_the_nearest_dataset_window() {
     let tmp = tempfile::Builder::new()
@@ -447,6 +448,50 @@ fn plan_with_retrieval_starts_from_the_nearest_dataset_window() {
     );
     assert!(r["distance2"].as_f64().unwrap() < 1e-6, "{r}");
     assert!(plans[1]["retrieved"]["window"].is_u64());
+    assert!(plans.iter().all(|p| p["init"] == "retrieval"));
+    // demo-local CEM: around the scripted expert's window; retrieval and it exclude each other
+    let demo = |extra: &[&str]| {
+        let mut a = vec![
+            "plan",
+            spec,
+            "--model",
+            model.to_str().unwrap(),
+            "--seed",
+            "42",
+            "--samples",
+            "8",
+            "--elites",
+            "2",
+            "--iterations",
+            "1",
+            "--horizon",
+            "2",
+            "--budget",
+            "10",
+            "-q",
+            "-o",
+            log.to_str().unwrap(),
+        ];
+        a.extend_from_slice(extra);
+        evwm(&a)
+    };
+    let out = demo(&["--demo-sigma", "0.1"]);
+    assert_ne!(
+        out.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(log.with_extension("plans.json")).unwrap())
+            .unwrap();
+    assert_eq!(doc["plans"][0]["init"], "demo");
+    assert!(doc["plans"][0]["retrieved"].is_null());
+    let out = demo(&["--demo-sigma", "0.1", "--retrieval", d]);
+    assert_eq!(out.status.code(), Some(2));
+    let out = demo(&["--demo-sigma", "0"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("must be positive"));
     // another scene's dataset: refused before planning
     let pm = tmp.path().join("pm");
     ok(evwm(&[

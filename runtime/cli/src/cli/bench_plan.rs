@@ -66,6 +66,7 @@ const ROW_KEYS: &[&str] = &[
     "gate_fit",
     "retrieval",
     "retrieval_sigma",
+    "demo_sigma",
     "paper",
 ];
 const PAPER_KEYS: &[&str] = &[
@@ -108,6 +109,8 @@ pub struct Row {
     /// Retrieval initialisation: the dataset directory and the σ₀ of the CEM around the
     /// retrieved window.
     pub retrieval: Option<(PathBuf, f32)>,
+    /// Demo-local CEM: σ₀ around the scripted expert's window (a sanity check).
+    pub demo_sigma: Option<f32>,
     /// The paper's numbers by goal source (rates) and `<goal>_distance`.
     pub paper: BTreeMap<String, f64>,
 }
@@ -482,6 +485,25 @@ pub fn parse_config(text: &str, file: &str, base: &Path) -> Result<Config, Confi
                     Some((base.join(d), x.unwrap_or(0.1) as f32))
                 }
             },
+            demo_sigma: match num("demo_sigma")? {
+                None => None,
+                Some(x) if !(x > 0.0 && x.is_finite()) => {
+                    return Err(rerr(format!("`demo_sigma` is {x}; it must be positive")))
+                }
+                Some(_) if t.contains_key("retrieval") => {
+                    return Err(rerr(
+                        "`demo_sigma` and `retrieval` are two initialisations: choose one".into(),
+                    ))
+                }
+                Some(_) if planner == PlannerArg::Hybrid => {
+                    return Err(rerr(
+                        "`demo_sigma` initialises CEM; the hybrid planner's alternative is \
+                         the demonstration"
+                            .into(),
+                    ))
+                }
+                Some(x) => Some(x as f32),
+            },
             paper,
         });
     }
@@ -720,6 +742,7 @@ fn row_settings(cfg: &Config, row: &Row, gate: Gate) -> Settings {
         gate,
         window: cfg.window,
         retrieval: None,
+        demo_sigma: row.demo_sigma,
     }
 }
 
@@ -1085,6 +1108,10 @@ mod tests {
         let e = parse(&(OK.to_string() + "[[row]]\nplanner = \"hybrid\"\nretrieval = \"d\"\n"))
             .unwrap_err();
         assert!(e.message.contains("hybrid"), "{e}");
+        let c = parse(&(OK.to_string() + "demo_sigma = 0.1\n")).unwrap();
+        assert_eq!(c.rows[1].demo_sigma, Some(0.1));
+        let e = parse(&(OK.to_string() + "retrieval = \"d\"\ndemo_sigma = 0.1\n")).unwrap_err();
+        assert!(e.message.contains("choose one"), "{e}");
         let e = parse(&(OK.to_string() + "retreival = \"d\"\n")).unwrap_err();
         assert!(e.message.contains("did you mean `retrieval`"), "{e}");
     }

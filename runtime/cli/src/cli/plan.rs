@@ -173,6 +173,11 @@ pub struct Args {
         requires = "retrieval"
     )]
     retrieval_sigma: f32,
+    /// Demo-local CEM (a sanity check, not deployable): start every plan's CEM around the
+    /// scripted expert's noisy window from the current state (run on a fork of the simulator),
+    /// with this σ₀.
+    #[arg(long, value_name = "SIGMA", conflicts_with = "retrieval")]
+    demo_sigma: Option<f32>,
     /// The hybrid gate's margin and uncertainty bound.
     #[arg(long, default_value_t = 0.05)]
     gate_margin: f64,
@@ -212,6 +217,10 @@ pub struct Settings {
     /// trajectory whose latent is nearest the current one, with σ₀ = `sigma0` ("conservative"
     /// CEM when small); None: μ₀ = 0 (or the previous plan's tail), σ₀ = `cem.sigma0`.
     pub retrieval: Option<Arc<RetrievalInit>>,
+    /// Demo-local CEM (the paper's sanity check): every plan starts CEM around the scripted
+    /// expert's noisy window from the current state (a fork of the simulator: privileged, not
+    /// deployable), with this σ₀.
+    pub demo_sigma: Option<f32>,
 }
 
 /// A retrieval table and the σ₀ of the CEM started around its windows.
@@ -259,6 +268,9 @@ pub struct PlanRecord {
     /// Retrieval initialisation: the retrieved window's index in the table and its key's
     /// squared distance to the current latent.
     pub retrieved: Option<(usize, f32)>,
+    /// Where CEM started: "zero", "tail" (the previous plan's unexecuted tail), "retrieval"
+    /// or "demo".
+    pub init: &'static str,
 }
 
 impl PlanRecord {
@@ -275,6 +287,7 @@ impl PlanRecord {
             "best_cost": f(self.best_cost), "score": f(self.score), "seconds": self.seconds,
             "scoring_seconds": self.scoring_seconds, "cem_executed": self.cem_executed,
             "archive_pick": self.archive_pick,
+            "init": self.init,
             "retrieved": self.retrieved.map(|(i, d)| serde_json::json!({"window": i, "distance2": d})),
         })
     }
@@ -687,7 +700,18 @@ impl Plant for Run<'_> {
         cfg.seed = derive_seed(st.cem.seed ^ self.seed, replan as u64);
         let a = m.action_dim();
         let mut retrieved = None;
-        let init = if let Some(r) = &st.retrieval {
+        let init_name = if st.demo_sigma.is_some() {
+            "demo"
+        } else if st.retrieval.is_some() {
+            "retrieval"
+        } else if !warm.is_empty() {
+            "tail"
+        } else {
+            "zero"
+        };
+        let init = if let Some(sigma0) = st.demo_sigma {
+            Some(Init::around(&self.demo_window(replan), sigma0))
+        } else if let Some(r) = &st.retrieval {
             // the nearest dataset latent's window, replacing the previous plan's tail
             let now = self.boundary.last().cloned().unwrap_or_default();
             r.table.nearest(&now).map(|(i, d)| {
@@ -713,6 +737,7 @@ impl Plant for Run<'_> {
             replan,
             env_step: self.env_steps,
             retrieved,
+            init: init_name,
             ..PlanRecord::default()
         };
         let plan = if st.planner == PlannerArg::Oracle {
@@ -1043,6 +1068,12 @@ fn run_inner(args: Args, color: bool) -> Result<u8, String> {
             .map(|d| RetrievalInit::load(&setup.model, d, args.horizon, args.retrieval_sigma))
             .transpose()?
             .map(Arc::new),
+        demo_sigma: match args.demo_sigma {
+            Some(x) if !(x.is_finite() && x > 0.0) => {
+                return Err(format!("--demo-sigma {x}: σ₀ must be positive"))
+            }
+            x => x,
+        },
     };
     let started = Instant::now();
     let r = run_episode(&setup, &settings, args.seed)?;
