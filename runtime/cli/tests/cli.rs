@@ -116,6 +116,40 @@ fn evwm(args: &[&str]) -> std::process::Output {
         .unwrap()
 }
 
+/// Asserts that `evwm` succeeded; returns its output.
+fn ok(out: std::process::Output) -> std::process::Output {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// `evwm dataset SPEC --images DATASET_ARGS -o DIR/data`, then `evwm train` on it with the
+/// training configuration `config` (a JSON object): the data directory and the model file.
+fn tiny_model(dir: &Path, spec: &str, dataset_args: &[&str], config: &str) -> (PathBuf, PathBuf) {
+    let data = dir.join("data");
+    let model = dir.join("m.safetensors");
+    let cfg = dir.join("m.json");
+    std::fs::write(&cfg, config).unwrap();
+    let mut args = vec!["dataset", spec, "--images", "--jobs", "1"];
+    args.extend_from_slice(dataset_args);
+    args.extend_from_slice(&["-o", data.to_str().unwrap()]);
+    ok(evwm(&args));
+    ok(evwm(&[
+        "train",
+        spec,
+        "--data",
+        data.to_str().unwrap(),
+        "-o",
+        model.to_str().unwrap(),
+        "--config",
+        cfg.to_str().unwrap(),
+    ]));
+    (data, model)
+}
+
 /// `evwm check SPEC DIR` on an `evwm dataset` directory judges each episode's log, not the
 /// dataset's `states.jsonl` (every episode back to back); without per-episode logs it says so.
 #[test]
@@ -243,44 +277,12 @@ fn bench_plan_runs_tabletop_windows_with_a_fitted_gate() {
         .tempdir()
         .unwrap();
     let spec = "specs/libero_goal/put_the_bowl_on_the_plate.bddl";
-    let data = tmp.path().join("data");
-    let model = tmp.path().join("m.safetensors");
-    let cfg = tmp.path().join("m.json");
-    std::fs::write(
-        &cfg,
+    let (_, model) = tiny_model(
+        tmp.path(),
+        spec,
+        &["--episodes", "2"],
         r#"{"input": "images+proprio", "latent_dim": 8, "encoder_samples": 256, "hidden": [32], "head_hidden": [32], "state_hidden": [16], "epochs": 1, "head_epochs": 1, "threads": 1}"#,
-    )
-    .unwrap();
-    let ok = |out: std::process::Output| {
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        out
-    };
-    let d = data.to_str().unwrap();
-    ok(evwm(&[
-        "dataset",
-        spec,
-        "--images",
-        "--episodes",
-        "2",
-        "--jobs",
-        "1",
-        "-o",
-        d,
-    ]));
-    ok(evwm(&[
-        "train",
-        spec,
-        "--data",
-        d,
-        "-o",
-        model.to_str().unwrap(),
-        "--config",
-        cfg.to_str().unwrap(),
-    ]));
+    );
     let toml = format!(
         r#"title = "goal10 test"
 spec = "{}"
@@ -354,51 +356,23 @@ fn plan_with_retrieval_starts_from_the_nearest_dataset_window() {
         .tempdir()
         .unwrap();
     let spec = "specs/navigation/wall_single.bddl";
-    let data = tmp.path().join("data");
-    let model = tmp.path().join("m.safetensors");
-    let cfg = tmp.path().join("m.json");
-    std::fs::write(
-        &cfg,
-        r#"{"latent_dim": 8, "encoder_samples": 128, "hidden": [32], "head_hidden": [32], "state_hidden": [16], "hmax": 2, "epochs": 1, "head_epochs": 1, "threads": 1}"#,
-    )
-    .unwrap();
-    let ok = |out: std::process::Output| {
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        out
-    };
-    let d = data.to_str().unwrap();
     let (steps, seed0) = (30, 40);
-    ok(evwm(&[
-        "dataset",
+    let (data, model) = tiny_model(
+        tmp.path(),
         spec,
-        "--policy",
-        "random",
-        "--images",
-        "--episodes",
-        "3",
-        "--steps",
-        "30",
-        "--seed",
-        "40",
-        "--jobs",
-        "1",
-        "-o",
-        d,
-    ]));
-    ok(evwm(&[
-        "train",
-        spec,
-        "--data",
-        d,
-        "-o",
-        model.to_str().unwrap(),
-        "--config",
-        cfg.to_str().unwrap(),
-    ]));
+        &[
+            "--policy",
+            "random",
+            "--episodes",
+            "3",
+            "--steps",
+            "30",
+            "--seed",
+            "40",
+        ],
+        r#"{"latent_dim": 8, "encoder_samples": 128, "hidden": [32], "head_hidden": [32], "state_hidden": [16], "hmax": 2, "epochs": 1, "head_epochs": 1, "threads": 1}"#,
+    );
+    let d = data.to_str().unwrap();
     let log = tmp.path().join("p.mcap");
     let plan = |dir: &str| {
         evwm(&[
