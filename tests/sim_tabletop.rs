@@ -791,6 +791,76 @@ fn the_front_view_shows_the_gripper_and_the_drawers() {
     assert!(changed > 40, "{changed} pixels changed");
 }
 
+/// What the goals of the stove and of the cheese in the bowl need is in the images: a lit
+/// burner shows a flame in both views (none while the knob is off; LIBERO's stove shows one),
+/// and the top view draws objects from the lowest up, so the cheese lying in the bowl is drawn
+/// over the bowl, not hidden under it.
+#[test]
+fn the_images_show_a_lit_stove_and_the_cheese_in_the_bowl() {
+    use evwm_sim::render::{palette, Image};
+    let count = |t: &Tabletop, s: &TabletopState, view: usize, c: [u8; 3]| {
+        let mut img = Image::observation();
+        t.render_view(s, view, &mut img);
+        img.rgb.chunks(3).filter(|p| *p == c).count()
+    };
+    let (_, g) = spec(STOVE_ON);
+    let t = Tabletop::new(TabletopSpec::from_graph(&g).unwrap());
+    let mut s = t.reset(1);
+    assert!(s.flame_centre().is_none());
+    assert_eq!(
+        (
+            count(&t, &s, 0, palette::FLAME),
+            count(&t, &s, 1, palette::FLAME)
+        ),
+        (0, 0)
+    );
+    let mut e = t.expert(&s, 1);
+    for _ in 0..t.default_steps() {
+        let a = t.expert_act(&mut e, &s);
+        t.step(&mut s, &a);
+    }
+    assert!(s.knob_q() >= 0.5, "the expert turned the knob on");
+    assert!(count(&t, &s, 0, palette::FLAME) > 10, "no flame from above");
+    assert!(
+        count(&t, &s, 1, palette::FLAME) > 5,
+        "no flame from the front"
+    );
+
+    let (_, g) = spec(CHEESE_BOWL);
+    let t = Tabletop::new(TabletopSpec::from_graph(&g).unwrap());
+    let cheese = index(&t, "cream_cheese_1");
+    let colour = {
+        // the cheese's colour: the pixels that appear where it stands at reset
+        let s = t.reset(2);
+        let mut img = Image::observation();
+        t.render_view(&s, 0, &mut img);
+        let p = s.object(cheese).p;
+        let (c, r) = img_pixel(p[0], p[1]);
+        img.pixel(c, r)
+    };
+    let mut s = t.reset(2);
+    let before = count(&t, &s, 0, colour);
+    let mut e = t.expert(&s, 2);
+    for _ in 0..t.default_steps() {
+        let a = t.expert_act(&mut e, &s);
+        t.step(&mut s, &a);
+    }
+    let after = count(&t, &s, 0, colour);
+    // (the gripper, drawn last, still covers part of it after the release)
+    assert!(
+        before > 0 && after > 0,
+        "the cheese in the bowl: {before} -> {after} pixels"
+    );
+}
+
+/// The top view's pixel (column, row) of world (x, y): the view spans x, y ∈ [−0.5, 0.3].
+fn img_pixel(x: f64, y: f64) -> (usize, usize) {
+    let n = evwm_sim::render::SIZE as f64;
+    let c = ((x + 0.5) / 0.8 * n).clamp(0.0, n - 1.0) as usize;
+    let r = ((0.3 - y) / 0.8 * n).clamp(0.0, n - 1.0) as usize;
+    (c, r)
+}
+
 /// `--images` datasets of the tabletop hold both views, the front one in `obs_front.u8`,
 /// the same whether held in memory or streamed by episode.
 #[test]

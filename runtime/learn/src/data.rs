@@ -521,6 +521,7 @@ pub fn open_dataset(
 pub fn sample_frames(
     reader: &DatasetReader,
     max_frames: usize,
+    views: usize,
     seed: u64,
 ) -> Result<(Vec<f32>, usize), DataError> {
     let m = reader.meta();
@@ -534,13 +535,13 @@ pub fn sample_frames(
     }
     idx.truncate(want);
     idx.sort_unstable();
-    let len = m.views[0].image_len();
+    let len = frame_len(reader, views)?;
     let mut out = Vec::with_capacity(want * len);
     let mut cur: Option<(usize, Vec<u8>)> = None;
     for &g in &idx {
         let (e, f) = (g / m.frames(), g % m.frames());
         if cur.as_ref().map(|c| c.0) != Some(e) {
-            cur = Some((e, reader.images(e, 0)?));
+            cur = Some((e, episode_images(reader, e, views)?));
         }
         let imgs = &cur
             .as_ref()
@@ -553,6 +554,44 @@ pub fn sample_frames(
         );
     }
     Ok((out, want))
+}
+
+/// Values per frame of the first `views` views' images together.
+fn frame_len(reader: &DatasetReader, views: usize) -> Result<usize, DataError> {
+    let m = reader.meta();
+    if views == 0 || views > m.views.len() {
+        return Err(DataError(format!(
+            "`{}`: the encoder reads {views} views, the dataset has {}",
+            m.dir.join("dataset.json").display(),
+            m.views.len()
+        )));
+    }
+    Ok(m.views[..views].iter().map(|v| v.image_len()).sum())
+}
+
+/// Episode `e`'s images as the encoder reads them: per frame, the first `views` views' images
+/// one after another (view 0 first).
+pub fn episode_images(
+    reader: &DatasetReader,
+    e: usize,
+    views: usize,
+) -> Result<Vec<u8>, DataError> {
+    frame_len(reader, views)?;
+    if views == 1 {
+        return Ok(reader.images(e, 0)?);
+    }
+    let m = reader.meta();
+    let per = (0..views)
+        .map(|v| reader.images(e, v))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut out = Vec::with_capacity(per.iter().map(Vec::len).sum());
+    for t in 0..m.frames() {
+        for (v, im) in per.iter().enumerate() {
+            let l = m.views[v].image_len();
+            out.extend_from_slice(&im[t * l..(t + 1) * l]);
+        }
+    }
+    Ok(out)
 }
 
 /// How the episodes are cut.
@@ -594,7 +633,9 @@ pub fn read_episodes(
         let mut states = Vec::new();
         let z = if mode.uses_images() {
             let enc = encoder.ok_or_else(|| DataError("an image model needs an encoder".into()))?;
-            let img = reader.images(e, 0)?;
+            // the encoder reads as many views as its input holds images of the first one
+            let views = (enc.input_dim() / m.views[0].image_len().max(1)).max(1);
+            let img = episode_images(reader, e, views)?;
             if img.len() != n * enc.input_dim() {
                 return Err(DataError(format!(
                     "`{}`: images of {} values, the model's encoder reads {}",

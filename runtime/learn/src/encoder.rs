@@ -284,7 +284,9 @@ impl LinearEncoder {
         }
         let blur = match blur {
             Some(b) if b.sigma > 0.0 => {
-                if b.shape.0 * b.shape.1 * b.shape.2 != dd {
+                // a frame of several views is blurred view by view
+                let view = b.shape.0 * b.shape.1 * b.shape.2;
+                if view == 0 || dd % view != 0 {
                     return Err(FitError::BadInput(format!(
                         "a blur over {:?} images is not {dd} values per frame",
                         b.shape
@@ -539,6 +541,49 @@ impl Component for LinearEncoder {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A frame of two views is blurred view by view: a blob at the first view's last row does
+    /// not bleed into the second view's first row (they are not neighbours on any camera), so
+    /// the fitted directions of a blob that lives only in view 0 are zero over view 1.
+    #[test]
+    fn blur_of_a_two_view_frame_stays_in_each_view() {
+        let (h, w) = (8usize, 8usize);
+        let view = h * w;
+        let n = 40;
+        let mut rng = Rng::new(5);
+        let mut pixels = vec![0f32; n * 2 * view];
+        for f in 0..n {
+            // a bright pixel on view 0's last row, at a random column
+            let x = rng.below(w);
+            pixels[f * 2 * view + (h - 1) * w + x] = 1.0;
+        }
+        let cfg = PcaConfig {
+            dim: 4,
+            whiten: false,
+            max_samples: n,
+            ..PcaConfig::default()
+        };
+        let blur = Blur {
+            sigma: 1.5,
+            shape: (h, w, 1),
+        };
+        let e = LinearEncoder::fit_pca_blurred(&pixels, n, 2 * view, &cfg, Some(blur)).unwrap();
+        for c in 0..4 {
+            let row = e.components.row(c);
+            assert!(row[..view].iter().any(|v| v.abs() > 1e-3), "component {c}");
+            assert!(
+                row[view..].iter().all(|v| *v == 0.0),
+                "component {c} bleeds into view 1"
+            );
+        }
+        // the same frame read as one tall image does bleed: the check above can fail
+        let tall = Blur {
+            sigma: 1.5,
+            shape: (2 * h, w, 1),
+        };
+        let e = LinearEncoder::fit_pca_blurred(&pixels, n, 2 * view, &cfg, Some(tall)).unwrap();
+        assert!(e.components.row(0)[view..].iter().any(|v| v.abs() > 1e-3));
+    }
 
     /// `n` frames in `D` dims: mean + Σ_r c_r·σ_r·b_r + noise, `b` orthonormal.
     fn planted(n: usize, dd: usize, sigmas: &[f32], noise: f32, seed: u64) -> (Vec<f32>, Matrix) {

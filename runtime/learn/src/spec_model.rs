@@ -21,7 +21,8 @@
 //! success head's binary entropy in bits.
 
 use crate::data::{
-    describe_signature, head_channels, open_dataset, DataError, InputMode, StateSpec, TaskBinding,
+    describe_signature, episode_images, head_channels, open_dataset, DataError, InputMode,
+    StateSpec, TaskBinding,
 };
 use crate::dynamics::RolloutWorkspace;
 use crate::encoder::{Encoder, LinearEncoder};
@@ -135,6 +136,15 @@ impl SpecModel {
     pub fn hmax(&self) -> usize {
         self.meta.hmax
     }
+    /// How many of the task's views the encoder reads, each frame's images one after another
+    /// (1 for a model trained before views were configurable).
+    pub fn views(&self) -> usize {
+        self.meta
+            .config
+            .get("views")
+            .and_then(|v| v.as_u64())
+            .map_or(1, |v| v as usize)
+    }
 
     /// Raw environment actions (`n × A`, A = frameskip actions concatenated) z-scored by the
     /// dynamics' action statistics: the units a planner searches in.
@@ -176,7 +186,7 @@ impl SpecModel {
         let mut table = Retrieval::new(self.state_dim(), span * ea);
         for e in 0..m.episodes {
             let images = if self.meta.input.uses_images() {
-                reader.images(e, 0)?
+                episode_images(&reader, e, self.views())?
             } else {
                 Vec::new()
             };
@@ -347,6 +357,21 @@ impl SpecModel {
             }
         }
         out
+    }
+
+    /// Encodes `env`'s current observation: its first [`Self::views`] views rendered (each
+    /// frame's images one after another, as the datasets store them) and its proprioception.
+    pub fn encode_env(&self, env: &dyn evwm_sim::Env) -> Vec<f32> {
+        let mut rgb = Vec::new();
+        if self.meta.input.uses_images() {
+            let mut img = evwm_sim::render::Image::observation();
+            for v in 0..self.views() {
+                env.render_view(v, &mut img);
+                rgb.extend_from_slice(&img.rgb);
+            }
+        }
+        let p: Vec<f32> = env.proprio().iter().map(|&x| x as f32).collect();
+        self.encode(&rgb, &p, 1)
     }
 
     /// Rolls out `b` candidates for `h` model steps from `history` (`k × S`, shared, or

@@ -71,6 +71,9 @@ pub struct TrainConfig {
     /// heads' input rows and is trained with the pairwise logistic loss on (success, failure)
     /// pairs of the training windows.
     pub ranked_steps: usize,
+    /// How many of the dataset's views the encoder reads (1: the first, the top-down one; 2:
+    /// the tabletop's top and front), each frame's images one after another.
+    pub views: usize,
 }
 
 impl Default for TrainConfig {
@@ -101,6 +104,7 @@ impl Default for TrainConfig {
             max_head_samples: 200_000,
             threads: 0,
             ranked_steps: 0,
+            views: 1,
         }
     }
 }
@@ -154,6 +158,9 @@ impl TrainConfig {
         if self.ranked_steps > 0 {
             v["ranked_steps"] = self.ranked_steps.into();
         }
+        if self.views != 1 {
+            v["views"] = self.views.into();
+        }
         v
     }
 
@@ -204,6 +211,7 @@ impl TrainConfig {
                 "max_head_samples" => c.max_head_samples = uz()?,
                 "threads" => c.threads = uz()?,
                 "ranked_steps" => c.ranked_steps = uz()?,
+                "views" => c.views = uz()?,
                 _ => return Err(format!("unknown key `{k}`")),
             }
         }
@@ -220,6 +228,7 @@ impl TrainConfig {
             ("ensemble", self.ensemble),
             ("batch", self.batch),
             ("head_batch", self.head_batch),
+            ("views", self.views),
         ];
         for (k, v) in pos {
             if v == 0 {
@@ -630,14 +639,31 @@ pub fn train(
     let reader = open_dataset(data, &binding, cfg.input.uses_images())?;
     let meta = reader.meta().clone();
     let a_env = meta.action_dim;
-    let image_dim = meta.views.first().map_or(1, |v| v.image_len());
+    if cfg.input.uses_images() && cfg.views > meta.views.len() {
+        return Err(DataError(format!(
+            "`{}`: the encoder reads {} views, the dataset has {}",
+            data.join("dataset.json").display(),
+            cfg.views,
+            meta.views.len()
+        )));
+    }
+    let image_dim = if cfg.input.uses_images() {
+        meta.views[..cfg.views].iter().map(|v| v.image_len()).sum()
+    } else {
+        1
+    };
 
     // 1. the frozen encoder
     let t0 = std::time::Instant::now();
     tr.phase(0.0, 0.05);
     tr.report("encoder", 0.0, f32::NAN, 0, 0);
     let encoder = if cfg.input.uses_images() {
-        let (pixels, n) = sample_frames(&reader, cfg.encoder_samples, derive_seed(seed, 1))?;
+        let (pixels, n) = sample_frames(
+            &reader,
+            cfg.encoder_samples,
+            cfg.views,
+            derive_seed(seed, 1),
+        )?;
         if cfg.encoder == "random" {
             let mean = LinearEncoder::frame_mean(&pixels, n, image_dim);
             LinearEncoder::random_projection(

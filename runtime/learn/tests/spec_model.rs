@@ -4,6 +4,7 @@
 
 use evwm_learn::data::TaskBinding;
 use evwm_learn::dynamics::RolloutWorkspace;
+use evwm_learn::encoder::Encoder;
 use evwm_learn::eval::{evaluate, rollout_svg, EvalOptions};
 use evwm_learn::spec_model::SpecModel;
 use evwm_learn::train::{train, train_heads_only, TrainConfig};
@@ -369,4 +370,63 @@ fn a_one_frame_history_model_evaluates() {
     // the curves leave out each episode's first start (no step before it)
     assert_eq!(report["rollout_error"]["windows"][0], 2 * 11, "{report}");
     assert!(rollout_svg(&report, "t").unwrap().starts_with("<svg"));
+}
+
+/// `"views": 2` (the tabletop's top and front cameras): the encoder reads both images of each
+/// frame, one after the other, in training, in `encode_env` (what the planner encodes) and in
+/// the retrieval table alike, so the encoding of a reset equals that of the dataset's first
+/// frame of the same seed. More views than the dataset holds is refused, naming it; a one-view
+/// model's stored configuration has no `views` key (files written before it read the same).
+#[test]
+fn a_two_view_encoder_reads_both_cameras_everywhere() {
+    const STOVE: &str = include_str!("../../../specs/libero_goal/turn_on_the_stove.bddl");
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("train");
+    write_dataset(&data, STOVE, 2, 20, 7);
+    let cfg = TrainConfig {
+        views: 2,
+        input: evwm_learn::data::InputMode::ImagesProprio,
+        latent_dim: 8,
+        epochs: 1,
+        head_epochs: 1,
+        ..tiny_config()
+    };
+    let (m, _) = train(binding(STOVE), &data, &cfg, 3, &mut |_| {}).unwrap();
+    assert_eq!(m.views(), 2);
+    let reader = evwm_sim::dataset::read::DatasetReader::open(&data).unwrap();
+    let len: usize = reader.meta().views.iter().map(|v| v.image_len()).sum();
+    assert_eq!(m.encoder().input_dim(), len);
+    // the planner's encoding of a reset = the dataset's frame 0 of the same seed
+    let b = binding(STOVE);
+    let task = evwm_sim::TaskSpec::from_graph(b.verifier.graph(), evwm_sim::EnvOptions::default())
+        .unwrap();
+    let mut env = task.build();
+    env.reset(8);
+    let live = m.encode_env(env.as_ref());
+    let imgs = evwm_learn::data::episode_images(&reader, 1, 2).unwrap();
+    let pd = reader.meta().proprio_dim;
+    let stored = m.encode(&imgs[..len], &reader.proprio(1).unwrap()[..pd], 1);
+    assert_eq!(live, stored);
+    // the front view is what the second half of each frame holds
+    let front = reader.images(1, 1).unwrap();
+    assert_eq!(&imgs[len / 2..len], &front[..len / 2]);
+    let table = m.retrieval(&data, 2).unwrap();
+    let (i, d) = table.nearest(&live).unwrap();
+    assert_eq!(i, table.len() / 2, "episode 1's first window");
+    assert!(d < 1e-6);
+    let e = train(
+        binding(STOVE),
+        &data,
+        &TrainConfig {
+            views: 3,
+            ..cfg.clone()
+        },
+        3,
+        &mut |_| {},
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("dataset.json") && e.contains("3 views"), "{e}");
+    let one = TrainConfig { views: 1, ..cfg };
+    assert!(one.to_json().get("views").is_none());
 }

@@ -120,6 +120,8 @@ pub mod palette {
     pub const FLOOR: [u8; 3] = [235, 235, 225];
     pub const WALL: [u8; 3] = [70, 70, 80];
     pub const AGENT: [u8; 3] = [220, 40, 30];
+    /// A lit burner's flame (the tabletop's stove).
+    pub const FLAME: [u8; 3] = [250, 150, 20];
     pub const GOAL: [u8; 3] = [40, 170, 60];
 }
 

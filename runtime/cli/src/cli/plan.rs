@@ -34,7 +34,6 @@ use evwm_learn::spec_model::SpecModel;
 use evwm_logs::check::{render, CheckOptions, Checker, Outcome};
 use evwm_logs::record::LogInfo;
 use evwm_sim::policy::{policy_seed, ScriptedExpert};
-use evwm_sim::render::Image;
 use evwm_sim::{Env, EnvOptions, GoalMode, TaskSpec};
 use evwm_stdlib::state::Frame;
 use evwm_stdlib::world::WorldState;
@@ -539,7 +538,6 @@ struct Run<'a> {
     boundary: Vec<Vec<f32>>,
     goal_vec: Vec<f32>,
     goal_state: Option<FeatureGoal>,
-    img: Image,
     plans: Vec<PlanRecord>,
     env_steps: usize,
     /// The last hybrid decision's inputs and both windows (for fitting the gate).
@@ -566,7 +564,6 @@ impl<'a> Run<'a> {
             frames: vec![first],
             boundary: Vec::new(),
             goal_state,
-            img: Image::observation(),
             plans: Vec::new(),
             env_steps: 0,
             last_candidates: None,
@@ -643,10 +640,7 @@ impl<'a> Run<'a> {
     }
 
     fn encode_now(&mut self) -> Vec<f32> {
-        self.img = Image::observation();
-        self.env.render_view(0, &mut self.img);
-        let p: Vec<f32> = self.env.proprio().iter().map(|&x| x as f32).collect();
-        self.setup.model.encode(&self.img.rgb, &p, 1)
+        self.setup.model.encode_env(self.env.as_ref())
     }
     fn history(&self) -> Vec<f32> {
         let k = self.setup.model.history();
@@ -850,7 +844,6 @@ fn goal_observation(
     let s0 = v.state(first);
     let mut e = env.fork();
     let mut best: Option<(f64, Vec<f32>)> = None;
-    let mut img = Image::observation();
     let mut cur = first.clone();
     if settle {
         let pos = |e: &dyn Env| {
@@ -872,16 +865,12 @@ fn goal_observation(
             }
         }
         let d = v.labels(&s0, &v.state(&cur))[dist_c];
-        e.render_view(0, &mut img);
-        let p: Vec<f32> = e.proprio().iter().map(|&x| x as f32).collect();
-        return Some((setup.model.encode(&img.rgb, &p, 1), d));
+        return Some((setup.model.encode_env(e.as_ref()), d));
     }
     for _ in 0..400 {
         let d = v.labels(&s0, &v.state(&cur))[dist_c];
         if best.as_ref().is_none_or(|(bd, _)| d < *bd) {
-            e.render_view(0, &mut img);
-            let p: Vec<f32> = e.proprio().iter().map(|&x| x as f32).collect();
-            best = Some((d, setup.model.encode(&img.rgb, &p, 1)));
+            best = Some((d, setup.model.encode_env(e.as_ref())));
         }
         if d < 0.01 {
             break;

@@ -473,6 +473,15 @@ impl Tabletop {
             let c = self.colour(entity);
             img.fill_rect(&view, [-hi[1], lo[2], -lo[1], hi[2]], c);
         }
+        // a lit burner shows a flame above the stove's top, as LIBERO's stove does
+        if let Some(c) = s.flame_centre() {
+            let top = TABLE_TOP + 0.02;
+            img.fill_rect(
+                &view,
+                [-c[1] - 0.04, top, -c[1] + 0.04, top + 0.03],
+                palette::FLAME,
+            );
+        }
     }
 
     fn build(&self, seed: u64) -> TabletopState {
@@ -750,6 +759,22 @@ impl TabletopState {
         }
         q
     }
+    /// Where a lit burner's flame is drawn (world x, y: the stove's centre), when the knob is
+    /// past the flat stove's `TurnOn` threshold; None while it is off.
+    pub fn flame_centre(&self) -> Option<[f64; 2]> {
+        let on = table::joint_class("flat_stove").and_then(|c| c.turn_on)?;
+        let q = self.knob_q();
+        let lit = match on.cmp {
+            table::Cmp::Ge => q >= on.value,
+            table::Cmp::Gt => q > on.value,
+            table::Cmp::Lt => q < on.value,
+        };
+        lit.then(|| {
+            let p = self.iso(self.stove).apply([STOVE_C[0], STOVE_C[1], 0.0]);
+            [p[0], p[1]]
+        })
+    }
+
     /// The knob angle (rad).
     pub fn knob_q(&self) -> f64 {
         let rel = self.stove_pose.inverse().mul(&self.iso(self.knob)).q;
@@ -1040,7 +1065,19 @@ impl Render for Tabletop {
         rect(img, &s.iso(s.cabinet), CAB_HALF, CAB_C, palette::WALL);
         rect(img, &s.iso(s.stove), STOVE_HALF, STOVE_C, [60, 60, 60]);
         rect(img, &s.iso(s.rack), RACK_HALF, [0.0, 0.0], [140, 90, 40]);
-        for (o, &b) in self.spec.objects.iter().zip(&s.objects) {
+        // a lit burner shows a flame (LIBERO's stove shows one while it is on)
+        if let Some(c) = s.flame_centre() {
+            img.fill_disc(&view, c[0], c[1], 0.04, 1.5, palette::FLAME);
+        }
+        // objects from the lowest to the highest, so what lies on or in another (the cheese in
+        // the bowl, the bowl on the plate) is drawn over it
+        let mut order: Vec<usize> = (0..s.objects.len()).collect();
+        order.sort_by(|&i, &j| {
+            let (zi, zj) = (s.iso(s.objects[i]).p[2], s.iso(s.objects[j]).p[2]);
+            zi.partial_cmp(&zj).unwrap_or(std::cmp::Ordering::Equal)
+        });
+        for i in order {
+            let (o, b) = (&self.spec.objects[i], s.objects[i]);
             let at = s.iso(b);
             let k = OBJECT_CATEGORIES
                 .iter()
