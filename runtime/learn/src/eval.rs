@@ -60,6 +60,9 @@ pub struct EvalOptions {
     /// Compare each window's recorded actions with Gaussian, zero and shuffled ones from the
     /// same start, on at most this many windows (0: not at all) ([`contrast`]).
     pub contrast: usize,
+    /// Of those windows, the first this many also against CEM's window from the same start
+    /// (the paper's offline "CEM > demo"; 0: none).
+    pub contrast_cem: usize,
 }
 
 fn round(x: f64) -> serde_json::Value {
@@ -394,7 +397,7 @@ pub fn evaluate(
             .collect()
     };
     let contrast_report = if opts.contrast > 0 && model.heads_valid {
-        contrast(model, &eps, &st, h, opts.contrast)
+        contrast(model, &eps, &st, h, opts.contrast, opts.contrast_cem)
     } else {
         serde_json::Value::Null
     };
@@ -473,14 +476,23 @@ pub fn evaluate(
 /// [−1, 1]), `zero` (all zero) and `shuffled` (the recorded window of another start, a seeded
 /// derangement). Reported: the fraction of windows where the demonstration scores strictly
 /// higher, the ties, and the mean score gap demonstration − alternative.
+///
+/// With `cem` > 0, the first `cem` of those windows are also compared with `cem`: the window
+/// CEM plans from the same start in the model (DINO-WM's defaults — 300 samples, 30 elites, 10
+/// iterations — over `h` model steps, maximising the verifier's S on the predicted events, w_f
+/// = 0, seeded by the window), the paper's offline "CEM > demo" on LIBERO-goal.
 pub fn contrast(
     model: &SpecModel,
     eps: &[EpisodeArrays],
     st: &[Start],
     h: usize,
     max: usize,
+    cem: usize,
 ) -> serde_json::Value {
     use crate::data::model_action;
+    use crate::plan::cem::{self, CemConfig};
+    use crate::plan::objective::{Objective, ObjectiveKind};
+    use crate::plan::spec_world::SpecWorld;
     use crate::rng::Rng;
     let (s, k, fs) = (model.state_dim(), model.history(), model.meta.frameskip);
     let a_env = model.meta.env_action_dim;
@@ -508,10 +520,12 @@ pub fn contrast(
         .collect();
     // a derangement: window r takes the actions of window perm[r] != r
     let perm: Vec<usize> = (0..n).map(|r| (r + 1 + rng.below(n - 1)) % n).collect();
-    const NAMES: [&str; 3] = ["gaussian", "zero", "shuffled"];
-    let mut wins = [[0usize; 3]; 2];
-    let mut ties = [[0usize; 3]; 2];
-    let mut gaps = [[0f64; 3]; 2];
+    const NAMES: [&str; 4] = ["gaussian", "zero", "shuffled", "cem"];
+    let mut wins = [[0usize; 4]; 2];
+    let mut ties = [[0usize; 4]; 2];
+    let mut gaps = [[0f64; 4]; 2];
+    let cem_n = cem.min(n);
+    let verifier = &model.binding.verifier;
     let mut ws = crate::dynamics::RolloutWorkspace::default();
     let has_ranked = model.model.ranked.is_some();
     for (r, &i) in pick.iter().enumerate() {
@@ -526,9 +540,25 @@ pub fn contrast(
         acts.extend((0..h * a).map(|_| rng.normal().clamp(-1.0, 1.0) as f32));
         acts.extend(std::iter::repeat_n(0.0, h * a));
         acts.extend_from_slice(&demo[perm[r]]);
-        let preds = model.rollout(&hist, &acts, 4, h, &mut ws);
         let now = &ep.states[p.t * s..(p.t + 1) * s];
-        let x = model.head_inputs(now, &preds, &acts, 4, h, h, &ep.goal);
+        let with_cem = r < cem_n;
+        if with_cem {
+            let mut w = SpecWorld::new(model, hist.clone(), now.to_vec(), ep.goal.clone(), true);
+            let mut obj = Objective::new(ObjectiveKind::EvWm { w_f: 0.0 }, None, Some(verifier))
+                .expect("the verifier scores EV-WM");
+            let cfg = CemConfig {
+                horizon: h,
+                seed: crate::rng::derive_seed(0xce3, r as u64),
+                ..CemConfig::default()
+            };
+            let plan = cem::plan(&mut w, &mut obj, &cfg, None);
+            let mut raw = Vec::new();
+            model.raw_actions(&plan.actions, &mut raw);
+            acts.extend_from_slice(&raw);
+        }
+        let lanes = if with_cem { 5 } else { 4 };
+        let preds = model.rollout(&hist, &acts, lanes, h, &mut ws);
+        let x = model.head_inputs(now, &preds, &acts, lanes, h, h, &ep.goal);
         let pr = model.model.heads.predict(&x);
         let ev = model.to_event_batch(&pr.values, &pr.uncertainty);
         let sv: Vec<f64> = model.score_events(&ev).iter().map(|c| c.total).collect();
@@ -539,7 +569,7 @@ pub fn contrast(
             .map(|m| m.score(&x).into_iter().map(f64::from).collect());
         for (v, scores) in [Some(sv), rk].into_iter().enumerate() {
             let Some(sc) = scores else { continue };
-            for alt in 0..3 {
+            for alt in 0..lanes - 1 {
                 let d = sc[0] - sc[alt + 1];
                 wins[v][alt] += usize::from(d > 0.0);
                 ties[v][alt] += usize::from(d == 0.0);
@@ -550,14 +580,21 @@ pub fn contrast(
     let side = |v: usize| {
         let mut o = serde_json::Map::new();
         for (alt, name) in NAMES.iter().enumerate() {
-            o.insert(
-                (*name).into(),
-                serde_json::json!({
-                    "demo_higher": round(wins[v][alt] as f64 / n as f64),
-                    "ties": ties[v][alt],
-                    "mean_gap": round(gaps[v][alt] / n as f64),
-                }),
-            );
+            let m = if alt == 3 { cem_n } else { n };
+            if m == 0 {
+                continue;
+            }
+            let mut e = serde_json::json!({
+                "demo_higher": round(wins[v][alt] as f64 / m as f64),
+                "ties": ties[v][alt],
+                "mean_gap": round(gaps[v][alt] / m as f64),
+            });
+            if alt == 3 {
+                // the paper's measure: how often CEM's window scores strictly higher
+                e["windows"] = m.into();
+                e["cem_higher"] = round((m - wins[v][alt] - ties[v][alt]) as f64 / m as f64);
+            }
+            o.insert((*name).into(), e);
         }
         serde_json::Value::Object(o)
     };

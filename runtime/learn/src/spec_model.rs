@@ -157,6 +157,20 @@ impl SpecModel {
             .collect()
     }
 
+    /// Normalised actions back to raw environment actions, clipped to [−1, 1] (the inverse of
+    /// [`Self::normalise_actions`] inside the action box).
+    pub fn raw_actions(&self, normalised: &[f32], out: &mut Vec<f32>) {
+        let an = &self.model.dynamics.action_norm;
+        let a = self.action_dim();
+        out.clear();
+        out.extend(
+            normalised
+                .iter()
+                .enumerate()
+                .map(|(i, v)| (an.mean[i % a] + an.std[i % a] * v).clamp(-1.0, 1.0)),
+        );
+    }
+
     /// The retrieval table of a dataset of this model's scene (the paper's nearest-latent
     /// initialisation): for every start `t` of every episode with `horizon` model steps of
     /// recorded actions after it, the key is the encoded observation at `t` and the value the

@@ -104,6 +104,7 @@ fn train_overfit_reload_refuse_retrain_evaluate() {
             horizon: 1,
             curve_horizon: 3,
             contrast: 0,
+            contrast_cem: 0,
         },
         &mut |_| {},
     )
@@ -166,6 +167,7 @@ fn train_overfit_reload_refuse_retrain_evaluate() {
             horizon: 1,
             curve_horizon: 2,
             contrast: 0,
+            contrast_cem: 0,
         },
         &mut |_| {},
     )
@@ -217,6 +219,7 @@ fn train_overfit_reload_refuse_retrain_evaluate() {
             horizon: 1,
             curve_horizon: 2,
             contrast: 0,
+            contrast_cem: 0,
         },
         &mut |_| {},
     )
@@ -231,6 +234,7 @@ fn train_overfit_reload_refuse_retrain_evaluate() {
             horizon: 1,
             curve_horizon: 2,
             contrast: 0,
+            contrast_cem: 0,
         },
         &mut |_| {},
     )
@@ -269,6 +273,7 @@ fn the_ranked_scorer_and_the_contrast_report() {
         horizon: 1,
         curve_horizon: 2,
         contrast,
+        contrast_cem: contrast / 5,
     };
     let report = evaluate(&loaded, &data, opts(50), &mut |_| {}).unwrap();
     let ranked = report["ranked"]["success_auc"].as_f64().unwrap();
@@ -286,6 +291,16 @@ fn the_ranked_scorer_and_the_contrast_report() {
             assert!((0.0..=1.0).contains(&r), "{side} {alt} {r}");
         }
     }
+    // CEM maximises the verifier's S in the same model: its window outscores the recording
+    // in most of the 10 windows it planned (by S; the ranked scorer is not what it optimised)
+    let cem = &c["verifier_score"]["cem"];
+    assert_eq!(cem["windows"], 10, "{c}");
+    let higher = cem["cem_higher"].as_f64().unwrap();
+    assert!(
+        higher >= 0.6,
+        "CEM above the recording in only {higher} of the windows: {c}"
+    );
+    assert!(cem["mean_gap"].as_f64().unwrap() < 0.0, "{c}");
     // the plain model reports no ranked scorer, and no contrast when not asked
     let r0 = evaluate(&m0, &data, opts(0), &mut |_| {}).unwrap();
     assert!(r0["ranked"].is_null() && r0["contrast"].is_null());
@@ -362,6 +377,7 @@ fn a_one_frame_history_model_evaluates() {
         horizon: 1,
         curve_horizon: 3,
         contrast: 0,
+        contrast_cem: 0,
     };
     let report = evaluate(&m, &data, opts, &mut |_| {}).unwrap();
     let windows = report["channels"]["success"]["windows"].as_u64().unwrap();

@@ -38,6 +38,10 @@ pub struct Args {
     /// subset; 0: not at all).
     #[arg(long, value_name = "N", default_value_t = 0)]
     contrast: usize,
+    /// Of the contrast windows, the first N also against the window CEM plans from the same
+    /// start in the model, maximising the verifier's S (the paper's offline "CEM > demo").
+    #[arg(long, value_name = "N", default_value_t = 0, requires = "contrast")]
+    contrast_cem: usize,
     #[command(flatten)]
     judge: JudgeArgs,
     /// Threads of the matrix products (default: all CPUs).
@@ -87,6 +91,7 @@ fn run_inner(args: Args, color: bool) -> Result<(), String> {
         horizon: args.horizon,
         curve_horizon: args.curve_horizon,
         contrast: args.contrast,
+        contrast_cem: args.contrast_cem,
     };
     let report = evaluate(&model, &args.data, opts, &mut |_| {}).map_err(|e| e.to_string())?;
     if let Some(p) = &args.plot {
@@ -182,6 +187,16 @@ fn table(r: &serde_json::Value) -> String {
                 num(&c[side]["shuffled"]["demo_higher"]),
                 c["windows"]
             ));
+            let cem = &c[side]["cem"];
+            if cem.is_object() {
+                s.push_str(&format!(
+                    "{}: CEM's window scores higher than the recorded one in {} of {} windows (mean gap recorded − CEM {})\n",
+                    if side == "ranked" { "ranked scorer" } else { "verifier S" },
+                    num(&cem["cem_higher"]),
+                    cem["windows"],
+                    num(&cem["mean_gap"])
+                ));
+            }
         }
     }
     let re = &r["rollout_error"];

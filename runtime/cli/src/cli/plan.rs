@@ -22,13 +22,13 @@
 use super::{load_domains, read_source, JudgeArgs, EXIT_FAIL, EXIT_OK, EXIT_USAGE};
 use clap::ValueEnum;
 use evwm_learn::data::TaskBinding;
-use evwm_learn::dynamics::RolloutWorkspace;
 use evwm_learn::plan::cem::{self, Archive, CemConfig, Init};
 use evwm_learn::plan::gate::{Candidates, Choice, Gate, TrainingWindow};
 use evwm_learn::plan::mpc::{self, MpcConfig, Plant};
 use evwm_learn::plan::objective::{FeatureGoal, Objective, ObjectiveKind};
 use evwm_learn::plan::retrieval::Retrieval;
-use evwm_learn::plan::{Evaluation, EventBatch, PlanWorld};
+use evwm_learn::plan::spec_world::{labels_batch, SpecWorld};
+use evwm_learn::plan::{Evaluation, PlanWorld};
 use evwm_learn::rng::{derive_seed, Rng};
 use evwm_learn::spec_model::SpecModel;
 use evwm_logs::check::{render, CheckOptions, Checker, Outcome};
@@ -386,66 +386,6 @@ fn distance_channel(v: &Verifier) -> Option<usize> {
     channel(v, "dist(").or_else(|| channel(v, "chamfer("))
 }
 
-/// The learned world: rollouts of the dynamics, events from the heads (or the state head's
-/// decoded states labelled by the verifier).
-struct SpecWorld<'m> {
-    model: &'m SpecModel,
-    history: Vec<f32>,
-    now: Vec<f32>,
-    goal: Vec<f32>,
-    ws: RolloutWorkspace,
-    raw: Vec<f32>,
-    events: bool,
-}
-
-/// Normalised (z-scored by the dynamics' statistics) to raw actions, clipped to [−1, 1].
-fn to_raw(model: &SpecModel, actions: &[f32], out: &mut Vec<f32>) {
-    let an = &model.model.dynamics.action_norm;
-    let a = model.action_dim();
-    out.clear();
-    out.extend(
-        actions
-            .iter()
-            .enumerate()
-            .map(|(i, v)| (an.mean[i % a] + an.std[i % a] * v).clamp(-1.0, 1.0)),
-    );
-}
-
-impl PlanWorld for SpecWorld<'_> {
-    fn action_dim(&self) -> usize {
-        self.model.action_dim()
-    }
-    fn evaluate(&mut self, actions: &[f32], b: usize, h: usize, out: &mut Evaluation) {
-        let s = self.model.state_dim();
-        let mut raw = std::mem::take(&mut self.raw);
-        to_raw(self.model, actions, &mut raw);
-        let preds = self.model.rollout(&self.history, &raw, b, h, &mut self.ws);
-        out.lanes = b;
-        out.state_dim = s;
-        out.terminal.clear();
-        for i in 0..b {
-            out.terminal
-                .extend_from_slice(&preds[(i * h + h - 1) * s..(i * h + h) * s]);
-        }
-        out.events = EventBatch::default();
-        if self.events {
-            let hh = h.min(self.model.hmax());
-            out.events = if self.model.heads_valid {
-                self.model
-                    .predict_events(&self.now, &preds, &raw, b, h, hh, &self.goal)
-                    .unwrap_or_default()
-            } else {
-                // another spec of the scene: decode the states, let the verifier label them
-                let v = &self.model.binding.verifier;
-                let s0 = self.model.decode_states(&self.now, 1, &self.goal).remove(0);
-                let sts = self.model.decode_states(&out.terminal, b, &self.goal);
-                labels_batch(v, &s0, &sts)
-            };
-        }
-        self.raw = raw;
-    }
-}
-
 /// The hybrid gate's inputs: the verifier's S of the CEM window's and the demonstration's
 /// predicted events, and the CEM window's predicted uncertainty.
 fn score_pair(
@@ -470,22 +410,6 @@ fn score_pair(
     }
 }
 
-fn labels_batch(v: &Verifier, s0: &WorldState, sts: &[WorldState]) -> EventBatch {
-    let n = sts.len();
-    let c = v.schema().len();
-    let mut ev = EventBatch {
-        lanes: n,
-        channels: c,
-        values: vec![f64::NAN; n * c],
-    };
-    for (i, st) in sts.iter().enumerate() {
-        for (j, x) in v.labels(s0, st).into_iter().enumerate() {
-            ev.values[j * n + i] = x;
-        }
-    }
-    ev
-}
-
 /// The oracle's world: forked simulators stepped with the candidates' raw actions, labelled
 /// by the compiled verifier on the true states.
 struct OracleWorld<'a> {
@@ -501,7 +425,7 @@ impl PlanWorld for OracleWorld<'_> {
     }
     fn evaluate(&mut self, actions: &[f32], b: usize, h: usize, out: &mut Evaluation) {
         let mut raw = Vec::new();
-        to_raw(self.model, actions, &mut raw);
+        self.model.raw_actions(actions, &mut raw);
         let (a, ea) = (self.model.action_dim(), self.model.meta.env_action_dim);
         let mut forks: Vec<Box<dyn Env>> = (0..b).map(|_| self.env.fork()).collect();
         let v = self.verifier;
@@ -618,7 +542,7 @@ impl<'a> Run<'a> {
         let m = &self.setup.model;
         let (a, ea) = (m.action_dim(), m.meta.env_action_dim);
         let mut raw = Vec::new();
-        to_raw(m, plan, &mut raw);
+        m.raw_actions(plan, &mut raw);
         let mut e = self.env.fork();
         let mut last = None;
         for step in raw
@@ -748,15 +672,13 @@ impl Plant for Run<'_> {
             p
         } else {
             let now = self.boundary.last().cloned().unwrap_or_default();
-            let mut w = SpecWorld {
-                model: m,
-                history: self.history(),
+            let mut w = SpecWorld::new(
+                m,
+                self.history(),
                 now,
-                goal: self.goal_vec.clone(),
-                ws: RolloutWorkspace::default(),
-                raw: Vec::new(),
-                events: kind.uses_verifier(),
-            };
+                self.goal_vec.clone(),
+                kind.uses_verifier(),
+            );
             let goal = self.goal_state.clone();
             let mut obj = Objective::new(kind, goal, Some(v)).expect("checked before planning");
             let p = cem::plan_with_archive(&mut w, &mut obj, &cfg, init.as_ref(), st.archive, None);
@@ -802,7 +724,7 @@ impl Plant for Run<'_> {
         let m = &self.setup.model;
         let (a, fs, ea) = (m.action_dim(), m.frameskip(), m.meta.env_action_dim);
         let mut raw = Vec::new();
-        to_raw(m, plan, &mut raw);
+        m.raw_actions(plan, &mut raw);
         let mut taken = 0;
         'outer: for j in 0..steps.min(plan.len() / a) {
             for f in 0..fs {

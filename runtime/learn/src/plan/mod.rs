@@ -8,6 +8,8 @@
 //!   state and the event vector the verifier reads. [`model::ModelWorld`] implements it over
 //!   a learned [`crate::model::WorldModel`] (dynamics rollout + event heads); the CLI's oracle
 //!   implements it over cloned simulator states labelled by the compiled verifier.
+//!   [`spec_world::SpecWorld`] implements it over a spec-bound [`crate::spec_model::SpecModel`]
+//!   (the event heads, or the state head's decoded states labelled by the verifier).
 //! - [`objective`] — the costs: DINO-WM's feature cost `C_feature` (MSE of the terminal
 //!   features to the goal's, plus `α`· the proprioceptive MSE) and EV-WM's
 //!   `J = w_f·C_feature − S`, where `S` is the verifier's total score of the events
@@ -33,6 +35,7 @@ pub mod model;
 pub mod mpc;
 pub mod objective;
 pub mod retrieval;
+pub mod spec_world;
 
 pub use evwm_verify::verifier::EventBatch;
 
