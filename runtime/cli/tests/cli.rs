@@ -374,57 +374,8 @@ fn plan_with_retrieval_starts_from_the_nearest_dataset_window() {
     );
     let d = data.to_str().unwrap();
     let log = tmp.path().join("p.mcap");
-    let plan = |dir: &str| {
-        evwm(&[
-            "plan",
-            spec,
-            "--model",
-            model.to_str().unwrap(),
-            "--retrieval",
-            dir,
-            "--retrieval-sigma",
-            "0.01",
-            "--seed",
-            "42",
-            "--samples",
-            "8",
-            "--elites",
-            "2",
-            "--iterations",
-            "1",
-            "--horizon",
-            "2",
-            "--budget",
-            "20",
-            "-q",
-            "-o",
-            log.to_str().unwrap(),
-        ])
-    };
-    let out = plan(d);
-    assert!(
-        out.status.code() == Some(0) || out.status.code() == Some(1),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let doc: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(log.with_extension("plans.json")).unwrap())
-            .unwrap();
-    let plans = doc["plans"].as_array().unwrap();
-    assert_eq!(plans.len(), 2, "20 steps in plans of 2 × 5");
-    // episode 2 of the dataset (seed 42), its window at t = 0; windows of 10 steps
-    let per_episode = steps - 2 * 5 + 1;
-    let r = &plans[0]["retrieved"];
-    assert_eq!(
-        r["window"].as_u64(),
-        Some(((42 - seed0) * per_episode) as u64),
-        "{r}"
-    );
-    assert!(r["distance2"].as_f64().unwrap() < 1e-6, "{r}");
-    assert!(plans[1]["retrieved"]["window"].is_u64());
-    assert!(plans.iter().all(|p| p["init"] == "retrieval"));
-    // demo-local CEM: around the scripted expert's window; retrieval and it exclude each other
-    let demo = |extra: &[&str]| {
+    // one plan from seed 42 (CEM 8 × 2 × 1, horizon 2) with `extra` flags
+    let plan = |budget: &str, extra: &[&str]| {
         let mut a = vec![
             "plan",
             spec,
@@ -441,7 +392,7 @@ fn plan_with_retrieval_starts_from_the_nearest_dataset_window() {
             "--horizon",
             "2",
             "--budget",
-            "10",
+            budget,
             "-q",
             "-o",
             log.to_str().unwrap(),
@@ -449,6 +400,33 @@ fn plan_with_retrieval_starts_from_the_nearest_dataset_window() {
         a.extend_from_slice(extra);
         evwm(&a)
     };
+    let plans_json = || -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(log.with_extension("plans.json")).unwrap())
+            .unwrap()
+    };
+    let retrieve = |dir: &str| plan("20", &["--retrieval", dir, "--retrieval-sigma", "0.01"]);
+    let out = retrieve(d);
+    assert!(
+        out.status.code() == Some(0) || out.status.code() == Some(1),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let doc = plans_json();
+    let plans = doc["plans"].as_array().unwrap();
+    assert_eq!(plans.len(), 2, "20 steps in plans of 2 × 5");
+    // episode 2 of the dataset (seed 42), its window at t = 0; windows of 10 steps
+    let per_episode = steps - 2 * 5 + 1;
+    let r = &plans[0]["retrieved"];
+    assert_eq!(
+        r["window"].as_u64(),
+        Some(((42 - seed0) * per_episode) as u64),
+        "{r}"
+    );
+    assert!(r["distance2"].as_f64().unwrap() < 1e-6, "{r}");
+    assert!(plans[1]["retrieved"]["window"].is_u64());
+    assert!(plans.iter().all(|p| p["init"] == "retrieval"));
+    // demo-local CEM: around the scripted expert's window; retrieval and it exclude each other
+    let demo = |extra: &[&str]| plan("10", extra);
     let out = demo(&["--demo-sigma", "0.1"]);
     assert_ne!(
         out.status.code(),
@@ -456,9 +434,7 @@ fn plan_with_retrieval_starts_from_the_nearest_dataset_window() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let doc: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(log.with_extension("plans.json")).unwrap())
-            .unwrap();
+    let doc = plans_json();
     assert_eq!(doc["plans"][0]["init"], "demo");
     assert!(doc["plans"][0]["retrieved"].is_null());
     let out = demo(&["--demo-sigma", "0.1", "--retrieval", d]);
@@ -483,7 +459,7 @@ fn plan_with_retrieval_starts_from_the_nearest_dataset_window() {
         "-o",
         pm.to_str().unwrap(),
     ]));
-    let out = plan(pm.to_str().unwrap());
+    let out = retrieve(pm.to_str().unwrap());
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(
