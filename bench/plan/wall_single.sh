@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The Wall-Single planning table from a clean checkout, in one command (from the repository root):
 #   bash bench/plan/wall_single.sh
-# Data: EPISODES (default 400) episodes of 60 steps of the scripted expert with N(0, 2^2) action
+# Data: EPISODES (default 1920, BENCHMARKS.md's count; the first table used 400) episodes of 60 steps of the scripted expert with N(0, 2^2) action
 # noise (clipped to [-1, 1]), seeds 0..EPISODES-1: random actions almost never reach a goal, so
 # the event heads would see no positive window (docs/LEARN.md, Wall-Single). Three model seeds
 # (0, 1, 2) of bench/plan/wall_single_train.json (the blurred-PCA encoder, 10 dynamics epochs, the
@@ -11,7 +11,7 @@
 set -euo pipefail
 OUT=target/bench-plan/wall_single
 SPEC=specs/navigation/wall_single.bddl
-EPISODES=${EPISODES:-400}
+EPISODES=${EPISODES:-1920}
 cargo build --release -p evwm-cli
 EVWM=${CARGO_TARGET_DIR:-target}/release/evwm
 mkdir -p "$OUT"
