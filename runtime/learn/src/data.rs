@@ -556,8 +556,9 @@ pub fn sample_frames(
     Ok((out, want))
 }
 
-/// Values per frame of the first `views` views' images together.
-fn frame_len(reader: &DatasetReader, views: usize) -> Result<usize, DataError> {
+/// Values per frame of the first `views` views' images together; more views than the dataset
+/// holds is an error naming its `dataset.json`.
+pub fn frame_len(reader: &DatasetReader, views: usize) -> Result<usize, DataError> {
     let m = reader.meta();
     if views == 0 || views > m.views.len() {
         return Err(DataError(format!(

@@ -16,8 +16,8 @@
 //! configuration give the same file on one machine.
 
 use crate::data::{
-    finish_quantities, model_action, open_dataset, read_episodes, sample_frames, Cut, DataError,
-    EpisodeArrays, InputMode, StateSpec, TaskBinding,
+    finish_quantities, frame_len, model_action, open_dataset, read_episodes, sample_frames, Cut,
+    DataError, EpisodeArrays, InputMode, StateSpec, TaskBinding,
 };
 use crate::dynamics::{Dynamics, DynamicsConfig, DynamicsTrainer, RolloutWorkspace, Windows};
 use crate::encoder::{Blur, Encoder, LinearEncoder, PcaConfig};
@@ -639,16 +639,8 @@ pub fn train(
     let reader = open_dataset(data, &binding, cfg.input.uses_images())?;
     let meta = reader.meta().clone();
     let a_env = meta.action_dim;
-    if cfg.input.uses_images() && cfg.views > meta.views.len() {
-        return Err(DataError(format!(
-            "`{}`: the encoder reads {} views, the dataset has {}",
-            data.join("dataset.json").display(),
-            cfg.views,
-            meta.views.len()
-        )));
-    }
     let image_dim = if cfg.input.uses_images() {
-        meta.views[..cfg.views].iter().map(|v| v.image_len()).sum()
+        frame_len(&reader, cfg.views)?
     } else {
         1
     };

@@ -618,33 +618,24 @@ impl Plant for Run<'_> {
         cfg.seed = derive_seed(st.cem.seed ^ self.seed, replan as u64);
         let a = m.action_dim();
         let mut retrieved = None;
-        let init_name = if st.demo_sigma.is_some() {
-            "demo"
-        } else if st.retrieval.is_some() {
-            "retrieval"
-        } else if !warm.is_empty() {
-            "tail"
-        } else {
-            "zero"
-        };
-        let init = if let Some(sigma0) = st.demo_sigma {
-            Some(Init::around(&self.demo_window(replan), sigma0))
+        let (init_name, init) = if let Some(sigma0) = st.demo_sigma {
+            (
+                "demo",
+                Some(Init::around(&self.demo_window(replan), sigma0)),
+            )
         } else if let Some(r) = &st.retrieval {
             // the nearest dataset latent's window, replacing the previous plan's tail
             let now = self.boundary.last().cloned().unwrap_or_default();
-            r.table.nearest(&now).map(|(i, d)| {
-                retrieved = Some((i, d));
-                Init::around(r.table.window(i), r.sigma0)
-            })
+            retrieved = r.table.nearest(&now);
+            let init = retrieved.map(|(i, _)| Init::around(r.table.window(i), r.sigma0));
+            ("retrieval", init)
+        } else if !warm.is_empty() {
+            let mut mean = warm.to_vec();
+            mean.resize(cfg.horizon * a, 0.0);
+            let sigma = vec![cfg.sigma0; cfg.horizon * a];
+            ("tail", Some(Init { mean, sigma }))
         } else {
-            (!warm.is_empty()).then(|| {
-                let mut mean = warm.to_vec();
-                mean.resize(cfg.horizon * a, 0.0);
-                Init {
-                    mean,
-                    sigma: vec![cfg.sigma0; cfg.horizon * a],
-                }
-            })
+            ("zero", None)
         };
         let kind = match st.planner {
             PlannerArg::Feature => ObjectiveKind::Feature,

@@ -763,12 +763,8 @@ impl TabletopState {
     /// past the flat stove's `TurnOn` threshold; None while it is off.
     pub fn flame_centre(&self) -> Option<[f64; 2]> {
         let on = table::joint_class("flat_stove").and_then(|c| c.turn_on)?;
-        let q = self.knob_q();
-        let lit = match on.cmp {
-            table::Cmp::Ge => q >= on.value,
-            table::Cmp::Gt => q > on.value,
-            table::Cmp::Lt => q < on.value,
-        };
+        let lit = evwm_stdlib::kernels::joints::test(&on, self.knob_q()).truth
+            == evwm_stdlib::Truth::True;
         lit.then(|| {
             let p = self.iso(self.stove).apply([STOVE_C[0], STOVE_C[1], 0.0]);
             [p[0], p[1]]
