@@ -291,6 +291,43 @@ impl Physics {
     }
 }
 
+impl Physics {
+    /// The bodies collider `c` touches (as [`Physics::touching_bodies`]) on its face whose
+    /// outward normal, in `c`'s own frame, is within about 45° of `dir` (a finger's inner
+    /// face: what it closes on, not what its back rests against).
+    pub fn touching_bodies_on(&self, c: ColliderHandle, dir: [f64; 3]) -> Vec<RigidBodyHandle> {
+        self.touching_on(c, dir)
+            .filter_map(|other| self.world.colliders.get(other)?.parent())
+            .collect()
+    }
+
+    /// Whether collider `c` touches anything, fixed geometry included, on the face whose
+    /// outward normal is within about 45° of `dir` (in `c`'s frame).
+    pub fn touches_on(&self, c: ColliderHandle, dir: [f64; 3]) -> bool {
+        self.touching_on(c, dir).next().is_some()
+    }
+
+    /// The colliders `c` touches on its face towards `dir` (its own frame).
+    fn touching_on(
+        &self,
+        c: ColliderHandle,
+        dir: [f64; 3],
+    ) -> impl Iterator<Item = ColliderHandle> + '_ {
+        let d = Vector::new(dir[0] as f32, dir[1] as f32, dir[2] as f32);
+        self.world
+            .contact_pairs_with(c)
+            .filter(|p| p.has_any_active_contact())
+            .filter_map(move |p| {
+                let first = p.collider1 == c;
+                let faces = p.manifolds().iter().any(|m| {
+                    let n = if first { m.local_n1 } else { m.local_n2 };
+                    n.dot(d) > 0.7 && m.points.iter().any(|q| q.dist <= CONTACT_SLOP)
+                });
+                faces.then_some(if first { p.collider2 } else { p.collider1 })
+            })
+    }
+}
+
 /// Colliders at most this far apart count as touching (metres): resting bodies settle about
 /// 1 mm apart in rapier, plus a margin.
 pub const CONTACT_SLOP: f32 = 0.0025;

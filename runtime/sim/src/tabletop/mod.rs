@@ -28,10 +28,14 @@
 //!   the gripper so it never winds up against an obstacle; g > 0 closes the fingers, g ≤ 0
 //!   opens them (robosuite's sign).
 //! - **Grasp model**: a grasp constraint. Two finger colliders close towards each other by
-//!   [`FINGER_SPEED`] per physics step; when both touch the same dynamic object (rapier's
-//!   narrow phase reports an active contact of each finger with it) a fixed joint between the
-//!   gripper and the object at their current relative pose engages and the fingers stop.
-//!   Opening removes the joint. Without both contacts there is no grasp, whatever the command.
+//!   [`FINGER_SPEED`] per physics step, each on its own: a finger whose inner face touches a
+//!   movable body stops there while the other comes up to it (it may pass the gripper's
+//!   axis, not the other finger), so a grasp off centre does not press into the object. When
+//!   both touch the same dynamic object (rapier's narrow phase reports an active contact of
+//!   each finger with it) a fixed joint between the gripper and the object at their current
+//!   relative pose engages and the fingers stop. Opening removes the joint; a finger whose
+//!   back is against something opens no further. Without both contacts there is no grasp,
+//!   whatever the command. The observed finger value is half the gap between the fingers.
 //! - **Frames**: poses of the objects, fixtures, the gripper (`robot0_eef`, scene kind
 //!   `agent`) and every site the spec's regions name (with `rot`), the four joints, contacts
 //!   from the narrow phase as entity pairs, the action.
@@ -352,8 +356,13 @@ pub struct TabletopState {
     rack: RigidBodyHandle,
     gripper: RigidBodyHandle,
     fingers: [ColliderHandle; 2],
-    /// Half the current finger gap (m).
+    /// Half the current finger gap (m): the mean of the two fingers' distances from the
+    /// gripper's axis.
     finger: f64,
+    /// Each finger's inner face's distance from the gripper's axis (m, negative past it),
+    /// the +y finger first: each stops closing once its inner face touches a movable body,
+    /// and their sum (the gap) never goes below 0.
+    gaps: [f64; 2],
     /// What the grasp constraint holds, and its joint.
     grasp: Option<(Held, ImpulseJointHandle)>,
     goal: Iso,
@@ -682,6 +691,7 @@ impl Tabletop {
             gripper,
             fingers: [cs[1], cs[2]],
             finger: FINGER_OPEN,
+            gaps: [FINGER_OPEN; 2],
             grasp: None,
             goal: start,
             cabinet_pose: cab,
@@ -810,13 +820,25 @@ impl TabletopState {
         a.into_iter().find(|h| b.contains(h))
     }
 
-    fn set_fingers(&mut self, half_gap: f64) {
-        self.finger = half_gap;
+    fn set_fingers(&mut self, gaps: [f64; 2]) {
+        self.gaps = gaps;
+        self.finger = (gaps[0] + gaps[1]) / 2.0;
         for (k, side) in [(0, 1.0), (1, -1.0)] {
-            let at = finger_local(side, half_gap);
+            let at = finger_local(side, gaps[k]);
             self.physics
                 .set_collider_offset(self.fingers[k], at.p, wxyz(&at.q));
         }
+    }
+
+    /// Whether finger `k` (0: the +y one) has its inner face on a movable body (an object,
+    /// a drawer, the knob): it closes no further, so it does not press into what it will
+    /// hold while the other finger comes up to it.
+    fn finger_stopped(&self, k: usize) -> bool {
+        let side = if k == 0 { 1.0 } else { -1.0 };
+        self.physics
+            .touching_bodies_on(self.fingers[k], [0.0, -side, 0.0])
+            .into_iter()
+            .any(|b| self.objects.contains(&b) || self.drawers.contains(&b) || b == self.knob)
     }
 
     fn servo(&mut self) {
@@ -962,11 +984,28 @@ impl Task for Tabletop {
                         .contacts_enabled(false);
                     let h = s.physics.world.insert_impulse_joint(s.gripper, body, j);
                     s.grasp = Some((held, h));
-                } else if s.finger > 0.0 {
-                    s.set_fingers((s.finger - FINGER_SPEED).max(0.0));
+                } else if s.gaps[0] + s.gaps[1] > 0.0 {
+                    // A finger may pass the gripper's axis (a grasp off the object's centre),
+                    // but not the other finger.
+                    let mut gaps = s.gaps;
+                    for k in 0..2 {
+                        if !s.finger_stopped(k) {
+                            gaps[k] = (gaps[k] - FINGER_SPEED).max(-gaps[1 - k]);
+                        }
+                    }
+                    s.set_fingers(gaps);
                 }
-            } else if !close && s.finger < FINGER_OPEN {
-                s.set_fingers((s.finger + 2.0 * FINGER_SPEED).min(FINGER_OPEN));
+            } else if !close && s.gaps.iter().any(|&g| g < FINGER_OPEN) {
+                // Opening, a finger whose back is against something (a drawer tray's side
+                // wall) opens no further until the gripper has moved off it.
+                let mut gaps = s.gaps;
+                for (k, g) in gaps.iter_mut().enumerate() {
+                    let side = if k == 0 { 1.0 } else { -1.0 };
+                    if !s.physics.touches_on(s.fingers[k], [0.0, side, 0.0]) {
+                        *g = (*g + 2.0 * FINGER_SPEED).min(FINGER_OPEN);
+                    }
+                }
+                s.set_fingers(gaps);
             }
             s.servo();
             s.physics.step();
