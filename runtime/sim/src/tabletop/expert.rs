@@ -312,7 +312,15 @@ impl Tabletop {
         let up = qrot(bowl.q, [0.0, 0.0, 1.0]);
         let xy_rest = dist_xy(bowl.p, rest);
         let dz = bowl.p[2] - rest[2];
-        let placed = xy_rest < 0.02 && dz > -0.01 && dz < 0.03 && up[2] > 0.98;
+        // Set down on a free table point, leaning (its foot on the stove's base or the cheese's
+        // edge) is still set down: picked up again there, it would be put back the same way,
+        // over and over.
+        let upright = if matches!(place, Place::Table(..)) {
+            0.9
+        } else {
+            0.98
+        };
+        let placed = xy_rest < 0.02 && dz > -0.01 && dz < 0.03 && up[2] > upright;
         let level = |q: Q| {
             let f = qrot(q, [1.0, 0.0, 0.0]);
             yaw(f[1].atan2(f[0]))
@@ -1451,11 +1459,20 @@ impl Tabletop {
 fn bowl_wall(bowl: &Iso, toward: f64) -> (f64, V3) {
     let psi = yaw_of(bowl.q);
     let a = psi + ((toward - psi) / (PI / 4.0)).round() * PI / 4.0;
-    let wall = [
-        bowl.p[0] + BOWL_WALL_R * a.cos(),
-        bowl.p[1] + BOWL_WALL_R * a.sin(),
-        bowl.p[2] + BOWL_GRIP,
-    ];
+    let wall = if qrot(bowl.q, [0.0, 0.0, 1.0])[2] > 0.999 {
+        [
+            bowl.p[0] + BOWL_WALL_R * a.cos(),
+            bowl.p[1] + BOWL_WALL_R * a.sin(),
+            bowl.p[2] + BOWL_GRIP,
+        ]
+    } else {
+        // A tilted bowl (set down on another's edge, or leaning on a fixture): the point on
+        // its own wall, so that the fingers straddle the wall where it is, not where an upright
+        // bowl's would be (on the low side, that is at the fingertips' height, and they closed
+        // over its rim on nothing).
+        let l = a - psi;
+        bowl.apply([BOWL_WALL_R * l.cos(), BOWL_WALL_R * l.sin(), BOWL_GRIP])
+    };
     (a, wall)
 }
 
