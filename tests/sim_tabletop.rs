@@ -169,6 +169,56 @@ fn a_grasped_bottle_lifts_and_a_released_bottle_falls() {
 /// Closed fingers inside a bowl, pressed against its wall from inside, touch it with their
 /// outer faces but hold nothing between them: no grasp, and lifting leaves the bowl on the
 /// table (the hook that drags a bowl out from under a drawer must not lift it).
+/// A grasp off the object's centre: the finger that touches first stops there (it does not
+/// press into the neck while the other comes up), the other closes until it touches too, and
+/// the grasp holds. Opening, a finger whose back is against something stays where it is. The
+/// fingers closing together, as they once did, pressed 15 mm into the neck here.
+#[test]
+fn the_finger_that_touches_first_waits_for_the_other() {
+    let (_, t) = task();
+    let b = index(&t, "wine_bottle_1");
+    let mut s = t.reset(1);
+    let base = s.object(b).p;
+    // 2 cm off the neck along the closing axis (world x at yaw π/2).
+    let at = [base[0] + 0.02, base[1], base[2] + 0.24];
+    for _ in 0..40 {
+        let a = turned(&s, [at[0], at[1], at[2] + 0.1], false);
+        t.step(&mut s, &a);
+    }
+    for _ in 0..30 {
+        let a = turned(&s, at, false);
+        t.step(&mut s, &a);
+    }
+    let mut worst = 0.0f64;
+    for _ in 0..20 {
+        let a = turned(&s, at, true);
+        t.step(&mut s, &a);
+        worst = worst.max(s.physics.max_penetration().0);
+    }
+    assert_eq!(
+        s.grasped(),
+        Some(b),
+        "no grasp; fingers at {}",
+        s.finger_gap()
+    );
+    assert!(
+        worst < 0.003,
+        "the fingers pressed {worst:.4} m into the neck"
+    );
+    let moved = dist(s.object(b).p, base);
+    assert!(
+        moved < 0.01,
+        "the first finger shoved the bottle {moved:.4} m"
+    );
+    // Both fingers on the neck's 14 mm radius: their mean distance from the axis is the
+    // neck's radius, not the offset's.
+    assert!(
+        (s.finger_gap() - 0.014).abs() < 0.004,
+        "half gap {} for a 14 mm neck",
+        s.finger_gap()
+    );
+}
+
 #[test]
 fn closed_fingers_pressed_inside_a_bowl_do_not_grasp_it() {
     let (_, t) = task();
@@ -1108,14 +1158,12 @@ fn skill_conditions_on_cloned_states() {
 /// start; then as `evwm run` runs the expert (its memory and noise seeded from the episode's
 /// seed): noise-free over seeds 0..10, and with the expert's default noise (0.1) over seeds
 /// 0..10 for the goals the survey (`penetration_survey`, seeds 0..50, docs/SIM.md) finds sane
-/// at that noise. Left out, with what the survey measured: the bowl into the middle drawer
-/// but from seed 3's start (the gripper against the bowl as it goes into the drawer:
-/// noise-free 10.3 mm, 14 of 50 seeds over 5 mm); with noise, the goals where the gripper
-/// presses into what it grasps as its fingers close (they close together and the grasp holds
-/// only once both touch: the bottle, the bowl, the cheese, the knob, 7.7 to 13.7 mm, 1 to 20
-/// of 50 seeds over 5 mm; the plate's rim pinched for the lift onto the cabinet, 5.4 mm, 1 of
-/// 50) and the push to the stove's front (the plate pressed into the table under the fingers
-/// on its rim as the noise moves them: 6.4 mm, 7 of 50 seeds).
+/// on every one of its 50 seeds at that noise. Left out of the noisy runs, with what the
+/// survey measured: the bowl into the middle drawer (the bowl set down on the cream cheese's
+/// edge presses it into the table, 9.8 mm, 5 of 50 seeds), the cheese on the plate with the
+/// stove on (the gripper against the stove's knob, 7.3 mm, 1 of 50) and the push to the
+/// stove's front (the plate pressed into the table under the fingers on its rim as the noise
+/// moves them: 6.4 mm, 7 of 50).
 #[test]
 fn every_skill_leaves_the_world_physically_sane() {
     let goals = sanity_goals();
@@ -1144,14 +1192,14 @@ fn every_skill_leaves_the_world_physically_sane() {
         );
     }
     let noisy = [
+        "(And (On wine_bottle_1 wine_rack_1_top_region) (On akita_black_bowl_1 flat_stove_1_cook_region) (Open wooden_cabinet_1_middle_region))",
         "(Not (On plate_1 main_table_plate_region))",
+        "(On plate_1 wooden_cabinet_1_top_side)",
         "(Close wooden_cabinet_1_top_region)",
+        BOWL_PLATE,
     ];
     for (name, g) in &goals {
-        let mut runs: Vec<(u64, f64)> = Vec::new();
-        if !name.contains("(In akita_black_bowl_1 wooden_cabinet_1_middle_region)") {
-            runs.extend((0..10).map(|seed| (seed, 0.0)));
-        }
+        let mut runs: Vec<(u64, f64)> = (0..10).map(|seed| (seed, 0.0)).collect();
         if noisy.contains(&name.as_str()) {
             runs.extend((0..10).map(|seed| (seed, 0.1)));
         }
