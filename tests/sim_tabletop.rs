@@ -1013,6 +1013,22 @@ fn plans_order_skills_by_their_preconditions() {
         }
         assert_eq!(skills(&p), want, "{}", p.explain());
     }
+    // A bystander too: the cheese goes into the bottom drawer, and the bowl, standing where
+    // that drawer's front would shove it, is first set down clear of it. The middle drawer
+    // passes over the bowl (its tray's bottom is above the bowl's rim): no extra step.
+    let p = plan_of("(In cream_cheese_1 wooden_cabinet_1_bottom_region)", "").unwrap();
+    assert_eq!(
+        skills(&p),
+        [
+            "pick_place(akita_black_bowl_1 -> a table point clear of wooden_cabinet_1_bottom_drawer)",
+            "open_drawer(wooden_cabinet_1_bottom)",
+            "pick_place(cream_cheese_1 -> wooden_cabinet_1_bottom_drawer)"
+        ],
+        "{}",
+        p.explain()
+    );
+    let p = plan_of("(Open wooden_cabinet_1_middle_region)", "").unwrap();
+    assert_eq!(skills(&p), ["open_drawer(wooden_cabinet_1_middle)"]);
     let p = plan_of(
         "(And (Open wooden_cabinet_1_top_region) (Open wooden_cabinet_1_middle_region))",
         "",

@@ -554,19 +554,50 @@ impl Tabletop {
         // drawer, holds throughout; the step ends once the object rests clear
         // ([`Tabletop::cleared`]), and the opening waits for it (the literal is added to the
         // opening's preconditions, which orders it first).
+        // So too an object that only stands in the way of a drawer to be opened, if the
+        // drawer would shove it (the bowl before the bottom drawer, when the cheese goes in):
+        // not one lower than the drawer's bottom (the plate), nor one the gripper cannot lift
+        // from above.
         let mut clears = Vec::new();
+        let mut in_the_way = Vec::new();
         for st in &steps {
-            let Skill::PickPlace {
-                obj,
-                place: Place::Drawer(k),
-            } = st.skill
-            else {
-                continue;
-            };
+            match st.skill {
+                Skill::PickPlace {
+                    obj,
+                    place: Place::Drawer(k),
+                } => in_the_way.push((obj, k, true)),
+                Skill::Drawer { k, open: true } => {
+                    for obj in 0..self.spec.objects.len() {
+                        let goes_in = steps.iter().any(|o| {
+                            o.skill
+                                == Skill::PickPlace {
+                                    obj,
+                                    place: Place::Drawer(k),
+                                }
+                        });
+                        if !goes_in {
+                            in_the_way.push((obj, k, false));
+                        }
+                    }
+                }
+                _ => {}
+            }
+        }
+        for (obj, k, goes_in) in in_the_way {
             let opens = steps
                 .iter()
                 .any(|o| o.skill == Skill::Drawer { k, open: true });
-            if !opens || !self.in_drawer_way(s, obj, k) || self.bowl_slides_out_under(s, obj, k) {
+            if !opens || !self.in_drawer_way(s, obj, k) {
+                continue;
+            }
+            if goes_in && self.bowl_slides_out_under(s, obj, k) {
+                continue;
+            }
+            if !goes_in
+                && (self.lifted_by_rim(obj)
+                    || self.object_top(s, obj)
+                        < self.drawer_box_at(s, k, DRAWER_RANGE[0]).1 + 0.005)
+            {
                 continue;
             }
             let Some(region) = self.drawer_region(k) else {
