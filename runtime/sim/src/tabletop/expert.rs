@@ -327,7 +327,14 @@ impl Tabletop {
         };
         let (target, rot, close) = if s.held() == Some(Held::Object(b)) {
             let mut q_star = level(eef.q);
-            if let Place::Drawer(_) = place {
+            if let (Place::Drawer(_), true) = (place, cheese) {
+                // The palm (12 cm long, along the gripper's y, the fingers' axis) across the
+                // drawer's axis, so it goes down past the front of the drawer above (along it,
+                // the palm met the top drawer's front and stood there, 1 cm over the tray).
+                let c = yaw_of(s.cabinet_pose.q) + PI / 2.0;
+                let cur = yaw_of(eef.q);
+                q_star = yaw(cur - half_turn(cur - c));
+            } else if let Place::Drawer(_) = place {
                 // A flat wall toward the drawer's axis (the bowl's walls stand every π/4).
                 let m = PI / 4.0;
                 let rel_yaw = yaw_of(bowl.q) - yaw_of(s.cabinet_pose.q);
