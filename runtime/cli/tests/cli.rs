@@ -467,3 +467,49 @@ fn plan_with_retrieval_starts_from_the_nearest_dataset_window() {
         "{err}"
     );
 }
+
+/// `--explain-plan` prints the episode length `evwm run` with the same flags runs: the plan's
+/// need on the tabletop, the task's own length for navigation, `--steps` when given.
+#[test]
+fn explain_plan_states_the_episode_length_the_run_uses() {
+    let steps_of = |line: &str, pat: &str| -> usize {
+        let at = line
+            .find(pat)
+            .unwrap_or_else(|| panic!("`{pat}` in {line}"));
+        line[..at]
+            .rsplit(|c: char| !c.is_ascii_digit())
+            .find(|w| !w.is_empty())
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    for (spec, extra) in [
+        ("specs/goals/pointmaze_reach_the_left_corridor.bddl", vec![]),
+        ("specs/goals/wall_reach_the_right_room.bddl", vec![]),
+        (
+            "specs/goals/put_the_cream_cheese_in_the_bottom_drawer.bddl",
+            vec![],
+        ),
+        (
+            "specs/libero_goal/turn_on_the_stove.bddl",
+            vec!["--steps", "90"],
+        ),
+    ] {
+        let mut a = vec!["run", spec, "--explain-plan"];
+        a.extend(&extra);
+        let explained = String::from_utf8(ok(evwm(&a)).stdout).unwrap();
+        let first = explained.lines().next().unwrap();
+        let log = tmp.path().join("ep.mcap");
+        let mut a = vec!["run", spec, "-o", log.to_str().unwrap()];
+        a.extend(&extra);
+        // (Its exit status says whether the goal was reached; the length is what matters here.)
+        let ran = String::from_utf8(evwm(&a).stdout).unwrap();
+        let ran = ran.lines().next().unwrap_or_default();
+        assert_eq!(
+            steps_of(first, " steps, planned"),
+            steps_of(ran, " steps ("),
+            "{spec}:\n{first}\n{ran}"
+        );
+    }
+}

@@ -269,6 +269,16 @@ pub fn run(args: RunArgs, color: bool) -> u8 {
         }
     };
     if args.explain_plan {
+        // The episode length printed is the one `evwm run` with the same flags runs (the
+        // plan's need on the tabletop; the task's own length for navigation, whose plan's
+        // budget is that length plus retry slack).
+        let steps = match args.common.steps(env.as_ref()) {
+            Ok(n) => n,
+            Err(e) => {
+                eprintln!("{e}");
+                return EXIT_USAGE;
+            }
+        };
         return match env.plan(args.seed) {
             Ok(plan) => {
                 println!(
@@ -278,7 +288,7 @@ pub fn run(args: RunArgs, color: bool) -> u8 {
                     args.seed,
                     plan.steps.len(),
                     if plan.steps.len() == 1 { "" } else { "s" },
-                    plan.steps_needed().max(usize::from(plan.steps.is_empty())),
+                    steps,
                     plan.seconds
                 );
                 print!("{}", plan.explain());
