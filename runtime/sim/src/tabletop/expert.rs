@@ -162,7 +162,13 @@ impl Tabletop {
             let neck = bottle.apply([0.0, 0.0, NECK_GRASP]);
             let above = [neck[0], neck[1], neck[2] + 0.12];
             let xy = dist_xy(neck, eef.p);
-            if xy > 0.01 {
+            if xy > 0.03 {
+                // From afar at the start's height at least, rising first: coming from
+                // another skill lower down (the bowl set on the cabinet's top), the straight
+                // way at the neck's height crossed the wine rack's corner and stuck there.
+                let z = eef.p[2].max(above[2]).max(GRIPPER_START[2]);
+                (up_first(eef.p, [above[0], above[1], z]), grip, false)
+            } else if xy > 0.01 {
                 ([above[0], above[1], eef.p[2].max(above[2])], grip, false)
             } else {
                 // Close once centred on the neck (a finger landing first pushes the bottle
