@@ -1174,7 +1174,9 @@ fn skill_conditions_on_cloned_states() {
 /// start; then as `evwm run` runs the expert (its memory and noise seeded from the episode's
 /// seed): noise-free over seeds 0..10, and with the expert's default noise (0.1) over seeds
 /// 0..10 for the goals the survey (`penetration_survey`, seeds 0..50, docs/SIM.md) finds sane
-/// on every one of its 50 seeds at that noise. Left out of the noisy runs, with what the
+/// on every one of its 50 seeds at that noise (the bowl into the top drawer and the bottle on
+/// the rack among them: the fingers that stop at contact took their 27 and 9 of 50 noisy
+/// episodes over 5 mm to none). Left out of the noisy runs, with what the
 /// survey measured: the bowl into the middle drawer (the bowl set down on the cream cheese's
 /// edge presses it into the table, 9.8 mm, 5 of 50 seeds), the cheese on the plate with the
 /// stove on (the gripper against the stove's knob, 7.3 mm, 1 of 50) and the push to the
@@ -1213,6 +1215,8 @@ fn every_skill_leaves_the_world_physically_sane() {
         "(On plate_1 wooden_cabinet_1_top_side)",
         "(Close wooden_cabinet_1_top_region)",
         BOWL_PLATE,
+        TOP_DRAWER_BOWL,
+        WINE_RACK,
     ];
     for (name, g) in &goals {
         let mut runs: Vec<(u64, f64)> = (0..10).map(|seed| (seed, 0.0)).collect();
@@ -1302,8 +1306,8 @@ fn the_skill_channel_records_which_skill_ran_at_each_frame() {
 }
 
 /// The goals the physical-sanity survey and test run: the sanity test's goals (on the push
-/// spec's scene, [`with_goal`]) and two libero_goal specs (the push to the stove's front, the
-/// bowl on the plate).
+/// spec's scene, [`with_goal`]) and four libero_goal specs (the push to the stove's front, the
+/// bowl on the plate, the bowl into the top drawer, the bottle on the rack).
 fn sanity_goals() -> Vec<(String, evwm_compiler::graph::Graph)> {
     let mut v: Vec<(String, evwm_compiler::graph::Graph)> = [
         (
@@ -1319,7 +1323,7 @@ fn sanity_goals() -> Vec<(String, evwm_compiler::graph::Graph)> {
     .iter()
     .map(|(goal, init)| (goal.to_string(), with_goal(goal, init).1))
     .collect();
-    for path in [PLATE_PUSH, BOWL_PLATE] {
+    for path in [PLATE_PUSH, BOWL_PLATE, TOP_DRAWER_BOWL, WINE_RACK] {
         v.push((path.to_string(), spec(path).1));
     }
     v

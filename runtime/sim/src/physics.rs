@@ -292,19 +292,19 @@ impl Physics {
 }
 
 impl Physics {
-    /// The bodies collider `c` touches (as [`Physics::touching_bodies`]) on its face whose
-    /// outward normal, in `c`'s own frame, is within about 45° of `dir` (a finger's inner
-    /// face: what it closes on, not what its back rests against).
+    /// The bodies collider `c` touches (as [`Physics::touching_bodies`]) on its face towards
+    /// `dir`, in `c`'s own frame ([`FACE_COS`]; a finger's inner face: what it closes on, not
+    /// what its back rests against).
     pub fn touching_bodies_on(&self, c: ColliderHandle, dir: [f64; 3]) -> Vec<RigidBodyHandle> {
-        self.touching_on(c, dir)
+        self.touching_on(c, dir, FACE_COS)
             .filter_map(|other| self.world.colliders.get(other)?.parent())
             .collect()
     }
 
-    /// Whether collider `c` touches anything, fixed geometry included, on the face whose
-    /// outward normal is within about 45° of `dir` (in `c`'s frame).
+    /// Whether collider `c` touches anything, fixed geometry included, on its side towards
+    /// `dir` (in `c`'s frame, an edge included: [`EDGE_COS`]).
     pub fn touches_on(&self, c: ColliderHandle, dir: [f64; 3]) -> bool {
-        self.touching_on(c, dir).next().is_some()
+        self.touching_on(c, dir, EDGE_COS).next().is_some()
     }
 
     /// The colliders `c` touches on its face towards `dir` (its own frame).
@@ -312,6 +312,7 @@ impl Physics {
         &self,
         c: ColliderHandle,
         dir: [f64; 3],
+        min_cos: f32,
     ) -> impl Iterator<Item = ColliderHandle> + '_ {
         let d = Vector::new(dir[0] as f32, dir[1] as f32, dir[2] as f32);
         self.world
@@ -321,12 +322,23 @@ impl Physics {
                 let first = p.collider1 == c;
                 let faces = p.manifolds().iter().any(|m| {
                     let n = if first { m.local_n1 } else { m.local_n2 };
-                    n.dot(d) > 0.7 && m.points.iter().any(|q| q.dist <= CONTACT_SLOP)
+                    n.dot(d) > min_cos && m.points.iter().any(|q| q.dist <= CONTACT_SLOP)
                 });
                 faces.then_some(if first { p.collider2 } else { p.collider1 })
             })
     }
 }
+
+/// A contact is on a collider's face towards a direction when its normal (out of the
+/// collider) is within about 45° of it ([`Physics::touching_bodies_on`]: a finger's inner face,
+/// what it closes on).
+const FACE_COS: f32 = 0.7;
+
+/// [`Physics::touches_on`] takes a contact towards a direction when its normal leans that way
+/// by at least this cosine (about 72°): an edge or corner contact, whose normal is between two
+/// faces, counts too (a finger opening against a tray's edge met it with a normal 48° off its
+/// back, and went 15 mm into it).
+const EDGE_COS: f32 = 0.3;
 
 /// Colliders at most this far apart count as touching (metres): resting bodies settle about
 /// 1 mm apart in rapier, plus a margin.
