@@ -53,6 +53,18 @@ fn turned(s: &TabletopState, p: [f64; 3], close: bool) -> Vec<f64> {
     a
 }
 
+/// Open and turned as [`turned`], over `p` (10 cm above it) and then down to it.
+fn come_down_to(t: &Tabletop, s: &mut TabletopState, p: [f64; 3]) {
+    for _ in 0..40 {
+        let a = turned(s, [p[0], p[1], p[2] + 0.1], false);
+        t.step(s, &a);
+    }
+    for _ in 0..30 {
+        let a = turned(s, p, false);
+        t.step(s, &a);
+    }
+}
+
 fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
     (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt()
 }
@@ -121,15 +133,7 @@ fn a_grasped_bottle_lifts_and_a_released_bottle_falls() {
     let mut s = t.reset(1);
     let base = s.object(b).p;
     let neck = [base[0], base[1], base[2] + 0.24];
-    let above = [neck[0], neck[1], neck[2] + 0.1];
-    for _ in 0..40 {
-        let a = turned(&s, above, false);
-        t.step(&mut s, &a);
-    }
-    for _ in 0..30 {
-        let a = turned(&s, neck, false);
-        t.step(&mut s, &a);
-    }
+    come_down_to(&t, &mut s, neck);
     assert!(dist(s.eef().p, neck) < 0.01, "{:?} vs {neck:?}", s.eef().p);
     for _ in 0..15 {
         let a = turned(&s, neck, true);
@@ -166,13 +170,10 @@ fn a_grasped_bottle_lifts_and_a_released_bottle_falls() {
     assert!(s.object(b).p[2] < base[2] + 0.05, "{zs:?}");
 }
 
-/// Closed fingers inside a bowl, pressed against its wall from inside, touch it with their
-/// outer faces but hold nothing between them: no grasp, and lifting leaves the bowl on the
-/// table (the hook that drags a bowl out from under a drawer must not lift it).
 /// A grasp off the object's centre: the finger that touches first stops there (it does not
 /// press into the neck while the other comes up), the other closes until it touches too, and
-/// the grasp holds. Opening, a finger whose back is against something stays where it is. The
-/// fingers closing together, as they once did, pressed 15 mm into the neck here.
+/// the grasp holds. The fingers closing together, as they once did, pressed 15 mm into the
+/// neck here.
 #[test]
 fn the_finger_that_touches_first_waits_for_the_other() {
     let (_, t) = task();
@@ -181,14 +182,7 @@ fn the_finger_that_touches_first_waits_for_the_other() {
     let base = s.object(b).p;
     // 2 cm off the neck along the closing axis (world x at yaw π/2).
     let at = [base[0] + 0.02, base[1], base[2] + 0.24];
-    for _ in 0..40 {
-        let a = turned(&s, [at[0], at[1], at[2] + 0.1], false);
-        t.step(&mut s, &a);
-    }
-    for _ in 0..30 {
-        let a = turned(&s, at, false);
-        t.step(&mut s, &a);
-    }
+    come_down_to(&t, &mut s, at);
     let mut worst = 0.0f64;
     for _ in 0..20 {
         let a = turned(&s, at, true);
@@ -219,6 +213,9 @@ fn the_finger_that_touches_first_waits_for_the_other() {
     );
 }
 
+/// Closed fingers inside a bowl, pressed against its wall from inside, touch it with their
+/// outer faces but hold nothing between them: no grasp, and lifting leaves the bowl on the
+/// table (the hook that drags a bowl out from under a drawer must not lift it).
 #[test]
 fn closed_fingers_pressed_inside_a_bowl_do_not_grasp_it() {
     let (_, t) = task();
