@@ -1092,6 +1092,28 @@ impl Tabletop {
             && self.drawer_way_distance(s, [o[0], o[1]], k) < self.footprint_radius(obj) + 0.01
     }
 
+    /// A close-drawer step for a drawer above the one `st` puts an object into, if that
+    /// drawer is more than 2 cm out (a drawer pulled out drags the one above by its handle).
+    fn ajar_above(&self, s: &TabletopState, st: &Step) -> Option<Step> {
+        let Skill::PickPlace {
+            place: Place::Drawer(k),
+            ..
+        } = st.skill
+        else {
+            return None;
+        };
+        let q = s.drawer_q();
+        let j = (k + 1..LEVELS.len()).find(|&j| q[j] < -0.02)?;
+        let target = lit(true, "close", &[self.drawer_region(j)?]);
+        let (skill, pre) = self.achiever(&target).ok()?;
+        Some(Step {
+            budget: skill.budget(),
+            skill,
+            target,
+            pre,
+        })
+    }
+
     fn hold(&self, s: &TabletopState) -> Vec<f64> {
         let g = if s.grasp.is_some() { 1.0 } else { -1.0 };
         vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.0, g]
@@ -1174,6 +1196,13 @@ impl Scripted for Tabletop {
             }
             let st = e.steps[e.cur].clone();
             if e.params.is_none() {
+                // Into a drawer with one above it ajar (dragged out a few centimetres when the
+                // one below was pulled: not open by the predicate's threshold, but over the
+                // tray): close that one first.
+                if let Some(close) = self.ajar_above(s, &st) {
+                    e.steps.insert(e.cur, close);
+                    continue;
+                }
                 let mut rng = e.rng.clone();
                 e.params = Some(self.choose(s, &st, &mut rng));
                 e.rng = rng;
@@ -1243,5 +1272,61 @@ impl Scripted for Tabletop {
             let _ = self.choose(&s, first, &mut rng);
         }
         Ok(self.to_plan(&steps, sat, branch, t0.elapsed().as_secs_f64()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tabletop(spec: &str) -> Tabletop {
+        let path = format!("{}/../../{spec}", env!("CARGO_MANIFEST_DIR"));
+        let text = std::fs::read_to_string(path).unwrap();
+        let (domains, _) = evwm_stdlib::domain_set();
+        let g = evwm_compiler::compile(&text, &domains).graph.unwrap();
+        Tabletop::new(TabletopSpec::from_graph(&g).unwrap())
+    }
+
+    /// Drawer `k` pulled out to `q` (m), as the gripper dragging it would leave it.
+    fn pull(s: &mut TabletopState, k: usize, q: f64) {
+        let cab = s.cabinet_pose;
+        let mut rel = cab.inverse().mul(&s.iso(s.drawers[k]));
+        rel.p[1] = q;
+        let at = cab.mul(&rel);
+        s.physics.set_pose(s.drawers[k], at.p, wxyz(&at.q));
+    }
+
+    /// Into a drawer with one above it ajar (out more than 2 cm, not open by the predicate),
+    /// the expert closes that one first; a drawer above that is shut, or one below, asks for
+    /// nothing.
+    #[test]
+    fn a_drawer_ajar_above_is_closed_before_placing_below_it() {
+        let t = tabletop("specs/goals/put_the_bowl_in_the_bottom_drawer.bddl");
+        let into = |k: usize| Step {
+            skill: Skill::PickPlace {
+                obj: 0,
+                place: Place::Drawer(k),
+            },
+            target: lit(true, "in", &["akita_black_bowl_1", "x"]),
+            pre: vec![],
+            budget: 150,
+        };
+        let s = t.reset(0);
+        assert!(t.ajar_above(&s, &into(0)).is_none());
+        let mut s = t.reset(0);
+        pull(&mut s, 1, -0.06);
+        assert!((s.drawer_q()[1] + 0.06).abs() < 1e-6, "{:?}", s.drawer_q());
+        let close = t.ajar_above(&s, &into(0)).expect("a close step");
+        assert_eq!(close.skill, Skill::Drawer { k: 1, open: false });
+        assert_eq!(
+            close.target.to_string(),
+            "(close wooden_cabinet_1_middle_region)"
+        );
+        // The middle drawer ajar is below the top one: placing into the top asks nothing.
+        assert!(t.ajar_above(&s, &into(2)).is_none());
+        // Out 1 cm is shut enough.
+        let mut s = t.reset(0);
+        pull(&mut s, 1, -0.01);
+        assert!(t.ajar_above(&s, &into(0)).is_none());
     }
 }
