@@ -55,6 +55,17 @@ pub struct Evaluation {
 }
 
 impl Evaluation {
+    /// Takes each of `b` candidates' last state from `states`, a rollout's `b × h` states of
+    /// `s` values each (candidate-major), as the terminal states.
+    pub fn set_terminals(&mut self, states: &[f32], b: usize, h: usize, s: usize) {
+        self.lanes = b;
+        self.state_dim = s;
+        self.terminal.clear();
+        for i in 0..b {
+            self.terminal
+                .extend_from_slice(&states[(i * h + h - 1) * s..(i * h + h) * s]);
+        }
+    }
     pub fn terminal(&self, lane: usize) -> &[f32] {
         &self.terminal[lane * self.state_dim..(lane + 1) * self.state_dim]
     }

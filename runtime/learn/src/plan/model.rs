@@ -252,13 +252,7 @@ impl PlanWorld for ModelWorld<'_> {
             .rollout(&self.history, &raw, b, h, &mut self.ws);
         self.raw = raw;
         self.rollout_time += t0.elapsed();
-        out.lanes = b;
-        out.state_dim = s;
-        out.terminal.clear();
-        for i in 0..b {
-            out.terminal
-                .extend_from_slice(&states[(i * h + h - 1) * s..(i * h + h) * s]);
-        }
+        out.set_terminals(&states, b, h, s);
         let c = self.schema_len;
         out.events = EventBatch {
             lanes: b,

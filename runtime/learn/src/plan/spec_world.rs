@@ -51,13 +51,7 @@ impl PlanWorld for SpecWorld<'_> {
         let mut raw = std::mem::take(&mut self.raw);
         self.model.raw_actions(actions, &mut raw);
         let preds = self.model.rollout(&self.history, &raw, b, h, &mut self.ws);
-        out.lanes = b;
-        out.state_dim = s;
-        out.terminal.clear();
-        for i in 0..b {
-            out.terminal
-                .extend_from_slice(&preds[(i * h + h - 1) * s..(i * h + h) * s]);
-        }
+        out.set_terminals(&preds, b, h, s);
         out.events = EventBatch::default();
         if self.events {
             let hh = h.min(self.model.hmax());
