@@ -289,9 +289,7 @@ impl Physics {
             })
             .collect()
     }
-}
 
-impl Physics {
     /// The bodies collider `c` touches (as [`Physics::touching_bodies`]) on its face towards
     /// `dir`, in `c`'s own frame ([`FACE_COS`]; a finger's inner face: what it closes on, not
     /// what its back rests against).

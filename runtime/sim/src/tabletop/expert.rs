@@ -153,7 +153,7 @@ impl Tabletop {
             }
         } else if placed {
             // Open fully where it let go, then back off along the bottle's axis.
-            if s.finger < FINGER_OPEN - 0.002 {
+            if s.finger_gap() < FINGER_OPEN - 0.002 {
                 (eef.p, eef.q, false)
             } else {
                 (bottle.apply([0.0, 0.0, 0.42]), eef.q, false)
@@ -173,7 +173,7 @@ impl Tabletop {
             } else {
                 // Close once centred on the neck (a finger landing first pushes the bottle
                 // and tilts it); keep closing once started.
-                let started = s.finger < FINGER_OPEN - 0.001;
+                let started = s.finger_gap() < FINGER_OPEN - 0.001;
                 let close = (xy < 0.004 && (neck[2] - eef.p[2]).abs() < 0.012)
                     || (started && norm(sub(neck, eef.p)) < 0.012);
                 (neck, grip, close)
@@ -388,7 +388,8 @@ impl Tabletop {
             // while opening (the outer finger, opening fully, would reach the tray's side
             // wall and wedge the bowl against the gripper).
             let in_tray = matches!(place, Place::Drawer(_));
-            let t = if !in_tray && s.finger < FINGER_OPEN - 0.002 && eef.p[2] < rest[2] + 0.1 {
+            let t = if !in_tray && s.finger_gap() < FINGER_OPEN - 0.002 && eef.p[2] < rest[2] + 0.1
+            {
                 eef.p
             } else {
                 [eef.p[0], eef.p[1], rest[2] + 0.3]
@@ -698,7 +699,7 @@ impl Tabletop {
         let rel = sub(eef.p, at);
         let along = dot(rel, out);
         let (lat, up) = (dot(rel, across).abs(), rel[2].abs());
-        let closing = s.finger < FINGER_OPEN - 0.0005;
+        let closing = s.finger_gap() < FINGER_OPEN - 0.0005;
         let (target, close) = if s.held() == Some(Held::Drawer(k)) {
             if released(q) {
                 (eef.p, false)
@@ -713,7 +714,7 @@ impl Tabletop {
             } else {
                 (add(add(at, scale(out, 0.08)), [0.0, 0.0, 0.10]), false)
             }
-        } else if closing && s.finger < FINGER_OPEN - 0.012 {
+        } else if closing && s.finger_gap() < FINGER_OPEN - 0.012 {
             // Closed past the handle's ends without holding it: open and try again.
             (eef.p, false)
         } else if (along > -0.01 && along < 0.10 && lat < 0.004 && up < 0.008)
@@ -769,7 +770,7 @@ impl Tabletop {
                 (at, yaw(yaw_of(eef.q) + (turn - q)), true)
             }
         } else if released {
-            if s.finger < FINGER_OPEN - 0.002 && eef.p[2] < at[2] + 0.03 {
+            if s.finger_gap() < FINGER_OPEN - 0.002 && eef.p[2] < at[2] + 0.03 {
                 (eef.p, level, false)
             } else {
                 ([eef.p[0], eef.p[1], at[2] + 0.15], level, false)
@@ -1396,7 +1397,7 @@ impl Tabletop {
             let out = horizontal(sub(eef.p, o.p));
             let along = dot(sub(eef.p, o.p), out);
             let q = rim_grip(scale(out, -1.0));
-            let target = if s.finger < FINGER_OPEN - 0.002 && along < r + 0.03 {
+            let target = if s.finger_gap() < FINGER_OPEN - 0.002 && along < r + 0.03 {
                 eef.p
             } else if along < r + 0.10 {
                 let t = add(o.p, scale(out, r + 0.12));
@@ -1429,8 +1430,8 @@ impl Tabletop {
         let pre = add(rim, scale(n, 0.045));
         let rel = sub(eef.p, grip);
         let (along, lat, up) = (dot(rel, n), dot(rel, t).abs(), rel[2].abs());
-        let closing = s.finger < FINGER_OPEN - 0.0005;
-        let (target, close) = if closing && s.finger < PLATE_HALF_H - 0.003 {
+        let closing = s.finger_gap() < FINGER_OPEN - 0.0005;
+        let (target, close) = if closing && s.finger_gap() < PLATE_HALF_H - 0.003 {
             // Closed past the rim without holding it: open and try again.
             (eef.p, false)
         } else if (along > -0.01 && along < 0.10 && lat < 0.005 && up < 0.005 && rot_err(q) < 0.15)

@@ -94,6 +94,9 @@ const MAX_ANG_ACC: f64 = 2000.0;
 pub const FINGER_OPEN: f64 = 0.045;
 pub const FINGER_SPEED: f64 = 0.0015;
 const FINGER_HALF: [f64; 3] = [0.01, 0.006, 0.03];
+/// Which side of the gripper's axis each finger is on, along the gripper's y (the +y finger
+/// first).
+const FINGER_SIDE: [f64; 2] = [1.0, -1.0];
 /// The least half finger gap at which the fingers can hold something between them (m): the
 /// thinnest thing grasped is the bowl's 8 mm wall (half gap 4 mm).
 pub const PINCH_MIN_GAP: f64 = 0.001;
@@ -356,9 +359,6 @@ pub struct TabletopState {
     rack: RigidBodyHandle,
     gripper: RigidBodyHandle,
     fingers: [ColliderHandle; 2],
-    /// Half the current finger gap (m): the mean of the two fingers' distances from the
-    /// gripper's axis.
-    finger: f64,
     /// Each finger's inner face's distance from the gripper's axis (m, negative past it),
     /// the +y finger first: each stops closing once its inner face touches a movable body,
     /// and their sum (the gap) never goes below 0.
@@ -690,7 +690,6 @@ impl Tabletop {
             rack,
             gripper,
             fingers: [cs[1], cs[2]],
-            finger: FINGER_OPEN,
             gaps: [FINGER_OPEN; 2],
             grasp: None,
             goal: start,
@@ -738,9 +737,10 @@ impl TabletopState {
     pub fn object(&self, i: usize) -> Iso {
         self.objects.get(i).map_or(Iso::id(), |&b| self.iso(b))
     }
-    /// Half the finger gap (m).
+    /// Half the finger gap (m): the mean of the two fingers' distances from the gripper's
+    /// axis.
     pub fn finger_gap(&self) -> f64 {
-        self.finger
+        (self.gaps[0] + self.gaps[1]) / 2.0
     }
     /// The grasped object's index (spec order), if any.
     pub fn grasped(&self) -> Option<usize> {
@@ -796,7 +796,7 @@ impl TabletopState {
     /// nothing between them, whatever their outer faces touch: closed fingers pressed against
     /// a bowl's wall from inside it are not a grasp.
     fn pinched(&self) -> Option<Held> {
-        if self.finger < PINCH_MIN_GAP {
+        if self.finger_gap() < PINCH_MIN_GAP {
             return None;
         }
         let which = |body: RigidBodyHandle| -> Option<Held> {
@@ -822,8 +822,7 @@ impl TabletopState {
 
     fn set_fingers(&mut self, gaps: [f64; 2]) {
         self.gaps = gaps;
-        self.finger = (gaps[0] + gaps[1]) / 2.0;
-        for (k, side) in [(0, 1.0), (1, -1.0)] {
+        for (k, side) in FINGER_SIDE.into_iter().enumerate() {
             let at = finger_local(side, gaps[k]);
             self.physics
                 .set_collider_offset(self.fingers[k], at.p, wxyz(&at.q));
@@ -834,9 +833,8 @@ impl TabletopState {
     /// a drawer, the knob): it closes no further, so it does not press into what it will
     /// hold while the other finger comes up to it.
     fn finger_stopped(&self, k: usize) -> bool {
-        let side = if k == 0 { 1.0 } else { -1.0 };
         self.physics
-            .touching_bodies_on(self.fingers[k], [0.0, -side, 0.0])
+            .touching_bodies_on(self.fingers[k], [0.0, -FINGER_SIDE[k], 0.0])
             .into_iter()
             .any(|b| self.objects.contains(&b) || self.drawers.contains(&b) || b == self.knob)
     }
@@ -1000,8 +998,10 @@ impl Task for Tabletop {
                 // wall) opens no further until the gripper has moved off it.
                 let mut gaps = s.gaps;
                 for (k, g) in gaps.iter_mut().enumerate() {
-                    let side = if k == 0 { 1.0 } else { -1.0 };
-                    if !s.physics.touches_on(s.fingers[k], [0.0, side, 0.0]) {
+                    if !s
+                        .physics
+                        .touches_on(s.fingers[k], [0.0, FINGER_SIDE[k], 0.0])
+                    {
                         *g = (*g + 2.0 * FINGER_SPEED).min(FINGER_OPEN);
                     }
                 }
@@ -1058,7 +1058,16 @@ impl Task for Tabletop {
     }
     fn proprio(&self, s: &TabletopState) -> Vec<f64> {
         let e = s.eef();
-        vec![e.p[0], e.p[1], e.p[2], e.q.w, e.q.i, e.q.j, e.q.k, s.finger]
+        vec![
+            e.p[0],
+            e.p[1],
+            e.p[2],
+            e.q.w,
+            e.q.i,
+            e.q.j,
+            e.q.k,
+            s.finger_gap(),
+        ]
     }
     fn default_steps(&self) -> usize {
         self.default_steps_from_plan()

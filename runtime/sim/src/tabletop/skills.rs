@@ -1020,7 +1020,7 @@ impl Tabletop {
 
     /// Whether the skill has let go and backed off (what ends it once its postcondition holds).
     fn released(&self, s: &TabletopState, st: &Step) -> bool {
-        if s.held().is_some() || s.finger < FINGER_OPEN - 0.003 {
+        if s.held().is_some() || s.finger_gap() < FINGER_OPEN - 0.003 {
             return false;
         }
         let anchor = match &st.skill {
