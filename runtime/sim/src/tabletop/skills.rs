@@ -559,63 +559,52 @@ impl Tabletop {
         // not one lower than the drawer's bottom (the plate), nor one the gripper cannot lift
         // from above.
         let mut clears = Vec::new();
-        let mut in_the_way = Vec::new();
-        for st in &steps {
-            match st.skill {
-                Skill::PickPlace {
-                    obj,
-                    place: Place::Drawer(k),
-                } => in_the_way.push((obj, k, true)),
-                Skill::Drawer { k, open: true } => {
-                    for obj in 0..self.spec.objects.len() {
-                        let goes_in = steps.iter().any(|o| {
-                            o.skill
-                                == Skill::PickPlace {
-                                    obj,
-                                    place: Place::Drawer(k),
-                                }
-                        });
-                        if !goes_in {
-                            in_the_way.push((obj, k, false));
-                        }
-                    }
+        let opened: Vec<usize> = steps
+            .iter()
+            .filter_map(|st| match st.skill {
+                Skill::Drawer { k, open: true } => Some(k),
+                _ => None,
+            })
+            .collect();
+        for k in opened {
+            for obj in 0..self.spec.objects.len() {
+                if !self.in_drawer_way(s, obj, k) {
+                    continue;
                 }
-                _ => {}
+                let goes_in = steps.iter().any(|o| {
+                    o.skill
+                        == Skill::PickPlace {
+                            obj,
+                            place: Place::Drawer(k),
+                        }
+                });
+                let left = if goes_in {
+                    self.bowl_slides_out_under(s, obj, k)
+                } else {
+                    self.lifted_by_rim(obj)
+                        || self.object_top(s, obj)
+                            < self.drawer_box_at(s, k, DRAWER_RANGE[0]).1 + 0.005
+                };
+                if left {
+                    continue;
+                }
+                let Some(region) = self.drawer_region(k) else {
+                    continue;
+                };
+                let skill = Skill::PickPlace {
+                    obj,
+                    place: Place::ClearOf(k),
+                };
+                clears.push((
+                    k,
+                    Step {
+                        budget: skill.budget(),
+                        skill,
+                        target: lit(false, "in", &[&sp_name(self, obj), region]),
+                        pre: self.clear(obj, None),
+                    },
+                ));
             }
-        }
-        for (obj, k, goes_in) in in_the_way {
-            let opens = steps
-                .iter()
-                .any(|o| o.skill == Skill::Drawer { k, open: true });
-            if !opens || !self.in_drawer_way(s, obj, k) {
-                continue;
-            }
-            if goes_in && self.bowl_slides_out_under(s, obj, k) {
-                continue;
-            }
-            if !goes_in
-                && (self.lifted_by_rim(obj)
-                    || self.object_top(s, obj)
-                        < self.drawer_box_at(s, k, DRAWER_RANGE[0]).1 + 0.005)
-            {
-                continue;
-            }
-            let Some(region) = self.drawer_region(k) else {
-                continue;
-            };
-            let skill = Skill::PickPlace {
-                obj,
-                place: Place::ClearOf(k),
-            };
-            clears.push((
-                k,
-                Step {
-                    budget: skill.budget(),
-                    skill,
-                    target: lit(false, "in", &[&sp_name(self, obj), region]),
-                    pre: self.clear(obj, None),
-                },
-            ));
         }
         for (k, c) in clears {
             for st in steps.iter_mut() {
