@@ -293,10 +293,13 @@ impl Physics {
     /// The bodies collider `c` touches (as [`Physics::touching_bodies`]) on its face towards
     /// `dir`, in `c`'s own frame ([`FACE_COS`]; a finger's inner face: what it closes on, not
     /// what its back rests against).
-    pub fn touching_bodies_on(&self, c: ColliderHandle, dir: [f64; 3]) -> Vec<RigidBodyHandle> {
+    pub fn touching_bodies_on(
+        &self,
+        c: ColliderHandle,
+        dir: [f64; 3],
+    ) -> impl Iterator<Item = RigidBodyHandle> + '_ {
         self.touching_on(c, dir, FACE_COS)
             .filter_map(|other| self.world.colliders.get(other)?.parent())
-            .collect()
     }
 
     /// Whether collider `c` touches anything, fixed geometry included, on its side towards

@@ -835,7 +835,6 @@ impl TabletopState {
     fn finger_stopped(&self, k: usize) -> bool {
         self.physics
             .touching_bodies_on(self.fingers[k], [0.0, -FINGER_SIDE[k], 0.0])
-            .into_iter()
             .any(|b| self.objects.contains(&b) || self.drawers.contains(&b) || b == self.knob)
     }
 
