@@ -53,6 +53,19 @@ pub fn fast_sigmoid(x: f32) -> f32 {
 }
 const GELU_C: f32 = 0.044_715;
 
+/// GELU's `tanh(√(2/π)·(x + 0.044715·x³))`.
+#[inline(always)]
+fn gelu_tanh(x: f32) -> f32 {
+    fast_tanh(SQRT_2_OVER_PI * (x + GELU_C * x * x * x))
+}
+
+/// GELU's derivative at `x` given `t = gelu_tanh(x)`.
+#[inline(always)]
+fn gelu_derivative_from_tanh(x: f32, t: f32) -> f32 {
+    let du = SQRT_2_OVER_PI * (1.0 + 3.0 * GELU_C * x * x);
+    0.5 * (1.0 + t) + 0.5 * x * (1.0 - t * t) * du
+}
+
 impl Activation {
     /// The name used in model metadata.
     pub fn name(self) -> &'static str {
@@ -83,9 +96,7 @@ impl Activation {
         match self {
             Activation::Identity => x,
             Activation::Relu => x.max(0.0),
-            Activation::Gelu => {
-                0.5 * x * (1.0 + fast_tanh(SQRT_2_OVER_PI * (x + GELU_C * x * x * x)))
-            }
+            Activation::Gelu => 0.5 * x * (1.0 + gelu_tanh(x)),
             Activation::Silu => x * fast_sigmoid(x),
             Activation::Tanh => fast_tanh(x),
             Activation::Sigmoid => fast_sigmoid(x),
@@ -104,12 +115,7 @@ impl Activation {
                     0.0
                 }
             }
-            Activation::Gelu => {
-                let u = SQRT_2_OVER_PI * (x + GELU_C * x * x * x);
-                let t = fast_tanh(u);
-                let du = SQRT_2_OVER_PI * (1.0 + 3.0 * GELU_C * x * x);
-                0.5 * (1.0 + t) + 0.5 * x * (1.0 - t * t) * du
-            }
+            Activation::Gelu => gelu_derivative_from_tanh(x, gelu_tanh(x)),
             Activation::Silu => {
                 let s = fast_sigmoid(x);
                 s * (1.0 + x * (1.0 - s))
@@ -122,8 +128,70 @@ impl Activation {
     /// `out = act(x)`.
     pub fn forward_into(self, x: &Matrix, out: &mut Matrix) {
         out.resize(x.rows(), x.cols());
-        for (o, &v) in out.data_mut().iter_mut().zip(x.data()) {
-            *o = self.apply(v);
+        let (o, x) = (out.data_mut(), x.data());
+        match self {
+            Activation::Identity => o.copy_from_slice(x),
+            Activation::Relu => map_from(o, x, |v| Activation::Relu.apply(v)),
+            Activation::Gelu => map_from(o, x, |v| Activation::Gelu.apply(v)),
+            Activation::Silu => map_from(o, x, |v| Activation::Silu.apply(v)),
+            Activation::Tanh => map_from(o, x, |v| Activation::Tanh.apply(v)),
+            Activation::Sigmoid => map_from(o, x, |v| Activation::Sigmoid.apply(v)),
+        }
+    }
+
+    /// [`Activation::forward_into`] for training: also keeps in `aux` what the backward pass
+    /// would otherwise compute again (GELU's `tanh(u)`; empty for the others), for
+    /// [`Activation::backward_in_place_aux`]. The outputs are the same bits.
+    pub fn forward_train_into(self, x: &Matrix, out: &mut Matrix, aux: &mut Matrix) {
+        if self != Activation::Gelu {
+            aux.resize(0, 0);
+            return self.forward_into(x, out);
+        }
+        out.resize(x.rows(), x.cols());
+        aux.resize(x.rows(), x.cols());
+        let run = |o: &mut [f32], t: &mut [f32], x: &[f32]| {
+            for ((o, t), &v) in o.iter_mut().zip(t.iter_mut()).zip(x) {
+                let th = gelu_tanh(v);
+                *t = th;
+                *o = 0.5 * v * (1.0 + th);
+            }
+        };
+        let (o, t, x) = (out.data_mut(), aux.data_mut(), x.data());
+        let p = pieces(o.len());
+        if p == 1 {
+            return run(o, t, x);
+        }
+        use rayon::prelude::*;
+        let c = o.len().div_ceil(p);
+        o.par_chunks_mut(c)
+            .zip(t.par_chunks_mut(c))
+            .zip(x.par_chunks(c))
+            .for_each(|((o, t), x)| run(o, t, x));
+    }
+
+    /// [`Activation::backward_in_place`] reading what [`Activation::forward_train_into`] kept
+    /// in `aux`: the same bits, without GELU's second `tanh`.
+    pub fn backward_in_place_aux(self, x: &Matrix, y: &Matrix, aux: &Matrix, dy: &mut Matrix) {
+        if self != Activation::Gelu || aux.data().len() != x.data().len() {
+            return self.backward_in_place(x, y, dy);
+        }
+        scale_by(
+            dy.data_mut(),
+            x.data(),
+            aux.data(),
+            gelu_derivative_from_tanh,
+        );
+    }
+
+    /// `xs = act(xs)`, in place.
+    pub fn apply_in_place(self, xs: &mut [f32]) {
+        match self {
+            Activation::Identity => {}
+            Activation::Relu => map_in_place(xs, |v| Activation::Relu.apply(v)),
+            Activation::Gelu => map_in_place(xs, |v| Activation::Gelu.apply(v)),
+            Activation::Silu => map_in_place(xs, |v| Activation::Silu.apply(v)),
+            Activation::Tanh => map_in_place(xs, |v| Activation::Tanh.apply(v)),
+            Activation::Sigmoid => map_in_place(xs, |v| Activation::Sigmoid.apply(v)),
         }
     }
 
@@ -135,11 +203,14 @@ impl Activation {
 
     /// `dx = dy ⊙ act'(x)`, in place on `dy`.
     pub fn backward_in_place(self, x: &Matrix, y: &Matrix, dy: &mut Matrix) {
-        if self == Activation::Identity {
-            return;
-        }
-        for ((d, &xv), &yv) in dy.data_mut().iter_mut().zip(x.data()).zip(y.data()) {
-            *d *= self.derivative(xv, yv);
+        let (x, y, d) = (x.data(), y.data(), dy.data_mut());
+        match self {
+            Activation::Identity => {}
+            Activation::Relu => scale_by(d, x, y, |a, b| Activation::Relu.derivative(a, b)),
+            Activation::Gelu => scale_by(d, x, y, |a, b| Activation::Gelu.derivative(a, b)),
+            Activation::Silu => scale_by(d, x, y, |a, b| Activation::Silu.derivative(a, b)),
+            Activation::Tanh => scale_by(d, x, y, |a, b| Activation::Tanh.derivative(a, b)),
+            Activation::Sigmoid => scale_by(d, x, y, |a, b| Activation::Sigmoid.derivative(a, b)),
         }
     }
 
@@ -148,6 +219,77 @@ impl Activation {
         self.backward_in_place(x, y, &mut dx);
         dx
     }
+}
+
+/// Slices shorter than this are mapped on the calling thread: below it, waking a second
+/// thread costs more than the elementwise work it would take over.
+const PAR_MIN_ELEMS: usize = 1 << 15;
+
+/// How many pieces an elementwise pass over `n` values is split into (one per thread of
+/// [`super::threads`], at most one per [`PAR_MIN_ELEMS`] / 2 values). Each value's result is
+/// computed by the same scalar code whatever the split, so it changes no bit.
+fn pieces(n: usize) -> usize {
+    if n < PAR_MIN_ELEMS {
+        return 1;
+    }
+    super::threads().clamp(1, n / (PAR_MIN_ELEMS / 2))
+}
+
+/// `o[i] = f(x[i])`. The closure is one activation's scalar code, known at compile time, so
+/// the loop is monomorphic and vectorises (a `match` per element kept it scalar).
+#[inline(always)]
+fn map_from(o: &mut [f32], x: &[f32], f: impl Fn(f32) -> f32 + Sync) {
+    let run = |o: &mut [f32], x: &[f32]| {
+        for (o, &v) in o.iter_mut().zip(x) {
+            *o = f(v);
+        }
+    };
+    let p = pieces(o.len());
+    if p == 1 {
+        return run(o, x);
+    }
+    let c = o.len().div_ceil(p);
+    use rayon::prelude::*;
+    o.par_chunks_mut(c)
+        .zip(x.par_chunks(c))
+        .for_each(|(o, x)| run(o, x));
+}
+
+/// `xs[i] = f(xs[i])`.
+#[inline(always)]
+fn map_in_place(xs: &mut [f32], f: impl Fn(f32) -> f32 + Sync) {
+    let run = |xs: &mut [f32]| {
+        for v in xs.iter_mut() {
+            *v = f(*v);
+        }
+    };
+    let p = pieces(xs.len());
+    if p == 1 {
+        return run(xs);
+    }
+    use rayon::prelude::*;
+    let c = xs.len().div_ceil(p);
+    xs.par_chunks_mut(c).for_each(run);
+}
+
+/// `d[i] *= f(x[i], y[i])`.
+#[inline(always)]
+fn scale_by(d: &mut [f32], x: &[f32], y: &[f32], f: impl Fn(f32, f32) -> f32 + Sync) {
+    let run = |d: &mut [f32], x: &[f32], y: &[f32]| {
+        for ((d, &a), &b) in d.iter_mut().zip(x).zip(y) {
+            *d *= f(a, b);
+        }
+    };
+    let p = pieces(d.len());
+    if p == 1 {
+        return run(d, x, y);
+    }
+    use rayon::prelude::*;
+    let c = d.len().div_ceil(p);
+    d.par_chunks_mut(c)
+        .zip(x.par_chunks(c))
+        .zip(y.par_chunks(c))
+        .for_each(|((d, x), y)| run(d, x, y));
 }
 
 #[cfg(test)]

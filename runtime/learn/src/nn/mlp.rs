@@ -78,6 +78,9 @@ pub struct MlpCache {
     /// Hidden layers' activation inputs (LayerNorm outputs, or `pre` without LayerNorm).
     pub normed: Vec<Matrix>,
     pub ln: Vec<LayerNormCache>,
+    /// What each hidden layer's activation keeps for backward
+    /// ([`Activation::forward_train_into`]).
+    pub aux: Vec<Matrix>,
     pub output: Matrix,
 }
 
@@ -124,6 +127,7 @@ impl Mlp {
         cache.inputs.resize_with(nh + 1, Matrix::default);
         cache.pre.resize_with(nh, Matrix::default);
         cache.normed.resize_with(nh, Matrix::default);
+        cache.aux.resize_with(nh, Matrix::default);
         cache.ln.resize_with(
             if self.config.layer_norm { nh } else { 0 },
             LayerNormCache::default,
@@ -138,9 +142,11 @@ impl Mlp {
             }
             let (head, tail) = cache.inputs.split_at_mut(l + 1);
             let _ = head;
-            self.config
-                .activation
-                .forward_into(&cache.normed[l], &mut tail[0]);
+            self.config.activation.forward_train_into(
+                &cache.normed[l],
+                &mut tail[0],
+                &mut cache.aux[l],
+            );
         }
         self.layers[nh].forward_into(&cache.inputs[nh], &mut cache.output);
         &cache.output
@@ -161,10 +167,7 @@ impl Mlp {
                 self.norms[l].forward_into(a, b, &mut ln_cache);
                 std::mem::swap(a, b);
             }
-            let act = self.config.activation;
-            for v in a.data_mut() {
-                *v = act.apply(*v);
-            }
+            self.config.activation.apply_in_place(a.data_mut());
             if l + 1 < nh {
                 self.layers[l + 1].forward_into(a, b);
                 std::mem::swap(a, b);
@@ -197,9 +200,10 @@ impl Mlp {
         self.layers[nh].backward_into(&cache.inputs[nh], dy, &mut grads.layers[nh], Some(&mut g));
         let mut dx = dx;
         for l in (0..nh).rev() {
-            self.config.activation.backward_in_place(
+            self.config.activation.backward_in_place_aux(
                 &cache.normed[l],
                 &cache.inputs[l + 1],
+                &cache.aux[l],
                 &mut g,
             );
             if self.config.layer_norm {

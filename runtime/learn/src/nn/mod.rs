@@ -319,6 +319,81 @@ pub(crate) mod gradcheck {
 mod tests {
     use super::*;
 
+    /// The elementwise passes (activations forward and backward, AdamW) split large slices
+    /// over threads; each value must come out bit for bit as the one-thread scalar code gives
+    /// it, on sizes above the split threshold and odd ones that leave a ragged last piece.
+    #[test]
+    fn threaded_elementwise_passes_equal_the_scalar_code() {
+        for (rows, cols) in [(256, 256), (301, 129), (3, 5)] {
+            let x = gradcheck::random(rows, cols, 7);
+            let dy = gradcheck::random(rows, cols, 8);
+            for act in [
+                Activation::Relu,
+                Activation::Gelu,
+                Activation::Silu,
+                Activation::Tanh,
+                Activation::Sigmoid,
+            ] {
+                let run = |t: usize| {
+                    set_threads(t);
+                    let y = act.forward(&x);
+                    let mut inplace = x.clone();
+                    act.apply_in_place(inplace.data_mut());
+                    let dx = act.backward(&x, &y, &dy);
+                    // the training pair: forward keeping `aux`, backward reading it
+                    let (mut yt, mut aux) = (Matrix::default(), Matrix::default());
+                    act.forward_train_into(&x, &mut yt, &mut aux);
+                    let mut dt = dy.clone();
+                    act.backward_in_place_aux(&x, &yt, &aux, &mut dt);
+                    set_threads(0);
+                    assert_eq!(yt, y, "{}: forward_train_into's output", act.name());
+                    (y, inplace, dx, dt)
+                };
+                let (y1, i1, d1, t1) = run(1);
+                let (y2, i2, d2, t2) = run(2);
+                let scalar_y: Vec<u32> = x.data().iter().map(|&v| act.apply(v).to_bits()).collect();
+                let scalar_d: Vec<u32> = (0..x.data().len())
+                    .map(|i| (dy.data()[i] * act.derivative(x.data()[i], y1.data()[i])).to_bits())
+                    .collect();
+                let bits = |m: &Matrix| m.data().iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                for (what, got) in [("forward", &y1), ("forward, 2 threads", &y2)]
+                    .into_iter()
+                    .chain([("in place", &i1), ("in place, 2 threads", &i2)])
+                {
+                    assert_eq!(bits(got), scalar_y, "{} {what} {rows}x{cols}", act.name());
+                }
+                for (what, got) in [
+                    ("backward", &d1),
+                    ("backward, 2 threads", &d2),
+                    ("backward from aux", &t1),
+                    ("backward from aux, 2 threads", &t2),
+                ] {
+                    assert_eq!(bits(got), scalar_d, "{} {what} {rows}x{cols}", act.name());
+                }
+            }
+        }
+        // AdamW: three steps of a 256×256 linear (split) and its bias (not), one and two threads.
+        let steps = |t: usize| {
+            set_threads(t);
+            let mut p = Linear::new(256, 256, &mut crate::rng::Rng::new(3));
+            let mut opt = AdamW::new(AdamWConfig::default());
+            for s in 0..3 {
+                let g = Linear {
+                    weight: gradcheck::random(256, 256, 20 + s),
+                    bias: gradcheck::random(1, 256, 30 + s).into_vec(),
+                };
+                opt.step(&mut p, &g);
+            }
+            set_threads(0);
+            p
+        };
+        assert_eq!(
+            steps(1),
+            steps(2),
+            "AdamW's update differs between one and two threads"
+        );
+    }
+
     #[test]
     fn threaded_products_are_deterministic_and_match_sequential() {
         let a = gradcheck::random(300, 256, 1);

@@ -97,16 +97,35 @@ impl AdamW {
             } else {
                 1.0
             };
-            for i in 0..pt.len() {
-                let gi = gt[i];
-                mt[i] = c.beta1 * mt[i] + (1.0 - c.beta1) * gi;
-                vt[i] = c.beta2 * vt[i] + (1.0 - c.beta2) * gi * gi;
-                let denom = vt[i].sqrt() / bc2_sqrt + c.eps;
-                pt[i] = pt[i] * decay - step_size * mt[i] / denom;
+            let (b1, b2, eps) = (c.beta1, c.beta2, c.eps);
+            let update = |p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]| {
+                for (((p, &g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
+                    *m = b1 * *m + (1.0 - b1) * g;
+                    *v = b2 * *v + (1.0 - b2) * g * g;
+                    let denom = v.sqrt() / bc2_sqrt + eps;
+                    *p = *p * decay - step_size * *m / denom;
+                }
+            };
+            // Each value's update is the same scalar code however the tensor is split, so the
+            // split over threads changes no bit.
+            let t = super::threads();
+            if t > 1 && pt.len() >= PAR_MIN_PARAMS {
+                use rayon::prelude::*;
+                let ch = pt.len().div_ceil(t);
+                pt.par_chunks_mut(ch)
+                    .zip(gt.par_chunks(ch))
+                    .zip(mt.par_chunks_mut(ch))
+                    .zip(vt.par_chunks_mut(ch))
+                    .for_each(|(((p, g), m), v)| update(p, g, m, v));
+            } else {
+                update(pt, gt, mt, vt);
             }
         }
     }
 }
+
+/// Tensors with fewer values than this are updated on the calling thread.
+const PAR_MIN_PARAMS: usize = 1 << 15;
 
 #[cfg(test)]
 mod tests {
