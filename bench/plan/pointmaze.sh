@@ -8,12 +8,16 @@
 #   bash bench/plan/pointmaze.sh region blur # (blur only) a region goal, no goal image (pointmaze_region_blur.toml)
 #   bash bench/plan/pointmaze.sh main blur   # the blurred-PCA encoder (pointmaze_train_blur.json,
 #                                            # models under target/bench-plan/pointmaze_blur)
+#   bash bench/plan/pointmaze.sh 50 blur2000 # the blurred-PCA encoder trained on the paper's
+#                                            # 2000 x 100 episodes (pointmaze_50_blur2000.toml,
+#                                            # models under target/bench-plan/pointmaze_blur2000)
 # The blur models are trained on one thread (--jobs 1: bit-identical on any machine).
 # Every step is skipped when its output exists, so an interrupted run resumes.
 # EPISODES (default 400) random-action trajectories of 100 steps (the paper: 2000 x 100).
 set -euo pipefail
 case "${2:-pca}" in
   blur) OUT=target/bench-plan/pointmaze_blur; CONFIG=bench/plan/pointmaze_train_blur.json; SUFFIX=_blur; JOBS=(--jobs 1) ;;
+  blur2000) OUT=target/bench-plan/pointmaze_blur2000; CONFIG=bench/plan/pointmaze_train_blur.json; SUFFIX=_blur2000; JOBS=(--jobs 1); EPISODES=${EPISODES:-2000} ;;
   *) OUT=target/bench-plan/pointmaze; CONFIG=bench/plan/pointmaze_train.json; SUFFIX=; JOBS=() ;;
 esac
 SPEC=specs/navigation/pointmaze_umaze.bddl
