@@ -10,7 +10,8 @@
 #                                            # models under target/bench-plan/pointmaze_blur)
 #   bash bench/plan/pointmaze.sh 50 blur2000 # the blurred-PCA encoder trained on the paper's
 #                                            # 2000 x 100 episodes (pointmaze_50_blur2000.toml,
-#                                            # models under target/bench-plan/pointmaze_blur2000)
+#                                            # models under target/bench-plan/pointmaze_blur2000);
+#                                            # `wf blur2000` and `h10 blur2000` likewise
 # The blur models are trained on one thread (--jobs 1: bit-identical on any machine).
 # Every step is skipped when its output exists, so an interrupted run resumes.
 # EPISODES (default 400) random-action trajectories of 100 steps (the paper: 2000 x 100).
