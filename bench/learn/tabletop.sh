@@ -8,11 +8,11 @@
 # evaluation at H = 4 model steps (20 environment steps: the paper's H = 20 windows) as
 # `evwm.model-eval/1` JSON; the contrast rates (the recorded window against Gaussian, zero and
 # shuffled actions) on held-out demonstrations without bursts (seeds 300000..). Every step is skipped when its output exists, so an interrupted run
-# resumes. EPISODES (default 120; 40 before 2026-12-24, docs/LEARN.md) training and HELD (default 10)
+# resumes. EPISODES (default 250; 40 before 2026-12-24, docs/LEARN.md) training and HELD (default 10)
 # held-out episodes per goal.
 set -euo pipefail
 OUT=${OUT:-target/bench-learn/tabletop}
-EPISODES=${EPISODES:-120}
+EPISODES=${EPISODES:-250}
 HELD=${HELD:-10}
 PERTURB=${PERTURB:-0.02}
 JOBS=${JOBS:-2}

@@ -3,7 +3,7 @@
 # from the repository root, after bench/learn/tabletop.sh has trained one model per goal:
 #   bash bench/learn/tabletop.sh && bash bench/plan/tabletop_goal10.sh
 # For each of the ten libero_goal specs, 10 windows (seeds 1000000 + 99·n + 1, outside the
-# models' training seeds 0..119): each starts 20 environment steps before the noisy scripted
+# models' training seeds 0..249): each starts 20 environment steps before the noisy scripted
 # expert first meets the goal on that seed, and one 4-step plan (20 environment steps at
 # frameskip 5) is executed; success is the compiled goal at the window's end. Rows:
 # demonstration replay (the expert's window from the start, recorded with its action noise),
