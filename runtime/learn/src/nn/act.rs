@@ -1,6 +1,6 @@
 //! Elementwise activations. Backward reads the pre-activation `x` and the output `y`.
 
-use super::Matrix;
+use super::{elementwise_pieces as pieces, Matrix};
 
 /// An elementwise activation.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -219,20 +219,6 @@ impl Activation {
         self.backward_in_place(x, y, &mut dx);
         dx
     }
-}
-
-/// Slices shorter than this are mapped on the calling thread: below it, waking a second
-/// thread costs more than the elementwise work it would take over.
-const PAR_MIN_ELEMS: usize = 1 << 15;
-
-/// How many pieces an elementwise pass over `n` values is split into (one per thread of
-/// [`super::threads`], at most one per [`PAR_MIN_ELEMS`] / 2 values). Each value's result is
-/// computed by the same scalar code whatever the split, so it changes no bit.
-fn pieces(n: usize) -> usize {
-    if n < PAR_MIN_ELEMS {
-        return 1;
-    }
-    super::threads().clamp(1, n / (PAR_MIN_ELEMS / 2))
 }
 
 /// `o[i] = f(x[i])`. The closure is one activation's scalar code, known at compile time, so

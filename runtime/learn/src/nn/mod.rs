@@ -67,6 +67,20 @@ fn par_for(m: usize, n: usize, k: usize) -> Par {
     }
 }
 
+/// Elementwise passes (the activations, AdamW) over fewer values than this run on the calling
+/// thread: below it, waking a second thread costs more than the work it would take over.
+const PAR_MIN_ELEMS: usize = 1 << 15;
+
+/// How many pieces an elementwise pass over `n` values is split into: one per thread of
+/// [`threads()`], at most one per [`PAR_MIN_ELEMS`] / 2 values. Each value's result is computed
+/// by the same scalar code whatever the split, so the split changes no bit.
+pub(crate) fn elementwise_pieces(n: usize) -> usize {
+    if n < PAR_MIN_ELEMS {
+        return 1;
+    }
+    threads().clamp(1, n / (PAR_MIN_ELEMS / 2))
+}
+
 /// A row-major `f32` matrix: `rows` samples × `cols` features.
 #[derive(Clone, Debug, PartialEq, Default)]
 pub struct Matrix {

@@ -108,8 +108,8 @@ impl AdamW {
             };
             // Each value's update is the same scalar code however the tensor is split, so the
             // split over threads changes no bit.
-            let t = super::threads();
-            if t > 1 && pt.len() >= PAR_MIN_PARAMS {
+            let t = super::elementwise_pieces(pt.len());
+            if t > 1 {
                 use rayon::prelude::*;
                 let ch = pt.len().div_ceil(t);
                 pt.par_chunks_mut(ch)
@@ -123,9 +123,6 @@ impl AdamW {
         }
     }
 }
-
-/// Tensors with fewer values than this are updated on the calling thread.
-const PAR_MIN_PARAMS: usize = 1 << 15;
 
 #[cfg(test)]
 mod tests {
